@@ -1,0 +1,54 @@
+"""The ``frdsynth`` command line. Commands live in one module each; errors become one-line messages.
+
+Exit status: 0 success, 1 failure (infeasible, unstable, verification or solver failure), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..errors import FrdsynthError, ValidationError
+
+
+class _Group(click.Group):
+    """Turns package errors into one line on stderr and an exit status, never a traceback."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except ValidationError as exc:
+            click.echo(f"frdsynth: error: {exc}", err=True)
+            sys.exit(2)
+        except FrdsynthError as exc:
+            click.echo(f"frdsynth: error: {exc}", err=True)
+            sys.exit(1)
+        except KeyboardInterrupt:
+            click.echo("frdsynth: interrupted", err=True)
+            sys.exit(130)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="frdsynth")
+def main() -> None:
+    """Data-driven robust controller synthesis from frequency response data."""
+
+
+@main.group(cls=_Group)
+def hdd() -> None:
+    """The IEEJ dual-stage HDD benchmark: simulate, analyse and design."""
+
+
+def _register() -> None:
+    # each module adds its commands to `main` or `hdd`
+    from . import hdd_commands  # noqa: F401
+    for optional in ("design_commands", "export_commands", "report_commands"):
+        try:
+            __import__(f"{__name__}.{optional}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{optional}":
+                raise
+
+
+_register()

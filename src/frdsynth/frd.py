@@ -1,0 +1,206 @@
+"""Frequency response data (FRD) of several plants with several actuator channels, one output.
+
+The ground floor of frdsynth: imports nothing else of the package but its errors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ValidationError
+
+
+def _check_grid(omega: np.ndarray, Ts: float, *, what: str = "omega") -> None:
+    if omega.ndim != 1 or omega.size < 2:
+        raise ValidationError(f"{what} must be a 1-D array of at least 2 frequencies")
+    if not np.all(np.isfinite(omega)):
+        raise ValidationError(f"{what} contains NaN or inf")
+    if np.any(np.diff(omega) <= 0):
+        k = int(np.argmax(np.diff(omega) <= 0))
+        raise ValidationError(f"{what} is not strictly increasing (at index {k + 1})")
+    if omega[0] <= 0:
+        raise ValidationError(f"{what} must be positive (got {omega[0]:g} rad/s)")
+    nyq = np.pi / Ts
+    if omega[-1] > nyq * (1 + 1e-12):
+        raise ValidationError(
+            f"{what} exceeds the Nyquist frequency {nyq / (2 * np.pi):g} Hz "
+            f"(highest {omega[-1] / (2 * np.pi):g} Hz)"
+        )
+
+
+@dataclass(frozen=True)
+class FRD:
+    """Discrete-time frequency responses of ``plants`` MISO plants.
+
+    Parameters
+    ----------
+    omega : (N,) float
+        Frequencies in rad/s, strictly increasing, in (0, pi/Ts].
+    response : (plants, channels, N) complex
+        ``response[i, j, k]`` is the response of plant i from actuator j to the output at
+        ``z = exp(1j * omega[k] * Ts)``.
+    Ts : float
+        Sampling time in s.
+    plant_names, channel_names : tuple of str
+        Labels; defaults ``plant1``..., ``u1``...
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+    Ts: float
+    plant_names: tuple[str, ...] = field(default=())
+    channel_names: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        omega = np.ascontiguousarray(self.omega, dtype=float)
+        resp = np.asarray(self.response)
+        if resp.ndim == 1:
+            resp = resp[None, None, :]
+        elif resp.ndim == 2:
+            resp = resp[:, None, :]
+        resp = np.ascontiguousarray(resp, dtype=complex)
+        if not (np.isfinite(self.Ts) and self.Ts > 0):
+            raise ValidationError(f"Ts must be a positive number of seconds (got {self.Ts!r})")
+        _check_grid(omega, self.Ts)
+        if resp.ndim != 3 or resp.shape[2] != omega.size:
+            raise ValidationError(
+                f"response must have shape (plants, channels, {omega.size}); got {resp.shape}"
+            )
+        if not np.all(np.isfinite(resp)):
+            i, j, k = np.argwhere(~np.isfinite(resp))[0]
+            raise ValidationError(
+                f"response contains NaN or inf (plant {i + 1}, channel {j + 1}, "
+                f"{omega[k] / (2 * np.pi):g} Hz)"
+            )
+        plants = self.plant_names or tuple(f"plant{i + 1}" for i in range(resp.shape[0]))
+        channels = self.channel_names or tuple(f"u{j + 1}" for j in range(resp.shape[1]))
+        if len(plants) != resp.shape[0]:
+            raise ValidationError(f"{len(plants)} plant names for {resp.shape[0]} plants")
+        if len(channels) != resp.shape[1]:
+            raise ValidationError(f"{len(channels)} channel names for {resp.shape[1]} channels")
+        if len(set(channels)) != len(channels):
+            raise ValidationError(f"channel names must be unique: {channels}")
+        omega.setflags(write=False)
+        resp.setflags(write=False)
+        object.__setattr__(self, "omega", omega)
+        object.__setattr__(self, "response", resp)
+        object.__setattr__(self, "Ts", float(self.Ts))
+        object.__setattr__(self, "plant_names", tuple(plants))
+        object.__setattr__(self, "channel_names", tuple(channels))
+
+    # ------------------------------------------------------------------ views
+    @property
+    def n_plants(self) -> int:
+        return self.response.shape[0]
+
+    @property
+    def n_channels(self) -> int:
+        return self.response.shape[1]
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        """Frequencies in Hz."""
+        return self.omega / (2 * np.pi)
+
+    @property
+    def z(self) -> np.ndarray:
+        """Points of the unit circle ``exp(1j*omega*Ts)``, shape (N,)."""
+        return np.exp(1j * self.omega * self.Ts)
+
+    def channel_index(self, name: str) -> int:
+        try:
+            return self.channel_names.index(name)
+        except ValueError:
+            raise ValidationError(
+                f"unknown channel {name!r}; the data has {', '.join(self.channel_names)}"
+            ) from None
+
+    def select(self, *, plants=None, channels=None) -> "FRD":
+        """A sub-FRD with the given plant indices and/or channel names."""
+        p_idx = list(range(self.n_plants)) if plants is None else list(plants)
+        c_idx = (
+            list(range(self.n_channels))
+            if channels is None
+            else [self.channel_index(c) if isinstance(c, str) else int(c) for c in channels]
+        )
+        return FRD(
+            self.omega,
+            self.response[np.ix_(p_idx, c_idx, np.arange(self.omega.size))],
+            self.Ts,
+            tuple(self.plant_names[i] for i in p_idx),
+            tuple(self.channel_names[j] for j in c_idx),
+        )
+
+    # ------------------------------------------------------------ interop
+    def to_control(self) -> list:
+        """One python-control ``FrequencyResponseData`` (1 output x channels) per plant."""
+        import control
+
+        out = []
+        for i in range(self.n_plants):
+            data = self.response[i][None, :, :]
+            out.append(control.FrequencyResponseData(data, self.omega, dt=self.Ts))
+        return out
+
+    @classmethod
+    def from_control(cls, systems, *, Ts: float | None = None, plant_names=(), channel_names=()) -> "FRD":
+        """Build from python-control ``FrequencyResponseData`` objects (1 output each), one per plant."""
+        if not isinstance(systems, (list, tuple)):
+            systems = [systems]
+        if not systems:
+            raise ValidationError("no FrequencyResponseData given")
+        omega = np.asarray(systems[0].omega, dtype=float)
+        resp = []
+        for n, s in enumerate(systems):
+            data = np.asarray(s.frdata if hasattr(s, "frdata") else s.fresp)
+            if data.ndim != 3 or data.shape[0] != 1:
+                raise ValidationError(f"plant {n + 1}: expected one output, got data of shape {data.shape}")
+            if not np.array_equal(np.asarray(s.omega, dtype=float), omega):
+                raise ValidationError(f"plant {n + 1}: frequency grid differs from plant 1")
+            resp.append(data[0])
+        dt = Ts
+        if dt is None:
+            dt = systems[0].dt
+            if dt in (None, True, 0):
+                raise ValidationError("the FRD objects carry no sampling time; pass Ts")
+        return cls(omega, np.stack(resp), float(dt), tuple(plant_names), tuple(channel_names))
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """A disturbance amplitude spectrum on an FRD grid, in design units.
+
+    ``magnitude[i, k]`` is |D| for plant i at ``omega[k]`` such that the disturbance is white noise of
+    unit variance at Ts filtered by D. Shape (plants, N) or (1, N) when common to all plants.
+    """
+
+    omega: np.ndarray
+    magnitude: np.ndarray
+    name: str = "d"
+
+    def __post_init__(self) -> None:
+        omega = np.asarray(self.omega, dtype=float)
+        mag = np.asarray(self.magnitude)
+        if np.iscomplexobj(mag):
+            mag = np.abs(mag)
+        mag = np.atleast_2d(np.asarray(mag, dtype=float))
+        if mag.shape[-1] != omega.size:
+            raise ValidationError(
+                f"spectrum {self.name!r}: {mag.shape[-1]} values for {omega.size} frequencies"
+            )
+        if not np.all(np.isfinite(mag)) or np.any(mag < 0):
+            raise ValidationError(f"spectrum {self.name!r} must be finite and non-negative")
+        object.__setattr__(self, "omega", omega)
+        object.__setattr__(self, "magnitude", mag)
+
+    def for_plants(self, n_plants: int) -> np.ndarray:
+        """Magnitudes broadcast to (n_plants, N)."""
+        if self.magnitude.shape[0] == 1:
+            return np.broadcast_to(self.magnitude, (n_plants, self.omega.size))
+        if self.magnitude.shape[0] != n_plants:
+            raise ValidationError(
+                f"spectrum {self.name!r} has {self.magnitude.shape[0]} plants, the data {n_plants}"
+            )
+        return self.magnitude

@@ -1,0 +1,152 @@
+"""The controller file: JSON ``frdsynth.controller/1``.
+
+Two forms, both in powers of z^-1 for polynomials:
+
+* common denominator: ``{"format": "frdsynth.controller/1", "Ts": ..., "den": [1, y_1, ..., y_p],
+  "num": [[x_10, ..., x_1p], [x_20, ..., x_2p]], "channels": ["vcm", "pzt"]}`` (``channels`` optional);
+* state space per path: ``{"format": ..., "Ts": ..., "vcm": {"A", "B", "C", "D"}, "pzt": {...}}``.
+
+Files are written atomically (temporary file + rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from ..controller import FORMAT, Controller
+from ..errors import ValidationError
+
+DEFAULT_CHANNELS = ("vcm", "pzt")
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers never see a half-written file."""
+    path = FsPath(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    path = FsPath(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def controller_to_dict(ctrl: Controller) -> dict:
+    """The JSON-ready dictionary of ``ctrl`` (common-denominator form when it has one)."""
+    if ctrl.den is not None and ctrl.num is not None:
+        return {
+            "format": FORMAT,
+            "Ts": ctrl.Ts,
+            "den": [float(v) for v in ctrl.den],
+            "num": [[float(v) for v in row] for row in ctrl.num],
+            "channels": list(ctrl.channel_names),
+        }
+    out: dict = {"format": FORMAT, "Ts": ctrl.Ts}
+    for name, p in zip(ctrl.channel_names, ctrl.paths):
+        out[name] = {k: np.asarray(getattr(p, k)).tolist() for k in ("A", "B", "C", "D")}
+    return out
+
+
+def _field(d: dict, key: str, src: str):
+    if key not in d:
+        raise ValidationError(f"{src}: missing field {key!r}")
+    return d[key]
+
+
+def controller_from_dict(d, *, src: str = "controller") -> Controller:
+    """Parse the dictionary form; every malformation is a one-line ``ValidationError`` naming the field."""
+    if not isinstance(d, dict):
+        raise ValidationError(f"{src}: expected a JSON object")
+    fmt = d.get("format")
+    if fmt != FORMAT:
+        raise ValidationError(f"{src}: field 'format' must be {FORMAT!r} (got {fmt!r})")
+    Ts = _field(d, "Ts", src)
+    if not isinstance(Ts, (int, float)) or isinstance(Ts, bool) or not math.isfinite(Ts) or Ts <= 0:
+        raise ValidationError(f"{src}: field 'Ts' must be a positive number of seconds")
+    if "den" in d or "num" in d:
+        den = _field(d, "den", src)
+        num = _field(d, "num", src)
+        try:
+            den_a = np.asarray(den, dtype=float)
+            num_a = np.asarray(num, dtype=float)
+        except (TypeError, ValueError):
+            raise ValidationError(f"{src}: fields 'den' and 'num' must be numeric lists") from None
+        if den_a.ndim != 1 or den_a.size == 0:
+            raise ValidationError(f"{src}: field 'den' must be a non-empty list of numbers")
+        if num_a.ndim != 2:
+            raise ValidationError(f"{src}: field 'num' must be a list of coefficient lists, one per channel")
+        if not (np.all(np.isfinite(den_a)) and np.all(np.isfinite(num_a))):
+            raise ValidationError(f"{src}: 'den' or 'num' contains NaN or inf")
+        if den_a[0] == 0:
+            raise ValidationError(f"{src}: field 'den' must start with a non-zero coefficient (z^0)")
+        channels = d.get("channels") or list(DEFAULT_CHANNELS[: num_a.shape[0]]) or []
+        if len(channels) != num_a.shape[0]:
+            channels = [f"u{j + 1}" for j in range(num_a.shape[0])]
+        return Controller.from_polynomials(den_a, num_a, float(Ts), tuple(channels))
+    names = [k for k in d if isinstance(d[k], dict)]
+    if not names:
+        raise ValidationError(f"{src}: needs either 'den' and 'num' or per-channel state space ('vcm', 'pzt')")
+    systems = []
+    for name in names:
+        blk = d[name]
+        mats = []
+        for key in ("A", "B", "C", "D"):
+            if key not in blk:
+                raise ValidationError(f"{src}: missing field '{name}.{key}'")
+            try:
+                mats.append(np.asarray(blk[key], dtype=float))
+            except (TypeError, ValueError):
+                raise ValidationError(f"{src}: field '{name}.{key}' must be a numeric matrix") from None
+        A, B, C, D = mats
+        nx = 0 if A.size == 0 else np.atleast_2d(A).shape[0]
+        if A.size and np.atleast_2d(A).shape != (nx, nx):
+            raise ValidationError(f"{src}: field '{name}.A' must be square")
+        if B.size != nx or C.size != nx or D.size != 1:
+            raise ValidationError(
+                f"{src}: '{name}' must be SISO: B ({nx}x1), C (1x{nx}), D (1x1); got sizes {B.size}, {C.size}, {D.size}"
+            )
+        systems.append((A, B, C, D))
+    return Controller.from_ss(systems, float(Ts), tuple(names))
+
+
+def load_controller(path) -> Controller:
+    """Read a controller file; a missing or malformed file is a one-line ``ValidationError``."""
+    p = FsPath(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValidationError(f"{p}: no such controller file") from None
+    except OSError as exc:
+        raise ValidationError(f"{p}: cannot read ({exc.strerror})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValidationError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    return controller_from_dict(data, src=str(p))
+
+
+def save_controller(ctrl: Controller, path) -> None:
+    atomic_write_text(path, json.dumps(controller_to_dict(ctrl), indent=2) + "\n")
