@@ -109,12 +109,12 @@ class Path:
 
     def zpk(self) -> tuple[np.ndarray, np.ndarray, float]:
         """Zeros, poles (z-plane) and gain k of K(z) = k prod(z - z_i) / prod(z - p_i)."""
-        num = np.trim_zeros(self.num, "b")
-        nz_lead = np.argmax(num != 0) if np.any(num) else 0
-        b = num[nz_lead:]
-        den = np.trim_zeros(self.den, "b")
+        # trailing zero coefficients in z^-1 are zeros at z = 0 (np.roots keeps them); leading ones
+        # are delays (zeros at infinity, which np.roots strips)
+        nz = np.flatnonzero(self.num)
+        b = self.num[nz[0]:] if nz.size else np.zeros(0)
         zeros = np.roots(b) if b.size > 1 else np.zeros(0, complex)
-        poles = np.roots(den) if den.size > 1 else np.zeros(0, complex)
+        poles = np.roots(self.den) if self.den.size > 1 else np.zeros(0, complex)
         return zeros, poles, float(b[0]) if b.size else 0.0
 
 

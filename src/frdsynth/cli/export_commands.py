@@ -1,0 +1,52 @@
+"""``frdsynth export``: a controller file to SOS JSON, C99, MATLAB .mat, python-control or JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path as FsPath
+
+import click
+
+from . import main
+
+TARGETS = ("json", "sos", "c", "mat", "python-control")
+
+
+@main.command("export")
+@click.argument("controller", type=click.Path(dir_okay=False, path_type=FsPath))
+@click.option("--to", "target", type=click.Choice(TARGETS), required=True, help="Output format.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=FsPath),
+    default=None,
+    help="Output file (for c: the base name of NAME.h and NAME.c). Default: json, sos and "
+    "python-control print to stdout; c and mat are written next to CONTROLLER with its stem.",
+)
+@click.option("--prefix", default="frdsynth_ctrl", show_default=True, help="C name prefix (--to c).")
+def export(controller: FsPath, target: str, out: FsPath | None, prefix: str) -> None:
+    """Export the controller file CONTROLLER (frdsynth.controller/1 JSON) for firmware or MATLAB."""
+    from .. import export as ex
+    from ..io.controller_json import atomic_write_text, controller_to_dict, load_controller
+
+    ctrl = load_controller(controller)
+    source = controller.name
+    if target in ("json", "sos", "python-control"):
+        if target == "json":
+            text = json.dumps(controller_to_dict(ctrl), indent=2) + "\n"
+        elif target == "sos":
+            text = ex.sos_json(ctrl)
+        else:
+            text = ex.python_snippet(ctrl, source=source)
+        if out is None:
+            click.echo(text, nl=False)
+        else:
+            atomic_write_text(out, text)
+            click.echo(f"wrote {out}")
+        return
+    if target == "c":
+        h_path, c_path = ex.write_c(ctrl, out or controller.with_suffix(""), prefix=prefix, source=source)
+        click.echo(f"wrote {h_path} and {c_path}")
+        return
+    path = out or controller.with_suffix(".mat")
+    ex.write_mat(ctrl, path)
+    click.echo(f"wrote {path}")

@@ -1,0 +1,154 @@
+"""``frdsynth hdd simulate`` and ``frdsynth hdd analyze``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path as FsPath
+
+import click
+
+from ..errors import ValidationError
+from . import hdd
+
+
+def parse_cases(text: str | None):
+    """``"1,4,9"``, ``"1-3"`` or a mix -> a tuple of case numbers; None -> None (all)."""
+    if text is None:
+        return None
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if lo > hi:
+                    raise ValueError
+                out.extend(range(lo, hi + 1))
+            else:
+                out.append(int(part))
+        except ValueError:
+            raise ValidationError(f"--cases: cannot read {part!r} (use e.g. 1,4,9 or 1-3)") from None
+    from ..hdd.params import resolve_cases
+
+    return tuple(c.number for c in resolve_cases(out))
+
+
+def load_controller_option(value: str):
+    """``"example"`` -> the benchmark's example controllers; otherwise a controller JSON file."""
+    if value == "example":
+        from ..hdd import example_controller
+
+        return example_controller()
+    from ..io.controller_json import load_controller
+
+    return load_controller(value)
+
+
+_controller_opt = click.option(
+    "--controller", "controller_arg", default="example", show_default=True, metavar="example|FILE",
+    help="The benchmark's example controllers or a frdsynth controller JSON file.",
+)
+
+
+@hdd.command("simulate")
+@_controller_opt
+@click.option("--rro-file", type=str, default=None, help="The official Data_RRO.txt (default: built-in RRO).")
+@click.option("--cases", "cases_arg", default=None, help="Cases, e.g. 1,4,9 or 1-3 (default all 9).")
+@click.option("--json", "json_path", default=None, type=str, help="Write the results as JSON.")
+@click.option("--plots", "plots_dir", default=None, type=str, help="Write PNG figures into this directory.")
+def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir):
+    """Run the benchmark's exact multi-rate simulation and print 3σ(y_c) and max |y_cp| per case."""
+    from ..hdd import load_rro, result_to_json, simulate
+
+    cases = parse_cases(cases_arg)
+    ctrl = load_controller_option(controller_arg)
+    rro = load_rro(rro_file) if rro_file else None
+    sim = simulate(ctrl, cases=cases, rro=rro, keep_traces=plots_dir is not None)
+    click.echo(f"{'case':>4}  {'temp':>4}  {'PZT gain':>8}  {'3σ(y_c) [% Tp]':>15}  {'max|y_cp| [nm]':>14}")
+    for r in sim.cases:
+        click.echo(f"{r.case.number:>4}  {r.case.temperature:>4}  {r.case.pzt_gain:>8.2f}  "
+                   f"{r.three_sigma_pct:>15.4f}  {r.max_abs_ycp_nm:>14.3f}")
+    click.echo(f"worst: 3σ(y_c) = {sim.worst_three_sigma_pct:.4f} % Tp, "
+               f"max|y_cp| = {sim.worst_max_abs_ycp_nm:.3f} nm (RRO: {rro_file or 'built-in'})")
+    if json_path:
+        from ..io.controller_json import atomic_write_text
+
+        atomic_write_text(json_path, json.dumps(result_to_json(sim), indent=2) + "\n")
+    if plots_dir:
+        _write_plots(FsPath(plots_dir), ctrl, sim)
+        click.echo(f"figures written to {plots_dir}")
+
+
+def _write_plots(out: FsPath, ctrl, sim) -> None:
+    from ..analysis import amplitude_spectral_density, closed_loop, margins
+    from ..hdd import benchmark_frd, design_grid
+    from ..hdd import params as P
+    from ..hdd.disturbances import df_signal, dp_signal
+    from ..hdd.simulate import WINDOW
+    from ..report import figures as F
+
+    out.mkdir(parents=True, exist_ok=True)
+    names = [r.case.name for r in sim.cases]
+    omega = design_grid(4000)
+    frd = benchmark_frd(omega, [r.case for r in sim.cases])
+    F.save_figure(F.fig_plant_bode(frd, title="Slow-rate plants u -> y_d (all cases)"), out / "plants_bode.png")
+    worst = max(sim.cases, key=lambda r: r.three_sigma_pct)
+    spectra = {
+        "d_p": amplitude_spectral_density(dp_signal()[WINDOW] * 1e9, P.TS_FAST),
+        f"y_c ({worst.case.name})": amplitude_spectral_density(worst.y_c * 1e9, P.TS_FAST),
+    }
+    F.save_figure(F.fig_spectra(None, spectra, title="Amplitude spectra of d_p and y_c"), out / "spectra_dp_yc.png")
+    F.save_figure(
+        F.fig_spectra(None, {"d_f": amplitude_spectral_density(df_signal()[WINDOW], P.TS_FAST)},
+                      title="Amplitude spectrum of d_f (VCM input)", ylabel="amplitude [1/sqrt(Hz)]"),
+        out / "spectrum_df.png",
+    )
+    n = 5 * P.SECTORS * P.MR_P  # five revolutions
+    t = sim.time_window[:n]
+    F.save_figure(
+        F.fig_time_traces(t, {"y_c": worst.y_c[:n] * 1e9, "y_cp": worst.y_cp[:n] * 1e9},
+                          title=f"{worst.case.name}: head position and PZT output",
+                          limits={"y_cp": P.PZT_STROKE_LIMIT_NM}),
+        out / "traces.png",
+    )
+    F.save_figure(
+        F.fig_case_bars([r.case.number for r in sim.cases], [r.three_sigma_pct for r in sim.cases],
+                        [r.max_abs_ycp_nm for r in sim.cases]),
+        out / "case_scores.png",
+    )
+    cl = closed_loop(frd, ctrl)
+    m = dict(zip(names, margins(cl)))
+    F.save_figure(F.fig_open_loop_bode(frd.freq_hz, dict(zip(names, cl.L)), margins=m), out / "open_loop_bode.png")
+    F.save_figure(F.fig_sensitivity(frd.freq_hz, dict(zip(names, cl.S))), out / "sensitivity.png")
+
+
+@hdd.command("analyze")
+@_controller_opt
+@click.option("--cases", "cases_arg", default=None, help="Cases, e.g. 1,4,9 or 1-3 (default all 9).")
+@click.option("--json", "json_path", default=None, type=str, help="Write the analysis as JSON.")
+def analyze_cmd(controller_arg, cases_arg, json_path):
+    """Stability (DSA, VCM only), margins, |S| peak and predicted 3σ(y_d) per disturbance, per case."""
+    from ..hdd import analyze
+
+    cases = parse_cases(cases_arg)
+    ctrl = load_controller_option(controller_arg)
+    res = analyze(ctrl, cases=cases)
+    click.echo(f"{'case':>4} {'DSA':>8} {'VCMonly':>8} {'fc [Hz]':>8} {'PM [deg]':>8} {'GM [dB]':>8} "
+               f"{'|S|max dB':>9} {'at [Hz]':>8} | predicted 3σ(y_d) [% Tp]: d_p, d_f, RRO, total")
+    for a in res:
+        p = a.predicted_three_sigma
+        click.echo(
+            f"{a.case.number:>4} {_stab(a.stable_dsa):>8} {_stab(a.stable_vcm_only):>8} {a.crossover_hz:>8.0f} "
+            f"{a.phase_margin_deg:>8.1f} {a.gain_margin_db:>8.2f} {a.peak_sensitivity_db:>9.2f} "
+            f"{a.peak_sensitivity_hz:>8.0f} | {p.d_p:7.3f} {p.d_f:7.3f} {p.rro:7.3f} {p.total:7.3f}"
+        )
+    if json_path:
+        from ..io.controller_json import atomic_write_text
+
+        atomic_write_text(json_path, json.dumps({"cases": [a.as_dict() for a in res]}, indent=2) + "\n")
+
+
+def _stab(flag: bool) -> str:
+    return "stable" if flag else "UNSTABLE"

@@ -1,0 +1,102 @@
+"""Frequency-domain analysis of a controller on the benchmark: margins, |S| peak, stability, and the
+H2 prediction of the sampled position's 3 sigma per disturbance (METHOD sections 3, 5, 7)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis import closed_loop, h2_norm_sq, loop_margins
+from ..controller import Controller
+from . import params as P
+from .disturbances import disturbance_spectra
+from .lifting import benchmark_frd, design_grid
+from .params import Case, resolve_cases
+from .stability import controller_ss, is_stable
+
+
+@dataclass(frozen=True)
+class PredictedThreeSigma:
+    """Predicted 3 sigma of the sampled y_d in % of the track pitch, per disturbance and in total."""
+
+    d_p: float
+    d_f: float
+    rro: float
+    total: float
+
+    def as_dict(self) -> dict:
+        return {"d_p": self.d_p, "d_f": self.d_f, "rro": self.rro, "total": self.total}
+
+
+@dataclass(frozen=True)
+class CaseAnalysis:
+    """Analysis of one case (DSA loop L = G_v K_v + G_p K_p at TS); frequencies in Hz."""
+
+    case: Case
+    crossover_hz: float
+    phase_margin_deg: float
+    gain_margin_db: float
+    peak_sensitivity_db: float
+    peak_sensitivity_hz: float
+    stable_dsa: bool
+    stable_vcm_only: bool
+    predicted_three_sigma: PredictedThreeSigma
+
+    def as_dict(self) -> dict:
+        return {
+            "case": self.case.number,
+            "temperature": self.case.temperature,
+            "pzt_gain": self.case.pzt_gain,
+            "crossover_hz": self.crossover_hz,
+            "phase_margin_deg": self.phase_margin_deg,
+            "gain_margin_db": self.gain_margin_db,
+            "peak_sensitivity_db": self.peak_sensitivity_db,
+            "peak_sensitivity_hz": self.peak_sensitivity_hz,
+            "stable_dsa": self.stable_dsa,
+            "stable_vcm_only": self.stable_vcm_only,
+            "predicted_three_sigma_pct": self.predicted_three_sigma.as_dict(),
+        }
+
+
+def _pct(var_nm2):
+    return 3 * np.sqrt(var_nm2) / (P.TRACK_PITCH * 1e9) * 100
+
+
+def analyze(controller: Controller, *, cases=None, n_points: int = 20000) -> list[CaseAnalysis]:
+    """Per-case margins, sensitivity peak, stability (DSA and VCM only) and predicted 3 sigma(y_d).
+
+    The H2 predictions use the exact slow-rate FRD on ``design_grid(n_points)`` with the design spectra
+    of d_p and d_f (:func:`disturbance_spectra`); the RRO term uses its exact line spectrum,
+    sum_h |T(exp(j w_h TS))|^2 (0.05 nm)^2 / 2 over the harmonics h = 1..209 of 120 Hz.
+    """
+    controller_ss(controller)  # validates Ts and channels
+    cs = resolve_cases(cases)
+    omega = design_grid(n_points)
+    cl = closed_loop(benchmark_frd(omega, cs), controller)
+    spectra = disturbance_spectra(omega, cs)
+    dp = spectra["d_p"].for_plants(len(cs))
+    df = spectra["d_f"].for_plants(len(cs))
+    omega_h = 2 * np.pi * P.RPM_HZ * np.arange(1, P.RRO_HARMONICS + 1)
+    T_h = closed_loop(benchmark_frd(omega_h, cs), controller).T
+    var_dp = h2_norm_sq(cl.S * dp, omega, P.TS)
+    var_df = h2_norm_sq(cl.S * df, omega, P.TS)
+    var_rro = np.sum(np.abs(T_h) ** 2, axis=1) * P.RRO_AMPLITUDE_NM**2 / 2
+    out = []
+    for i, c in enumerate(cs):
+        m = loop_margins(cl.L[i], omega)
+        out.append(CaseAnalysis(
+            case=c,
+            crossover_hz=m.crossover_hz,
+            phase_margin_deg=m.phase_margin_deg,
+            gain_margin_db=m.gain_margin_db,
+            peak_sensitivity_db=m.peak_sensitivity_db,
+            peak_sensitivity_hz=m.peak_sensitivity_hz,
+            stable_dsa=is_stable(controller, c),
+            stable_vcm_only=is_stable(controller, c, vcm_only=True),
+            predicted_three_sigma=PredictedThreeSigma(
+                float(_pct(var_dp[i])), float(_pct(var_df[i])), float(_pct(var_rro[i])),
+                float(_pct(var_dp[i] + var_df[i] + var_rro[i])),
+            ),
+        ))
+    return out

@@ -1,0 +1,175 @@
+"""Slow-rate (TS) models of the actuator paths hold -> F_m (TS/2) -> ZOH plant, and the benchmark FRD.
+
+With (A, B, C) the TS/2 model of F_m followed by the plant, the map u_d[k] -> y_d[k] = y_c(k TS) is
+A_s = A^2, B_s = B + A B, C_s = C (SPEC section 1): exact at the sampling instants.
+State order of every path: [F_m states, plant states]; the plant state at slow instant k is the
+fast-rate plant state at fast step 20 k, the F_m state the one at half-step 2 k.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..frd import FRD
+from . import params as P
+from .filters import DiscreteSS, fm_pzt, fm_vcm
+from .params import Case, resolve_cases
+from .plants import ModalPlant, pzt_plant, vcm_plant
+
+CHANNELS = ("vcm", "pzt")
+
+
+@dataclass(frozen=True)
+class LiftedPath:
+    """One actuator path of one case.
+
+    Attributes
+    ----------
+    fm : DiscreteSS
+        The multi-rate filter at TS/2.
+    Ap_fast, Bp_fast, Cp : ndarray
+        The ZOH plant at TS/20 (block-diagonal, one 2x2 block per mode).
+    As, Bs, Cs : ndarray
+        Slow-rate model (n, n), (n, 1), (1, n), n = F_m states + plant states.
+    M_fast, N_fast : ndarray (20, n), (20, 1)
+        Plant output at the fast instants k TS + m TS/20, m = 0..19, from the slow state and u_d[k].
+    """
+
+    fm: DiscreteSS
+    Ap_fast: np.ndarray
+    Bp_fast: np.ndarray
+    Cp: np.ndarray
+    As: np.ndarray
+    Bs: np.ndarray
+    Cs: np.ndarray
+    M_fast: np.ndarray
+    N_fast: np.ndarray
+
+    @property
+    def n_states(self) -> int:
+        return self.As.shape[0]
+
+    @property
+    def n_filter(self) -> int:
+        return self.fm.A.shape[0]
+
+    @classmethod
+    def build(cls, fm: DiscreteSS, plant: ModalPlant) -> "LiftedPath":
+        Apf, Bpf, Cp = plant.c2d(P.TS_FAST)
+        nf, npl = fm.A.shape[0], Apf.shape[0]
+        half = P.MR_P // P.MR_F
+        # powers and input sums of the fast plant over m = 0..half steps
+        pows = [np.eye(npl)]
+        gams = [np.zeros((npl, 1))]
+        for _ in range(half):
+            gams.append(Apf @ gams[-1] + Bpf)
+            pows.append(Apf @ pows[-1])
+        Ap_h, Bp_h = pows[half], gams[half]
+        n = nf + npl
+        A = np.zeros((n, n))
+        A[:nf, :nf] = fm.A
+        A[nf:, :nf] = Bp_h @ fm.C
+        A[nf:, nf:] = Ap_h
+        B = np.vstack([fm.B, Bp_h @ fm.D])
+        C = np.hstack([np.zeros((1, nf)), Cp])
+        As = A @ A
+        Bs = B + A @ B
+        # intra-sample outputs: plant input v0 = Cf xf + Df u over the first half period,
+        # v1 = Cf (Af xf + Bf u) + Df u over the second
+        V0x = np.hstack([fm.C, np.zeros((1, npl))])
+        V0u = fm.D
+        V1x = np.hstack([fm.C @ fm.A, np.zeros((1, npl))])
+        V1u = fm.C @ fm.B + fm.D
+        Xp = np.hstack([np.zeros((npl, nf)), np.eye(npl)])
+        M = np.zeros((P.MR_P, n))
+        N = np.zeros((P.MR_P, 1))
+        mid_x = Ap_h @ Xp + Bp_h @ V0x  # plant state at m = half
+        mid_u = Bp_h @ V0u
+        for m in range(P.MR_P):
+            if m <= half:
+                sx = pows[m] @ Xp + gams[m] @ V0x
+                su = gams[m] @ V0u
+            else:
+                j = m - half
+                sx = pows[j] @ mid_x + gams[j] @ V1x
+                su = pows[j] @ mid_u + gams[j] @ V1u
+            M[m] = (Cp @ sx).ravel()
+            N[m] = (Cp @ su).ravel()
+        return cls(fm, Apf, Bpf, Cp, As, Bs, C, M, N)
+
+    def freq_response(self, omega) -> np.ndarray:
+        """C_s (zI - A_s)^-1 B_s at z = exp(j omega TS), shape (N,); ``omega`` (rad/s, > 0).
+
+        Exploits the structure: A_s is block lower-triangular (filter, plant), the filter part is
+        diagonalisable, the plant part is block-diagonal 2x2 (so the VCM's Jordan block at z = 1 is
+        handled in closed form).
+        """
+        omega = np.asarray(omega, dtype=float).ravel()
+        z = np.exp(1j * omega * P.TS)
+        nf = self.n_filter
+        Af2 = self.As[:nf, :nf]
+        lam, V = np.linalg.eig(Af2)
+        vb = np.linalg.solve(V, self.Bs[:nf, 0])
+        xf = V @ (vb[:, None] / (z[None, :] - lam[:, None]))  # (nf, N)
+        r = self.Bs[nf:, :] + self.As[nf:, :nf] @ xf  # (npl, N)
+        Ap2 = self.As[nf:, nf:]
+        cp = self.Cs[0, nf:]
+        r1, r2 = r[0::2], r[1::2]
+        a = np.diagonal(Ap2)[0::2][:, None]
+        d = np.diagonal(Ap2)[1::2][:, None]
+        b = np.diagonal(Ap2, 1)[0::2][:, None]
+        c = np.diagonal(Ap2, -1)[0::2][:, None]
+        det = (z - a) * (z - d) - b * c
+        x1 = ((z - d) * r1 + b * r2) / det
+        x2 = (c * r1 + (z - a) * r2) / det
+        return cp[0::2] @ x1 + cp[1::2] @ x2
+
+
+@lru_cache(maxsize=None)
+def _fms() -> tuple[DiscreteSS, DiscreteSS]:
+    return fm_vcm(), fm_pzt()
+
+
+@lru_cache(maxsize=None)
+def lifted_paths(case: Case) -> tuple[LiftedPath, LiftedPath]:
+    """(VCM, PZT) slow-rate paths of ``case`` (cached)."""
+    fv, fp = _fms()
+    return LiftedPath.build(fv, vcm_plant(case)), LiftedPath.build(fp, pzt_plant(case))
+
+
+def design_grid(n_points: int) -> np.ndarray:
+    """``omega_k = k (pi/TS) / n_points``, k = 1..n_points, in rad/s (up to 25.2 kHz, 0 excluded)."""
+    n = int(n_points)
+    if n < 2:
+        from ..errors import ValidationError
+
+        raise ValidationError("the design grid needs at least 2 points")
+    return np.arange(1, n + 1) * (np.pi / P.TS) / n
+
+
+def benchmark_frd(omega, cases=None) -> FRD:
+    """Slow-rate responses u_vcm -> y_d and u_pzt -> y_d of each case, exact at the sampling instants.
+
+    Parameters
+    ----------
+    omega : (N,) float
+        rad/s, strictly increasing in (0, pi/TS].
+    cases : iterable of int or Case, optional
+        Default all 9.
+
+    Returns
+    -------
+    FRD
+        ``response`` (cases, 2, N) in m per unit controller output; channels ("vcm", "pzt"),
+        plants "case1".."case9"; Ts = TS.
+    """
+    cs = resolve_cases(cases)
+    omega = np.asarray(omega, dtype=float)
+    resp = np.empty((len(cs), 2, omega.size), dtype=complex)
+    for i, c in enumerate(cs):
+        for j, path in enumerate(lifted_paths(c)):
+            resp[i, j] = path.freq_response(omega)
+    return FRD(omega, resp, P.TS, tuple(c.name for c in cs), CHANNELS)

@@ -1,0 +1,173 @@
+"""Exact multi-rate closed-loop simulation of the benchmark (SPEC sections 1, 7, 8) and its score.
+
+By superposition, y_c = y_c^u + y^{df} + d_p: the open-loop fast-rate responses to d_f (through the VCM,
+one per temperature) and d_p are computed once; the closed loop at TS is driven by
+r[k] = d_RRO[k mod 420] - y^{df}(k TS) - d_p(k TS) and yields y_c^u and y_cp at all 20 fast instants of
+each period directly (:mod:`.stability`, :mod:`.lti`). Conventions (checked against SPEC section 9):
+zero initial state, fast samples n = 0 .. N_FAST-1, RRO index k mod 420 at slow step k, the scoring
+window n = 100800 .. 1108799 (1,008,000 samples, 120 revolutions), ``std`` with ddof = 1 (MATLAB).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..controller import Controller
+from ..errors import UnstableError
+from . import params as P
+from .disturbances import builtin_rro, check_rro, df_filter_ss, df_noise, dp_signal
+from .lti import simulate_blocked
+from .params import Case, resolve_cases
+from .plants import vcm_plant
+from .stability import slow_closed_loop
+
+WINDOW = slice(P.N_SKIP_FAST, P.N_SKIP_FAST + P.N_WINDOW_FAST)
+DDOF = 1
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Score of one case.
+
+    ``three_sigma_pct``: 3 std(y_c) / Tp * 100 over the window (fast rate); ``max_abs_ycp_nm``: max |y_cp|
+    in nm over the window; ``three_sigma_yd_nm``: 3 std of the sampled y_d = y_c(k TS) in the window, nm.
+    ``y_c``, ``y_cp`` (1,008,000,) in m when traces were kept, else None; the window starts at 0.1 s.
+    """
+
+    case: Case
+    three_sigma_pct: float
+    max_abs_ycp_nm: float
+    three_sigma_yd_nm: float
+    y_c: np.ndarray | None = None
+    y_cp: np.ndarray | None = None
+
+    @property
+    def stroke_ok(self) -> bool:
+        return self.max_abs_ycp_nm < P.PZT_STROKE_LIMIT_NM
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Per-case results and the benchmark's worst-case values; ``rro_source`` "builtin" or "array"."""
+
+    cases: tuple[CaseResult, ...]
+    rro_source: str = "builtin"
+
+    @property
+    def worst_three_sigma_pct(self) -> float:
+        return max(c.three_sigma_pct for c in self.cases)
+
+    @property
+    def worst_max_abs_ycp_nm(self) -> float:
+        return max(c.max_abs_ycp_nm for c in self.cases)
+
+    @property
+    def time_window(self) -> np.ndarray:
+        """Times (s) of the kept fast samples."""
+        return (np.arange(P.N_WINDOW_FAST) + P.N_SKIP_FAST) * P.TS_FAST
+
+
+@lru_cache(maxsize=3)
+def vcm_df_response(temperature: str) -> np.ndarray:
+    """Open-loop VCM output (m) to d_f at the fast rate, n = 0..N_FAST-1 (depends on temperature only)."""
+    Af, Bf, Cf = df_filter_ss()
+    case = next(c for c in P.CASES if c.temperature == temperature)
+    Av, Bv, Cv = vcm_plant(case).c2d(P.TS_FAST)
+    nf, nv = Af.shape[0], Av.shape[0]
+    A = np.zeros((nf + nv, nf + nv))
+    A[:nf, :nf] = Af
+    A[nf:, :nf] = Bv @ Cf
+    A[nf:, nf:] = Av
+    B = np.vstack([Bf, np.zeros((nv, 1))])
+    C = np.hstack([np.zeros((1, nf)), Cv])
+    y = simulate_blocked(A, B, C, np.zeros((1, 1)), df_noise()[:, None], block=64)[:, 0]
+    y.setflags(write=False)
+    return y
+
+
+def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool = False) -> SimResult:
+    """Simulate the benchmark's 1.1 s closed loop for each case and score it.
+
+    Parameters
+    ----------
+    controller : Controller
+        Two channels (vcm, pzt) at Ts = TS.
+    cases : iterable of int or Case, optional
+        Default all 9.
+    rro : (420,) array in m, optional
+        One revolution of RRO (e.g. :func:`load_rro`); default :func:`builtin_rro`.
+    keep_traces : bool
+        Keep y_c, y_cp over the window in the results.
+
+    Raises
+    ------
+    UnstableError
+        When a case's slow-rate closed loop has an eigenvalue on or outside the unit circle.
+    """
+    cs = resolve_cases(cases)
+    source = "builtin" if rro is None else "array"
+    rro = builtin_rro() if rro is None else check_rro(rro)
+    loops = []
+    for c in cs:
+        loop = slow_closed_loop(controller, c)
+        rad = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+        if not rad < 1.0:
+            raise UnstableError(
+                f"the closed loop of case {c.number} is unstable (largest pole radius {rad:.6g})"
+            )
+        loops.append(loop)
+    dp = dp_signal()
+    out = []
+    for c, loop in zip(cs, loops):
+        ydf = vcm_df_response(c.temperature)
+        yc, ycp = closed_loop_traces(loop, rro, ydf, dp)
+        yc, ycp = yc[WINDOW], ycp[WINDOW]
+        yd = yc[:: P.MR_P]
+        out.append(CaseResult(
+            case=c,
+            three_sigma_pct=float(3 * np.std(yc, ddof=DDOF) / P.TRACK_PITCH * 100),
+            max_abs_ycp_nm=float(np.max(np.abs(ycp)) * 1e9),
+            three_sigma_yd_nm=float(3 * np.std(yd, ddof=DDOF) * 1e9),
+            y_c=yc if keep_traces else None,
+            y_cp=ycp if keep_traces else None,
+        ))
+    return SimResult(tuple(out), source)
+
+
+def closed_loop_traces(loop, rro, ydf, dp) -> tuple[np.ndarray, np.ndarray]:
+    """y_c and y_cp (m) at every fast step n = 0..len(dp)-1 of the closed loop ``loop``
+    (:class:`SlowClosedLoop`), given the open-loop VCM response to d_f ``ydf`` and d_p ``dp`` (m, same
+    length) and one revolution of RRO ``rro`` (m)."""
+    n_fast = dp.size
+    n_slow = (n_fast - 1) // P.MR_P + 1
+    k = np.arange(n_slow)
+    r = rro[k % P.SECTORS] - ydf[k * P.MR_P] - dp[k * P.MR_P]
+    C = np.vstack([loop.C_yc, loop.C_ycp])
+    D = np.vstack([loop.D_yc, loop.D_ycp])
+    Y = simulate_blocked(loop.A, loop.B, C, D, r[:, None], block=48)
+    yc = Y[:, : P.MR_P].ravel()[:n_fast] + ydf + dp
+    ycp = Y[:, P.MR_P:].ravel()[:n_fast]
+    return yc, ycp
+
+
+def result_to_json(sim: SimResult) -> dict:
+    """The ``{"cases": [...], "worst": {...}}`` dictionary written by ``hdd simulate --json``."""
+    return {
+        "cases": [
+            {
+                "case": r.case.number,
+                "temperature": r.case.temperature,
+                "pzt_gain": r.case.pzt_gain,
+                "three_sigma_pct": r.three_sigma_pct,
+                "max_abs_ycp_nm": r.max_abs_ycp_nm,
+            }
+            for r in sim.cases
+        ],
+        "worst": {
+            "three_sigma_pct": sim.worst_three_sigma_pct,
+            "max_abs_ycp_nm": sim.worst_max_abs_ycp_nm,
+        },
+    }

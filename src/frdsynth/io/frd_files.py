@@ -1,0 +1,645 @@
+"""Measured frequency response data from files: CSV, NumPy ``.npz``, MATLAB ``.mat`` (v5 and v7.3).
+
+Every reader returns an :class:`~frdsynth.frd.FRD`; every malformation is a one-line
+:class:`~frdsynth.errors.ValidationError` naming the file and the line, column or field.
+
+File conventions
+----------------
+CSV (one file per plant)
+    ``#`` starts a comment line; blank lines are skipped. The first other line is the header; fields are
+    separated by commas (or by tabs when the header has no comma). The first column is ``freq_hz``
+    (frequency in Hz, strictly increasing, positive, at most the Nyquist frequency ``1/(2 Ts)``). Every
+    further column is ``<channel>_<unit>``, and each channel has exactly one pair of columns:
+
+    ========================================  =============================================
+    columns                                   response
+    ========================================  =============================================
+    ``<ch>_re``, ``<ch>_im``                  ``re + 1j*im``
+    ``<ch>_mag_db``, ``<ch>_phase_deg``       ``10**(mag_db/20) * exp(1j*deg2rad(phase))``
+    ``<ch>_mag_db``, ``<ch>_phase_rad``       ``10**(mag_db/20) * exp(1j*phase)``
+    ``<ch>_mag``, ``<ch>_phase_deg|rad``      linear magnitude (non-negative)
+    ========================================  =============================================
+
+    Example: ``freq_hz,vcm_re,vcm_im,pzt_mag_db,pzt_phase_deg``. Unit suffixes are matched without regard
+    to case; channel names keep their case and are ordered by first appearance. The plant is named after
+    the file's stem. CSV carries no sampling time: ``Ts`` must be given.
+``.npz``
+    ``freq_hz`` (N,) in Hz *or* ``omega`` (N,) in rad/s; ``response`` (plants, channels, N) complex (or
+    (N,) for one plant and one channel); optional ``Ts`` (scalar, s), ``channel_names``, ``plant_names``
+    (string arrays).
+MATLAB ``.mat``, v5 (``save -v7``) or v7.3 (``save -v7.3``, HDF5)
+    ``freq_hz`` or ``omega`` (vector); ``response`` either ``plants x channels x N`` or, for one plant,
+    ``N x channels`` (a vector: one plant, one channel); optional ``Ts`` (scalar, s), ``channel_names``,
+    ``plant_names`` (cell arrays of char or char rows). Complex v7.3 data is the HDF5 compound
+    ``{real, imag}`` MATLAB writes; v7.3 arrays are stored transposed and read back in MATLAB's order.
+Pickle (``.pkl``, ``.pickle``)
+    A python-control ``FrequencyResponseData`` or a list of them (one per plant, one output each).
+    Loading a pickle runs code from the file: read only pickles you trust.
+
+Several files are stacked as plants; they must have the same frequency grid (to 1e-9 relative) and
+the same channel set (reordered to the first file's order). They are never interpolated.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import re
+from pathlib import Path as FsPath
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..frd import FRD
+
+__all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write_csv", "write_npz"]
+
+FORMATS = ("csv", "npz", "mat", "pickle")
+_SUFFIX_FORMAT = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".mat": "mat", ".pkl": "pickle", ".pickle": "pickle"}
+# longest first, so that "_mag_db" wins over "_db"-less "_mag"
+_UNITS = ("mag_db", "phase_deg", "phase_rad", "mag", "re", "im")
+_PAIRS = {
+    frozenset({"re", "im"}),
+    frozenset({"mag_db", "phase_deg"}),
+    frozenset({"mag_db", "phase_rad"}),
+    frozenset({"mag", "phase_deg"}),
+    frozenset({"mag", "phase_rad"}),
+}
+_PARTNER = {"re": "im", "im": "re", "mag_db": "phase_deg", "mag": "phase_deg", "phase_deg": "mag_db", "phase_rad": "mag_db"}
+_GRID_RTOL = 1e-9
+
+
+# ---------------------------------------------------------------------------------------------- checks
+def _check_freq_hz(freq_hz: np.ndarray, Ts: float, src: str, where: Callable[[int], str]) -> None:
+    """Positive, finite, strictly increasing, at most Nyquist; ``where(k)`` names sample k in messages."""
+    if freq_hz.size < 2:
+        raise ValidationError(f"{src}: needs at least 2 frequencies (got {freq_hz.size})")
+    bad = ~np.isfinite(freq_hz)
+    if bad.any():
+        raise ValidationError(f"{src}, {where(int(np.argmax(bad)))}: frequency is NaN or inf")
+    if freq_hz[0] <= 0:
+        raise ValidationError(f"{src}, {where(0)}: frequency must be positive (got {freq_hz[0]:g} Hz)")
+    step = np.diff(freq_hz) <= 0
+    if step.any():
+        k = int(np.argmax(step)) + 1
+        raise ValidationError(
+            f"{src}, {where(k)}: frequencies not strictly increasing "
+            f"({freq_hz[k]:.10g} Hz after {freq_hz[k - 1]:.10g} Hz)"
+        )
+    nyq_hz = 0.5 / Ts
+    above = freq_hz > nyq_hz * (1 + 1e-12)
+    if above.any():
+        k = int(np.argmax(above))
+        raise ValidationError(
+            f"{src}, {where(k)}: frequency {freq_hz[k]:.10g} Hz is above the Nyquist frequency "
+            f"{nyq_hz:.10g} Hz (Ts = {Ts:g} s)"
+        )
+
+
+def _check_Ts(value, src: str) -> float:
+    try:
+        Ts = float(np.asarray(value, dtype=float).reshape(-1)[0]) if np.size(value) == 1 else math.nan
+    except (TypeError, ValueError):
+        Ts = math.nan
+    if not (math.isfinite(Ts) and Ts > 0):
+        raise ValidationError(f"{src}: field 'Ts' must be one positive number of seconds (got {value!r})")
+    return Ts
+
+
+def _resolve_Ts(file_Ts: float | None, Ts: float | None, src: str) -> float:
+    if Ts is not None:
+        Ts = _check_Ts(Ts, "argument Ts")
+    if file_Ts is None:
+        if Ts is None:
+            raise ValidationError(f"{src}: the file holds no sampling time 'Ts'; pass Ts")
+        return Ts
+    if Ts is not None and not math.isclose(file_Ts, Ts, rel_tol=1e-12):
+        raise ValidationError(f"{src}: field 'Ts' is {file_Ts:g} s but Ts = {Ts:g} s was given")
+    return file_Ts
+
+
+def _names(value, count: int, src: str, field: str) -> tuple[str, ...]:
+    """Strings from a NumPy string array, a MATLAB cell array of char, or a char matrix."""
+    arr = np.asarray(value)
+    if arr.dtype.kind in "US":
+        out = [str(v).strip() for v in arr.reshape(-1)]
+    elif arr.dtype == object:
+        out = []
+        for item in arr.reshape(-1):
+            item = np.asarray(item)
+            if item.dtype.kind not in "US":
+                raise ValidationError(f"{src}: field {field!r} must hold strings")
+            out.append("".join(str(v) for v in item.reshape(-1)).strip())
+    else:
+        raise ValidationError(f"{src}: field {field!r} must hold strings")
+    if len(out) != count:
+        raise ValidationError(f"{src}: field {field!r} has {len(out)} names for {count} entries")
+    return tuple(out)
+
+
+def _response_check(resp: np.ndarray, src: str, field: str = "response") -> np.ndarray:
+    if resp.dtype.kind not in "biufc":
+        raise ValidationError(f"{src}: field {field!r} must be numeric (got dtype {resp.dtype})")
+    resp = resp.astype(complex)
+    bad = ~np.isfinite(resp)
+    if bad.any():
+        i, j, k = np.argwhere(bad)[0]
+        raise ValidationError(
+            f"{src}: field {field!r} contains NaN or inf (plant {i + 1}, channel {j + 1}, frequency index {k + 1})"
+        )
+    return resp
+
+
+def _freq_from_arrays(arrays: dict, src: str) -> tuple[np.ndarray, str]:
+    """``freq_hz`` (Hz) from the fields ``freq_hz`` or ``omega`` (rad/s); returns it and the field's name."""
+    have = [k for k in ("freq_hz", "omega") if k in arrays]
+    if not have:
+        raise ValidationError(f"{src}: missing field 'freq_hz' (Hz) or 'omega' (rad/s)")
+    if len(have) == 2:
+        raise ValidationError(f"{src}: give either field 'freq_hz' or field 'omega', not both")
+    field = have[0]
+    raw = np.asarray(arrays[field])
+    if raw.dtype.kind not in "biuf" or raw.ndim > 2 or (raw.ndim == 2 and min(raw.shape) != 1):
+        raise ValidationError(f"{src}: field {field!r} must be a real vector (got shape {raw.shape})")
+    vec = raw.astype(float).reshape(-1)
+    return (vec if field == "freq_hz" else vec / (2 * np.pi)), field
+
+
+def _build(freq_hz, resp, Ts, src, freq_field, plant_names, channel_names, stem) -> FRD:
+    _check_freq_hz(freq_hz, Ts, src, lambda k: f"field {freq_field!r} index {k + 1}")
+    n_p, n_c, _ = resp.shape
+    if plant_names is None:
+        plant_names = (stem,) if n_p == 1 else tuple(f"{stem}_{i + 1}" for i in range(n_p))
+    if channel_names is None:
+        channel_names = tuple(f"u{j + 1}" for j in range(n_c))
+    if len(set(channel_names)) != len(channel_names):
+        raise ValidationError(f"{src}: field 'channel_names' has duplicates: {', '.join(channel_names)}")
+    return FRD(2 * np.pi * freq_hz, resp, Ts, tuple(plant_names), tuple(channel_names))
+
+
+# ---------------------------------------------------------------------------------------------- CSV
+def _csv_header(names: list[str], src: str) -> list[tuple[str, tuple[int, str], tuple[int, str]]]:
+    """Channels of a header: (name, (column, unit), (column, unit)) in order of first appearance."""
+    if names[0].lower() != "freq_hz":
+        raise ValidationError(f"{src}: column 1 must be 'freq_hz' (frequency in Hz), got {names[0]!r}")
+    units: dict[str, dict[str, int]] = {}
+    for col, name in enumerate(names[1:], start=1):
+        low = name.lower()
+        unit = next((u for u in _UNITS if low.endswith("_" + u) and len(low) > len(u) + 1), None)
+        if unit is None:
+            raise ValidationError(
+                f"{src}: column {col + 1} {name!r} has no known unit suffix "
+                f"(expected <channel>_re/_im, _mag_db/_mag with _phase_deg/_phase_rad)"
+            )
+        channel = name[: -len(unit) - 1]
+        got = units.setdefault(channel, {})
+        if unit in got:
+            raise ValidationError(f"{src}: column {col + 1} {name!r} repeats column {got[unit] + 1}")
+        got[unit] = col
+    channels = []
+    for channel, got in units.items():
+        if frozenset(got) not in _PAIRS:
+            col, unit = min((c, u) for u, c in got.items())
+            if len(got) == 1:
+                raise ValidationError(
+                    f"{src}: column {col + 1} {names[col]!r} has no matching column "
+                    f"'{channel}_{_PARTNER[unit]}'"
+                )
+            listed = ", ".join(repr(names[c]) for c in sorted(got.values()))
+            raise ValidationError(
+                f"{src}: columns {listed} of channel {channel!r} are not one pair "
+                f"(re/im or mag_db|mag with phase_deg|phase_rad)"
+            )
+        (c1, u1), (c2, u2) = sorted((c, u) for u, c in got.items())
+        channels.append((channel, (c1, u1), (c2, u2)))
+    if not channels:
+        raise ValidationError(f"{src}: the header names no channel columns after 'freq_hz'")
+    return channels
+
+
+def _to_complex(values: dict[str, np.ndarray], where: Callable[[int], str]) -> np.ndarray:
+    """The complex response from one channel's column pair; ``where(k)`` names row k in messages."""
+    if "re" in values:
+        return values["re"] + 1j * values["im"]
+    if "mag_db" in values:
+        mag = 10.0 ** (values["mag_db"] / 20.0)
+    else:
+        mag = values["mag"]
+        neg = mag < 0
+        if neg.any():
+            k = int(np.argmax(neg))
+            raise ValidationError(f"{where(k)}: linear magnitude must be non-negative (got {mag[k]:g})")
+    phase = np.deg2rad(values["phase_deg"]) if "phase_deg" in values else values["phase_rad"]
+    return mag * np.exp(1j * phase)
+
+
+def read_csv(path, *, Ts: float) -> FRD:
+    """One plant's frequency response from a CSV file (conventions in the module docstring).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; the plant is named after its stem.
+    Ts : float
+        Sampling time in s (CSV holds none); frequencies must not exceed ``1/(2 Ts)`` Hz.
+
+    Returns
+    -------
+    FRD
+        One plant, the file's channels, ``omega = 2 pi freq_hz`` in rad/s.
+    """
+    src = str(path)
+    Ts = _check_Ts(Ts, "argument Ts")
+    text = _read_text(path)
+    header = None
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    delim = ","
+    for n, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        if header is None:
+            delim = "," if "," in stripped or "\t" not in stripped else "\t"
+            header = [h.strip() for h in stripped.split(delim)]
+            header_line = n
+            continue
+        fields = [f.strip() for f in stripped.split(delim)]
+        if len(fields) != len(header):
+            raise ValidationError(
+                f"{src}, line {n}: {len(fields)} values, the header (line {header_line}) has {len(header)} columns"
+            )
+        rows.append(fields)
+        lines.append(n)
+    if header is None:
+        raise ValidationError(f"{src}: no header line (expected e.g. 'freq_hz,vcm_re,vcm_im')")
+    channels = _csv_header(header, src)
+    data = np.empty((len(rows), len(header)))
+    for r, fields in enumerate(rows):
+        for c, value in enumerate(fields):
+            try:
+                v = float(value)
+            except ValueError:
+                raise ValidationError(
+                    f"{src}, line {lines[r]}, column {c + 1} {header[c]!r}: not a number ({value!r})"
+                ) from None
+            if not math.isfinite(v):
+                raise ValidationError(f"{src}, line {lines[r]}, column {c + 1} {header[c]!r}: NaN or inf")
+            data[r, c] = v
+    _check_freq_hz(data[:, 0], Ts, src, lambda k: f"line {lines[k]}")
+    resp = np.empty((1, len(channels), len(rows)), dtype=complex)
+    for j, (_, (c1, u1), (c2, u2)) in enumerate(channels):
+        mag_col = c1 if u1 == "mag" else c2
+        resp[0, j] = _to_complex(
+            {u1: data[:, c1], u2: data[:, c2]},
+            lambda k: f"{src}, line {lines[k]}, column {mag_col + 1} {header[mag_col]!r}",
+        )
+    return FRD(2 * np.pi * data[:, 0], resp, Ts, (FsPath(path).stem,), tuple(ch[0] for ch in channels))
+
+
+def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
+    """Write one CSV file per plant, ``<directory>/<plant name>.csv``, atomically.
+
+    Parameters
+    ----------
+    frd : FRD
+    directory : str or os.PathLike
+    form : {"re_im", "mag_db"}
+        Column pairs ``<ch>_re,<ch>_im`` or ``<ch>_mag_db,<ch>_phase_deg``. Values are written with 17
+        significant digits (``re_im`` round-trips exactly).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, in plant order.
+    """
+    from .controller_json import atomic_write_text
+
+    if form not in ("re_im", "mag_db"):
+        raise ValidationError(f"form must be 're_im' or 'mag_db' (got {form!r})")
+    suffixes = ("re", "im") if form == "re_im" else ("mag_db", "phase_deg")
+    header = ",".join(["freq_hz"] + [f"{c}_{s}" for c in frd.channel_names for s in suffixes])
+    out = []
+    for i, plant in enumerate(frd.plant_names):
+        resp = frd.response[i]
+        if form == "re_im":
+            cols = [part for j in range(frd.n_channels) for part in (resp[j].real, resp[j].imag)]
+        else:
+            cols = [
+                part
+                for j in range(frd.n_channels)
+                for part in (20 * np.log10(np.abs(resp[j])), np.rad2deg(np.angle(resp[j])))
+            ]
+        table = np.column_stack([frd.freq_hz] + cols)
+        body = "\n".join(",".join(repr(float(v)) for v in row) for row in table)
+        path = FsPath(directory) / f"{plant}.csv"
+        atomic_write_text(path, f"# Ts = {frd.Ts!r} s\n{header}\n{body}\n")
+        out.append(path)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- npz
+def read_npz(path, *, Ts: float | None = None) -> FRD:
+    """Frequency responses of one or more plants from a NumPy ``.npz`` archive.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Arrays ``freq_hz`` (N,) Hz or ``omega`` (N,) rad/s, ``response`` (plants, channels, N) complex,
+        optional ``Ts`` (s), ``channel_names``, ``plant_names``.
+    Ts : float, optional
+        Sampling time in s; required when the file has none, checked against the file's otherwise.
+    """
+    src = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except FileNotFoundError:
+        raise ValidationError(f"{src}: no such file") from None
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise ValidationError(f"{src}: holds object arrays; store names as string arrays") from None
+        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
+    except (OSError, EOFError) as exc:
+        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
+    freq_hz, freq_field = _freq_from_arrays(arrays, src)
+    if "response" not in arrays:
+        raise ValidationError(f"{src}: missing field 'response' (plants, channels, N) complex")
+    resp = np.asarray(arrays["response"])
+    if resp.ndim == 1:
+        resp = resp[None, None, :]
+    if resp.ndim != 3 or resp.shape[2] != freq_hz.size:
+        raise ValidationError(
+            f"{src}: field 'response' must have shape (plants, channels, {freq_hz.size}); got {resp.shape}"
+        )
+    return _from_arrays(arrays, freq_hz, freq_field, _response_check(resp, src), Ts, path)
+
+
+def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path) -> FRD:
+    src = str(path)
+    file_Ts = _check_Ts(arrays["Ts"], src) if "Ts" in arrays else None
+    Ts = _resolve_Ts(file_Ts, Ts, src)
+    plants = _names(arrays["plant_names"], resp.shape[0], src, "plant_names") if "plant_names" in arrays else None
+    channels = (
+        _names(arrays["channel_names"], resp.shape[1], src, "channel_names") if "channel_names" in arrays else None
+    )
+    return _build(freq_hz, resp, Ts, src, freq_field, plants, channels, FsPath(path).stem)
+
+
+def write_npz(frd: FRD, path) -> None:
+    """Write ``frd`` as an ``.npz`` archive (``freq_hz``, ``response``, ``Ts``, names), atomically."""
+    import io
+
+    from .controller_json import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        freq_hz=frd.freq_hz,
+        response=frd.response,
+        Ts=np.float64(frd.Ts),
+        channel_names=np.array(frd.channel_names),
+        plant_names=np.array(frd.plant_names),
+    )
+    atomic_write_bytes(path, buf.getvalue())
+
+
+# ---------------------------------------------------------------------------------------------- MATLAB
+def _mat_response(raw: np.ndarray, n: int, src: str) -> np.ndarray:
+    """MATLAB ``plants x channels x N`` or ``N x channels`` (or a vector) as (plants, channels, N)."""
+    if raw.ndim == 3 and raw.shape[2] == n:
+        return raw
+    if raw.ndim == 2 and 1 in raw.shape and raw.size == n:
+        return raw.reshape(1, 1, n)
+    if raw.ndim == 2 and raw.shape[0] == n:
+        return raw.T[None, :, :]
+    shape = "x".join(str(s) for s in raw.shape)
+    raise ValidationError(
+        f"{src}: field 'response' is {shape}; expected plants x channels x {n} or {n} x channels"
+    )
+
+
+def _read_mat_v5(path, src: str) -> dict:
+    from scipy import io as sio
+    from scipy.io.matlab import MatReadError
+
+    try:
+        return {k: v for k, v in sio.loadmat(path).items() if not k.startswith("__")}
+    except (MatReadError, ValueError, TypeError, OSError) as exc:
+        raise ValidationError(f"{src}: not a readable MAT-file ({exc})") from None
+
+
+def _h5_value(f, ds, src: str, name: str):
+    """A v7.3 dataset in MATLAB's dimension order; complex from the {real, imag} compound."""
+    import h5py
+
+    cls = ds.attrs.get("MATLAB_class", b"")
+    cls = cls.decode() if isinstance(cls, bytes) else str(cls)
+    if ds.attrs.get("MATLAB_empty", 0):
+        return np.zeros((0,))
+    data = ds[()]
+    if cls == "cell":
+        return np.array([_h5_value(f, f[ref], src, name) for ref in np.asarray(data).T.reshape(-1)], dtype=object)
+    if data.dtype.names:
+        if set(data.dtype.names) != {"real", "imag"}:
+            raise ValidationError(f"{src}: field {name!r} is a compound that is not MATLAB complex")
+        data = data["real"] + 1j * data["imag"]
+    if data.dtype == h5py.ref_dtype:
+        raise ValidationError(f"{src}: field {name!r} holds references; expected a numeric array")
+    data = np.asarray(data).T
+    if cls == "char":
+        return np.array(["".join(chr(c) for c in row) for row in np.atleast_2d(data)])
+    return data
+
+
+def _read_mat_v73(path, src: str) -> dict:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return {k: _h5_value(f, f[k], src, k) for k in f if isinstance(f[k], h5py.Dataset)}
+    except OSError as exc:
+        raise ValidationError(f"{src}: not a readable MAT-file v7.3 ({exc})") from None
+
+
+def read_mat(path, *, Ts: float | None = None) -> FRD:
+    """Frequency responses from a MATLAB MAT-file, v5 (scipy) or v7.3 (HDF5, via h5py).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Variables ``freq_hz`` (Hz) or ``omega`` (rad/s); ``response`` ``plants x channels x N`` or
+        ``N x channels`` for one plant; optional ``Ts`` (s), ``channel_names``, ``plant_names``.
+    Ts : float, optional
+        Sampling time in s; required when the file has none, checked against the file's otherwise.
+    """
+    import h5py
+
+    src = str(path)
+    if not os.path.exists(path):
+        raise ValidationError(f"{src}: no such file")
+    arrays = _read_mat_v73(path, src) if h5py.is_hdf5(path) else _read_mat_v5(path, src)
+    freq_hz, freq_field = _freq_from_arrays(arrays, src)
+    if "response" not in arrays:
+        raise ValidationError(f"{src}: missing variable 'response' (plants x channels x N)")
+    resp = _mat_response(np.asarray(arrays["response"]), freq_hz.size, src)
+    return _from_arrays(arrays, freq_hz, freq_field, _response_check(resp, src), Ts, path)
+
+
+# ---------------------------------------------------------------------------------------------- pickle
+def read_pickle(path, *, Ts: float | None = None) -> FRD:
+    """python-control ``FrequencyResponseData`` (one, or a list: one per plant) from a pickle.
+
+    Unpickling runs code from the file; read only files you trust.
+    """
+    src = str(path)
+    try:
+        with open(path, "rb") as fh:
+            obj = pickle.load(fh)
+    except FileNotFoundError:
+        raise ValidationError(f"{src}: no such file") from None
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as exc:
+        raise ValidationError(f"{src}: not a readable pickle ({exc})") from None
+    return _from_objects(obj, Ts, src)
+
+
+def _from_objects(obj, Ts, src: str) -> FRD:
+    if isinstance(obj, FRD):
+        if Ts is not None and not math.isclose(obj.Ts, _check_Ts(Ts, "argument Ts"), rel_tol=1e-12):
+            raise ValidationError(f"{src}: Ts is {obj.Ts:g} s but Ts = {Ts:g} s was given")
+        return obj
+    systems = list(obj) if isinstance(obj, (list, tuple)) else [obj]
+    for n, s in enumerate(systems):
+        if not (hasattr(s, "omega") and hasattr(s, "frdata")):
+            raise ValidationError(
+                f"{src}: item {n + 1} is a {type(s).__name__}, not a python-control FrequencyResponseData"
+            )
+    labels = tuple(getattr(systems[0], "input_labels", ()))
+    # python-control's default labels are u[0], u[1], ...; keep only names a user gave
+    if any(re.fullmatch(r"u\[\d+\]", label) for label in labels):
+        labels = ()
+    try:
+        return FRD.from_control(systems, Ts=Ts, channel_names=labels)
+    except ValidationError as exc:
+        raise ValidationError(f"{src}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------------------------- entry
+def _format_of(path, fmt: str | None) -> str:
+    if fmt is not None:
+        if fmt not in FORMATS:
+            raise ValidationError(f"unknown FRD format {fmt!r}; expected one of {', '.join(FORMATS)}")
+        return fmt
+    suffix = FsPath(path).suffix.lower()
+    if suffix not in _SUFFIX_FORMAT:
+        raise ValidationError(
+            f"{path}: cannot tell the format from the suffix {suffix!r} "
+            f"(use .csv, .npz, .mat, .pkl or pass fmt)"
+        )
+    return _SUFFIX_FORMAT[suffix]
+
+
+def _read_text(path) -> str:
+    try:
+        return FsPath(path).read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise ValidationError(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise ValidationError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+    except OSError as exc:
+        raise ValidationError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
+    """Stack single-file FRDs as plants; grids and channel sets must agree."""
+    src0, first = parts[0]
+    responses = [first.response]
+    plant_names = list(first.plant_names)
+    for src, frd in parts[1:]:
+        if not math.isclose(frd.Ts, first.Ts, rel_tol=1e-12):
+            raise ValidationError(f"{src}: Ts {frd.Ts:g} s differs from {src0} ({first.Ts:g} s)")
+        if frd.omega.size != first.omega.size:
+            raise ValidationError(
+                f"{src}: {frd.omega.size} frequencies, but {src0} has {first.omega.size}; grids must be equal"
+            )
+        off = ~np.isclose(frd.omega, first.omega, rtol=_GRID_RTOL, atol=0)
+        if off.any():
+            k = int(np.argmax(off))
+            raise ValidationError(
+                f"{src}: frequency {k + 1} ({frd.freq_hz[k]:.10g} Hz) differs from {src0} "
+                f"({first.freq_hz[k]:.10g} Hz); grids must be equal"
+            )
+        if set(frd.channel_names) != set(first.channel_names):
+            raise ValidationError(
+                f"{src}: channels ({', '.join(frd.channel_names)}) differ from those of {src0} "
+                f"({', '.join(first.channel_names)})"
+            )
+        responses.append(frd.select(channels=first.channel_names).response)
+        plant_names.extend(frd.plant_names)
+    if len(set(plant_names)) != len(plant_names):
+        plant_names = [f"plant{i + 1}" for i in range(len(plant_names))]
+    return FRD(first.omega, np.concatenate(responses), first.Ts, tuple(plant_names), first.channel_names)
+
+
+def read_frd(
+    source,
+    *,
+    Ts: float | None = None,
+    fmt: str | None = None,
+    channels: Iterable[str] | None = None,
+    plant_names: Iterable[str] | None = None,
+) -> FRD:
+    """Measured frequency responses of one or more plants, from files or Python objects.
+
+    Parameters
+    ----------
+    source : path, sequence of paths, FRD, or python-control FrequencyResponseData (or a list of them)
+        Files are stacked as plants in the order given (CSV: one file per plant; the other formats may
+        hold several). Conventions are in the module docstring.
+    Ts : float, optional
+        Sampling time in s. Required for CSV and for files and objects without one; checked against
+        the files' own ``Ts`` otherwise.
+    fmt : {"csv", "npz", "mat", "pickle"}, optional
+        Format of every file; by default from each suffix (``.csv``/``.txt``, ``.npz``, ``.mat``,
+        ``.pkl``/``.pickle``).
+    channels : sequence of str, optional
+        Channel names to keep, in this order (e.g. ``("vcm", "pzt")``).
+    plant_names : sequence of str, optional
+        Names replacing the files' plant names, one per plant.
+
+    Returns
+    -------
+    FRD
+        ``omega`` in rad/s, ``response`` (plants, channels, N).
+    """
+    if isinstance(source, (str, os.PathLike)):
+        paths = [source]
+    elif isinstance(source, FRD) or hasattr(source, "frdata"):
+        paths = None
+    else:
+        items = list(source)
+        if not items:
+            raise ValidationError("read_frd: no files given")
+        paths = items if all(isinstance(p, (str, os.PathLike)) for p in items) else None
+    if paths is None:
+        frd, src = _from_objects(source, Ts, "python object"), "python object"
+    else:
+        readers = {"csv": read_csv, "npz": read_npz, "mat": read_mat, "pickle": read_pickle}
+        parts = [(str(p), readers[_format_of(p, fmt)](p, Ts=Ts)) for p in paths]
+        frd, src = _stack(parts), ", ".join(s for s, _ in parts)
+    if channels is not None:
+        channels = list(channels)
+        missing = [c for c in channels if c not in frd.channel_names]
+        if missing:
+            raise ValidationError(
+                f"{src}: no channel {missing[0]!r}; the data has {', '.join(frd.channel_names)}"
+            )
+        frd = frd.select(channels=channels)
+    if plant_names is not None:
+        names = tuple(plant_names)
+        if len(names) != frd.n_plants:
+            raise ValidationError(f"{src}: {len(names)} plant names for {frd.n_plants} plants")
+        frd = FRD(frd.omega, frd.response, frd.Ts, names, frd.channel_names)
+    return frd

@@ -1,0 +1,318 @@
+"""Specification + FRD + current controller -> structured conic problem (METHOD sections 3-5).
+
+With Delta = (1 - z^-1)^r for the r known plant poles at z = 1, G~_j = Delta G_j and
+P~ = Delta Y + sum_j G~_j X_j (affine in theta), every closed-loop map is N/P~ with an affine numerator
+N (``S``: Delta Y, ``T``: sum G~_j X_j, ``U_j``: Delta X_j, ``Y_j``: G~_j X_j). With Pc the value of P~ at
+the current controller (the plain form of the initial design: Pc = R, a fixed reference with no zero
+outside the unit disc; R = 1 without fixed factors or known poles, as in the paper):
+
+* H-infinity, one 3-dimensional cone per plant and frequency:
+  ``|W N| <= (1 - eps) Re(P~ conj(Pc)) / |Pc|``. It implies |W M| < 1 and Re(P~ conj Pc) > 0 on the grid,
+  hence the winding-number stability argument of METHOD section 3. The margin is relative, so the current
+  controller (|W Mc| <= 1 - eps) is feasible for the next linearisation.
+* H2, one 4-dimensional cone and one slack per plant, frequency and term: the rotated cone
+  ``gamma * b >= |F|^2`` with F = D N / |Pc| and b = 2 Re(P~/Pc) - 1 <= |P~|^2/|Pc|^2, written as
+  ``||(2 Re F, 2 Im F, a gamma - c b)|| <= a gamma + c b`` with a c = 1 balancing the two factors at the
+  current point. gamma bounds |M D|^2 from above, the objective is the plant-averaged trapezoid rule of
+  (Ts/pi) sum_k w_k gamma_k (METHOD section 5).
+
+Everything is vectorised over plants and frequencies; the only loops are over constraint groups.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import ValidationError
+from ..frd import FRD, Spectrum
+from ..parametrization import Parametrization
+from ..spec import H2Term, Spec
+from .cones import ConicProblem, LinearBlock, SOCBlock
+
+
+def trapezoid_weights(omega: np.ndarray) -> np.ndarray:
+    """w with sum_k w_k f(omega_k) = trapezoid rule of f over the grid (rad/s)."""
+    d = np.diff(omega)
+    w = np.zeros(omega.size)
+    w[1:] += d / 2
+    w[:-1] += d / 2
+    return w
+
+
+@dataclass(frozen=True)
+class GroupValue:
+    """A constraint group's value at a controller: ``worst`` |W M| (H-infinity) or the variance
+    (H2 constraints, the worst plant for ``each``), with ``limit`` (1, or the bound)."""
+
+    name: str
+    kind: str
+    worst: float
+    limit: float
+    where_hz: float | None = None
+    plant: int | None = None
+
+    @property
+    def margin(self) -> float:
+        """Relative slack: 1 - worst/limit (> 0 satisfied)."""
+        return 1.0 - self.worst / self.limit
+
+
+class DesignData:
+    """Everything about one design that does not depend on the current controller.
+
+    Parameters
+    ----------
+    frd : the plants' frequency responses (the design grid).
+    spec : the specification (checked against ``frd`` and ``spectra``).
+    param : the controller parametrisation (channel names must equal ``frd.channel_names``).
+    spectra : disturbance spectra by name, on the design grid.
+    """
+
+    def __init__(self, frd: FRD, spec: Spec, param: Parametrization, spectra: dict[str, Spectrum] | None = None):
+        spectra = dict(spectra or {})
+        if tuple(param.channel_names) != tuple(frd.channel_names):
+            raise ValidationError(
+                f"controller channels {list(param.channel_names)} differ from the data's {list(frd.channel_names)}"
+            )
+        if abs(param.Ts - frd.Ts) > 1e-12 * frd.Ts:
+            raise ValidationError(f"controller Ts {param.Ts:g} s differs from the data's {frd.Ts:g} s")
+        spec.check_against(frd, spectra)
+        self.frd, self.spec, self.param, self.spectra = frd, spec, param, spectra
+        omega = frd.omega
+        self.l, self.n, self.N = frd.n_plants, frd.n_channels, omega.size
+        self.nt = param.n_theta
+        zi = np.exp(-1j * omega * frd.Ts)
+        self.delta = (1 - zi) ** spec.poles_at_one
+        self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
+        Y0, Yt, Xt = param.basis(omega)
+        self.Y0, self.Yt, self.Xt = Y0, Yt, Xt
+        self.trap = trapezoid_weights(omega)
+        # The grid starts above DC, where the plain Re-condition would leave the sign of the loop's DC
+        # gain free (the rigid-body pitfall of METHOD section 3). Anchor it: P~(z=1) with G~(1)
+        # extrapolated from the two lowest grid points (Re G~ is even in omega near 0).
+        w1, w2 = omega[0] ** 2, omega[1] ** 2
+        g1, g2 = self.Gt[:, :, 0].real, self.Gt[:, :, 1].real
+        self.Gt_dc = (g1 * w2 - g2 * w1) / (w2 - w1)  # (l, n)
+        Y0d, Ytd, Xtd = param.basis(np.zeros(1))
+        self.delta_dc = 0.0 if spec.poles_at_one else 1.0
+        self.Y0_dc, self.Yt_dc, self.Xt_dc = Y0d[0].real, Ytd[0].real, Xtd[:, 0, :].real
+        self.h2_factor = frd.Ts / np.pi
+        self._P_cache: dict = {}
+        self.reference = self._plain_reference(zi)
+
+    def _plain_reference(self, zi: np.ndarray, rho: float = 0.98) -> np.ndarray:
+        """Reference R of the plain form: Delta * F_Y with the roots on or outside the unit circle pulled
+        to radius ``rho``. R has no zero outside the disc, so Re(P~ conj R) > 0 still proves zero winding
+        of P~ (METHOD section 3), while its phase follows the fixed factors: with an integrator in Y the
+        constant reference R = 1 would demand Re(Delta (1 - z^-1) Y') > 0 near Nyquist, which no
+        controller meets."""
+        roots = np.concatenate([np.ones(self.spec.poles_at_one), np.roots(self.param.fixed_den)])
+        big = np.abs(roots) > rho
+        roots[big] = rho * roots[big] / np.abs(roots[big])
+        R = np.ones_like(zi)
+        for r in roots:
+            R = R * (1 - r * zi)
+        return np.broadcast_to(R, (self.l, zi.size))
+
+    # ------------------------------------------------------------ affine pieces
+    def subset(self, actuators) -> tuple[int, ...]:
+        if actuators is None:
+            return tuple(range(self.n))
+        return tuple(self.frd.channel_index(c) for c in actuators)
+
+    def P_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """P~ = P0 + Pt theta for the active channels A: P0 (l, N), Pt (l, N, nt)."""
+        if A not in self._P_cache:
+            P0 = np.broadcast_to(self.delta * self.Y0, (self.l, self.N)).copy()
+            Pt = np.broadcast_to((self.delta[:, None] * self.Yt)[None], (self.l, self.N, self.nt)).copy()
+            for j in A:
+                Pt += self.Gt[:, j, :, None] * self.Xt[j][None]
+            self._P_cache[A] = (P0, Pt)
+        return self._P_cache[A]
+
+    def P_dc_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """P~ at z = 1 (real): P0 (l,), Pt (l, nt)."""
+        P0 = np.full(self.l, self.delta_dc * self.Y0_dc)
+        Pt = np.broadcast_to(self.delta_dc * self.Yt_dc, (self.l, self.nt)).copy()
+        for j in A:
+            Pt += self.Gt_dc[:, j, None] * self.Xt_dc[j][None, :]
+        return P0, Pt
+
+    def N_affine(self, m: str, channel: str | None, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator N = N0 + Nt theta of map ``m``: N0 (l, N), Nt (l, N, nt)."""
+        l, N, nt = self.l, self.N, self.nt
+        if m == "S":
+            return (np.broadcast_to(self.delta * self.Y0, (l, N)),
+                    np.broadcast_to((self.delta[:, None] * self.Yt)[None], (l, N, nt)))
+        if m == "T":
+            Nt = np.zeros((l, N, nt), complex)
+            for j in A:
+                Nt += self.Gt[:, j, :, None] * self.Xt[j][None]
+            return np.zeros((l, N), complex), Nt
+        j = self.frd.channel_index(channel)
+        if m == "U":
+            return np.zeros((l, N), complex), np.broadcast_to((self.delta[:, None] * self.Xt[j])[None], (l, N, nt))
+        if j not in A:
+            raise ValidationError(f"map Y_{channel} with {channel!r} not among the acting actuators")
+        return np.zeros((l, N), complex), self.Gt[:, j, :, None] * self.Xt[j][None]
+
+    def spectrum(self, term: H2Term) -> np.ndarray:
+        sp_ = self.spectra[term.spectrum] if isinstance(term.spectrum, str) else term.spectrum
+        return np.sqrt(term.scale) * sp_.for_plants(self.l)
+
+    # ------------------------------------------------------------ evaluation
+    def P_at(self, theta: np.ndarray, A: tuple[int, ...]) -> np.ndarray:
+        P0, Pt = self.P_affine(A)
+        return P0 + Pt @ theta
+
+    def map_at(self, theta: np.ndarray, m: str, channel=None, actuators=None) -> np.ndarray:
+        """The closed-loop map on the grid, (l, N) complex."""
+        A = self.subset(actuators)
+        N0, Nt = self.N_affine(m, channel, A)
+        return (N0 + Nt @ theta) / self.P_at(theta, A)
+
+    def term_values(self, theta: np.ndarray, term: H2Term) -> np.ndarray:
+        """||M D||_2^2 per plant (the trapezoid rule on the grid), shape (l,)."""
+        H = self.map_at(theta, term.map, term.channel, term.actuators) * self.spectrum(term)
+        return self.h2_factor * (np.abs(H) ** 2 @ self.trap)
+
+    def objective_at(self, theta: np.ndarray) -> float:
+        """The true plant-averaged H2 objective (not the convex bound)."""
+        return float(sum(self.term_values(theta, t).mean() for t in self.spec.objective))
+
+    def group_values(self, theta: np.ndarray) -> list[GroupValue]:
+        out = []
+        f = self.frd.freq_hz
+        for c in self.spec.hinf:
+            M = np.abs(self.map_at(theta, c.map, c.channel, c.actuators)) * c.weight.magnitude(self.frd.omega)[None]
+            plants = list(c.plants) if c.plants is not None else list(range(self.l))
+            M = M[plants]
+            i, k = np.unravel_index(np.argmax(M), M.shape)
+            out.append(GroupValue(c.name, "hinf", float(M[i, k]), 1.0, float(f[k]), int(plants[i])))
+        for h in self.spec.h2:
+            v = sum(self.term_values(theta, t) for t in h.terms)
+            if h.mode == "average":
+                out.append(GroupValue(h.name, "h2", float(v.mean()), h.bound))
+            else:
+                i = int(np.argmax(v))
+                out.append(GroupValue(h.name, "h2", float(v[i]), h.bound, plant=i))
+        return out
+
+    # ------------------------------------------------------------ the conic problem
+    def problem(self, theta_c: np.ndarray | None = None, *, with_objective: bool = True,
+                with_h2_constraints: bool = True) -> ConicProblem:
+        """The SOCP linearised at ``theta_c`` (None: the plain form, Pc = the reference R)."""
+        eps = self.spec.margin
+        l, N, nt = self.l, self.N, self.nt
+        plant_tag = np.repeat(np.arange(l), N)
+        freq_tag = np.tile(np.arange(N), l)
+        Pc_cache: dict = {}
+
+        def Pc(A):
+            if A not in Pc_cache:
+                Pc_cache[A] = self.reference if theta_c is None else self.P_at(theta_c, A)
+            return Pc_cache[A]
+
+        soc: list[SOCBlock] = []
+        for c in self.spec.hinf:
+            A = self.subset(c.actuators)
+            P0, Pt = self.P_affine(A)
+            pc = Pc(A)
+            u = np.conj(pc) / np.abs(pc)
+            N0, Nt = self.N_affine(c.map, c.channel, A)
+            W = c.weight.magnitude(self.frd.omega)[None, :]
+            plants = np.array(c.plants if c.plants is not None else range(l))
+            h = np.stack([(1 - eps) * np.real(u * P0), np.real(W * N0), np.imag(W * N0)], axis=-1)
+            G = -np.stack(
+                [(1 - eps) * np.real(u[..., None] * Pt), np.real(W[..., None] * Nt), np.imag(W[..., None] * Nt)],
+                axis=2,
+            )
+            soc.append(SOCBlock(
+                c.name,
+                np.ascontiguousarray(G[plants].reshape(-1, 3, nt)),
+                np.ascontiguousarray(h[plants].reshape(-1, 3)),
+                plant=np.repeat(plants, N), freq_index=np.tile(np.arange(N), plants.size),
+            ))
+
+        n_gamma = 0
+        c_gamma_parts: list[np.ndarray] = []
+        base = self.h2_factor * self.trap  # (N,)
+
+        def h2_block(term: H2Term, name: str) -> tuple[SOCBlock, np.ndarray]:
+            nonlocal n_gamma
+            A = self.subset(term.actuators)
+            P0, Pt = self.P_affine(A)
+            pc = Pc(A)
+            N0, Nt = self.N_affine(term.map, term.channel, A)
+            D = self.spectrum(term)
+            inv_pc = 1.0 / pc
+            Fs = D / np.abs(pc)  # F' = D N / |Pc|
+            F0 = Fs * N0
+            Ft = Fs[..., None] * Nt
+            if theta_c is None:
+                Fc = F0
+            else:
+                Fc = F0 + Ft @ theta_c
+            mag2 = np.abs(Fc) ** 2
+            est = mag2 + 1e-6 * mag2.max(initial=0.0) + 1e-12 * D**2 + 1e-300
+            a = 1.0 / np.sqrt(est)
+            cc = np.sqrt(est)
+            b0 = 2 * np.real(inv_pc * P0) - 1
+            bt = 2 * np.real(inv_pc[..., None] * Pt)
+            h = np.stack([cc * b0, 2 * np.real(F0), 2 * np.imag(F0), -cc * b0], axis=-1)
+            G = -np.stack([cc[..., None] * bt, 2 * np.real(Ft), 2 * np.imag(Ft), -cc[..., None] * bt], axis=2)
+            g = -np.stack([a, np.zeros_like(a), np.zeros_like(a), a], axis=-1)
+            idx = n_gamma + np.arange(l * N)
+            n_gamma += l * N
+            blk = SOCBlock(
+                name,
+                np.ascontiguousarray(G.reshape(-1, 4, nt)),
+                np.ascontiguousarray(h.reshape(-1, 4)),
+                gamma_index=idx,
+                g=np.ascontiguousarray(g.reshape(-1, 4)),
+                plant=plant_tag, freq_index=freq_tag,
+            )
+            return blk, idx
+
+        if with_objective:
+            for t in self.spec.objective:
+                blk, idx = h2_block(t, f"H2 objective {t.label}")
+                soc.append(blk)
+                c_gamma_parts.append((idx, np.tile(base, l) / l))
+        linear: list[tuple] = []
+        if with_h2_constraints:
+            for hc in self.spec.h2:
+                rows = []
+                for t in hc.terms:
+                    blk, idx = h2_block(t, f"{hc.name}: {t.label}")
+                    soc.append(blk)
+                    rows.append(idx)
+                linear.append((hc, rows))
+
+        c_gamma = np.zeros(n_gamma)
+        for idx, coef in c_gamma_parts:
+            c_gamma[idx] = coef
+        lin_blocks = []
+        for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
+            P0, Pt = self.P_dc_affine(A)
+            # P~(1) >= dc_floor: the same absolute bound in every step, so the current controller stays
+            # feasible and the bound cannot shrink from step to step.
+            names = "+".join(self.frd.channel_names[j] for j in A)
+            lin_blocks.append(LinearBlock(
+                f"DC sign [{names}]", -Pt, sp.csr_matrix((l, n_gamma)), P0 - self.spec.dc_floor, "nonneg"))
+
+        for hc, rows in linear:
+            idx = np.concatenate(rows)
+            w = np.tile(np.tile(base, l), len(rows))
+            plant = np.tile(plant_tag, len(rows))
+            if hc.mode == "average":
+                Gg = sp.csr_matrix((w / l, (np.zeros(idx.size, int), idx)), shape=(1, n_gamma))
+                h = np.array([hc.bound])
+            else:
+                Gg = sp.csr_matrix((w, (plant, idx)), shape=(l, n_gamma))
+                h = np.full(l, hc.bound)
+            lin_blocks.append(LinearBlock(hc.name, np.zeros((h.size, nt)), Gg, h, "nonneg"))
+        return ConicProblem(np.zeros(nt), c_gamma, tuple(soc), tuple(lin_blocks), self.param.theta_names)

@@ -1,0 +1,278 @@
+"""Reading measured FRD from CSV, .npz, MATLAB v5/v7.3, pickles and python-control objects."""
+
+from __future__ import annotations
+
+import pickle
+
+import h5py
+import numpy as np
+import pytest
+from scipy import io as sio
+
+from frdsynth.errors import ValidationError
+from frdsynth.frd import FRD
+from frdsynth.io.frd_files import read_csv, read_frd, read_mat, read_npz, write_csv, write_npz
+
+TS = 1 / 50400.0
+
+
+@pytest.fixture
+def frd() -> FRD:
+    rng = np.random.default_rng(7)
+    freq_hz = np.geomspace(10.0, 0.5 / TS, 40)
+    resp = rng.standard_normal((2, 2, 40)) + 1j * rng.standard_normal((2, 2, 40))
+    return FRD(2 * np.pi * freq_hz, resp, TS, ("p1", "p2"), ("vcm", "pzt"))
+
+
+def assert_same(a: FRD, b: FRD, tol: float = 1e-12) -> None:
+    assert a.channel_names == b.channel_names
+    assert a.Ts == pytest.approx(b.Ts, rel=1e-15)
+    np.testing.assert_allclose(a.omega, b.omega, rtol=tol, atol=0)
+    scale = np.max(np.abs(b.response))
+    assert np.max(np.abs(a.response - b.response)) <= tol * scale
+
+
+def write(tmp_path, name: str, text: str):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def csv_text(rows=((100.0, 1.0, 2.0), (200.0, 3.0, 4.0)), header="freq_hz,vcm_re,vcm_im", comment="# c\n"):
+    return comment + header + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n"
+
+
+# ------------------------------------------------------------------------------------------- CSV
+@pytest.mark.parametrize("form", ["re_im", "mag_db"])
+def test_csv_round_trip(tmp_path, frd, form):
+    paths = write_csv(frd, tmp_path, form=form)
+    assert [p.name for p in paths] == ["p1.csv", "p2.csv"]
+    back = read_frd(paths, Ts=TS)
+    assert back.plant_names == ("p1", "p2")
+    assert_same(back, frd)
+
+
+def test_csv_units_comments_and_tabs(tmp_path):
+    text = (
+        "# measured 2024\n\n"
+        "freq_hz\tvcm_mag\tvcm_phase_rad\tpzt_MAG_DB\tpzt_phase_deg\n"
+        "# a comment between rows\n"
+        "100\t2.0\t0.5\t20\t90\n"
+        "200\t0.5\t-1.0\t-6\t-45\n"
+    )
+    got = read_csv(write(tmp_path, "a.csv", text), Ts=TS)
+    assert got.channel_names == ("vcm", "pzt")
+    np.testing.assert_allclose(got.freq_hz, [100, 200], rtol=1e-15)
+    np.testing.assert_allclose(got.response[0, 0], [2 * np.exp(0.5j), 0.5 * np.exp(-1j)], rtol=1e-14)
+    np.testing.assert_allclose(
+        got.response[0, 1], [10 * np.exp(0.5j * np.pi), 10 ** (-0.3) * np.exp(-0.25j * np.pi)], rtol=1e-14
+    )
+
+
+def test_csv_channel_selection_and_reorder(tmp_path, frd):
+    paths = write_csv(frd, tmp_path)
+    got = read_frd(paths, Ts=TS, channels=["pzt"], plant_names=["a", "b"])
+    assert got.channel_names == ("pzt",) and got.plant_names == ("a", "b")
+    assert_same(got, frd.select(channels=["pzt"]))
+    with pytest.raises(ValidationError, match=r"p1\.csv.*no channel 'dms'"):
+        read_frd(paths, Ts=TS, channels=["dms"])
+
+
+@pytest.mark.parametrize(
+    "text, pattern",
+    [
+        (csv_text(rows=((100, 1, 2), (200, "nan", 4))), r"a\.csv, line 4, column 2 'vcm_re': NaN or inf"),
+        (csv_text(rows=((100, 1, 2), (200, 3, "inf"))), r"a\.csv, line 4, column 3 'vcm_im': NaN or inf"),
+        (csv_text(rows=((100, 1, 2), (200, "x3", 4))), r"a\.csv, line 4, column 2 'vcm_re': not a number \('x3'\)"),
+        (csv_text(rows=((100, 1, 2), (150, 1, 2), (150, 3, 4))), r"a\.csv, line 5: frequencies not strictly increasing"),
+        (csv_text(rows=((100, 1, 2), (30000, 3, 4))), r"a\.csv, line 4: frequency 30000 Hz is above the Nyquist frequency 25200 Hz"),
+        (csv_text(rows=((0, 1, 2), (100, 3, 4))), r"a\.csv, line 3: frequency must be positive"),
+        (csv_text(header="freq_hz,vcm_re,pzt_im"), r"a\.csv: column 2 'vcm_re' has no matching column 'vcm_im'"),
+        (csv_text(header="freq_hz,vcm_re,vcm_phase_deg"), r"a\.csv: columns 'vcm_re', 'vcm_phase_deg' of channel 'vcm' are not one pair"),
+        (csv_text(header="freq_hz,vcm_re,vcm_amp"), r"a\.csv: column 3 'vcm_amp' has no known unit suffix"),
+        (csv_text(header="freq_hz,vcm_re,vcm_re"), r"a\.csv: column 3 'vcm_re' repeats column 2"),
+        (csv_text(header="f,vcm_re,vcm_im"), r"a\.csv: column 1 must be 'freq_hz'"),
+        (csv_text(rows=((100, 1, 2), (200, 3))), r"a\.csv, line 4: 2 values, the header \(line 2\) has 3 columns"),
+        (csv_text(rows=((100, 1, 2),)), r"a\.csv: needs at least 2 frequencies"),
+        ("# only a comment\n", r"a\.csv: no header line"),
+        (csv_text(header="freq_hz,vcm_mag,vcm_phase_deg", rows=((100, 1, 2), (200, -3, 4))),
+         r"a\.csv, line 4, column 2 'vcm_mag': linear magnitude must be non-negative"),
+    ],
+)
+def test_csv_errors_name_file_and_line_or_column(tmp_path, text, pattern):
+    path = write(tmp_path, "a.csv", text)
+    with pytest.raises(ValidationError, match=pattern) as info:
+        read_frd(path, Ts=TS)
+    assert "\n" not in str(info.value)
+
+
+def test_csv_inconsistent_grids_name_both_files(tmp_path):
+    a = write(tmp_path, "a.csv", csv_text())
+    b = write(tmp_path, "b.csv", csv_text(rows=((100, 1, 2), (210, 3, 4))))
+    c = write(tmp_path, "c.csv", csv_text(rows=((100, 1, 2), (200, 3, 4), (300, 5, 6))))
+    with pytest.raises(ValidationError, match=r"b\.csv: frequency 2 \(210 Hz\) differs from .*a\.csv \(200 Hz\)"):
+        read_frd([a, b], Ts=TS)
+    with pytest.raises(ValidationError, match=r"c\.csv: 3 frequencies, but .*a\.csv has 2"):
+        read_frd([a, c], Ts=TS)
+
+
+def test_csv_inconsistent_channels_name_both_files(tmp_path):
+    a = write(tmp_path, "a.csv", csv_text())
+    b = write(tmp_path, "b.csv", csv_text(header="freq_hz,pzt_re,pzt_im"))
+    with pytest.raises(ValidationError, match=r"b\.csv: channels \(pzt\) differ from those of .*a\.csv \(vcm\)"):
+        read_frd([a, b], Ts=TS)
+
+
+def test_csv_needs_ts_and_known_suffix(tmp_path):
+    a = write(tmp_path, "a.csv", csv_text())
+    with pytest.raises(ValidationError, match="argument Ts"):
+        read_frd(a)
+    with pytest.raises(ValidationError, match=r"a\.dat: cannot tell the format"):
+        read_frd(tmp_path / "a.dat", Ts=TS)
+    with pytest.raises(ValidationError, match=r"missing\.csv: no such file"):
+        read_frd(tmp_path / "missing.csv", Ts=TS)
+    assert read_frd(a, Ts=TS, fmt="csv").n_plants == 1
+
+
+# ------------------------------------------------------------------------------------------- npz
+def test_npz_round_trip(tmp_path, frd):
+    path = tmp_path / "m.npz"
+    write_npz(frd, path)
+    got = read_frd(path)
+    assert got.plant_names == frd.plant_names
+    assert_same(got, frd)
+
+
+def test_npz_omega_without_names_and_ts(tmp_path, frd):
+    path = tmp_path / "m.npz"
+    np.savez(path, omega=frd.omega, response=frd.response)
+    got = read_npz(path, Ts=TS)
+    assert got.channel_names == ("u1", "u2") and got.plant_names == ("m_1", "m_2")
+    np.testing.assert_allclose(got.omega, frd.omega, rtol=1e-15)
+    with pytest.raises(ValidationError, match=r"m\.npz: the file holds no sampling time 'Ts'; pass Ts"):
+        read_npz(path)
+
+
+@pytest.mark.parametrize(
+    "arrays, pattern",
+    [
+        ({"response": np.ones((1, 1, 3))}, r"m\.npz: missing field 'freq_hz' \(Hz\) or 'omega'"),
+        ({"freq_hz": [1.0, 2, 3]}, r"m\.npz: missing field 'response'"),
+        ({"freq_hz": [1.0, 2, 3], "response": np.ones((2, 3))}, r"m\.npz: field 'response' must have shape \(plants, channels, 3\)"),
+        ({"freq_hz": [1.0, 3, 2], "response": np.ones((1, 1, 3))}, r"m\.npz, field 'freq_hz' index 3: frequencies not strictly increasing"),
+        ({"freq_hz": [1.0, 2, 3e5], "response": np.ones((1, 1, 3))}, r"m\.npz, field 'freq_hz' index 3: frequency 300000 Hz is above the Nyquist"),
+        ({"freq_hz": [1.0, 2, 3], "response": np.array([[[1, np.nan, 1]]])}, r"m\.npz: field 'response' contains NaN or inf \(plant 1, channel 1, frequency index 2\)"),
+        ({"freq_hz": [1.0, 2, 3], "response": np.ones((1, 1, 3)), "Ts": 1e-5}, r"m\.npz: field 'Ts' is 1e-05 s but Ts = 1\.98413e-05 s was given"),
+        ({"freq_hz": [1.0, 2, 3], "response": np.ones((1, 2, 3)), "channel_names": ["a"]}, r"m\.npz: field 'channel_names' has 1 names for 2 entries"),
+    ],
+)
+def test_npz_errors_name_file_and_field(tmp_path, arrays, pattern):
+    path = tmp_path / "m.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(ValidationError, match=pattern):
+        read_frd(path, Ts=TS)
+
+
+def test_npz_and_csv_stack(tmp_path, frd):
+    csv_paths = write_csv(frd.select(plants=[0]), tmp_path)
+    npz = tmp_path / "rest.npz"
+    write_npz(frd.select(plants=[1]), npz)
+    assert_same(read_frd([*csv_paths, npz], Ts=TS), frd)
+
+
+# ------------------------------------------------------------------------------------------- MATLAB
+def test_mat_v5_round_trip(tmp_path, frd):
+    path = tmp_path / "m.mat"
+    sio.savemat(path, {"freq_hz": frd.freq_hz, "response": frd.response, "Ts": TS,
+                       "channel_names": np.array(["vcm", "pzt"], dtype=object)})
+    got = read_frd(path)
+    assert_same(got, frd)
+
+
+def test_mat_v5_one_plant_n_by_channels(tmp_path, frd):
+    path = tmp_path / "one.mat"
+    sio.savemat(path, {"omega": frd.omega[:, None], "response": frd.response[0].T,
+                       "channel_names": np.array(["vcm", "pzt"])})
+    got = read_mat(path, Ts=TS)
+    assert got.plant_names == ("one",)
+    assert_same(got, frd.select(plants=[0]))
+
+
+def _write_mat73(path, variables: dict) -> None:
+    """A MAT-file as MATLAB's ``save -v7.3`` writes it: HDF5, a 512-byte header, arrays transposed."""
+    with h5py.File(path, "w", userblock_size=512) as f:
+        refs = f.create_group("#refs#")
+        for name, value in variables.items():
+            if isinstance(value, list):  # cell array of char, 1 x n
+                targets = []
+                for i, s in enumerate(value):
+                    ds = refs.create_dataset(f"{name}{i}", data=np.array([[ord(c)] for c in s], dtype=np.uint16))
+                    ds.attrs["MATLAB_class"] = np.bytes_("char")
+                    ds.attrs["MATLAB_int_decode"] = np.int32(2)
+                    targets.append(ds.ref)
+                data = np.array([[r] for r in targets], dtype=h5py.ref_dtype)
+                cls = "cell"
+            else:
+                arr = np.asarray(value)
+                arr = arr.reshape(1, -1) if arr.ndim < 2 else arr  # MATLAB: at least 2-D, vectors are rows
+                if np.iscomplexobj(arr):
+                    data = np.empty(arr.shape, dtype=[("real", "<f8"), ("imag", "<f8")])
+                    data["real"], data["imag"] = arr.real, arr.imag
+                else:
+                    data = arr.astype(float)
+                data = data.T  # HDF5 holds MATLAB's column-major array with the dimensions reversed
+                cls = "double"
+            ds = f.create_dataset(name, data=data)
+            ds.attrs["MATLAB_class"] = np.bytes_(cls)
+    text = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Mon Jan  1 00:00:00 2024 HDF5 schema 1.00 ."
+    header = text.ljust(116, b" ") + b"\0" * 8 + b"\x00\x02" + b"IM"
+    with open(path, "r+b") as fh:
+        fh.write(header.ljust(512, b"\0"))
+
+
+def test_mat_v73_round_trip(tmp_path, frd):
+    path = tmp_path / "m73.mat"
+    _write_mat73(path, {"freq_hz": frd.freq_hz, "response": frd.response, "Ts": TS,
+                        "channel_names": ["vcm", "pzt"], "plant_names": ["p1", "p2"]})
+    assert h5py.is_hdf5(path) and path.read_bytes()[:10] == b"MATLAB 7.3"
+    got = read_frd(path)
+    assert got.plant_names == ("p1", "p2")
+    assert_same(got, frd)
+
+
+def test_mat_v73_one_plant_and_errors(tmp_path, frd):
+    path = tmp_path / "one73.mat"
+    _write_mat73(path, {"omega": frd.omega, "response": frd.response[1].T})
+    assert_same(read_mat(path, Ts=TS), FRD(frd.omega, frd.response[1:2], TS, ("one73",), ("u1", "u2")))
+    bad = tmp_path / "bad73.mat"
+    _write_mat73(bad, {"omega": frd.omega, "response": frd.response[1]})
+    with pytest.raises(ValidationError, match=r"bad73\.mat: field 'response' is 2x40; expected plants x channels x 40"):
+        read_mat(bad, Ts=TS)
+    _write_mat73(bad, {"response": frd.response})
+    with pytest.raises(ValidationError, match=r"bad73\.mat: missing field 'freq_hz'"):
+        read_mat(bad, Ts=TS)
+
+
+def test_mat_not_a_matfile(tmp_path):
+    path = write(tmp_path, "junk.mat", "hello")
+    with pytest.raises(ValidationError, match=r"junk\.mat: not a readable MAT-file"):
+        read_frd(path, Ts=TS)
+
+
+# ------------------------------------------------------------------------------------------- objects
+def test_python_objects(tmp_path, frd):
+    assert read_frd(frd) is frd
+    with pytest.raises(ValidationError, match="Ts is"):
+        read_frd(frd, Ts=2 * TS)
+    import control
+
+    systems = [control.frd(frd.response[i][None], frd.omega, dt=TS, inputs=["vcm", "pzt"]) for i in range(2)]
+    assert_same(read_frd(systems, channels=["vcm", "pzt"]), frd)
+    assert read_frd(frd.to_control()).channel_names == ("u1", "u2")
+    assert_same(read_frd(systems[0], Ts=TS), frd.select(plants=[0]))
+    path = tmp_path / "sys.pkl"
+    path.write_bytes(pickle.dumps(systems))
+    assert_same(read_frd(path), frd)
+    path.write_bytes(pickle.dumps([1, 2]))
+    with pytest.raises(ValidationError, match=r"sys\.pkl: item 1 is a int, not a python-control"):
+        read_frd(path)
