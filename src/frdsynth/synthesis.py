@@ -1,7 +1,6 @@
 """The iterated convex program (METHOD section 8, the paper's Algorithm 1).
 
-1. K_0 from the plain form (Pc = R) of the H-infinity constraints, with the plain-form H2 objective
-   (the paper's nominal controller has no objective; a bounded objective helps the interior-point solver).
+1. K_0 from the plain form (Pc = 1) of the H-infinity constraints (the paper's nominal controller).
 2. Linearise at K_k, solve the phase-aligned SOCP, K_{k+1} := its solution; stop after ``iterations``
    steps or when the true objective decreases by less than ``rel_tol``.
 
@@ -13,7 +12,7 @@ true one from above (METHOD section 5).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -22,7 +21,7 @@ from .controller import Controller
 from .errors import InfeasibleError, SolverError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
-from .problem.assemble import DesignData, GroupValue
+from .problem.assemble import DesignData, Evaluator, GroupValue, Reference
 from .problem.cones import ConicProblem
 from .solvers.base import Solution, SolverSettings, Status, get_backend
 from .spec import Spec
@@ -56,6 +55,8 @@ class SynthesisResult:
     spec: Spec
     param: Parametrization
     timing_s: dict = field(default_factory=dict)
+    design_omega: np.ndarray | None = None
+    refined_points: int = 0
 
     @property
     def objective(self) -> float:
@@ -102,6 +103,11 @@ def synthesize(
     solver: str = "clarabel",
     settings: SolverSettings | None = None,
     progress: Callable[[str], None] | None = None,
+    oracle: Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]] | None = None,
+    refine_factor: int = 20,
+    dense_omega: np.ndarray | None = None,
+    max_refine: int = 4,
+    max_new: int = 60,
 ) -> SynthesisResult:
     """Design K = X/Y for all plants of ``frd`` (see the module docstring).
 
@@ -115,6 +121,10 @@ def synthesize(
     rel_tol : stop when the true objective decreases by less than this fraction.
     solver : backend name (``"clarabel"`` or ``"ipm"``).
     progress : called with one line per step.
+    oracle : optional model of the plants: ``oracle(omega) -> (FRD, spectra)`` on any grid. With it,
+        every solution is checked on ``dense_omega`` (default: a grid ``refine_factor`` times denser); frequencies where it breaks a
+        bound or the Re-condition are added to the design grid and the step is solved again (at most
+        ``max_refine`` times, ``max_new`` frequencies each).
 
     Raises
     ------
@@ -125,15 +135,51 @@ def synthesize(
     settings = settings or SolverSettings()
     backend = get_backend(solver)
     t_start = time.perf_counter()
+    spectra = dict(spectra or {})
     dd = DesignData(frd, spec, param, spectra)
     history: list[IterationRecord] = []
-    freq_hz = frd.freq_hz
+    dense = None
+    if oracle is not None:
+        if dense_omega is None:
+            dense_omega = np.linspace(frd.omega[0], frd.omega[-1], max(refine_factor * frd.omega.size, 2))
+        omega_d = np.union1d(dense_omega, frd.omega)
+        dfrd, dspectra = oracle(omega_d)
+        dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
+    added = 0
 
-    def run(kind: str, theta_c, **opts) -> tuple[Solution, ConicProblem, float]:
-        t0 = time.perf_counter()
-        prob = dd.problem(theta_c, **opts)
-        ta = time.perf_counter() - t0
-        return backend.solve(prob, settings, warm_start=None), prob, ta
+    def solve_step(kind: str, reference: Reference | None, *, with_objective=True, with_h2_constraints=True):
+        """Solve one convex problem; with a model oracle, add the dense-grid frequencies where the
+        solution breaks a bound or the Re-condition and solve again (cutting planes)."""
+        nonlocal dd, added
+        ta_total = ts_total = 0.0
+        its = 0
+
+        def done(sol, prob):
+            # solve time and iterations of every refinement round of this step
+            return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total, dd.param
+
+        for rnd in range(max_refine + 1):
+            t0 = time.perf_counter()
+            prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints)
+            ta_total += time.perf_counter() - t0
+            sol = backend.solve(prob, settings, warm_start=None)
+            ts_total += sol.solve_time_s
+            its += sol.iterations
+            if not sol.status.ok or dense is None or rnd == max_refine:
+                return done(sol, prob)
+            t0 = time.perf_counter()
+            bad = dense.violations(sol.theta, reference, dd.param)
+            ta_total += time.perf_counter() - t0
+            if bad.size == 0:
+                return done(sol, prob)
+            new = _pick(dense.frd.omega, bad, dd.frd.omega, max_new)
+            added += new.size
+            omega = np.union1d(dd.frd.omega, new)
+            f2, s2 = oracle(omega)
+            dd = DesignData(f2, spec, dd.param, s2)
+            say(f"    refine: {bad.size} dense-grid violations, +{new.size} design frequencies "
+                f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {omega.size} points")
+        raise AssertionError("unreachable")
 
     def record(kind: str, sol: Solution, prob: ConicProblem, ta: float, note: str = "") -> IterationRecord:
         obj = dd.objective_at(sol.theta)
@@ -150,28 +196,39 @@ def synthesize(
     def fail(sol: Solution, prob: ConicProblem, what: str):
         if sol.status.infeasible:
             raise InfeasibleError(
-                f"{what} is infeasible: " + diagnose_infeasibility(prob, sol, freq_hz, frd.plant_names)
+                f"{what} is infeasible: " + diagnose_infeasibility(prob, sol, dd.frd.freq_hz, frd.plant_names)
             )
         raise SolverError(f"{what}: solver '{sol.solver}' stopped with status '{sol.status.value}' "
                           f"after {sol.iterations} iterations")
 
-    # 1. K_0: plain-form H-infinity constraints with the plain-form H2 objective (a conservative bound
-    # that keeps the problem bounded); if the solver fails on it, H-infinity constraints alone.
-    sol, prob, ta = run("initial", None, with_h2_constraints=False)
+    # 1. K_0: the plain form (Pc = 1) of the H-infinity constraints, a feasibility problem as in the
+    # paper. Fixed factors on the unit circle (an integrator) make the plain form infeasible
+    # (Re(Delta (1 - z^-1) Y') > 0 near Nyquist): then the feasibility problem is solved without them,
+    # and K_0 is a feasible controller with them, phase-aligned to it (same winding number,
+    # METHOD section 3).
     note = ""
-    if not sol.status.ok:
-        first = sol.status.value
-        sol, prob, ta = run("initial", None, with_objective=False, with_h2_constraints=False)
+    unit_roots = param.fixed_den.size > 1 and bool(np.any(np.abs(np.abs(np.roots(param.fixed_den)) - 1) < 1e-9))
+    if unit_roots:
+        boot = Parametrization(param.order, param.channel_names, param.Ts, fixed_num=param.fixed_num)
+        dd = DesignData(dd.frd, spec, boot, dd.spectra)
+        sol, prob, ta, _ = solve_step("initial", None, with_objective=False, with_h2_constraints=False)
         if not sol.status.ok:
-            fail(sol, prob, "the initial (plain-form H-infinity) problem")
-        note = f"plain form with the H2 objective: {first}; K_0 from the H-infinity constraints alone"
-        say(f"note: {note}")
+            fail(sol, prob, "the initial (plain-form H-infinity) problem without the fixed factors")
+        note = "K_0 phase-aligned to a plain-form design without the fixed unit-circle factors"
+        say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s")
+        dd = DesignData(dd.frd, spec, param, dd.spectra)
+        sol, prob, ta, _ = solve_step("initial", Reference(boot, sol.theta), with_objective=False,
+                                      with_h2_constraints=False)
+    else:
+        sol, prob, ta, _ = solve_step("initial", None, with_objective=False, with_h2_constraints=False)
+    if not sol.status.ok:
+        fail(sol, prob, "the initial (plain-form H-infinity) problem")
     record("initial", sol, prob, ta, note)
     theta = sol.theta
 
     # 2. linearised H2 steps
     for _ in range(iterations):
-        sol, prob, ta = run("h2", theta)
+        sol, prob, ta, _ = solve_step("h2", Reference(param, theta))
         if not sol.status.ok:
             fail(sol, prob, f"H2 step {len(history)}")
         prev = history[-1].objective
@@ -186,4 +243,16 @@ def synthesize(
         "solve": sum(r.solve_time_s for r in history),
         "assemble": sum(r.assemble_time_s for r in history),
     }
-    return SynthesisResult(param.controller(theta), theta, tuple(history), spec, param, timing)
+    return SynthesisResult(param.controller(theta), theta, tuple(history), spec, param, timing,
+                           design_omega=dd.frd.omega, refined_points=added)
+
+
+def _pick(omega_dense: np.ndarray, bad: np.ndarray, omega_design: np.ndarray, max_new: int) -> np.ndarray:
+    """One new design frequency per run of consecutive violating dense points (its middle), at most
+    ``max_new``, skipping frequencies already in the design grid."""
+    runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
+    picks = np.array([omega_dense[r[len(r) // 2]] for r in runs])
+    picks = picks[~np.isin(picks, omega_design)]
+    if picks.size > max_new:
+        picks = picks[np.linspace(0, picks.size - 1, max_new).round().astype(int)]
+    return picks

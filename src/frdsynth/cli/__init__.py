@@ -42,13 +42,7 @@ def hdd() -> None:
 
 def _register() -> None:
     # each module adds its commands to `main` or `hdd`
-    from . import hdd_commands  # noqa: F401
-    for optional in ("design_commands", "export_commands", "report_commands"):
-        try:
-            __import__(f"{__name__}.{optional}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{optional}":
-                raise
+    from . import design_commands, export_commands, hdd_commands, report_commands  # noqa: F401
 
 
 _register()

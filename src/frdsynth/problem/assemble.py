@@ -60,15 +60,24 @@ class GroupValue:
         return 1.0 - self.worst / self.limit
 
 
-class DesignData:
-    """Everything about one design that does not depend on the current controller.
+@dataclass(frozen=True)
+class Reference:
+    """A linearisation point: the controller ``param.controller(theta)``, evaluated on any grid."""
+
+    param: Parametrization
+    theta: np.ndarray
+
+
+class Evaluator:
+    """Closed-loop maps, H2 terms and constraint values of a controller theta on a grid (no affine
+    tensors: cheap on dense verification grids).
 
     Parameters
     ----------
-    frd : the plants' frequency responses (the design grid).
-    spec : the specification (checked against ``frd`` and ``spectra``).
+    frd : the plants' frequency responses.
+    spec : the specification.
     param : the controller parametrisation (channel names must equal ``frd.channel_names``).
-    spectra : disturbance spectra by name, on the design grid.
+    spectra : disturbance spectra by name on the grid (needed only for H2 terms).
     """
 
     def __init__(self, frd: FRD, spec: Spec, param: Parametrization, spectra: dict[str, Spectrum] | None = None):
@@ -84,45 +93,129 @@ class DesignData:
         omega = frd.omega
         self.l, self.n, self.N = frd.n_plants, frd.n_channels, omega.size
         self.nt = param.n_theta
-        zi = np.exp(-1j * omega * frd.Ts)
-        self.delta = (1 - zi) ** spec.poles_at_one
+        self.zi = np.exp(-1j * omega * frd.Ts)
+        self.delta = (1 - self.zi) ** spec.poles_at_one
         self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
-        Y0, Yt, Xt = param.basis(omega)
-        self.Y0, self.Yt, self.Xt = Y0, Yt, Xt
         self.trap = trapezoid_weights(omega)
+        self.h2_factor = frd.Ts / np.pi
+
+    def subset(self, actuators) -> tuple[int, ...]:
+        if actuators is None:
+            return tuple(range(self.n))
+        return tuple(self.frd.channel_index(c) for c in actuators)
+
+    def polys_at(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Y (N,) and X (channels, N) on the grid (``param``: another parametrisation of theta)."""
+        den, num = (param or self.param).polynomials(theta)
+        Y = np.polyval(den[::-1], self.zi)
+        X = np.stack([np.polyval(row[::-1], self.zi) for row in num])
+        return Y, X
+
+    def P_at(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
+        """P~ = Delta Y + sum_{j in A} G~_j X_j, (l, N)."""
+        Y, X = self.polys_at(theta, param)
+        P = np.broadcast_to(self.delta * Y, (self.l, self.N)).copy()
+        for j in A:
+            P += self.Gt[:, j] * X[j][None]
+        return P
+
+    def N_at(self, theta: np.ndarray, m: str, channel, A: tuple[int, ...],
+             param: Parametrization | None = None) -> np.ndarray:
+        Y, X = self.polys_at(theta, param)
+        if m == "S":
+            return np.broadcast_to(self.delta * Y, (self.l, self.N))
+        if m == "T":
+            return sum((self.Gt[:, j] * X[j][None] for j in A), np.zeros((self.l, self.N), complex))
+        j = self.frd.channel_index(channel)
+        if m == "U":
+            return np.broadcast_to(self.delta * X[j], (self.l, self.N))
+        return self.Gt[:, j] * X[j][None] if j in A else np.zeros((self.l, self.N), complex)
+
+    def map_at(self, theta: np.ndarray, m: str, channel=None, actuators=None,
+               param: Parametrization | None = None) -> np.ndarray:
+        """The closed-loop map on the grid, (l, N) complex."""
+        A = self.subset(actuators)
+        return self.N_at(theta, m, channel, A, param) / self.P_at(theta, A, param)
+
+    def spectrum(self, term: H2Term) -> np.ndarray:
+        sp_ = self.spectra[term.spectrum] if isinstance(term.spectrum, str) else term.spectrum
+        return np.sqrt(term.scale) * sp_.for_plants(self.l)
+
+    def term_values(self, theta: np.ndarray, term: H2Term) -> np.ndarray:
+        """||M D||_2^2 per plant (the trapezoid rule on the grid), shape (l,)."""
+        H = self.map_at(theta, term.map, term.channel, term.actuators) * self.spectrum(term)
+        return self.h2_factor * (np.abs(H) ** 2 @ self.trap)
+
+    def objective_at(self, theta: np.ndarray) -> float:
+        """The true plant-averaged H2 objective (not the convex bound)."""
+        return float(sum(self.term_values(theta, t).mean() for t in self.spec.objective))
+
+    def hinf_values(self, theta: np.ndarray, param: Parametrization | None = None) -> list[np.ndarray]:
+        """|W M| per H-infinity constraint, each (l, N) (zero for plants the constraint excludes)."""
+        out = []
+        for c in self.spec.hinf:
+            M = np.abs(self.map_at(theta, c.map, c.channel, c.actuators, param)) * c.weight.magnitude(self.frd.omega)[None]
+            if c.plants is not None:
+                mask = np.zeros(self.l, bool)
+                mask[list(c.plants)] = True
+                M = np.where(mask[:, None], M, 0.0)
+            out.append(M)
+        return out
+
+    def group_values(self, theta: np.ndarray) -> list[GroupValue]:
+        out = []
+        f = self.frd.freq_hz
+        for c, M in zip(self.spec.hinf, self.hinf_values(theta)):
+            i, k = np.unravel_index(np.argmax(M), M.shape)
+            out.append(GroupValue(c.name, "hinf", float(M[i, k]), 1.0, float(f[k]), int(i)))
+        for h in self.spec.h2:
+            v = sum(self.term_values(theta, t) for t in h.terms)
+            if h.mode == "average":
+                out.append(GroupValue(h.name, "h2", float(v.mean()), h.bound))
+            else:
+                i = int(np.argmax(v))
+                out.append(GroupValue(h.name, "h2", float(v[i]), h.bound, plant=i))
+        return out
+
+    def reference_P(self, reference: "Reference | None", A: tuple[int, ...]) -> np.ndarray:
+        """Pc (l, N) on this grid: P~ of the reference controller, or 1 (the plain form)."""
+        if reference is None:
+            return np.ones((self.l, self.N), complex)
+        return self.P_at(reference.theta, A, reference.param)
+
+    def violations(self, theta: np.ndarray, reference: "Reference | None",
+                   param: Parametrization | None = None) -> np.ndarray:
+        """Indices of grid points where ``theta`` breaks an H-infinity bound or the Re-condition
+        Re(P~ conj Pc) > 0 with respect to ``reference``."""
+        bad = np.zeros(self.N, bool)
+        for M in self.hinf_values(theta, param):
+            bad |= np.any(M >= 1.0, axis=0)
+        for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
+            P = self.P_at(theta, A, param)
+            bad |= np.any(np.real(P * np.conj(self.reference_P(reference, A))) <= 0, axis=0)
+        return np.flatnonzero(bad)
+
+
+class DesignData(Evaluator):
+    """The design grid's affine pieces (independent of the current controller) and the conic problem."""
+
+    def __init__(self, frd: FRD, spec: Spec, param: Parametrization, spectra: dict[str, Spectrum] | None = None):
+        super().__init__(frd, spec, param, spectra)
+        Y0, Yt, Xt = param.basis(frd.omega)
+        self.Y0, self.Yt, self.Xt = Y0, Yt, Xt
         # The grid starts above DC, where the plain Re-condition would leave the sign of the loop's DC
         # gain free (the rigid-body pitfall of METHOD section 3). Anchor it: P~(z=1) with G~(1)
         # extrapolated from the two lowest grid points (Re G~ is even in omega near 0).
+        omega = frd.omega
         w1, w2 = omega[0] ** 2, omega[1] ** 2
         g1, g2 = self.Gt[:, :, 0].real, self.Gt[:, :, 1].real
         self.Gt_dc = (g1 * w2 - g2 * w1) / (w2 - w1)  # (l, n)
         Y0d, Ytd, Xtd = param.basis(np.zeros(1))
         self.delta_dc = 0.0 if spec.poles_at_one else 1.0
         self.Y0_dc, self.Yt_dc, self.Xt_dc = Y0d[0].real, Ytd[0].real, Xtd[:, 0, :].real
-        self.h2_factor = frd.Ts / np.pi
         self._P_cache: dict = {}
-        self.reference = self._plain_reference(zi)
-
-    def _plain_reference(self, zi: np.ndarray, rho: float = 0.98) -> np.ndarray:
-        """Reference R of the plain form: Delta * F_Y with the roots on or outside the unit circle pulled
-        to radius ``rho``. R has no zero outside the disc, so Re(P~ conj R) > 0 still proves zero winding
-        of P~ (METHOD section 3), while its phase follows the fixed factors: with an integrator in Y the
-        constant reference R = 1 would demand Re(Delta (1 - z^-1) Y') > 0 near Nyquist, which no
-        controller meets."""
-        roots = np.concatenate([np.ones(self.spec.poles_at_one), np.roots(self.param.fixed_den)])
-        big = np.abs(roots) > rho
-        roots[big] = rho * roots[big] / np.abs(roots[big])
-        R = np.ones_like(zi)
-        for r in roots:
-            R = R * (1 - r * zi)
-        return np.broadcast_to(R, (self.l, zi.size))
 
     # ------------------------------------------------------------ affine pieces
-    def subset(self, actuators) -> tuple[int, ...]:
-        if actuators is None:
-            return tuple(range(self.n))
-        return tuple(self.frd.channel_index(c) for c in actuators)
-
     def P_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """P~ = P0 + Pt theta for the active channels A: P0 (l, N), Pt (l, N, nt)."""
         if A not in self._P_cache:
@@ -159,52 +252,11 @@ class DesignData:
             raise ValidationError(f"map Y_{channel} with {channel!r} not among the acting actuators")
         return np.zeros((l, N), complex), self.Gt[:, j, :, None] * self.Xt[j][None]
 
-    def spectrum(self, term: H2Term) -> np.ndarray:
-        sp_ = self.spectra[term.spectrum] if isinstance(term.spectrum, str) else term.spectrum
-        return np.sqrt(term.scale) * sp_.for_plants(self.l)
-
-    # ------------------------------------------------------------ evaluation
-    def P_at(self, theta: np.ndarray, A: tuple[int, ...]) -> np.ndarray:
-        P0, Pt = self.P_affine(A)
-        return P0 + Pt @ theta
-
-    def map_at(self, theta: np.ndarray, m: str, channel=None, actuators=None) -> np.ndarray:
-        """The closed-loop map on the grid, (l, N) complex."""
-        A = self.subset(actuators)
-        N0, Nt = self.N_affine(m, channel, A)
-        return (N0 + Nt @ theta) / self.P_at(theta, A)
-
-    def term_values(self, theta: np.ndarray, term: H2Term) -> np.ndarray:
-        """||M D||_2^2 per plant (the trapezoid rule on the grid), shape (l,)."""
-        H = self.map_at(theta, term.map, term.channel, term.actuators) * self.spectrum(term)
-        return self.h2_factor * (np.abs(H) ** 2 @ self.trap)
-
-    def objective_at(self, theta: np.ndarray) -> float:
-        """The true plant-averaged H2 objective (not the convex bound)."""
-        return float(sum(self.term_values(theta, t).mean() for t in self.spec.objective))
-
-    def group_values(self, theta: np.ndarray) -> list[GroupValue]:
-        out = []
-        f = self.frd.freq_hz
-        for c in self.spec.hinf:
-            M = np.abs(self.map_at(theta, c.map, c.channel, c.actuators)) * c.weight.magnitude(self.frd.omega)[None]
-            plants = list(c.plants) if c.plants is not None else list(range(self.l))
-            M = M[plants]
-            i, k = np.unravel_index(np.argmax(M), M.shape)
-            out.append(GroupValue(c.name, "hinf", float(M[i, k]), 1.0, float(f[k]), int(plants[i])))
-        for h in self.spec.h2:
-            v = sum(self.term_values(theta, t) for t in h.terms)
-            if h.mode == "average":
-                out.append(GroupValue(h.name, "h2", float(v.mean()), h.bound))
-            else:
-                i = int(np.argmax(v))
-                out.append(GroupValue(h.name, "h2", float(v[i]), h.bound, plant=i))
-        return out
-
     # ------------------------------------------------------------ the conic problem
-    def problem(self, theta_c: np.ndarray | None = None, *, with_objective: bool = True,
-                with_h2_constraints: bool = True) -> ConicProblem:
-        """The SOCP linearised at ``theta_c`` (None: the plain form, Pc = the reference R)."""
+    def problem(self, reference: "Reference | None" = None, *,
+                with_objective: bool = True, with_h2_constraints: bool = True) -> ConicProblem:
+        """The SOCP linearised at ``reference`` (the current controller: phase-aligned form; a controller
+        of another parametrisation; or None: the plain form, Pc = 1)."""
         eps = self.spec.margin
         l, N, nt = self.l, self.N, self.nt
         plant_tag = np.repeat(np.arange(l), N)
@@ -213,7 +265,7 @@ class DesignData:
 
         def Pc(A):
             if A not in Pc_cache:
-                Pc_cache[A] = self.reference if theta_c is None else self.P_at(theta_c, A)
+                Pc_cache[A] = self.reference_P(reference, A)
             return Pc_cache[A]
 
         soc: list[SOCBlock] = []
@@ -252,11 +304,10 @@ class DesignData:
             Fs = D / np.abs(pc)  # F' = D N / |Pc|
             F0 = Fs * N0
             Ft = Fs[..., None] * Nt
-            if theta_c is None:
-                Fc = F0
-            else:
-                Fc = F0 + Ft @ theta_c
-            mag2 = np.abs(Fc) ** 2
+            # balance the rotated cone at the reference: |F'| there is |D N/Pc| ~ |D M|
+            M_ref = 1.0 if reference is None else np.abs(
+                self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))
+            mag2 = (D * M_ref) ** 2
             est = mag2 + 1e-6 * mag2.max(initial=0.0) + 1e-12 * D**2 + 1e-300
             a = 1.0 / np.sqrt(est)
             cc = np.sqrt(est)

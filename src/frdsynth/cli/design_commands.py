@@ -1,0 +1,127 @@
+"""``frdsynth hdd design`` (the embedded benchmark) and ``frdsynth design`` (measured FRD files)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path as FsPath
+
+import click
+import numpy as np
+
+from ..errors import ValidationError, VerificationError
+from ..io.controller_json import atomic_write_text, save_controller
+from . import hdd, main
+
+
+def _echo(line: str) -> None:
+    click.echo(line)
+    sys.stdout.flush()
+
+
+def _write_outputs(out: FsPath, controller, metrics: dict, passed: bool) -> FsPath:
+    """controller.json (or controller.unverified.json when verification failed) and metrics.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    name = "controller.json" if passed else "controller.unverified.json"
+    save_controller(controller, out / name)
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, default=_json_default) + "\n")
+    return out / name
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _solver_opts(f):
+    f = click.option("--solver", type=click.Choice(["ipm", "clarabel"]), default="ipm", show_default=True,
+                     help="Conic solver backend.")(f)
+    f = click.option("--verbose", is_flag=True, help="One line per interior-point iteration.")(f)
+    return f
+
+
+def _settings(verbose: bool):
+    from ..solvers.base import SolverSettings
+
+    return SolverSettings(verbose=verbose, log=_echo if verbose else None)
+
+
+@hdd.command("design")
+@click.option("--preset", type=click.Choice(["best", "paper"]), default="best", show_default=True,
+              help="best: our design (RRO in the objective, integrator); paper: the paper's specification.")
+@click.option("--order", type=int, default=None, help="Controller order p (default: the preset's, 12).")
+@click.option("--points", type=int, default=300, show_default=True, help="Equally spaced design frequencies.")
+@click.option("--iterations", type=int, default=None, help="Linearised H2 steps (default: the preset's).")
+@click.option("--integrator/--no-integrator", default=None, help="Fixed integrator in Y (default: the preset's).")
+@click.option("--spec", "spec_file", default=None, help="A TOML specification replacing the preset's.")
+@click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
+@click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
+@_solver_opts
+def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir, report, solver, verbose):
+    """Design one controller for the 9 benchmark cases, verify, simulate and write the results."""
+    from ..hdd.design import design, metrics_dict, simulate_example
+
+    if order is not None and order < 1:
+        raise ValidationError(f"--order must be a positive integer (got {order})")
+    res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
+                 spec_file=spec_file, solver=solver, progress=_echo, settings=_settings(verbose))
+    example = simulate_example() if res.sim is not None else None
+    metrics = metrics_dict(res, example=example)
+    out = FsPath(out_dir)
+    path = _write_outputs(out, res.controller, metrics, res.verification.passed)
+    for c in res.verification.checks:
+        _echo(f"check: {'pass' if c.passed else 'FAIL'}  {c.name}: {c.detail}")
+    if not res.verification.passed:
+        _echo(f"wrote {path} and {out / 'metrics.json'} for inspection")
+        bad = res.verification.failures()[0]
+        raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
+    _echo("")
+    _echo(f"{'case':>4} {'temp':>4} {'PZT gain':>8} {'3σ(y_c) %Tp':>12} {'max|y_cp| nm':>13}")
+    for c in metrics["cases"]:
+        _echo(f"{c['case']:>4} {c['temperature']:>4} {c['pzt_gain']:>8.2f} {c['three_sigma_pct']:>12.3f} "
+              f"{c['max_abs_ycp_nm']:>13.2f}")
+    w = metrics["worst"]
+    _echo(f"worst: 3σ(y_c) = {w['three_sigma_pct']:.3f} % Tp, max|y_cp| = {w['max_abs_ycp_nm']:.2f} nm "
+          f"(example controllers: {example.worst_three_sigma_pct:.2f} % Tp); design time "
+          f"{res.timing_s['synthesis']:.1f} s")
+    _echo(f"wrote {path}")
+    _echo(f"wrote {out / 'metrics.json'}")
+    if report:
+        from ..report.html import render_report
+
+        t0 = time.perf_counter()
+        _echo(f"wrote {render_report(out)} ({time.perf_counter() - t0:.1f} s)")
+
+
+@main.command("design")
+@click.option("--frd", "frd_files", multiple=True, required=True,
+              help="FRD file(s): CSV (one per plant), .npz, .mat; repeat for several plants.")
+@click.option("--spec", "spec_file", required=True, help="The TOML specification.")
+@click.option("--ts", "Ts", type=float, default=None, help="Sampling time in s (required for CSV).")
+@click.option("--order", type=int, default=None, help="Controller order p (default: the spec's, or 8).")
+@click.option("--iterations", type=int, default=None, help="Linearised H2 steps (default: the spec's, or 2).")
+@click.option("--design-points", type=int, default=None,
+              help="Design on this many of the measured frequencies; verify on all of them.")
+@click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
+@_solver_opts
+def design_cmd(frd_files, spec_file, Ts, order, iterations, design_points, out_dir, solver, verbose):
+    """Design a controller from measured frequency responses (no benchmark involved)."""
+    from ..workflow import design_from_files
+
+    res = design_from_files(list(frd_files), spec_file, Ts=Ts, order=order, iterations=iterations,
+                            design_points=design_points, solver=solver, progress=_echo,
+                            settings=_settings(verbose))
+    out = FsPath(out_dir)
+    path = _write_outputs(out, res.controller, res.metrics, res.verification.passed)
+    for c in res.verification.checks:
+        _echo(f"check: {'pass' if c.passed else 'FAIL'}  {c.name}: {c.detail}")
+    if not res.verification.passed:
+        _echo(f"wrote {path} and {out / 'metrics.json'} for inspection")
+        bad = res.verification.failures()[0]
+        raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
+    _echo(f"wrote {path}")
+    _echo(f"wrote {out / 'metrics.json'}")

@@ -1,0 +1,101 @@
+"""Design presets for the benchmark: the paper's specification and our best one.
+
+Both use the benchmark's exact slow-rate FRD (``benchmark_frd``) and design spectra (METHOD section 7),
+in nm. The weights below are our choices where the paper gives only plots:
+
+* ``paper`` (METHOD section 4): |S| <= 6 dB (DSA) and 9.5 dB (VCM only), |U_vcm| bounded (DSA and VCM
+  only, every case), objective d_p + d_f, PZT stroke 3 sigma(y_cp) <= 50 nm averaged over the cases,
+  p = 12, 2 H2 steps, equally spaced points up to 25.2 kHz.
+* ``best``: the same loop-shaping bounds without the U bound, RRO added to the objective (through T), a
+  fixed integrator in Y, and more H2 steps.
+
+Both add 20 log-spaced points from 5 Hz up to the first equally spaced point: the equally spaced grid's
+first point is 84 Hz at N = 300, and below it the rigid body and d_f (large at low frequency) are
+otherwise invisible to the H2 terms (METHOD section 3's pitfall shows up there first).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
+from .lifting import design_grid
+
+STROKE_3SIGMA_NM = 50.0
+LOW_POINTS = 20
+LOW_START_HZ = 5.0
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named benchmark design: specification, order, iterations, fixed integrator."""
+
+    name: str
+    spec: Spec
+    order: int
+    iterations: int
+    integrator: bool
+    description: str
+
+
+def preset_grid(n_points: int) -> np.ndarray:
+    """``n_points`` equally spaced frequencies up to Nyquist plus ``LOW_POINTS`` log-spaced ones below
+    the first, rad/s."""
+    if n_points < 10:
+        raise ValidationError(f"--points must be at least 10 (got {n_points})")
+    om = design_grid(n_points)
+    low = np.geomspace(2 * np.pi * LOW_START_HZ, om[0], LOW_POINTS, endpoint=False)
+    return np.union1d(low[low < om[0]], om)
+
+
+def _stroke() -> H2Constraint:
+    return H2Constraint(
+        (H2Term("Y", "d_p", channel="pzt"), H2Term("Y", "d_f", channel="pzt")),
+        (STROKE_3SIGMA_NM / 3) ** 2,
+        name="H2 PZT stroke 3σ(y_cp) ≤ 50 nm",
+    )
+
+
+VCM_ONLY = ("vcm",)
+
+
+def paper_spec() -> Spec:
+    u_bound = Weight.piecewise_db([1000, 3000, 6000, 25200], [26, 20, 6, 6], inverse=True)
+    return Spec(
+        hinf=(
+            HinfConstraint("S", Weight.bound(2.0), name="Hinf S (DSA) ≤ 6 dB"),
+            HinfConstraint("S", Weight.bound(3.0), actuators=VCM_ONLY, name="Hinf S (VCM only) ≤ 9.5 dB"),
+            HinfConstraint("U", u_bound, channel="vcm", name="Hinf U_vcm (DSA)"),
+            HinfConstraint("U", u_bound, channel="vcm", actuators=VCM_ONLY, name="Hinf U_vcm (VCM only)"),
+        ),
+        objective=(H2Term("S", "d_p"), H2Term("S", "d_f")),
+        h2=(_stroke(),),
+        poles_at_one=2,
+        name="paper",
+    )
+
+
+def best_spec() -> Spec:
+    return Spec(
+        hinf=(
+            HinfConstraint("S", Weight.bound(2.0), name="Hinf S (DSA) ≤ 6 dB"),
+            HinfConstraint("S", Weight.bound(3.0), actuators=VCM_ONLY, name="Hinf S (VCM only) ≤ 9.5 dB"),
+        ),
+        objective=(H2Term("S", "d_p"), H2Term("S", "d_f"), H2Term("T", "rro")),
+        h2=(_stroke(),),
+        poles_at_one=2,
+        name="best",
+    )
+
+
+def get_preset(name: str) -> Preset:
+    if name == "paper":
+        return Preset("paper", paper_spec(), 12, 2, False,
+                      "the paper's constraints and objective (S, U_vcm bounds; d_p + d_f; stroke)")
+    if name == "best":
+        return Preset("best", best_spec(), 12, 4, True,
+                      "S bounds, objective d_p + d_f + RRO, stroke, fixed integrator")
+    raise ValidationError(f"unknown preset {name!r}; choose 'paper' or 'best'")

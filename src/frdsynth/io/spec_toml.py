@@ -1,0 +1,244 @@
+"""The specification file (TOML).
+
+```toml
+[design]                  # all optional
+order = 12                # p
+iterations = 3            # H2 steps after K_0
+poles_at_one = 2          # known plant poles at z = 1 (rigid body)
+integrator = false        # fixed (1 - z^-1) in Y
+margin = 1e-3             # relative strictness margin
+design_points = 300       # design on this many of the data's frequencies (uniformly picked); verify on all
+solver = "clarabel"       # or "ipm"
+
+[[hinf]]                  # ||W M||_inf < 1 for every plant
+map = "S"                 # S, T, U (needs channel), Y (needs channel)
+actuators = ["vcm"]       # optional: only these act (the others failed)
+bound_db = 6              # |M| <= 6 dB everywhere; or a list of [freq_hz, dB] breakpoints,
+                          # linear in log-frequency: bound_db = [[100, -20], [1000, 6]]
+# weight_db = ...         # the same for |W| instead of the bound
+# weight_tf = { num = [1, 0], den = [1, 6283] }   # continuous W(s); add Ts = ... for W(z)
+
+[spectra.d_in]            # disturbance spectra (design units), by name
+flat = 0.5                # white: |D| = 0.5;  or tf = { num = [...], den = [...] } (continuous, |D(jw)|)
+
+[[objective]]             # minimise the plant average of the sum of scale * ||M D||_2^2
+map = "S"
+spectrum = "d_in"
+scale = 1.0
+
+[[h2]]                    # sum of terms <= bound (variance), plant average or each plant
+three_sigma_max = 50      # or: bound = 277.8
+mode = "average"
+terms = [{ map = "Y", channel = "pzt", spectrum = "d_in" }]
+```
+
+Every unknown key, unknown map, channel or spectrum is a one-line ``ValidationError`` naming the file and
+the table.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..frd import Spectrum
+from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
+
+_DESIGN_KEYS = {"order", "iterations", "poles_at_one", "integrator", "margin", "design_points", "solver", "dc_floor"}
+_HINF_KEYS = {"map", "channel", "actuators", "bound_db", "weight_db", "weight_tf", "plants", "name"}
+_TERM_KEYS = {"map", "channel", "actuators", "spectrum", "scale"}
+_H2_KEYS = {"terms", "bound", "three_sigma_max", "mode", "name"}
+_SPECTRUM_KEYS = {"flat", "tf"}
+
+
+@dataclass(frozen=True)
+class SpecFile:
+    """A parsed specification file: the spec (without spectra resolved) and the design options."""
+
+    spec: Spec
+    options: dict = field(default_factory=dict)
+    spectra_defs: dict = field(default_factory=dict)
+
+    def spectra(self, omega: np.ndarray, n_plants: int) -> dict[str, Spectrum]:
+        """The file's spectra evaluated on ``omega`` (rad/s)."""
+        out = {}
+        for name, d in self.spectra_defs.items():
+            if "flat" in d:
+                mag = np.full((1, omega.size), float(d["flat"]))
+            else:
+                num, den = d["tf"]
+                mag = np.abs(np.polyval(num, 1j * omega) / np.polyval(den, 1j * omega))[None, :]
+            out[name] = Spectrum(omega, mag, name)
+        return out
+
+
+def _err(src: str, where: str, msg: str) -> ValidationError:
+    return ValidationError(f"{src}: {where}: {msg}")
+
+
+def _check_keys(d: dict, allowed: set, src: str, where: str) -> None:
+    if not isinstance(d, dict):
+        raise _err(src, where, "expected a table")
+    unknown = sorted(set(d) - allowed)
+    if unknown:
+        raise _err(src, where, f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})")
+
+
+def _number(v, src, where, key, *, positive=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
+        raise _err(src, where, f"{key!r} must be a {'positive ' if positive else ''}number")
+    return float(v)
+
+
+def _db_weight(v, src, where, key, *, inverse: bool) -> Weight:
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        db = _number(v, src, where, key)
+        return Weight.constant(10 ** ((-db if inverse else db) / 20))
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise _err(src, where, f"{key!r} must be a number or a list of [freq_hz, dB] pairs") from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise _err(src, where, f"{key!r} must be a number or a list of [freq_hz, dB] pairs")
+    try:
+        return Weight.piecewise_db(arr[:, 0], arr[:, 1], inverse=inverse)
+    except ValidationError as exc:
+        raise _err(src, where, str(exc)) from None
+
+
+def _tf(v, src, where, key):
+    if not isinstance(v, dict) or "num" not in v or "den" not in v:
+        raise _err(src, where, f"{key!r} must be a table with 'num' and 'den'")
+    try:
+        num = np.asarray(v["num"], dtype=float)
+        den = np.asarray(v["den"], dtype=float)
+    except (TypeError, ValueError):
+        raise _err(src, where, f"{key!r}: 'num' and 'den' must be lists of numbers") from None
+    if num.ndim != 1 or den.ndim != 1 or not np.any(den):
+        raise _err(src, where, f"{key!r}: 'num' and 'den' must be lists of numbers, den not all zero")
+    return num, den, v.get("Ts")
+
+
+def _str_list(v, src, where, key):
+    if v is None:
+        return None
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise _err(src, where, f"{key!r} must be a list of channel names")
+    return tuple(v)
+
+
+def _term(d, src, where) -> H2Term:
+    _check_keys(d, _TERM_KEYS, src, where)
+    if "map" not in d or "spectrum" not in d:
+        raise _err(src, where, "a term needs 'map' and 'spectrum'")
+    try:
+        return H2Term(d["map"], d["spectrum"], channel=d.get("channel"),
+                      actuators=_str_list(d.get("actuators"), src, where, "actuators"),
+                      scale=_number(d.get("scale", 1.0), src, where, "scale", positive=True))
+    except ValidationError as exc:
+        raise _err(src, where, str(exc)) from None
+
+
+def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
+    """Build a :class:`SpecFile` from the TOML's dictionary."""
+    _check_keys(data, {"design", "hinf", "objective", "h2", "spectra"}, src, "top level")
+    design = data.get("design", {})
+    _check_keys(design, _DESIGN_KEYS, src, "[design]")
+    hinf = []
+    for i, d in enumerate(data.get("hinf", [])):
+        where = f"[[hinf]] #{i + 1}"
+        _check_keys(d, _HINF_KEYS, src, where)
+        given = [k for k in ("bound_db", "weight_db", "weight_tf") if k in d]
+        if len(given) != 1:
+            raise _err(src, where, "give exactly one of 'bound_db', 'weight_db', 'weight_tf'")
+        k = given[0]
+        if k == "weight_tf":
+            num, den, Ts = _tf(d[k], src, where, k)
+            w = Weight.tf(num, den, Ts=Ts)
+        else:
+            w = _db_weight(d[k], src, where, k, inverse=(k == "bound_db"))
+        if "map" not in d:
+            raise _err(src, where, "missing key 'map'")
+        plants = d.get("plants")
+        if plants is not None and (not isinstance(plants, list) or not all(isinstance(p, int) for p in plants)):
+            raise _err(src, where, "'plants' must be a list of plant numbers (1-based)")
+        try:
+            hinf.append(HinfConstraint(d["map"], w, channel=d.get("channel"),
+                                       actuators=_str_list(d.get("actuators"), src, where, "actuators"),
+                                       plants=None if plants is None else tuple(p - 1 for p in plants),
+                                       name=d.get("name", "")))
+        except ValidationError as exc:
+            raise _err(src, where, str(exc)) from None
+    objective = [_term(d, src, f"[[objective]] #{i + 1}") for i, d in enumerate(data.get("objective", []))]
+    h2 = []
+    for i, d in enumerate(data.get("h2", [])):
+        where = f"[[h2]] #{i + 1}"
+        _check_keys(d, _H2_KEYS, src, where)
+        if ("bound" in d) == ("three_sigma_max" in d):
+            raise _err(src, where, "give exactly one of 'bound' (a variance) and 'three_sigma_max'")
+        bound = (_number(d["bound"], src, where, "bound", positive=True) if "bound" in d
+                 else (_number(d["three_sigma_max"], src, where, "three_sigma_max", positive=True) / 3) ** 2)
+        terms = d.get("terms")
+        if not isinstance(terms, list) or not terms:
+            raise _err(src, where, "'terms' must be a non-empty list of tables")
+        try:
+            h2.append(H2Constraint(tuple(_term(t, src, f"{where} term {j + 1}") for j, t in enumerate(terms)),
+                                   bound, mode=d.get("mode", "average"), name=d.get("name", "")))
+        except ValidationError as exc:
+            if str(exc).startswith(src):
+                raise
+            raise _err(src, where, str(exc)) from None
+    spectra_defs = {}
+    for name, d in data.get("spectra", {}).items():
+        where = f"[spectra.{name}]"
+        _check_keys(d, _SPECTRUM_KEYS, src, where)
+        if len(d) != 1:
+            raise _err(src, where, "give exactly one of 'flat' and 'tf'")
+        if "flat" in d:
+            spectra_defs[name] = {"flat": _number(d["flat"], src, where, "flat", positive=True)}
+        else:
+            num, den, _ = _tf(d["tf"], src, where, "tf")
+            spectra_defs[name] = {"tf": (num, den)}
+    opts = {}
+    for key, kind in (("order", int), ("iterations", int), ("poles_at_one", int), ("design_points", int)):
+        if key in design:
+            v = design[key]
+            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if key in ("poles_at_one", "iterations") else 1):
+                raise _err(src, "[design]", f"{key!r} must be a {'non-negative' if key in ('poles_at_one', 'iterations') else 'positive'} integer")
+            opts[key] = v
+    if "integrator" in design:
+        if not isinstance(design["integrator"], bool):
+            raise _err(src, "[design]", "'integrator' must be true or false")
+        opts["integrator"] = design["integrator"]
+    if "solver" in design:
+        opts["solver"] = str(design["solver"])
+    kw = {}
+    if "margin" in design:
+        kw["margin"] = _number(design["margin"], src, "[design]", "margin")
+    if "dc_floor" in design:
+        kw["dc_floor"] = _number(design["dc_floor"], src, "[design]", "dc_floor", positive=True)
+    try:
+        spec = Spec(tuple(hinf), tuple(objective), tuple(h2), poles_at_one=opts.get("poles_at_one", 0),
+                    name=Path(src).stem, **kw)
+    except ValidationError as exc:
+        raise _err(src, "specification", str(exc)) from None
+    return SpecFile(spec, opts, spectra_defs)
+
+
+def load_spec(path) -> SpecFile:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValidationError(f"{p}: no such specification file") from None
+    except OSError as exc:
+        raise ValidationError(f"{p}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError(f"{p}: not valid TOML ({exc})") from None
+    return parse_spec(data, src=str(p))
