@@ -207,6 +207,7 @@ def synthesize(
     # and K_0 is a feasible controller with them, phase-aligned to it (same winding number,
     # METHOD section 3).
     note = ""
+    reference = None
     unit_roots = param.fixed_den.size > 1 and bool(np.any(np.abs(np.abs(np.roots(param.fixed_den)) - 1) < 1e-9))
     if unit_roots:
         boot = Parametrization(param.order, param.channel_names, param.Ts, fixed_num=param.fixed_num)
@@ -217,10 +218,15 @@ def synthesize(
         note = "K_0 phase-aligned to a plain-form design without the fixed unit-circle factors"
         say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s")
         dd = DesignData(dd.frd, spec, param, dd.spectra)
-        sol, prob, ta, _ = solve_step("initial", Reference(boot, sol.theta), with_objective=False,
-                                      with_h2_constraints=False)
-    else:
-        sol, prob, ta, _ = solve_step("initial", None, with_objective=False, with_h2_constraints=False)
+        reference = Reference(boot, sol.theta)
+    # K_0 should meet the H2 constraints (their plain/aligned form is conservative), else the first
+    # linearised step has no feasible point; without them only if that is infeasible
+    sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=bool(spec.h2))
+    if not sol.status.ok and spec.h2:
+        first = sol.status.value
+        sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False)
+        note = (note + "; " if note else "") + f"K_0 without the H2 constraints (with them: {first})"
+        say(f"note: {note}")
     if not sol.status.ok:
         fail(sol, prob, "the initial (plain-form H-infinity) problem")
     record("initial", sol, prob, ta, note)
@@ -234,7 +240,9 @@ def synthesize(
         prev = history[-1].objective
         rec = record("h2", sol, prob, ta)
         theta = sol.theta
-        if prev > 0 and np.isfinite(prev) and (prev - rec.objective) < rel_tol * prev:
+        # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
+        # the true objective is monotone and a small decrease means convergence
+        if rec.index >= 2 and (prev - rec.objective) < rel_tol * prev:
             say(f"relative decrease {(prev - rec.objective) / prev:.2e} below {rel_tol:g}: stop")
             break
     total = time.perf_counter() - t_start

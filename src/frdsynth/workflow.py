@@ -18,6 +18,7 @@ from .controller import Controller
 from .errors import ValidationError
 from .frd import FRD
 from .io.frd_files import read_frd
+from .io.jsonutil import json_safe
 from .io.spec_toml import load_spec
 from .parametrization import INTEGRATOR, Parametrization
 from .problem.assemble import Evaluator
@@ -114,15 +115,4 @@ def design_from_files(
         "verification": {"passed": ver.passed,
                          "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ver.checks]},
     }
-    return MeasuredDesign(res, ver, _finite(metrics))
-
-
-def _finite(obj):
-    """JSON has no inf/NaN: map them to None (e.g. an infinite gain margin)."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    return obj
+    return MeasuredDesign(res, ver, json_safe(metrics))

@@ -5,6 +5,7 @@ Exit status: 0 success, 1 failure (infeasible, unstable, verification or solver 
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
@@ -27,6 +28,14 @@ class _Group(click.Group):
         except KeyboardInterrupt:
             click.echo("frdsynth: interrupted", err=True)
             sys.exit(130)
+        except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException, SystemExit):
+            raise
+        except Exception as exc:  # a bug: one line, the traceback only on request
+            if os.environ.get("FRDSYNTH_DEBUG"):
+                raise
+            click.echo(f"frdsynth: internal error: {type(exc).__name__}: {exc} "
+                       "(set FRDSYNTH_DEBUG=1 for the traceback)", err=True)
+            sys.exit(1)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

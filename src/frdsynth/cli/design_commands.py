@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path as FsPath
 
 import click
-import numpy as np
 
 from ..errors import ValidationError, VerificationError
-from ..io.controller_json import atomic_write_text, save_controller
+from ..io.controller_json import save_controller
+from ..io.jsonutil import write_json
 from . import hdd, main
 
 
@@ -25,16 +24,8 @@ def _write_outputs(out: FsPath, controller, metrics: dict, passed: bool) -> FsPa
     out.mkdir(parents=True, exist_ok=True)
     name = "controller.json" if passed else "controller.unverified.json"
     save_controller(controller, out / name)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, default=_json_default) + "\n")
+    write_json(out / "metrics.json", metrics)
     return out / name
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def _solver_opts(f):

@@ -123,7 +123,7 @@ def design(
     t_syn = time.perf_counter() - t0
     say(f"verify: H-infinity bounds on {VERIFY_FACTOR * points} points, closed-loop eigenvalues")
     t1 = time.perf_counter()
-    dense = benchmark_frd(np.union1d(design_grid(VERIFY_FACTOR * points), res.design_omega))
+    dense = benchmark_frd(np.union1d(design_grid(VERIFY_FACTOR * res.design_omega.size), res.design_omega))
     ss_checks, dsa, vcm = state_space_checks(res.controller)
     ver = verify_design(res.theta, spec, param, dense_frd=dense, design_points=res.design_omega.size,
                         state_space_check=lambda _k: ss_checks)

@@ -32,6 +32,8 @@ from ..parametrization import Parametrization
 from ..spec import H2Term, Spec
 from .cones import ConicProblem, LinearBlock, SOCBlock
 
+LOW_POINTS = 12
+
 
 def trapezoid_weights(omega: np.ndarray) -> np.ndarray:
     """w with sum_k w_k f(omega_k) = trapezoid rule of f over the grid (rad/s)."""
@@ -98,11 +100,58 @@ class Evaluator:
         self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
         self.trap = trapezoid_weights(omega)
         self.h2_factor = frd.Ts / np.pi
+        # The grid starts above DC, where the plain Re-condition would leave the sign of the loop's DC
+        # gain free (the rigid-body pitfall of METHOD section 3). Anchor it: P~(z=1) with G~(1)
+        # extrapolated from the two lowest grid points (Re G~ is even in omega near 0).
+        w1, w2 = omega[0] ** 2, omega[1] ** 2
+        g1, g2 = self.Gt[:, :, 0].real, self.Gt[:, :, 1].real
+        self.Gt_dc = (g1 * w2 - g2 * w1) / (w2 - w1)  # (l, n)
+        Y0d, Ytd, Xtd = param.basis(np.zeros(1))
+        self.delta_dc = 0.0 if spec.poles_at_one else 1.0
+        self.Y0_dc, self.Yt_dc, self.Xt_dc = Y0d[0].real, Ytd[0].real, Xtd[:, 0, :].real
+        # Between DC and the first grid point the controller's slow dynamics could still turn P~ by more
+        # than the Re-condition allows (a change of winding number no grid point sees). Close the gap
+        # with stability-only points below the grid, where G~ is extrapolated by its low-frequency
+        # expansion Re G~ = a + b omega^2, Im G~ = c omega (G~ is analytic at z = 1).
+        self.low_omega = omega[0] * np.geomspace(1e-3, 1.0, LOW_POINTS + 1)[:-1]
+        a = self.Gt_dc[..., None]
+        b = (g1 - self.Gt_dc)[..., None] / w1
+        c = (self.Gt[:, :, 0].imag / omega[0])[..., None]
+        wl = self.low_omega[None, None, :]
+        self.Gt_low = a + b * wl**2 + 1j * c * wl  # (l, n, M)
+        self.zi_low = np.exp(-1j * self.low_omega * frd.Ts)
+        self.delta_low = (1 - self.zi_low) ** spec.poles_at_one
 
     def subset(self, actuators) -> tuple[int, ...]:
         if actuators is None:
             return tuple(range(self.n))
         return tuple(self.frd.channel_index(c) for c in actuators)
+
+    def P_dc_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """P~ at z = 1 (real): P0 (l,), Pt (l, nt)."""
+        P0 = np.full(self.l, self.delta_dc * self.Y0_dc)
+        Pt = np.broadcast_to(self.delta_dc * self.Yt_dc, (self.l, self.nt)).copy()
+        for j in A:
+            Pt += self.Gt_dc[:, j, None] * self.Xt_dc[j][None, :]
+        return P0, Pt
+
+    def P_low_at(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
+        """P~ at the stability-only points below the grid, (l, M)."""
+        den, num = (param or self.param).polynomials(theta)
+        P = np.broadcast_to(self.delta_low * np.polyval(den[::-1], self.zi_low), (self.l, self.low_omega.size)).copy()
+        for j in A:
+            P += self.Gt_low[:, j] * np.polyval(num[j][::-1], self.zi_low)[None]
+        return P
+
+    def P_low_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """P~ = P0 + Pt theta at the points below the grid: P0 (l, M), Pt (l, M, nt)."""
+        Y0, Yt, Xt = self.param.basis(self.low_omega)
+        M = self.low_omega.size
+        P0 = np.broadcast_to(self.delta_low * Y0, (self.l, M)).copy()
+        Pt = np.broadcast_to((self.delta_low[:, None] * Yt)[None], (self.l, M, self.nt)).copy()
+        for j in A:
+            Pt += self.Gt_low[:, j, :, None] * Xt[j][None]
+        return P0, Pt
 
     def polys_at(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Y (N,) and X (channels, N) on the grid (``param``: another parametrisation of theta)."""
@@ -203,16 +252,6 @@ class DesignData(Evaluator):
         super().__init__(frd, spec, param, spectra)
         Y0, Yt, Xt = param.basis(frd.omega)
         self.Y0, self.Yt, self.Xt = Y0, Yt, Xt
-        # The grid starts above DC, where the plain Re-condition would leave the sign of the loop's DC
-        # gain free (the rigid-body pitfall of METHOD section 3). Anchor it: P~(z=1) with G~(1)
-        # extrapolated from the two lowest grid points (Re G~ is even in omega near 0).
-        omega = frd.omega
-        w1, w2 = omega[0] ** 2, omega[1] ** 2
-        g1, g2 = self.Gt[:, :, 0].real, self.Gt[:, :, 1].real
-        self.Gt_dc = (g1 * w2 - g2 * w1) / (w2 - w1)  # (l, n)
-        Y0d, Ytd, Xtd = param.basis(np.zeros(1))
-        self.delta_dc = 0.0 if spec.poles_at_one else 1.0
-        self.Y0_dc, self.Yt_dc, self.Xt_dc = Y0d[0].real, Ytd[0].real, Xtd[:, 0, :].real
         self._P_cache: dict = {}
 
     # ------------------------------------------------------------ affine pieces
@@ -225,14 +264,6 @@ class DesignData(Evaluator):
                 Pt += self.Gt[:, j, :, None] * self.Xt[j][None]
             self._P_cache[A] = (P0, Pt)
         return self._P_cache[A]
-
-    def P_dc_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """P~ at z = 1 (real): P0 (l,), Pt (l, nt)."""
-        P0 = np.full(self.l, self.delta_dc * self.Y0_dc)
-        Pt = np.broadcast_to(self.delta_dc * self.Yt_dc, (self.l, self.nt)).copy()
-        for j in A:
-            Pt += self.Gt_dc[:, j, None] * self.Xt_dc[j][None, :]
-        return P0, Pt
 
     def N_affine(self, m: str, channel: str | None, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Numerator N = N0 + Nt theta of map ``m``: N0 (l, N), Nt (l, N, nt)."""
@@ -287,6 +318,21 @@ class DesignData(Evaluator):
                 np.ascontiguousarray(G[plants].reshape(-1, 3, nt)),
                 np.ascontiguousarray(h[plants].reshape(-1, 3)),
                 plant=np.repeat(plants, N), freq_index=np.tile(np.arange(N), plants.size),
+            ))
+
+        for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
+            P0, Pt = self.P_low_affine(A)
+            pc = np.ones_like(P0) if reference is None else self.P_low_at(reference.theta, A, reference.param)
+            u = np.conj(pc) / np.abs(pc)
+            M = P0.shape[1]
+            h = np.zeros((l, M, 3))
+            G = np.zeros((l, M, 3, nt))
+            h[..., 0] = np.real(u * P0)
+            G[..., 0, :] = -np.real(u[..., None] * Pt)
+            names = "+".join(self.frd.channel_names[j] for j in A)
+            soc.append(SOCBlock(
+                f"stability below the grid [{names}]", G.reshape(-1, 3, nt), h.reshape(-1, 3),
+                plant=np.repeat(np.arange(l), M), freq_index=np.zeros(l * M, int),
             ))
 
         n_gamma = 0

@@ -1,0 +1,31 @@
+"""JSON helpers: strict JSON has no inf/NaN and no numpy scalars."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from .controller_json import atomic_write_text
+
+
+def json_safe(obj):
+    """A copy of ``obj`` with numpy scalars/arrays as Python values and inf/NaN as None."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
+
+
+def write_json(path, obj) -> None:
+    """Strict JSON, written atomically."""
+    atomic_write_text(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")

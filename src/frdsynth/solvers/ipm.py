@@ -1,0 +1,357 @@
+"""A structured primal-dual interior-point backend for the synthesis SOCPs (METHOD section 10).
+
+Algorithm: the homogeneous self-dual embedding of ECOS (Domahidi, Chu, Boyd 2013)
+
+    [0]   [  0    G^T  c] [x]   [0]
+    [s] = [ -G     0   h] [z] - [0],   s, z in K,  tau, kappa >= 0,
+    [k]   [ -c^T -h^T  0] [t]
+
+solved with Nesterov-Todd scaling and Mehrotra's predictor-corrector (sigma = (1 - alpha_aff)^3), a step of
+0.99 of the distance to the boundary, computed in the scaled space (lambda + alpha W^{-1} ds in K). Each
+step solves two Newton systems with one factorisation (``ipm_kkt``): the tau-direction system and the
+affine system together, then the combined one. tau -> 0 with kappa > 0 yields an infeasibility
+certificate. The problem is scaled first (``ipm_data``, the same diagonal scaling as
+``problem.scaling.equilibrate``); tolerances apply to the scaled problem as in the Clarabel adapter.
+
+Zero rows are linear rows with W = 0 (s = 0, z free); they, the nonnegative rows and the gamma entries in
+no cone form a small dense border of the reduced system.
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+
+import numpy as np
+
+from ..problem.cones import ConicProblem
+from .base import Solution, SolverSettings, Status
+from .ipm_cones import NTScaling, jordan, jordan_solve, min_eig, nonneg_max_step, soc_max_step
+from .ipm_data import StructuredData, build
+from .ipm_kkt import KKTSystem
+from .ipm_threads import blas_threads
+
+_STEP = 0.99
+_REDUCED_TOL_FEAS = 1e-4
+_REDUCED_TOL_GAP = 5e-5
+_TOL_INFEAS = 1e-8
+
+
+class _Iterate:
+    """x (n,), s and z (m,) flat, tau, kappa; gx = G x kept up to date."""
+
+    def __init__(self, x, s, z, tau, kappa, gx):
+        self.x, self.s, self.z, self.tau, self.kappa, self.gx = x, s, z, tau, kappa, gx
+
+
+class StructuredIPM:
+    """The structured interior-point backend (module docstring). ``warm_start`` is accepted and not
+    used (see ``_initial_point``). ``Solution.info`` has the final residuals, the setup time, the size of
+    the scaled data and the KKT workspace, and the process's peak resident memory."""
+
+    name = "ipm"
+
+    def solve(self, problem: ConicProblem, settings: SolverSettings, *, warm_start=None) -> Solution:
+        import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS so blas_threads finds it)
+
+        t0 = time.perf_counter()
+        with blas_threads(1):
+            data = build(problem)
+            t_setup = time.perf_counter() - t0
+            status, it, niter, hist = _run(data, settings, warm_start, t0)
+            sol = _solution(problem, data, status, it, niter, hist, t0, t_setup, self.name)
+        return sol
+
+
+# ---- cone-vector helpers on the flat layout -----------------------------------------------------------
+def _scalings(data: StructuredData, s: np.ndarray, z: np.ndarray):
+    sc = [NTScaling.of(data.cone_view(s, gr), data.cone_view(z, gr)) for gr in data.groups]
+    lo, hi = data.m_zero, data.m_lin
+    wl2 = np.zeros(data.m_lin)
+    wl2[lo:hi] = s[lo:hi] / z[lo:hi]
+    lam = np.zeros(data.m)
+    lam[lo:hi] = np.sqrt(s[lo:hi] * z[lo:hi])
+    for gr, c in zip(data.groups, sc):
+        data.cone_view(lam, gr)[...] = c.lam
+    return sc, wl2, lam
+
+
+def _apply_w(data, sc, wl2, v, *, inverse=False):
+    """W v (or W^{-1} v) on the inequality rows of a flat (m,) vector; equality rows set to 0."""
+    out = np.zeros_like(v)
+    lo, hi = data.m_zero, data.m_lin
+    f = np.sqrt(wl2[lo:hi])
+    out[lo:hi] = v[lo:hi] / f if inverse else v[lo:hi] * f
+    for gr, c in zip(data.groups, sc):
+        vv = data.cone_view(v, gr)
+        data.cone_view(out, gr)[...] = c.apply_inv(vv) if inverse else c.apply(vv)
+    return out
+
+
+def _jordan(data, a, b):
+    out = np.zeros_like(a)
+    lo, hi = data.m_zero, data.m_lin
+    out[lo:hi] = a[lo:hi] * b[lo:hi]
+    for gr in data.groups:
+        data.cone_view(out, gr)[...] = jordan(data.cone_view(a, gr), data.cone_view(b, gr))
+    return out
+
+
+def _jordan_solve(data, lam, v):
+    out = np.zeros_like(v)
+    lo, hi = data.m_zero, data.m_lin
+    out[lo:hi] = v[lo:hi] / lam[lo:hi]
+    for gr in data.groups:
+        data.cone_view(out, gr)[...] = jordan_solve(data.cone_view(lam, gr), data.cone_view(v, gr))
+    return out
+
+
+def _identity(data) -> np.ndarray:
+    e = np.zeros(data.m)
+    e[data.m_zero : data.m_lin] = 1.0
+    for gr in data.groups:
+        data.cone_view(e, gr)[0] = 1.0
+    return e
+
+
+def _max_step(data, x, dx) -> float:
+    lo, hi = data.m_zero, data.m_lin
+    a = nonneg_max_step(x[lo:hi], dx[lo:hi])
+    for gr in data.groups:
+        a = min(a, soc_max_step(data.cone_view(x, gr), data.cone_view(dx, gr)))
+    return a
+
+
+def _min_eig(data, v) -> float:
+    lo, hi = data.m_zero, data.m_lin
+    e = np.min(v[lo:hi], initial=np.inf)
+    for gr in data.groups:
+        if gr.count:
+            e = min(e, float(min_eig(data.cone_view(v, gr)).min()))
+    return e
+
+
+def _shift_into_cone(data, v) -> np.ndarray:
+    """ECOS's initial shift: v + (1 + a) e with a = -min eigenvalue, when v is not interior."""
+    a = -_min_eig(data, v)
+    v = v.copy()
+    if a >= 0:
+        v += (1.0 + a) * _identity(data)
+    v[: data.m_zero] = 0.0
+    return v
+
+
+# ---- the iteration --------------------------------------------------------------------------------------
+def _initial_point(data: StructuredData, kkt: KKTSystem, h: np.ndarray) -> _Iterate:
+    """ECOS's cold start: least-squares primal and dual points (W = I), shifted into the cone.
+
+    A previous primal point as warm start was measured on the paper's second H2 step (N = 300): 26
+    iterations cold; 24-28 from the previous step's or even this problem's own optimum, with the slacks
+    lifted per cone to margins 1e-3..1 or shifted as here. Without a matching dual point the iterate is
+    badly centred and the gain is nil, so warm starts are accepted and not used."""
+    sc = [NTScaling.identity(gr.dim, gr.count) for gr in data.groups]
+    wl2 = np.ones(data.m_lin)
+    wl2[: data.m_zero] = 0.0
+    kkt.factor(sc, wl2)
+    n = data.n
+    r1 = np.zeros((n, 2))
+    r1[:, 1] = -data.c
+    r3 = np.zeros((data.m, 2))
+    r3[:, 0] = -h
+    dx, dz, gdx = kkt.solve(r1, r3)
+    x = dx[:, 0].copy()
+    gx = gdx[:, 0].copy()
+    s = _shift_into_cone(data, h - gx)
+    z = _shift_into_cone(data, dz[:, 1])
+    z[: data.m_zero] = dz[: data.m_zero, 1]
+    return _Iterate(x, s, z, 1.0, 1.0, gx)
+
+
+def _norm_inf(v) -> float:
+    return float(np.abs(v).max(initial=0.0))
+
+
+def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
+    log = settings.log if (settings.verbose and settings.log is not None) else None
+    kkt = KKTSystem(data)
+    h = data.h_flat()
+    c = data.c
+    nu = data.degree
+    mz = data.m_zero
+    ineq = slice(mz, data.m)
+    it = _initial_point(data, kkt, h)
+    hist = {"warm_start": warm_start is not None, "pres": np.inf, "dres": np.inf, "gap": np.inf,
+            "pcost": np.nan, "dcost": np.nan, "step": 0.0}
+    norm_h, norm_c = _norm_inf(h), _norm_inf(c)
+    status = Status.MAX_ITERATIONS
+    if log:
+        log(f"{'iter':>4} {'pcost':>13} {'dcost':>13} {'gap':>9} {'pres':>9} {'dres':>9} {'k/t':>9} {'step':>6} {'time':>7}")
+    k = 0
+    for k in range(settings.max_iter + 1):
+        x, s, z, tau, kappa = it.x, it.s, it.z, it.tau, it.kappa
+        sc, wl2, lam = _scalings(data, s, z)
+        # residuals of the embedding
+        fz = -it.gx + h * tau - s  # F_z; zero on a feasible point
+        r3a = it.gx - h * tau  # affine r3 = -F_z + W xi_a with xi_a = -lambda, W lambda = s
+        w2 = np.zeros((data.m, 3))
+        for gr, scg in zip(data.groups, sc):
+            data.cone_view(w2, gr)[..., :2] = scg.apply_inv_sq(
+                np.stack([data.cone_view(r3a, gr), data.cone_view(h, gr)], axis=-1)
+            )
+        w2[:, 2] = z
+        w2[: data.m_lin, :2] = 0.0
+        gt = kkt.factor(sc, wl2, left=w2)
+        gtz = gt[:, 2].copy()  # G^T z, all rows (the first two columns are zero on the linear rows)
+        fx = gtz + c * tau
+        cx, hz = float(c @ x), float(h @ z)
+        ftau = -cx - hz - kappa
+        # termination, in the scaled problem
+        xs, ss, zs = x / tau, s / tau, z / tau
+        pres = _norm_inf(fz) / tau / max(1.0, norm_h + _norm_inf(xs) + _norm_inf(ss))
+        dres = _norm_inf(fx) / tau / max(1.0, norm_c + _norm_inf(xs) + _norm_inf(zs))
+        pcost, dcost = cx / tau, -hz / tau
+        gap = abs(pcost - dcost)
+        gap_rel = gap / max(1.0, min(abs(pcost), abs(dcost)))
+        hist.update(pres=pres, dres=dres, gap=gap_rel, pcost=pcost, dcost=dcost)
+        if log:
+            log(
+                f"{k:4d} {pcost:13.6e} {dcost:13.6e} {gap_rel:9.2e} {pres:9.2e} {dres:9.2e} {kappa / tau:9.2e} "
+                f"{hist['step']:6.3f} {time.perf_counter() - t0:7.2f}"
+            )
+        if pres <= settings.tol_feas and dres <= settings.tol_feas and min(gap, gap_rel) <= settings.tol_gap:
+            status = Status.OPTIMAL
+            break
+        zn = max(_norm_inf(z), 1e-300)
+        if hz < 0 and -hz / zn > _TOL_INFEAS and _norm_inf(gtz) / zn <= _TOL_INFEAS * (-hz / zn):
+            status = Status.PRIMAL_INFEASIBLE
+            break
+        xn = max(_norm_inf(x), 1e-300)
+        if cx < 0 and -cx / xn > _TOL_INFEAS and _norm_inf(it.gx + s) / xn <= _TOL_INFEAS * (-cx / xn):
+            status = Status.DUAL_INFEASIBLE
+            break
+        if k == settings.max_iter:
+            status = Status.MAX_ITERATIONS
+            break
+
+        # tau-direction and affine systems, one pass
+        r1 = np.empty((data.n, 2))
+        r1[:, 0] = c
+        r1[:, 1] = -fx
+        r3 = np.empty((data.m, 2))
+        r3[:, 0] = h
+        r3[:, 1] = r3a
+        pre = gt[:, [1, 0]]
+        d_x, d_z, g_dx = kkt.solve(r1, r3, pre=pre)
+        qx, qz, gq = d_x[:, 0], d_z[:, 0], g_dx[:, 0]
+        denom = float(c @ qx + h @ qz) + kappa / tau
+
+        def combine(px, pz, gp, r4):
+            dtau = (r4 + float(c @ px + h @ pz)) / denom
+            return px - dtau * qx, pz - dtau * qz, gp - dtau * gq, dtau
+
+        rk_a = -tau * kappa
+        dxa, dza, gdxa, dtau_a = combine(d_x[:, 1], d_z[:, 1], g_dx[:, 1], -ftau + rk_a / tau)
+        dkap_a = (rk_a - kappa * dtau_a) / tau
+        dzt_a = _apply_w(data, sc, wl2, dza)
+        # ds from the linearised primal rows themselves keeps the primal residual exact (W W^{-1} would not)
+        ds_a = fz - gdxa + h * dtau_a
+        ds_a[:mz] = 0.0
+        dst_a = _apply_w(data, sc, wl2, ds_a, inverse=True)
+        alpha_a = min(_max_step(data, lam, dst_a), _max_step(data, lam, dzt_a), 1.0)
+        if dtau_a < 0:
+            alpha_a = min(alpha_a, -tau / dtau_a)
+        if dkap_a < 0:
+            alpha_a = min(alpha_a, -kappa / dkap_a)
+        mu = (float(s[ineq] @ z[ineq]) + tau * kappa) / (nu + 1)
+        sigma = min(1.0, max(0.0, (1.0 - alpha_a) ** 3))
+
+        # combined predictor-corrector step
+        e = _identity(data)
+        rc = -_jordan(data, lam, lam) - _jordan(data, dst_a, dzt_a) + sigma * mu * e
+        xi = _jordan_solve(data, lam, rc)
+        xi[:mz] = 0.0
+        r3c = -(1.0 - sigma) * fz + _apply_w(data, sc, wl2, xi)
+        r1c = -(1.0 - sigma) * fx
+        rk = -tau * kappa - dtau_a * dkap_a + sigma * mu
+        d_x, d_z, g_dx = kkt.solve(r1c[:, None], r3c[:, None])
+        dx, dz, gdx, dtau = combine(d_x[:, 0], d_z[:, 0], g_dx[:, 0], -(1.0 - sigma) * ftau + rk / tau)
+        dkap = (rk - kappa * dtau) / tau
+        dzt = _apply_w(data, sc, wl2, dz)
+        ds = (1.0 - sigma) * fz - gdx + h * dtau
+        ds[:mz] = 0.0
+        dst = _apply_w(data, sc, wl2, ds, inverse=True)
+        amax = min(_max_step(data, lam, dst), _max_step(data, lam, dzt))
+        if dtau < 0:
+            amax = min(amax, -tau / dtau)
+        if dkap < 0:
+            amax = min(amax, -kappa / dkap)
+        alpha = min(1.0, _STEP * amax)
+        if not np.isfinite(alpha) or alpha < 1e-10:
+            status = _stalled(hist)
+            break
+        it = _Iterate(
+            x + alpha * dx,
+            s + alpha * ds,
+            z + alpha * dz,
+            tau + alpha * dtau,
+            kappa + alpha * dkap,
+            it.gx + alpha * gdx,
+        )
+        hist["step"] = alpha
+        if not (np.all(np.isfinite(it.x)) and np.isfinite(it.tau)):
+            status = Status.NUMERICAL_ERROR
+            break
+    hist["kkt_workspace_bytes"] = kkt.workspace_bytes
+    kkt.close()
+    return status, it, k, hist
+
+
+def _stalled(hist) -> Status:
+    if hist["pres"] <= _REDUCED_TOL_FEAS and hist["dres"] <= _REDUCED_TOL_FEAS and hist["gap"] <= _REDUCED_TOL_GAP:
+        return Status.ALMOST_OPTIMAL
+    return Status.NUMERICAL_ERROR
+
+
+def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solution:
+    if status == Status.MAX_ITERATIONS and hist["pres"] <= _REDUCED_TOL_FEAS and hist["dres"] <= _REDUCED_TOL_FEAS and hist["gap"] <= _REDUCED_TOL_GAP:
+        status = Status.ALMOST_OPTIMAL
+    nt = data.n_theta
+    scale = it.tau if not status.infeasible else 1.0
+    xs = it.x / scale
+    theta, gamma = xs[:nt] * data.d_theta, xs[nt:] * data.d_gamma
+    z = it.z / scale
+    if status == Status.PRIMAL_INFEASIBLE:
+        z = z / max(-float(data.h_flat() @ it.z), 1e-300)
+    dual_soc: list[np.ndarray] = [np.zeros((b.count, b.dim)) for b in problem.soc]
+    for gr in data.groups:
+        zc = data.cone_view(z, gr)
+        for i, a, cnt in gr.members:
+            dual_soc[i] = zc[:, a : a + cnt].T / data.cone_scale[i][:, None]
+    dual_linear: list[np.ndarray] = [np.zeros(b.rows) for b in problem.linear]
+    for i, a, cnt in data.lin_members:
+        dual_linear[i] = z[a : a + cnt] / data.row_scale[a : a + cnt]
+    obj = problem.objective(theta, gamma) if status.ok else float("nan")
+    info = {
+        "iterations": niter,
+        "primal_residual": hist["pres"],
+        "dual_residual": hist["dres"],
+        "relative_gap": hist["gap"],
+        "setup_time_s": t_setup,
+        "cones": sum(gr.count for gr in data.groups),
+        "scaled_data_bytes": data.nbytes,
+        "kkt_workspace_bytes": hist.get("kkt_workspace_bytes", 0),
+        "warm_start": "ignored" if hist.get("warm_start") else "none",
+        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+    }
+    return Solution(
+        status=status,
+        theta=theta,
+        gamma=gamma,
+        objective=obj,
+        iterations=niter,
+        solve_time_s=time.perf_counter() - t0,
+        solver=name,
+        dual_soc=tuple(dual_soc),
+        dual_linear=tuple(dual_linear),
+        info=info,
+    )

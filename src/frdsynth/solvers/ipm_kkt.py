@@ -1,0 +1,313 @@
+"""The Newton system of the structured interior-point method.
+
+With the NT scalings fixed, every step solves
+
+    G^T dz            = r1          (n rows)
+    -G dx + W^2 dz    = r3          (m rows; W = 0 on equality rows)
+
+Cone rows are eliminated first, dz_c = W_c^{-2} (r3_c + G_c dx), leaving H dx + G_L^T dz_L = r1 - G_c^T
+W_c^{-2} r3_c with H = G_c^T W_c^{-2} G_c and the few linear rows kept as a border. H has arrow structure:
+a dense theta block, a diagonal gamma block (each gamma entry in at most one cone) and one theta column per
+gamma entry. Eliminating gamma cone by cone turns cone k's contribution to the theta block into
+X_k^T X_k with X_k = (I - beta_k ghat ghat^T) W_k^{-1} G_k, ghat = W_k^{-1} g_k: the scalar Schur
+complement written as a symmetric square root so the theta block is one SYRK over a (sum K d, n_theta)
+array, accumulated in chunks of cones (no (K, d, n, n) array is ever formed). What remains is a dense
+system in (theta, gamma entries in no cone, linear-row duals) of a few dozen to a few hundred unknowns,
+factorised by LU. A static regularisation delta (primal +delta, equality rows -delta) keeps it
+nonsingular; iterative refinement on the reduced system removes its bias.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.linalg.blas import dsyrk
+
+from .ipm_cones import NTScaling
+from .ipm_data import StructuredData
+
+_CHUNK_BYTES = 2**20  # per-chunk temporaries stay in cache (measured: 1-2 MB best, 8 MB 40 % slower)
+_WORKERS = 1  # threads (numpy and BLAS release the GIL) measured no faster on the 2-core test box
+
+
+class _Workspace:
+    """Per-thread buffers and accumulators of the chunk kernel."""
+
+    def __init__(self, chunk: int, maxdim: int, nt: int) -> None:
+        self.X = np.empty(chunk * maxdim * nt)
+        self.T = np.empty(chunk * nt)
+        self.q = np.empty(chunk * nt)
+        self.b = np.empty(chunk * nt)
+        self.S = np.zeros((nt, nt), order="F")
+        self.out = None
+
+    @property
+    def nbytes(self) -> int:
+        return self.X.nbytes + 3 * self.T.nbytes
+
+
+class _GroupFactors:
+    """Per-cone coefficients of X_k = (I - beta ghat ghat^T) W^{-1} G_k for one group, (d, K) arrays:
+    W^{-1} G = c0 * G + c1 (Ju^T G) with c0 = -J / eta, c1 = Ju / (eta (1 + w_0)), Ju = J (w + e)."""
+
+    def __init__(self, gr, sc: NTScaling, delta: float) -> None:
+        K, d = gr.count, gr.dim
+        w0 = sc.w[0]
+        inv_eta = 1.0 / sc.eta
+        self.Ju = -sc.w
+        self.Ju[0] = 1.0 + w0
+        self.c0 = np.empty((d, K))
+        self.c0[0] = -inv_eta
+        self.c0[1:] = inv_eta
+        self.c1 = self.Ju * (inv_eta / (1.0 + w0))
+        self.with_gamma = bool(gr.has_gamma.any())
+        if self.with_gamma:
+            ghat = sc.apply_inv(gr.g)
+            self.a = np.einsum("dk,dk->k", ghat, ghat)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                beta = np.where(self.a > 0, (1.0 - np.sqrt(delta / (self.a + delta))) / self.a, 0.0)
+            # b = G^T W^{-1} ghat is the theta column of the cone's gamma entry
+            self.v = sc.apply_inv(ghat)
+            self.bg = beta * ghat
+
+
+class KKTSystem:
+    """Factorise once per iteration (``factor``), then ``solve`` for any number of right-hand sides."""
+
+    def __init__(self, data: StructuredData, *, delta: float = 1e-9, refine_steps: int = 3,
+                 workers: int = _WORKERS) -> None:
+        self.data = data
+        self.delta = delta
+        self.refine_steps = refine_steps
+        nt, ng = data.n_theta, data.n_gamma
+        self.B = np.zeros((ng, nt))
+        self.Dg = np.ones(ng)
+        self.free_idx = np.flatnonzero(data.free)
+        self.cone_gamma = ~data.free
+        maxdim = max((gr.dim for gr in data.groups), default=1)
+        self.chunk = max(128, _CHUNK_BYTES // (8 * maxdim * max(nt, 1)))
+        total = sum(gr.count for gr in data.groups)
+        self.workers = max(1, min(workers, -(-total // self.chunk)))
+        self._ws = [_Workspace(self.chunk, maxdim, nt) for _ in range(self.workers)]
+        self._pool = None
+        self.scalings: list[NTScaling] = []
+        self.wl2 = np.zeros(data.m_lin)
+
+    @property
+    def workspace_bytes(self) -> int:
+        return self.B.nbytes + sum(w.nbytes for w in self._ws)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    # ------------------------------------------------------------------------------------------------
+    def _chunk(self, ws: _Workspace, gr, f: _GroupFactors, lo: int, hi: int, lc) -> None:
+        nt, d, k = self.data.n_theta, gr.dim, hi - lo
+        Gc = gr.G[:, lo:hi]
+        X = ws.X[: d * k * nt].reshape(d, k, nt)
+        T = ws.T[: k * nt].reshape(k, nt)
+        q = ws.q[: k * nt].reshape(k, nt)
+        np.multiply(Gc[0], f.Ju[0, lo:hi, None], out=q)
+        for j in range(1, d):
+            np.multiply(Gc[j], f.Ju[j, lo:hi, None], out=T)
+            q += T
+        if f.with_gamma:
+            b = ws.b[: k * nt].reshape(k, nt)
+            np.multiply(Gc[0], f.v[0, lo:hi, None], out=b)
+            for j in range(1, d):
+                np.multiply(Gc[j], f.v[j, lo:hi, None], out=T)
+                b += T
+        for j in range(d):
+            np.multiply(Gc[j], f.c0[j, lo:hi, None], out=X[j])
+            np.multiply(q, f.c1[j, lo:hi, None], out=T)
+            X[j] += T
+            if f.with_gamma:
+                np.multiply(b, f.bg[j, lo:hi, None], out=T)
+                X[j] -= T
+        ws.S = dsyrk(1.0, X.reshape(d * k, nt).T, beta=1.0, c=ws.S, trans=0, lower=0, overwrite_c=1)
+        if f.with_gamma:
+            has = gr.has_gamma[lo:hi]
+            self.B[gr.gidx[lo:hi][has]] = b[has]  # rows are disjoint across chunks
+        if lc is not None:
+            for j in range(d):
+                ws.out += Gc[j].T @ lc[j, lo:hi]
+
+    def _run_chunks(self, tasks) -> None:
+        def work(i):
+            for t in tasks[i :: self.workers]:
+                self._chunk(self._ws[i], *t)
+
+        if self.workers == 1:
+            work(0)
+            return
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="ipm-kkt")
+        for fut in [self._pool.submit(work, i) for i in range(self.workers)]:
+            fut.result()
+
+    def factor(self, scalings: list[NTScaling], wl2: np.ndarray, left: np.ndarray | None = None) -> np.ndarray | None:
+        """Form and factorise the reduced matrix for cone scalings ``scalings`` (one per group) and
+        linear-row W^2 diagonal ``wl2`` (0 on equality rows). If ``left`` (m, r) is given, return
+        G^T left (n, r), computed in the same pass over the cone data."""
+        data, delta = self.data, self.delta
+        nt = data.n_theta
+        self.scalings, self.wl2 = scalings, wl2
+        for ws in self._ws:
+            ws.S[...] = 0.0
+            ws.out = None if left is None else np.zeros((nt, left.shape[1]))
+        tasks, factors = [], []
+        for gr, sc in zip(data.groups, scalings):
+            f = _GroupFactors(gr, sc, delta)
+            factors.append(f)
+            lc = None if left is None else data.cone_view(left, gr)
+            tasks += [(gr, f, lo, min(gr.count, lo + self.chunk), lc) for lo in range(0, gr.count, self.chunk)]
+        self._run_chunks(tasks)
+        S = sum(ws.S for ws in self._ws)
+        out = None
+        if left is not None:
+            out = np.zeros((data.n, left.shape[1]))
+            out[:nt] = sum(ws.out for ws in self._ws)
+            if data.m_lin:
+                out[:nt] += data.L_theta.T @ left[: data.m_lin]
+                out[nt:] += data.L_gamma.T @ left[: data.m_lin]
+        for gr, f in zip(data.groups, factors):
+            if f.with_gamma:
+                self.Dg[gr.gidx[gr.has_gamma]] = f.a[gr.has_gamma] + delta
+            if left is not None:
+                data.add_gamma_part(out[nt:], gr, data.cone_view(left, gr))
+        S = np.triu(S) + np.triu(S, 1).T
+        self.Dg[data.free] = 1.0
+        self.Dinv = np.where(self.cone_gamma, 1.0 / self.Dg, 0.0)
+        self._assemble(S)
+        return out
+
+    def _assemble(self, S: np.ndarray) -> None:
+        data, delta = self.data, self.delta
+        nt, f, mL = data.n_theta, self.free_idx.size, data.m_lin
+        nd = nt + f + mL
+        M = np.zeros((nd, nd))
+        M[:nt, :nt] = S + delta * np.eye(nt)
+        M[nt : nt + f, nt : nt + f] = delta * np.eye(f)
+        if mL:
+            T = sp.csr_matrix(data.L_gamma @ sp.diags(self.Dinv))
+            self.T = T
+            TB = np.asarray(T @ self.B)
+            ML = data.L_theta - TB
+            M[nt + f :, :nt] = ML
+            M[:nt, nt + f :] = ML.T
+            Lf = data.L_gamma[:, self.free_idx].toarray()
+            M[nt + f :, nt : nt + f] = Lf
+            M[nt : nt + f, nt + f :] = Lf.T
+            reg = self.wl2.copy()
+            reg[: data.m_zero] += delta
+            M[nt + f :, nt + f :] = -np.diag(reg) - (T @ data.L_gamma.T).toarray()
+        self.M = M
+        self.lu = sla.lu_factor(M, check_finite=False)
+        # the diagonal difference between the regularised and the true reduced matrices
+        self.reg_primal = delta
+        self.reg_lin = np.zeros(mL)
+        self.reg_lin[: data.m_zero] = delta
+
+    # ------------------------------------------------------------------------------------------------
+    def _solve_reg(self, rx: np.ndarray, rl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        data = self.data
+        nt, f = data.n_theta, self.free_idx.size
+        rt, rg = rx[:nt], rx[nt:]
+        dr = self.Dinv[:, None] * rg
+        rhs = np.concatenate([rt - self.B.T @ dr, rg[self.free_idx], rl - (self.T @ rg if data.m_lin else rl)])
+        sol = sla.lu_solve(self.lu, rhs, check_finite=False)
+        dth, dzl = sol[:nt], sol[nt + f :]
+        back = rg - self.B @ dth
+        if data.m_lin:
+            back -= data.L_gamma.T @ dzl
+        dga = self.Dinv[:, None] * back
+        dga[self.free_idx] = sol[nt : nt + f]
+        return np.concatenate([dth, dga]), dzl
+
+    def solve_reduced(self, rx: np.ndarray, rl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dx, dz_L) with H dx + G_L^T dz_L = rx, G_L dx - W_L^2 dz_L = rl; rx (n, r), rl (m_L, r).
+
+        Iterative refinement against the unregularised matrix: after an exact solve with the
+        regularised one, the residual is diag(delta, -delta) times the last correction."""
+        dx, dzl = self._solve_reg(rx, rl)
+        ex, el = dx, dzl
+        for _ in range(self.refine_steps):
+            ex, el = self._solve_reg(self.reg_primal * ex, -self.reg_lin[:, None] * el)
+            dx += ex
+            dzl += el
+            if np.abs(ex).max(initial=0.0) <= 1e-12 * np.abs(dx).max(initial=0.0):
+                break
+        return dx, dzl
+
+    def solve(self, r1: np.ndarray, r3: np.ndarray, *, pre: np.ndarray | None = None):
+        """Solve the Newton system for r1 (n, r), r3 (m, r). ``pre`` = G_c^T W_c^{-2} r3_c if already
+        known (cone rows only). Returns dx (n, r), dz (m, r) and G dx (m, r)."""
+        data = self.data
+        mL = data.m_lin
+        w2r3 = np.zeros_like(r3)
+        for gr, sc in zip(data.groups, self.scalings):
+            data.cone_view(w2r3, gr)[...] = sc.apply_inv_sq(data.cone_view(r3, gr))
+        if pre is None:
+            pre = self.rmatvec(w2r3)
+        dx, dzl = self.solve_reduced(r1 - pre, -r3[:mL])
+        gdx = self.matvec(dx)
+        dz = w2r3
+        dz[:mL] = dzl
+        for gr, sc in zip(data.groups, self.scalings):
+            data.cone_view(dz, gr)[...] += sc.apply_inv_sq(data.cone_view(gdx, gr))
+        return dx, dz, gdx
+
+    # ---- products with G, split over the worker threads -------------------------------------------
+    def _pool_map(self, fn, parts):
+        if self.workers == 1 or len(parts) == 1:
+            return [fn(p) for p in parts]
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="ipm-kkt")
+        return list(self._pool.map(fn, parts))
+
+    def _row_parts(self, gr):
+        step = -(-gr.rows // self.workers)
+        return [(lo, min(gr.rows, lo + step)) for lo in range(0, gr.rows, step)]
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """G x for x (n, r), (m, r)."""
+        data = self.data
+        nt, mL = data.n_theta, data.m_lin
+        out = np.empty((data.m, x.shape[1]))
+        th, ga = x[:nt], x[nt:]
+        if mL:
+            out[:mL] = data.L_theta @ th + data.L_gamma @ ga
+        for gr in data.groups:
+            G2 = gr.G.reshape(gr.rows, nt)
+            o2 = out[mL + gr.offset : mL + gr.offset + gr.rows]
+
+            def part(rng, G2=G2, o2=o2):
+                np.matmul(G2[rng[0] : rng[1]], th, out=o2[rng[0] : rng[1]])
+
+            self._pool_map(part, self._row_parts(gr))
+            if gr.has_gamma.any():
+                data.cone_view(out, gr)[...] += gr.g[:, :, None] * ga[gr.gidx][None, :, :]
+        return out
+
+    def rmatvec(self, z: np.ndarray) -> np.ndarray:
+        """G^T z for z (m, r), (n, r)."""
+        data = self.data
+        nt, mL = data.n_theta, data.m_lin
+        out = np.zeros((data.n, z.shape[1]))
+        if mL:
+            out[:nt] += data.L_theta.T @ z[:mL]
+            out[nt:] += data.L_gamma.T @ z[:mL]
+        for gr in data.groups:
+            G2 = gr.G.reshape(gr.rows, nt)
+            z2 = z[mL + gr.offset : mL + gr.offset + gr.rows]
+            for p in self._pool_map(lambda rng: G2[rng[0] : rng[1]].T @ z2[rng[0] : rng[1]], self._row_parts(gr)):
+                out[:nt] += p
+            data.add_gamma_part(out[nt:], gr, data.cone_view(z, gr))
+        return out

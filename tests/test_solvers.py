@@ -1,0 +1,274 @@
+"""Conformance suite: every solver backend on small problems with known optima, infeasible and unbounded
+problems, and random problems with the synthesis structure (the IPM against Clarabel)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from frdsynth.problem.cones import ConicProblem, LinearBlock, SOCBlock
+from frdsynth.solvers.base import SolverSettings, Status, get_backend
+from frdsynth.solvers.ipm_synthetic import random_synthesis_problem
+
+BACKENDS = ["clarabel", "ipm"]
+SETTINGS = SolverSettings()
+
+
+def _lin(name, Gt, h, kind="nonneg", n_gamma=0):
+    Gt = np.atleast_2d(np.asarray(Gt, float))
+    return LinearBlock(name, Gt, sp.csr_matrix((Gt.shape[0], n_gamma)), np.asarray(h, float), kind)
+
+
+def _soc(name, G, h, gamma_index=None, g=None):
+    return SOCBlock(name, np.asarray(G, float), np.asarray(h, float), gamma_index, g)
+
+
+def _solve(backend, problem, **kw):
+    return get_backend(backend).solve(problem, SETTINGS, **kw)
+
+
+# ---- small problems with closed-form optima -------------------------------------------------------
+def lp():
+    """min x1 + x2  s.t.  x1 >= 1, x2 >= 2: optimum 3 at (1, 2)."""
+    return ConicProblem(np.array([1.0, 1.0]), np.zeros(0), (), (_lin("lb", -np.eye(2), [-1, -2]),)), 3.0, [1, 2]
+
+
+def least_squares():
+    """min t  s.t.  ||A x - b|| <= t: optimum the least-squares residual."""
+    rng = np.random.default_rng(3)
+    A, b = rng.standard_normal((6, 2)), rng.standard_normal(6)
+    G = np.zeros((1, 7, 3))
+    G[0, 0, 2] = -1.0
+    G[0, 1:, :2] = A
+    h = np.concatenate([[0.0], b])[None, :]
+    x, res, *_ = np.linalg.lstsq(A, b, rcond=None)
+    t = np.linalg.norm(A @ x - b)
+    return ConicProblem(np.array([0.0, 0.0, 1.0]), np.zeros(0), (_soc("ls", G, h),)), t, [*x, t]
+
+
+def disc():
+    """min -x2  s.t.  ||(x1 - 0.5, x2)|| <= 1 (a 3-cone): optimum -1 at (0.5, 1)."""
+    G = np.array([[[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0]]])
+    h = np.array([[1.0, -0.5, 0.0]])
+    return ConicProblem(np.array([0.0, -1.0]), np.zeros(0), (_soc("disc", G, h),)), -1.0, [0.5, 1.0]
+
+
+def h2_pair():
+    """min G1 + G2  s.t.  G_i >= theta_i^2 (the H2 4-cone with b = 1), theta_1 + theta_2 = 2 (a zero
+    row), theta_1 <= 5: optimum 2 at theta = (1, 1), Gamma = (1, 1)."""
+    G = np.zeros((2, 4, 2))
+    G[0, 1, 0] = -2.0
+    G[1, 1, 1] = -2.0
+    h = np.tile([1.0, 0.0, 0.0, -1.0], (2, 1))
+    g = np.tile([-1.0, 0.0, 0.0, -1.0], (2, 1))
+    soc = (_soc("h2", G, h, np.array([0, 1]), g),)
+    lin = (_lin("sum", [[1.0, 1.0]], [2.0], "zero", 2), _lin("ub", [[1.0, 0.0]], [5.0], "nonneg", 2))
+    return ConicProblem(np.zeros(2), np.ones(2), soc, lin), 2.0, [1.0, 1.0]
+
+
+def averaged_h2():
+    """Gamma entries coupled by one row, one gamma in no cone: min G1 + G2 + 3 G3 - t1 - t2 s.t.
+    G_i >= t_i^2 (4-cones), G1 + G2 + G3 >= 1, G3 >= 0. With t_i = sqrt(G_i) the cost is
+    sum (G_i - sqrt(G_i)) + 3 G3; the row is active, G3 = 0 (its price 3 exceeds the marginal cost
+    1 - 1/(2 sqrt(1/2)) of G_i), so G_i = 1/2, t_i = sqrt(1/2), optimum 1 - sqrt(2)."""
+    G = np.zeros((2, 4, 2))
+    G[0, 1, 0] = -2.0
+    G[1, 1, 1] = -2.0
+    h = np.tile([1.0, 0.0, 0.0, -1.0], (2, 1))
+    g = np.tile([-1.0, 0.0, 0.0, -1.0], (2, 1))
+    soc = (_soc("h2", G, h, np.array([0, 1]), g),)
+    row = LinearBlock("avg", np.zeros((1, 2)), sp.csr_matrix([[-1.0, -1.0, -1.0]]), np.array([-1.0]))
+    pos = LinearBlock("g3", np.zeros((1, 2)), sp.csr_matrix([[0.0, 0.0, -1.0]]), np.array([0.0]))
+    r = np.sqrt(0.5)
+    return ConicProblem(-np.ones(2), np.array([1.0, 1.0, 3.0]), soc, (row, pos)), 1 - np.sqrt(2), [r, r]
+
+
+KNOWN = [lp, least_squares, disc, h2_pair, averaged_h2]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("make", KNOWN, ids=lambda f: f.__name__)
+def test_known_optimum(backend, make):
+    problem, opt, theta = make()
+    sol = _solve(backend, problem)
+    assert sol.status == Status.OPTIMAL
+    assert sol.objective == pytest.approx(opt, rel=1e-6, abs=1e-7)
+    # theta is fixed by a quadratic objective in some of these: accurate to about sqrt(tol_gap)
+    np.testing.assert_allclose(sol.theta, theta, rtol=2e-4, atol=2e-4)
+    assert len(sol.dual_soc) == len(problem.soc)
+    for blk, z in zip(problem.soc, sol.dual_soc):
+        assert z.shape == (blk.count, blk.dim)
+
+
+def primal_infeasible_lp():
+    """x >= 1 and x <= 0."""
+    return ConicProblem(np.array([1.0]), np.zeros(0), (), (_lin("box", [[-1.0], [1.0]], [-1.0, 0.0]),))
+
+
+def primal_infeasible_soc():
+    """||x|| <= 1 and x_1 >= 2."""
+    G = np.array([[[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0]]])
+    soc = (_soc("ball", G, np.array([[1.0, 0.0, 0.0]])),)
+    return ConicProblem(np.array([1.0, 1.0]), np.zeros(0), soc, (_lin("lb", [[-1.0, 0.0]], [-2.0]),))
+
+
+def dual_infeasible_soc():
+    """min -x_1  s.t.  |x_2| <= x_1: unbounded."""
+    G = np.array([[[-1.0, 0.0], [0.0, -1.0]]])
+    soc = (_soc("cone", G, np.zeros((1, 2))),)
+    return ConicProblem(np.array([-1.0, 0.0]), np.zeros(0), soc)
+
+
+def dual_infeasible_lp():
+    """min -x_1 - x_2  s.t.  x >= 0, x_1 <= 1: unbounded in x_2."""
+    return ConicProblem(np.array([-1.0, -1.0]), np.zeros(0), (),
+                        (_lin("box", [[-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]], [0.0, 0.0, 1.0]),))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(
+    "make, expected",
+    [
+        (primal_infeasible_lp, Status.PRIMAL_INFEASIBLE),
+        (primal_infeasible_soc, Status.PRIMAL_INFEASIBLE),
+        (dual_infeasible_soc, Status.DUAL_INFEASIBLE),
+        (dual_infeasible_lp, Status.DUAL_INFEASIBLE),
+    ],
+    ids=["infeasible-lp", "infeasible-soc", "unbounded-soc", "unbounded-lp"],
+)
+def test_infeasibility_status(backend, make, expected):
+    sol = _solve(backend, make())
+    assert sol.status == expected
+
+
+def test_primal_certificate():
+    """The IPM's duals for a primal-infeasible problem form a certificate, in original units:
+    z in K*, G^T z = 0, h^T z < 0."""
+    problem = primal_infeasible_soc()
+    sol = _solve("ipm", problem)
+    assert sol.status == Status.PRIMAL_INFEASIBLE
+    blk, z = problem.soc[0], sol.dual_soc[0]
+    lin, y = problem.linear[0], sol.dual_linear[0]
+    assert np.all(z[:, 0] >= np.linalg.norm(z[:, 1:], axis=1) * (1 - 1e-9))
+    assert np.all(y >= 0)
+    gtz = np.einsum("kdn,kd->n", blk.G, z) + lin.G_theta.T @ y
+    hz = float(np.sum(blk.h * z) + lin.h @ y)
+    assert hz < 0
+    assert np.abs(gtz).max() <= 1e-7 * abs(hz)
+
+
+# ---- random problems with the synthesis structure ----------------------------------------------------
+@pytest.fixture(scope="module")
+def structured_pairs():
+    cases = [
+        dict(n_theta=6, n_hinf=300, n_h2=100, seed=0, h2_terms=2),
+        dict(n_theta=12, n_hinf=800, n_h2=300, seed=1, h2_terms=3),
+        dict(n_theta=20, n_hinf=1500, n_h2=500, seed=2, h2_terms=2, coupling=False),
+        dict(n_theta=8, n_hinf=400, n_h2=0, seed=3),
+    ]
+    out = []
+    for kw in cases:
+        p = random_synthesis_problem(**kw)
+        out.append((kw, p, _solve("clarabel", p), _solve("ipm", p)))
+    return out
+
+
+def test_structured_agrees_with_clarabel(structured_pairs):
+    for kw, p, ref, sol in structured_pairs:
+        assert ref.status == Status.OPTIMAL, kw
+        assert sol.status == Status.OPTIMAL, kw
+        assert sol.objective == pytest.approx(ref.objective, rel=1e-6, abs=1e-9), kw
+        scale = max(1.0, np.linalg.norm(ref.theta))
+        assert np.linalg.norm(sol.theta - ref.theta) <= 1e-4 * scale, kw
+        # the IPM's point is feasible for the original (unscaled) problem
+        for m in p.soc_margins(sol.theta, sol.gamma).values():
+            assert m.min() >= -1e-7 * max(1.0, np.abs(p.soc[0].h).max())
+
+
+def test_structured_iteration_counts(structured_pairs):
+    for kw, _, _, sol in structured_pairs:
+        assert sol.iterations <= 40, kw
+
+
+def test_warm_start_accepted():
+    p = random_synthesis_problem(10, 600, 200, seed=5, h2_terms=2)
+    cold = _solve("ipm", p)
+    warm = _solve("ipm", p, warm_start=(cold.theta, cold.gamma))
+    assert warm.status == Status.OPTIMAL
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
+    # an infeasible previous point (shifted far out) still works
+    far = _solve("ipm", p, warm_start=(cold.theta + 3.0, cold.gamma * 0))
+    assert far.status == Status.OPTIMAL
+    assert far.objective == pytest.approx(cold.objective, rel=1e-7)
+
+
+def test_log_and_info():
+    lines = []
+    p = random_synthesis_problem(6, 200, 50, seed=7)
+    sol = get_backend("ipm").solve(p, SolverSettings(verbose=True, log=lines.append))
+    assert sol.status == Status.OPTIMAL
+    assert len(lines) == sol.iterations + 2  # header, one line per iterate (iterate 0 included)
+    for key in ("iterations", "primal_residual", "dual_residual", "relative_gap", "peak_rss_bytes"):
+        assert key in sol.info
+    quiet = get_backend("ipm").solve(p, SolverSettings(verbose=False, log=lines.append))
+    assert len(lines) == sol.iterations + 2 and quiet.status == Status.OPTIMAL
+
+
+def test_max_iterations_status():
+    p = random_synthesis_problem(6, 200, 50, seed=8)
+    sol = get_backend("ipm").solve(p, SolverSettings(max_iter=2))
+    assert sol.status == Status.MAX_ITERATIONS
+    assert sol.iterations == 2
+
+
+# ---- the real benchmark problems (METHOD section 9's paper design) ------------------------------------
+def _paper_problems(points: int):
+    """K_0 and the first H2 step of the paper design (p = 12), the H2 step linearised at the IPM's K_0.
+
+    The specification repeats ``benchmarks/bench_solvers.py``; both should use the lead's preset once
+    the package has one."""
+    from frdsynth.hdd import params as P
+    from frdsynth.hdd.disturbances import disturbance_spectra
+    from frdsynth.hdd.lifting import benchmark_frd, design_grid
+    from frdsynth.parametrization import Parametrization
+    from frdsynth.problem.assemble import DesignData, Reference
+    from frdsynth.spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
+
+    omega = design_grid(points)
+    frd = benchmark_frd(omega)
+    stroke = tuple(H2Term("Y", s, channel="pzt") for s in ("d_p", "d_f", "rro"))
+    spec = Spec(
+        hinf=(HinfConstraint("S", Weight.bound(2.0)), HinfConstraint("S", Weight.bound(3.0), actuators=("vcm",))),
+        objective=(H2Term("S", "d_p"), H2Term("S", "d_f"), H2Term("T", "rro")),
+        h2=(H2Constraint(stroke, (50 / 3) ** 2),),
+        poles_at_one=2,
+    )
+    param = Parametrization(12, frd.channel_names, P.TS)
+    dd = DesignData(frd, spec, param, disturbance_spectra(omega))
+    k0 = dd.problem(None, with_objective=False, with_h2_constraints=False)
+    theta0 = _solve("ipm", k0).theta
+    return k0, dd.problem(Reference(param, theta0))
+
+
+def _compare_real(points: int):
+    k0, h2 = _paper_problems(points)
+    for backend in BACKENDS:
+        assert _solve(backend, k0).status.ok, backend
+    ref, sol = _solve("clarabel", h2), _solve("ipm", h2)
+    assert ref.status.ok and sol.status == Status.OPTIMAL
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-6)
+    assert sol.iterations <= 45
+    for m in h2.soc_margins(sol.theta, sol.gamma).values():
+        assert m.min() >= -1e-6
+
+
+def test_paper_problems_n300():
+    pytest.importorskip("frdsynth.problem.assemble")
+    _compare_real(300)
+
+
+@pytest.mark.slow
+def test_paper_problems_n3000():
+    pytest.importorskip("frdsynth.problem.assemble")
+    _compare_real(3000)

@@ -1,0 +1,124 @@
+"""The iterated convex program on small random instances (the benchmark runs live in test_hdd_design)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from frdsynth.errors import InfeasibleError, ValidationError
+from frdsynth.frd import FRD
+from frdsynth.parametrization import INTEGRATOR, Parametrization
+from frdsynth.spec import HinfConstraint, Spec, Weight
+from frdsynth.synthesis import synthesize
+from frdsynth.verify import verify_design, winding_numbers
+
+from _synth_shared import random_plants, small_problem
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "ipm"])
+def test_true_objective_never_increases(solver):
+    frd, spec, param, spectra = small_problem(n_plants=3, n_freq=60, order=4, rigid=True)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=4, rel_tol=0.0, solver=solver)
+    h2 = [r.objective for r in res.history if r.kind == "h2"]
+    assert len(h2) >= 2
+    # each step's convex bound is at most the previous true objective (the previous controller is
+    # feasible) and at least its own true objective (b <= |P|^2): so the true objective is monotone
+    for prev, r in zip(res.history[1:], res.history[2:]):
+        assert r.objective <= prev.objective * (1 + 1e-6)
+        assert r.bound <= prev.objective * (1 + 1e-6)
+        assert r.objective <= r.bound * (1 + 1e-6)
+    for r in res.history[1:]:
+        for g in r.groups:
+            assert g.worst <= g.limit * (1 + 1e-6), g
+
+
+def test_design_is_stable_by_winding_number():
+    frd, spec, param, spectra = small_problem(n_plants=3, n_freq=80, order=4, rigid=True)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
+    ver = verify_design(res.theta, spec, param, dense_frd=frd, design_points=frd.omega.size)
+    assert ver.passed, ver.summary()
+
+
+def test_winding_number_detects_encirclement():
+    # P = (1 - 2 z^-1): a zero at z = 2 (outside the disc) -> one encirclement
+    omega = np.linspace(1e-3, np.pi, 2000)
+    zi = np.exp(-1j * omega)
+    assert abs(winding_numbers((1 - 2 * zi)[None])[0]) == pytest.approx(1.0, abs=1e-3)
+    assert abs(winding_numbers((1 - 0.5 * zi)[None])[0]) < 1e-3
+
+
+def test_infeasible_spec_names_the_group():
+    base = random_plants(2, 40, seed=2)
+    # with a one-sample delay, |S| <= -40 dB everywhere is impossible (Bode's sensitivity integral)
+    frd = FRD(base.omega, base.response * np.exp(-1j * base.omega * base.Ts), base.Ts,
+              channel_names=base.channel_names)
+    spec = Spec(hinf=(HinfConstraint("S", Weight.bound(0.01), name="Hinf tiny S"),))
+    param = Parametrization(3, frd.channel_names, frd.Ts)
+    with pytest.raises(InfeasibleError, match=r"Hinf tiny S.*Hz"):
+        synthesize(frd, spec, param, iterations=1)
+
+
+def test_order_below_fixed_factors_is_rejected():
+    with pytest.raises(ValidationError, match="order 1"):
+        Parametrization(1, ("a",), 1e-3, fixed_den=INTEGRATOR)
+    with pytest.raises(ValidationError, match="below the degree"):
+        Parametrization(2, ("a",), 1e-3, fixed_num={"a": [1, 0.5, 0.2, 0.1]})
+
+
+def test_fixed_factors_are_kept():
+    param = Parametrization(5, ("a", "b"), 1e-3, fixed_den=INTEGRATOR, fixed_num={"b": [1.0, 1.0]})
+    theta = np.random.default_rng(0).standard_normal(param.n_theta)
+    den, num = param.polynomials(theta)
+    assert np.polyval(den[::-1], 1.0) == pytest.approx(0.0, abs=1e-12)  # integrator: Y(z=1) = 0
+    assert np.polyval(num[1][::-1], -1.0) == pytest.approx(0.0, abs=1e-12)  # (1 + z^-1): zero at Nyquist
+    np.testing.assert_allclose(param.theta_from_polynomials(den, num), theta, atol=1e-10)
+
+
+def test_integrator_design_bootstraps_and_is_stable():
+    frd, spec, param0, spectra = small_problem(n_plants=2, n_freq=80, order=5, rigid=True)
+    param = Parametrization(5, frd.channel_names, frd.Ts, fixed_den=INTEGRATOR)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
+    den = res.controller.den
+    assert np.polyval(den[::-1], 1.0) == pytest.approx(0.0, abs=1e-10)
+    ver = verify_design(res.theta, spec, param, dense_frd=frd, design_points=frd.omega.size)
+    assert ver.passed, ver.summary()
+
+
+def test_high_order_conversion_is_accurate():
+    """p = 30: polynomial -> zpk -> polynomial and the state space keep the frequency response."""
+    rng = np.random.default_rng(5)
+    poles = 0.9 * np.exp(1j * np.linspace(0.1, 3.0, 15))
+    den = np.real(np.poly(np.concatenate([poles, poles.conj()])))
+    num = rng.standard_normal((2, 31)) * 0.1
+    param = Parametrization(30, ("a", "b"), 1e-3)
+    theta = param.theta_from_polynomials(den, num)
+    ctrl = param.controller(theta)
+    omega = np.linspace(1, np.pi / 1e-3, 500)
+    K = ctrl.freq_response(omega)
+    A, B, C, D = ctrl.ss()
+    z = np.exp(1j * omega * 1e-3)
+    Kss = np.stack([C @ np.linalg.solve(zk * np.eye(30) - A, B)[:, 0] + D[:, 0] for zk in z], axis=1)
+    np.testing.assert_allclose(Kss, K, rtol=1e-8, atol=1e-10 * np.abs(K).max())
+    zz, pp, kk = ctrl.paths[0].zpk()
+    from frdsynth.controller import Path
+
+    Kz = Path.from_zpk(zz, pp, kk).freq_response(z)
+    np.testing.assert_allclose(Kz, K[0], rtol=1e-6, atol=1e-8 * np.abs(K[0]).max())
+
+
+def test_mismatched_channels_are_rejected():
+    frd, spec, param, spectra = small_problem()
+    bad = Parametrization(3, ("x", "y"), frd.Ts)
+    with pytest.raises(ValidationError, match="channels"):
+        synthesize(frd, spec, bad, spectra=spectra)
+
+
+def test_unknown_spectrum_is_rejected():
+    from frdsynth.spec import H2Term
+
+    frd, spec, param, spectra = small_problem()
+    from dataclasses import replace
+
+    bad = replace(spec, objective=(H2Term("S", "nope"),))
+    with pytest.raises(ValidationError, match="unknown disturbance spectrum 'nope'"):
+        synthesize(frd, bad, param, spectra=spectra)
