@@ -108,6 +108,7 @@ def synthesize(
     dense_omega: np.ndarray | None = None,
     max_refine: int = 4,
     max_new: int = 60,
+    center_rounds: int = 1,
 ) -> SynthesisResult:
     """Design K = X/Y for all plants of ``frd`` (see the module docstring).
 
@@ -121,6 +122,7 @@ def synthesize(
     rel_tol : stop when the true objective decreases by less than this fraction.
     solver : backend name (``"clarabel"`` or ``"ipm"``).
     progress : called with one line per step.
+    center_rounds : phase-aligned feasibility solves that re-centre K_0 before the H2 steps.
     oracle : optional model of the plants: ``oracle(omega) -> (FRD, spectra)`` on any grid. With it,
         every solution is checked on ``dense_omega`` (default: a grid ``refine_factor`` times denser); frequencies where it breaks a
         bound or the Re-condition are added to the design grid and the step is solved again (at most
@@ -147,7 +149,8 @@ def synthesize(
         dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
     added = 0
 
-    def solve_step(kind: str, reference: Reference | None, *, with_objective=True, with_h2_constraints=True):
+    def solve_step(kind: str, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
+                   hinf_relax=None):
         """Solve one convex problem; with a model oracle, add the dense-grid frequencies where the
         solution breaks a bound or the Re-condition and solve again (cutting planes)."""
         nonlocal dd, added
@@ -160,7 +163,8 @@ def synthesize(
 
         for rnd in range(max_refine + 1):
             t0 = time.perf_counter()
-            prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints)
+            prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints,
+                              hinf_relax=hinf_relax)
             ta_total += time.perf_counter() - t0
             sol = backend.solve(prob, settings, warm_start=None)
             ts_total += sol.solve_time_s
@@ -168,7 +172,7 @@ def synthesize(
             if not sol.status.ok or dense is None or rnd == max_refine:
                 return done(sol, prob)
             t0 = time.perf_counter()
-            bad = dense.violations(sol.theta, reference, dd.param)
+            bad = dense.violations(sol.theta, reference, dd.param, hinf_relax)
             ta_total += time.perf_counter() - t0
             if bad.size == 0:
                 return done(sol, prob)
@@ -227,8 +231,21 @@ def synthesize(
         sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False)
         note = (note + "; " if note else "") + f"K_0 without the H2 constraints (with them: {first})"
         say(f"note: {note}")
+    if not sol.status.ok and len(spec.hinf) > 1:
+        sol, prob, ta, reference, extra = _initial_by_relaxation(
+            spec, dd, solve_step, reference, say, fail, first=sol)
+        note = (note + "; " if note else "") + extra
     if not sol.status.ok:
         fail(sol, prob, "the initial (plain-form H-infinity) problem")
+    # Re-centre: the plain form's feasible set is a conservative inner part of the true one; the
+    # phase-aligned feasibility problem around K_0 is larger and its interior-point solution more
+    # central (lower levels, a better linearisation point for the first H2 step).
+    for _ in range(center_rounds):
+        sol_c, prob_c, ta_c, _ = solve_step("initial", Reference(param, sol.theta), with_objective=False,
+                                            with_h2_constraints=bool(spec.h2))
+        if not sol_c.status.ok:
+            break
+        sol, prob, ta = sol_c, prob_c, ta + ta_c
     record("initial", sol, prob, ta, note)
     theta = sol.theta
 
@@ -253,6 +270,51 @@ def synthesize(
     }
     return SynthesisResult(param.controller(theta), theta, tuple(history), spec, param, timing,
                            design_omega=dd.frd.omega, refined_points=added)
+
+
+def _initial_by_relaxation(spec, dd, solve_step, reference, say, fail, *, first, rounds: int = 12):
+    """K_0 when the plain form of all H-infinity constraints is infeasible (it is conservative: a
+    U bound, for instance, then asks Re P~ > |W Delta X| for a phase-unaligned P~).
+
+    Start from the constraints on S alone (plain form), then tighten: every round solves the
+    phase-aligned feasibility problem with each group relaxed to ||W M|| < gamma_g, gamma_g the group's
+    current level; the interior-point solution lies inside the relaxed set, so the levels fall round
+    by round until every gamma_g = 1. A group that stops falling is reported as infeasible.
+    """
+    from dataclasses import replace as _replace
+
+    eps = spec.margin
+    s_only = tuple(c for c in spec.hinf if c.map == "S")
+    if not s_only or len(s_only) == len(spec.hinf):
+        return first, None, 0.0, reference, ""
+    say(f"note: the plain form is {first.status.value}; starting from the S constraints alone")
+    dd_s = DesignData(dd.frd, _replace(spec, hinf=s_only), dd.param, dd.spectra)
+    prob = dd_s.problem(reference, with_objective=False, with_h2_constraints=False)
+    sol = get_backend(first.solver).solve(prob, SolverSettings())
+    if not sol.status.ok:
+        fail(sol, prob, "the initial (plain-form) problem with the S constraints alone")
+    theta = sol.theta
+    levels_prev = None
+    ta = 0.0
+    for rnd in range(rounds):
+        levels = [g.worst for g in dd.group_values(theta)[: len(spec.hinf)]]
+        gam = tuple(max(1.0, w / (1 - 2 * eps)) for w in levels)
+        say(f"    relax round {rnd}: levels " + ", ".join(f"{w:.3g}" for w in levels))
+        if all(g_ == 1.0 for g_ in gam):
+            return sol, prob, ta, reference, f"K_0 by relaxation from the S constraints ({rnd} rounds)"
+        if levels_prev is not None and all(w >= 0.999 * wp for w, wp in zip(levels, levels_prev) if wp > 1):
+            break
+        levels_prev = levels
+        ref = Reference(dd.param, theta)
+        sol, prob, ta, _ = solve_step("initial", ref, with_objective=False, with_h2_constraints=False,
+                                      hinf_relax=gam)
+        if not sol.status.ok:
+            fail(sol, prob, "the initial relaxation step")
+        theta = sol.theta
+    bad = [(c.name, w) for c, w in zip(spec.hinf, levels) if w > 1]
+    raise InfeasibleError(
+        "the initial problem could not meet " + ", ".join(f"'{n}' (best ||W M|| = {w:.3g})" for n, w in bad)
+        + " by relaxation from the S constraints")
 
 
 def _pick(omega_dense: np.ndarray, bad: np.ndarray, omega_design: np.ndarray, max_new: int) -> np.ndarray:

@@ -121,7 +121,7 @@ def design(
     res = synthesize(frd, spec, param, spectra=spectra, iterations=iterations, solver=solver,
                      progress=say, oracle=oracle, settings=settings)
     t_syn = time.perf_counter() - t0
-    say(f"verify: H-infinity bounds on {VERIFY_FACTOR * points} points, closed-loop eigenvalues")
+    say(f"verify: H-infinity bounds on {VERIFY_FACTOR * res.design_omega.size} points, closed-loop eigenvalues")
     t1 = time.perf_counter()
     dense = benchmark_frd(np.union1d(design_grid(VERIFY_FACTOR * res.design_omega.size), res.design_omega))
     ss_checks, dsa, vcm = state_space_checks(res.controller)

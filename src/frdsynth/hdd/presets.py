@@ -6,8 +6,8 @@ in nm. The weights below are our choices where the paper gives only plots:
 * ``paper`` (METHOD section 4): |S| <= 6 dB (DSA) and 9.5 dB (VCM only), |U_vcm| bounded (DSA and VCM
   only, every case), objective d_p + d_f, PZT stroke 3 sigma(y_cp) <= 50 nm averaged over the cases,
   p = 12, 2 H2 steps, equally spaced points up to 25.2 kHz.
-* ``best``: the same loop-shaping bounds without the U bound, RRO added to the objective (through T), a
-  fixed integrator in Y, and more H2 steps.
+* ``best``: the same loop-shaping bounds without the U bound, RRO added to the objective (through T), and
+  6 H2 steps (the true objective still falls by a few per cent per step after 2).
 
 Both add 20 log-spaced points from 5 Hz up to the first equally spaced point: the equally spaced grid's
 first point is 84 Hz at N = 300, and below it the rigid body and d_f (large at low frequency) are
@@ -63,7 +63,7 @@ VCM_ONLY = ("vcm",)
 
 
 def paper_spec() -> Spec:
-    u_bound = Weight.piecewise_db([1000, 3000, 6000, 25200], [26, 20, 6, 6], inverse=True)
+    u_bound = Weight.piecewise_db([1000, 4000, 6000, 25200], [30, 26, 20, 20], inverse=True)
     return Spec(
         hinf=(
             HinfConstraint("S", Weight.bound(2.0), name="Hinf S (DSA) ≤ 6 dB"),
@@ -96,6 +96,6 @@ def get_preset(name: str) -> Preset:
         return Preset("paper", paper_spec(), 12, 2, False,
                       "the paper's constraints and objective (S, U_vcm bounds; d_p + d_f; stroke)")
     if name == "best":
-        return Preset("best", best_spec(), 12, 4, True,
-                      "S bounds, objective d_p + d_f + RRO, stroke, fixed integrator")
+        return Preset("best", best_spec(), 12, 6, False,
+                      "S bounds, objective d_p + d_f + RRO, stroke, 6 H2 steps")
     raise ValidationError(f"unknown preset {name!r}; choose 'paper' or 'best'")

@@ -233,12 +233,12 @@ class Evaluator:
         return self.P_at(reference.theta, A, reference.param)
 
     def violations(self, theta: np.ndarray, reference: "Reference | None",
-                   param: Parametrization | None = None) -> np.ndarray:
+                   param: Parametrization | None = None, hinf_relax=None) -> np.ndarray:
         """Indices of grid points where ``theta`` breaks an H-infinity bound or the Re-condition
         Re(P~ conj Pc) > 0 with respect to ``reference``."""
         bad = np.zeros(self.N, bool)
-        for M in self.hinf_values(theta, param):
-            bad |= np.any(M >= 1.0, axis=0)
+        for M, gam in zip(self.hinf_values(theta, param), hinf_relax or (1.0,) * len(self.spec.hinf)):
+            bad |= np.any(M >= gam, axis=0)
         for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
             P = self.P_at(theta, A, param)
             bad |= np.any(np.real(P * np.conj(self.reference_P(reference, A))) <= 0, axis=0)
@@ -285,9 +285,11 @@ class DesignData(Evaluator):
 
     # ------------------------------------------------------------ the conic problem
     def problem(self, reference: "Reference | None" = None, *,
-                with_objective: bool = True, with_h2_constraints: bool = True) -> ConicProblem:
+                with_objective: bool = True, with_h2_constraints: bool = True,
+                hinf_relax: tuple[float, ...] | None = None) -> ConicProblem:
         """The SOCP linearised at ``reference`` (the current controller: phase-aligned form; a controller
-        of another parametrisation; or None: the plain form, Pc = 1)."""
+        of another parametrisation; or None: the plain form, Pc = 1). ``hinf_relax``: one factor
+        gamma >= 1 per H-infinity constraint, relaxing it to ||W M|| < gamma (the initial phase)."""
         eps = self.spec.margin
         l, N, nt = self.l, self.N, self.nt
         plant_tag = np.repeat(np.arange(l), N)
@@ -300,13 +302,14 @@ class DesignData(Evaluator):
             return Pc_cache[A]
 
         soc: list[SOCBlock] = []
-        for c in self.spec.hinf:
+        relax = hinf_relax or (1.0,) * len(self.spec.hinf)
+        for c, gam in zip(self.spec.hinf, relax):
             A = self.subset(c.actuators)
             P0, Pt = self.P_affine(A)
             pc = Pc(A)
             u = np.conj(pc) / np.abs(pc)
             N0, Nt = self.N_affine(c.map, c.channel, A)
-            W = c.weight.magnitude(self.frd.omega)[None, :]
+            W = c.weight.magnitude(self.frd.omega)[None, :] / gam
             plants = np.array(c.plants if c.plants is not None else range(l))
             h = np.stack([(1 - eps) * np.real(u * P0), np.real(W * N0), np.imag(W * N0)], axis=-1)
             G = -np.stack(

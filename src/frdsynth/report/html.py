@@ -74,7 +74,6 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     page = _page(data, dpi=dpi, now=now or datetime.now(timezone.utc))
     path = FsPath(out_dir) / REPORT_FILE
     atomic_write_text(path, page)
-    path.chmod(0o644)  # the temporary file behind the atomic write is private; a report is to be shared
     return path
 
 

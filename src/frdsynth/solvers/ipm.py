@@ -302,7 +302,6 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
             status = Status.NUMERICAL_ERROR
             break
     hist["kkt_workspace_bytes"] = kkt.workspace_bytes
-    kkt.close()
     return status, it, k, hist
 
 
@@ -325,8 +324,7 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
     dual_soc: list[np.ndarray] = [np.zeros((b.count, b.dim)) for b in problem.soc]
     for gr in data.groups:
         zc = data.cone_view(z, gr)
-        for i, a, cnt in gr.members:
-            dual_soc[i] = zc[:, a : a + cnt].T / data.cone_scale[i][:, None]
+        dual_soc[gr.block] = zc.T / gr.sig[:, None]
     dual_linear: list[np.ndarray] = [np.zeros(b.rows) for b in problem.linear]
     for i, a, cnt in data.lin_members:
         dual_linear[i] = z[a : a + cnt] / data.row_scale[a : a + cnt]

@@ -1,17 +1,15 @@
 """The scaled problem in the layout the structured interior-point method works on.
 
-The SOC blocks of a ConicProblem are merged into one group per cone dimension (d = 3 and d = 4 in the
-synthesis), scaled once while they are copied, so the solver holds exactly one scaled copy of the big
-coefficient arrays. Within a group everything is stored component-major, G as (d, K, n_theta) and cone
-vectors as (d, K): every per-cone operation is then a handful of contiguous length-K array operations
-(the cone-major (K, d) layout made them strided and about twice as slow). The slack and dual vectors are
-flat arrays in the row order
+The diagonal scaling is the one of ``problem.scaling.equilibrate`` (same passes, same formulas), computed
+from per-cone column sums, and it is never applied to the big (K, d, n_theta) arrays: the solver keeps
+the problem's own G of every SOC block and applies the column scaling d_theta and the cone scaling sigma
+on the fly (a scaled copy is 0.8-1.6 GB at N = 10000). Each SOC block is one cone group. Cone vectors are
+stored component-major, (d, K) per group, so per-cone operations are a few contiguous length-K array
+operations. The slack and dual vectors are flat arrays in the row order
 
     [zero rows, nonnegative rows, SOC group 1 (d_1 * K_1, component-major), SOC group 2, ...]
 
-and the decision vector is x = (theta, gamma) as in ConicProblem. The diagonal scaling is the one of
-``problem.scaling.equilibrate`` (same passes, same formulas), computed from per-cone column sums instead of
-intermediate scaled copies, because at N = 10000 every copy of G is 0.8-1.5 GB.
+and the decision vector is x = (theta, gamma), scaled (x = d * x'), as in ConicProblem.
 """
 
 from __future__ import annotations
@@ -30,23 +28,24 @@ def _safe(x: np.ndarray) -> np.ndarray:
 
 @dataclass
 class ConeGroup:
-    """All cones of one dimension. ``G`` (d, K, n_theta), ``h`` and ``g`` (d, K) scaled; ``gidx`` (K,)
-    the gamma entry of each cone (0 with a zero ``g`` row where the cone has none); ``has_gamma`` (K,);
-    ``offset`` the position of the group in the flat slack vector; ``members`` the (block index, first
-    cone, count) of every original block merged into it."""
+    """The cones of one SOC block. ``G`` (K, d, n_theta) is the block's own, unscaled array: the scaled
+    cone k is G_k diag(d_theta) / sig_k. ``h`` and ``g`` (d, K) are scaled; ``gidx`` (K,) the gamma
+    entry of each cone (0 with a zero ``g`` column where the cone has none); ``has_gamma`` (K,);
+    ``offset`` the position of the group in the flat slack vector; ``block`` its index in problem.soc."""
 
     dim: int
     G: np.ndarray
+    sig: np.ndarray
     h: np.ndarray
     g: np.ndarray
     gidx: np.ndarray
     has_gamma: np.ndarray
     offset: int
-    members: list[tuple[int, int, int]]
+    block: int
 
     @property
     def count(self) -> int:
-        return self.G.shape[1]
+        return self.G.shape[0]
 
     @property
     def rows(self) -> int:
@@ -95,7 +94,8 @@ class StructuredData:
 
     @property
     def nbytes(self) -> int:
-        return sum(gr.G.nbytes + gr.h.nbytes + gr.g.nbytes for gr in self.groups)
+        """Bytes this object allocated (the cone coefficient arrays G are the problem's, shared)."""
+        return sum(gr.h.nbytes + gr.g.nbytes + gr.sig.nbytes for gr in self.groups)
 
     def h_flat(self) -> np.ndarray:
         return np.concatenate([self.h_lin] + [gr.h.ravel() for gr in self.groups])
@@ -106,33 +106,36 @@ class StructuredData:
             (gr.dim, gr.count) + v.shape[1:]
         )
 
-    # ---- the constraint matrix (s = h - G x): products with columns of vectors -------------------
+    # ---- the scaled constraint matrix (s = h - G x): products with columns of vectors ----------------
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """G x for x (n, r); returns (m, r)."""
-        nt = self.n_theta
+        nt, mL = self.n_theta, self.m_lin
         out = np.empty((self.m, x.shape[1]))
-        th, ga = x[:nt], x[nt:]
-        if self.m_lin:
-            out[: self.m_lin] = self.L_theta @ th + self.L_gamma @ ga
+        th, ga = self.d_theta[:, None] * x[:nt], x[nt:]
+        if mL:
+            out[:mL] = self.L_theta @ x[:nt] + self.L_gamma @ ga
         for gr in self.groups:
+            y = (gr.G.reshape(gr.rows, nt) @ th).reshape(gr.count, gr.dim, -1)
             v = self.cone_view(out, gr)
-            v[...] = (gr.G.reshape(gr.rows, nt) @ th).reshape(gr.dim, gr.count, -1)
+            np.divide(y.transpose(1, 0, 2), gr.sig[None, :, None], out=v)
             if gr.has_gamma.any():
                 v += gr.g[:, :, None] * ga[gr.gidx][None, :, :]
         return out
 
     def rmatvec(self, z: np.ndarray) -> np.ndarray:
         """G^T z for z (m, r); returns (n, r)."""
-        nt = self.n_theta
+        nt, mL = self.n_theta, self.m_lin
         out = np.zeros((self.n, z.shape[1]))
-        if self.m_lin:
-            zl = z[: self.m_lin]
-            out[:nt] += self.L_theta.T @ zl
-            out[nt:] += self.L_gamma.T @ zl
+        if mL:
+            out[:nt] += self.L_theta.T @ z[:mL]
+            out[nt:] += self.L_gamma.T @ z[:mL]
+        acc = np.zeros((nt, z.shape[1]))
         for gr in self.groups:
             zc = self.cone_view(z, gr)
-            out[:nt] += gr.G.reshape(gr.rows, nt).T @ zc.reshape(gr.rows, -1)
+            zk = np.ascontiguousarray((zc / gr.sig[None, :, None]).transpose(1, 0, 2))
+            acc += gr.G.reshape(gr.rows, nt).T @ zk.reshape(gr.rows, -1)
             self.add_gamma_part(out[nt:], gr, zc)
+        out[:nt] += self.d_theta[:, None] * acc
         return out
 
     @staticmethod
@@ -209,33 +212,24 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         lin_members.append((i, off, b.rows))
         off += b.rows
 
-    # SOC groups, one scaled copy
+    # one cone group per SOC block; G stays the problem's own array
     groups, offset = [], 0
     in_cone = np.zeros(ng, dtype=bool)
-    for dim in sorted({b.dim for b in soc if b.count}):
-        idx = [i for i, b in enumerate(soc) if b.dim == dim and b.count]
-        K = sum(soc[i].count for i in idx)
-        G = np.empty((dim, K, nt))
-        h = np.empty((dim, K))
+    for i, b in enumerate(soc):
+        if not b.count:
+            continue
+        K, dim = b.count, b.dim
+        G = np.ascontiguousarray(b.G, dtype=float)
+        h = np.ascontiguousarray((b.h / sig[i][:, None]).T)
         g = np.zeros((dim, K))
         gidx = np.zeros(K, dtype=np.int64)
         has = np.zeros(K, dtype=bool)
-        members, a = [], 0
-        for i in idx:
-            b = soc[i]
-            e = a + b.count
-            for j in range(dim):
-                np.multiply(b.G[:, j, :], d_theta[None, :], out=G[j, a:e])
-                G[j, a:e] /= sig[i][:, None]
-            h[:, a:e] = (b.h / sig[i][:, None]).T
-            if b.g is not None:
-                g[:, a:e] = (b.g * (d_gamma[b.gamma_index] / sig[i])[:, None]).T
-                gidx[a:e] = b.gamma_index
-                has[a:e] = np.any(b.g != 0, axis=1)
-            members.append((i, a, b.count))
-            a = e
+        if b.g is not None:
+            g[...] = (b.g * (d_gamma[b.gamma_index] / sig[i])[:, None]).T
+            gidx[...] = b.gamma_index
+            has[...] = np.any(b.g != 0, axis=1)
         in_cone[gidx[has]] = True
-        groups.append(ConeGroup(dim, G, h, g, gidx, has, offset, members))
+        groups.append(ConeGroup(dim, G, sig[i], h, g, gidx, has, offset, i))
         offset += K * dim
     return StructuredData(
         n_theta=nt,

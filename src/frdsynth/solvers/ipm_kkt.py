@@ -28,55 +28,42 @@ from .ipm_cones import NTScaling
 from .ipm_data import StructuredData
 
 _CHUNK_BYTES = 2**20  # per-chunk temporaries stay in cache (measured: 1-2 MB best, 8 MB 40 % slower)
-_WORKERS = 1  # threads (numpy and BLAS release the GIL) measured no faster on the 2-core test box
-
-
-class _Workspace:
-    """Per-thread buffers and accumulators of the chunk kernel."""
-
-    def __init__(self, chunk: int, maxdim: int, nt: int) -> None:
-        self.X = np.empty(chunk * maxdim * nt)
-        self.T = np.empty(chunk * nt)
-        self.q = np.empty(chunk * nt)
-        self.b = np.empty(chunk * nt)
-        self.S = np.zeros((nt, nt), order="F")
-        self.out = None
-
-    @property
-    def nbytes(self) -> int:
-        return self.X.nbytes + 3 * self.T.nbytes
 
 
 class _GroupFactors:
-    """Per-cone coefficients of X_k = (I - beta ghat ghat^T) W^{-1} G_k for one group, (d, K) arrays:
-    W^{-1} G = c0 * G + c1 (Ju^T G) with c0 = -J / eta, c1 = Ju / (eta (1 + w_0)), Ju = J (w + e)."""
+    """Per-cone coefficients, (d, K), of X_k = (I - beta ghat ghat^T) W^{-1} G'_k for one group, with
+    G'_k = G_k diag(d_theta) / sig_k the scaled cone: X_k = Xraw_k diag(d_theta) and
+
+        Xraw_k = c0 * G_k + c1 (Ju^T G_k) - bg (v^T G_k),
+
+    W^{-1} = (-J + Ju Ju^T / (1 + w_0)) / eta, Ju = J (w + e); c0 = -J / (eta sig), c1 = Ju / (eta sig
+    (1 + w_0)); ghat = W^{-1} g, v = W^{-1} ghat / sig, bg = beta ghat."""
 
     def __init__(self, gr, sc: NTScaling, delta: float) -> None:
         K, d = gr.count, gr.dim
         w0 = sc.w[0]
-        inv_eta = 1.0 / sc.eta
+        f = 1.0 / (sc.eta * gr.sig)
         self.Ju = -sc.w
         self.Ju[0] = 1.0 + w0
         self.c0 = np.empty((d, K))
-        self.c0[0] = -inv_eta
-        self.c0[1:] = inv_eta
-        self.c1 = self.Ju * (inv_eta / (1.0 + w0))
+        self.c0[0] = -f
+        self.c0[1:] = f
+        self.c1 = self.Ju * (f / (1.0 + w0))
         self.with_gamma = bool(gr.has_gamma.any())
         if self.with_gamma:
             ghat = sc.apply_inv(gr.g)
             self.a = np.einsum("dk,dk->k", ghat, ghat)
             with np.errstate(divide="ignore", invalid="ignore"):
                 beta = np.where(self.a > 0, (1.0 - np.sqrt(delta / (self.a + delta))) / self.a, 0.0)
-            # b = G^T W^{-1} ghat is the theta column of the cone's gamma entry
-            self.v = sc.apply_inv(ghat)
+            # v^T G'_k is the theta column of the cone's gamma entry (before diag(d_theta))
+            self.v = sc.apply_inv(ghat) / gr.sig
             self.bg = beta * ghat
 
 
 class KKTSystem:
     """Factorise once per iteration (``factor``), then ``solve`` for any number of right-hand sides."""
 
-    def __init__(self, data: StructuredData, *, delta: float = 1e-9, refine_steps: int = 3,
-                 workers: int = _WORKERS) -> None:
+    def __init__(self, data: StructuredData, *, delta: float = 1e-9, refine_steps: int = 3) -> None:
         self.data = data
         self.delta = delta
         self.refine_steps = refine_steps
@@ -87,68 +74,49 @@ class KKTSystem:
         self.cone_gamma = ~data.free
         maxdim = max((gr.dim for gr in data.groups), default=1)
         self.chunk = max(128, _CHUNK_BYTES // (8 * maxdim * max(nt, 1)))
-        total = sum(gr.count for gr in data.groups)
-        self.workers = max(1, min(workers, -(-total // self.chunk)))
-        self._ws = [_Workspace(self.chunk, maxdim, nt) for _ in range(self.workers)]
-        self._pool = None
+        self._X = np.empty(self.chunk * maxdim * nt)
+        self._T = np.empty(self.chunk * nt)
+        self._q = np.empty(self.chunk * nt)
+        self._b = np.empty(self.chunk * nt)
         self.scalings: list[NTScaling] = []
         self.wl2 = np.zeros(data.m_lin)
 
     @property
     def workspace_bytes(self) -> int:
-        return self.B.nbytes + sum(w.nbytes for w in self._ws)
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        return self.B.nbytes + self._X.nbytes + 3 * self._T.nbytes
 
     # ------------------------------------------------------------------------------------------------
-    def _chunk(self, ws: _Workspace, gr, f: _GroupFactors, lo: int, hi: int, lc) -> None:
+    def _chunk(self, S, gr, f: _GroupFactors, lo: int, hi: int, lc, out):
+        """Add chunk [lo, hi) of group ``gr`` to S (Xraw^T Xraw), B and ``out`` (Graw^T lc)."""
         nt, d, k = self.data.n_theta, gr.dim, hi - lo
-        Gc = gr.G[:, lo:hi]
-        X = ws.X[: d * k * nt].reshape(d, k, nt)
-        T = ws.T[: k * nt].reshape(k, nt)
-        q = ws.q[: k * nt].reshape(k, nt)
-        np.multiply(Gc[0], f.Ju[0, lo:hi, None], out=q)
+        Gc = gr.G[lo:hi]
+        X = self._X[: d * k * nt].reshape(d, k, nt)
+        T = self._T[: k * nt].reshape(k, nt)
+        q = self._q[: k * nt].reshape(k, nt)
+        np.multiply(Gc[:, 0], f.Ju[0, lo:hi, None], out=q)
         for j in range(1, d):
-            np.multiply(Gc[j], f.Ju[j, lo:hi, None], out=T)
+            np.multiply(Gc[:, j], f.Ju[j, lo:hi, None], out=T)
             q += T
         if f.with_gamma:
-            b = ws.b[: k * nt].reshape(k, nt)
-            np.multiply(Gc[0], f.v[0, lo:hi, None], out=b)
+            b = self._b[: k * nt].reshape(k, nt)
+            np.multiply(Gc[:, 0], f.v[0, lo:hi, None], out=b)
             for j in range(1, d):
-                np.multiply(Gc[j], f.v[j, lo:hi, None], out=T)
+                np.multiply(Gc[:, j], f.v[j, lo:hi, None], out=T)
                 b += T
         for j in range(d):
-            np.multiply(Gc[j], f.c0[j, lo:hi, None], out=X[j])
+            np.multiply(Gc[:, j], f.c0[j, lo:hi, None], out=X[j])
             np.multiply(q, f.c1[j, lo:hi, None], out=T)
             X[j] += T
             if f.with_gamma:
                 np.multiply(b, f.bg[j, lo:hi, None], out=T)
                 X[j] -= T
-        ws.S = dsyrk(1.0, X.reshape(d * k, nt).T, beta=1.0, c=ws.S, trans=0, lower=0, overwrite_c=1)
+        S = dsyrk(1.0, X.reshape(d * k, nt).T, beta=1.0, c=S, trans=0, lower=0, overwrite_c=1)
         if f.with_gamma:
             has = gr.has_gamma[lo:hi]
-            self.B[gr.gidx[lo:hi][has]] = b[has]  # rows are disjoint across chunks
+            self.B[gr.gidx[lo:hi][has]] = b[has] * self.data.d_theta
         if lc is not None:
-            for j in range(d):
-                ws.out += Gc[j].T @ lc[j, lo:hi]
-
-    def _run_chunks(self, tasks) -> None:
-        def work(i):
-            for t in tasks[i :: self.workers]:
-                self._chunk(self._ws[i], *t)
-
-        if self.workers == 1:
-            work(0)
-            return
-        if self._pool is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="ipm-kkt")
-        for fut in [self._pool.submit(work, i) for i in range(self.workers)]:
-            fut.result()
+            out += Gc.reshape(k * d, nt).T @ lc[lo:hi].reshape(k * d, -1)
+        return S
 
     def factor(self, scalings: list[NTScaling], wl2: np.ndarray, left: np.ndarray | None = None) -> np.ndarray | None:
         """Form and factorise the reduced matrix for cone scalings ``scalings`` (one per group) and
@@ -157,30 +125,28 @@ class KKTSystem:
         data, delta = self.data, self.delta
         nt = data.n_theta
         self.scalings, self.wl2 = scalings, wl2
-        for ws in self._ws:
-            ws.S[...] = 0.0
-            ws.out = None if left is None else np.zeros((nt, left.shape[1]))
-        tasks, factors = [], []
+        S = np.zeros((nt, nt), order="F")
+        out = None if left is None else np.zeros((data.n, left.shape[1]))
+        acc = None if left is None else np.zeros((nt, left.shape[1]))
         for gr, sc in zip(data.groups, scalings):
             f = _GroupFactors(gr, sc, delta)
-            factors.append(f)
-            lc = None if left is None else data.cone_view(left, gr)
-            tasks += [(gr, f, lo, min(gr.count, lo + self.chunk), lc) for lo in range(0, gr.count, self.chunk)]
-        self._run_chunks(tasks)
-        S = sum(ws.S for ws in self._ws)
-        out = None
-        if left is not None:
-            out = np.zeros((data.n, left.shape[1]))
-            out[:nt] = sum(ws.out for ws in self._ws)
-            if data.m_lin:
-                out[:nt] += data.L_theta.T @ left[: data.m_lin]
-                out[nt:] += data.L_gamma.T @ left[: data.m_lin]
-        for gr, f in zip(data.groups, factors):
+            lc = None
+            if left is not None:
+                # cone-major copy of left / sig, to meet G's (K, d, n) rows
+                lc = np.ascontiguousarray((data.cone_view(left, gr) / gr.sig[None, :, None]).transpose(1, 0, 2))
+            for lo in range(0, gr.count, self.chunk):
+                S = self._chunk(S, gr, f, lo, min(gr.count, lo + self.chunk), lc, acc)
             if f.with_gamma:
                 self.Dg[gr.gidx[gr.has_gamma]] = f.a[gr.has_gamma] + delta
             if left is not None:
                 data.add_gamma_part(out[nt:], gr, data.cone_view(left, gr))
+        if left is not None:
+            out[:nt] += data.d_theta[:, None] * acc
+            if data.m_lin:
+                out[:nt] += data.L_theta.T @ left[: data.m_lin]
+                out[nt:] += data.L_gamma.T @ left[: data.m_lin]
         S = np.triu(S) + np.triu(S, 1).T
+        S *= np.outer(data.d_theta, data.d_theta)
         self.Dg[data.free] = 1.0
         self.Dinv = np.where(self.cone_gamma, 1.0 / self.Dg, 0.0)
         self._assemble(S)
@@ -262,52 +228,8 @@ class KKTSystem:
             data.cone_view(dz, gr)[...] += sc.apply_inv_sq(data.cone_view(gdx, gr))
         return dx, dz, gdx
 
-    # ---- products with G, split over the worker threads -------------------------------------------
-    def _pool_map(self, fn, parts):
-        if self.workers == 1 or len(parts) == 1:
-            return [fn(p) for p in parts]
-        if self._pool is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="ipm-kkt")
-        return list(self._pool.map(fn, parts))
-
-    def _row_parts(self, gr):
-        step = -(-gr.rows // self.workers)
-        return [(lo, min(gr.rows, lo + step)) for lo in range(0, gr.rows, step)]
-
     def matvec(self, x: np.ndarray) -> np.ndarray:
-        """G x for x (n, r), (m, r)."""
-        data = self.data
-        nt, mL = data.n_theta, data.m_lin
-        out = np.empty((data.m, x.shape[1]))
-        th, ga = x[:nt], x[nt:]
-        if mL:
-            out[:mL] = data.L_theta @ th + data.L_gamma @ ga
-        for gr in data.groups:
-            G2 = gr.G.reshape(gr.rows, nt)
-            o2 = out[mL + gr.offset : mL + gr.offset + gr.rows]
-
-            def part(rng, G2=G2, o2=o2):
-                np.matmul(G2[rng[0] : rng[1]], th, out=o2[rng[0] : rng[1]])
-
-            self._pool_map(part, self._row_parts(gr))
-            if gr.has_gamma.any():
-                data.cone_view(out, gr)[...] += gr.g[:, :, None] * ga[gr.gidx][None, :, :]
-        return out
+        return self.data.matvec(x)
 
     def rmatvec(self, z: np.ndarray) -> np.ndarray:
-        """G^T z for z (m, r), (n, r)."""
-        data = self.data
-        nt, mL = data.n_theta, data.m_lin
-        out = np.zeros((data.n, z.shape[1]))
-        if mL:
-            out[:nt] += data.L_theta.T @ z[:mL]
-            out[nt:] += data.L_gamma.T @ z[:mL]
-        for gr in data.groups:
-            G2 = gr.G.reshape(gr.rows, nt)
-            z2 = z[mL + gr.offset : mL + gr.offset + gr.rows]
-            for p in self._pool_map(lambda rng: G2[rng[0] : rng[1]].T @ z2[rng[0] : rng[1]], self._row_parts(gr)):
-                out[:nt] += p
-            data.add_gamma_part(out[nt:], gr, data.cone_view(z, gr))
-        return out
+        return self.data.rmatvec(z)
