@@ -11,11 +11,13 @@ from frdsynth.spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 TS = 1e-3
 
 
-def random_plants(n_plants: int, n_freq: int, *, channels=("a", "b"), seed: int = 0, rigid: bool = False):
+def random_plants(n_plants: int, n_freq: int, *, channels=("a", "b"), seed: int = 0, rigid: bool = False,
+                  omega=None):
     """Stable discrete plants k (1 - p)^2 / (1 - p z^-1)^2 per channel with spread gains and poles; with
     ``rigid`` the first channel is a double integrator 0.05 z^-1 / (1 - z^-1)^2 (poles at z = 1)."""
     rng = np.random.default_rng(seed)
-    omega = np.linspace(0.02, 1.0, n_freq) * np.pi / TS
+    if omega is None:
+        omega = np.linspace(0.02, 1.0, n_freq) * np.pi / TS
     zi = np.exp(-1j * omega * TS)
     resp = np.zeros((n_plants, len(channels), n_freq), complex)
     for i in range(n_plants):
@@ -42,3 +44,14 @@ def small_problem(n_plants=3, n_freq=30, *, rigid=False, order=4, seed=0, with_h
     )
     param = Parametrization(order, frd.channel_names, TS)
     return frd, spec, param, spectra
+
+
+def oracle_for(n_plants=3, *, rigid=False, seed=0):
+    """The same plants and spectra on any grid (a model), for refinement and dense verification."""
+    def oracle(omega):
+        frd = random_plants(n_plants, omega.size, seed=seed, rigid=rigid, omega=omega)
+        return frd, {
+            "lowpass": Spectrum(omega, 1.0 / np.abs(1 + 1j * omega / (0.1 * np.pi / TS))[None, :], "lowpass"),
+            "flat": Spectrum(omega, np.full((1, omega.size), 0.3), "flat"),
+        }
+    return oracle

@@ -12,7 +12,7 @@ from frdsynth.spec import HinfConstraint, Spec, Weight
 from frdsynth.synthesis import synthesize
 from frdsynth.verify import verify_design, winding_numbers
 
-from _synth_shared import random_plants, small_problem
+from _synth_shared import oracle_for, random_plants, small_problem
 
 
 @pytest.mark.parametrize("solver", ["clarabel", "ipm"])
@@ -77,11 +77,25 @@ def test_fixed_factors_are_kept():
 def test_integrator_design_bootstraps_and_is_stable():
     frd, spec, param0, spectra = small_problem(n_plants=2, n_freq=80, order=5, rigid=True)
     param = Parametrization(5, frd.channel_names, frd.Ts, fixed_den=INTEGRATOR)
-    res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
+    oracle = oracle_for(2, rigid=True)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2, oracle=oracle)
     den = res.controller.den
     assert np.polyval(den[::-1], 1.0) == pytest.approx(0.0, abs=1e-10)
-    ver = verify_design(res.theta, spec, param, dense_frd=frd, design_points=frd.omega.size)
+    dense, _ = oracle(np.linspace(frd.omega[0], frd.omega[-1], 20 * res.design_omega.size))
+    ver = verify_design(res.theta, spec, param, dense_frd=dense, design_points=res.design_omega.size)
     assert ver.passed, ver.summary()
+
+
+def test_coarse_grid_failure_is_caught_by_verification():
+    """Without a model to refine the grid, the same design's slow controller dynamics turn P~ between
+    two grid points; verification on the grid must not call that stable."""
+    frd, spec, param0, spectra = small_problem(n_plants=2, n_freq=80, order=5, rigid=True)
+    param = Parametrization(5, frd.channel_names, frd.Ts, fixed_den=INTEGRATOR)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
+    dense, _ = oracle_for(2, rigid=True)(np.linspace(frd.omega[0], frd.omega[-1], 4000))
+    exact = verify_design(res.theta, spec, param, dense_frd=dense, design_points=frd.omega.size)
+    on_grid = verify_design(res.theta, spec, param, dense_frd=frd, design_points=frd.omega.size)
+    assert not on_grid.passed or exact.passed
 
 
 def test_high_order_conversion_is_accurate():
