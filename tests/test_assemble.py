@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frdsynth.problem.assemble import DesignData, Reference, trapezoid_weights
+from frdsynth.problem.assemble import DesignData, Evaluator, Reference, trapezoid_weights
 from frdsynth.solvers.base import SolverSettings, get_backend
 
 from _synth_shared import small_problem
@@ -75,15 +75,24 @@ def lmi_optimum(frd, spec, param, spectra, reference):
     obj = sum(cp.sum(h2_sum(t) @ w) / l for t in spec.objective)
     for h in spec.h2:
         cons.append(sum(cp.sum(h2_sum(t) @ w) / l for t in h.terms) <= h.bound)
-    # the DC anchor, P~(1) >= dc_floor with G~(1) extrapolated from the two lowest points
-    w1, w2 = frd.omega[0] ** 2, frd.omega[1] ** 2
-    Gt = frd.response * delta
-    gdc = (Gt[:, :, 0].real * w2 - Gt[:, :, 1].real * w1) / (w2 - w1)
+    # below the grid (data of the problem, taken from the assembly): the DC anchor P~(1) >= dc_floor and
+    # the Re-condition at the extrapolated low-frequency points
+    ev = Evaluator(frd, spec, param, spectra)
     dY = 0.0 if spec.poles_at_one else 1.0
+    zl = ev.zi_low
+    Yl = 1 + (zl[:, None] ** np.arange(1, p + 1)) @ y
+    Xl = [(zl[:, None] ** np.arange(p + 1)) @ x[j] for j in range(n)]
     for act in sorted({allc if c.actuators is None else tuple(frd.channel_names.index(a) for a in c.actuators)
                        for c in spec.hinf}):
         for i in range(l):
-            cons.append(dY * (1 + cp.sum(y)) + sum(gdc[i, j] * cp.sum(x[j]) for j in act) >= spec.dc_floor)
+            cons.append(dY * (1 + cp.sum(y)) + sum(ev.Gt_dc[i, j] * cp.sum(x[j]) for j in act) >= spec.dc_floor)
+            Pl = cp.multiply(ev.delta_low, Yl) + sum(cp.multiply(ev.Gt_low[i, j], Xl[j]) for j in act)
+            if reference is None:
+                ul = np.ones(zl.size)
+            else:
+                ul = np.conj(ev.P_low_at(reference.theta, act, reference.param)[i])
+                ul = ul / np.abs(ul)
+            cons.append(cp.real(cp.multiply(ul, Pl)) >= 0)
     prob = cp.Problem(cp.Minimize(obj), cons)
     prob.solve(solver="CLARABEL", tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9)
     assert prob.status in ("optimal", "optimal_inaccurate"), prob.status

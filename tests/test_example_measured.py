@@ -9,6 +9,7 @@ then check the result independently of the package's own verification.
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +27,16 @@ S_BOUND_DB = 6.0  # spec.toml, [[hinf]] "|S| <= 6 dB"
 
 
 def _make_data():
-    spec = importlib.util.spec_from_file_location("flexible_stage_make_data", EXAMPLE / "make_data.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    name = "flexible_stage_make_data"
+    if name not in sys.modules:  # dataclasses need their module registered while it executes
+        spec = importlib.util.spec_from_file_location(name, EXAMPLE / "make_data.py")
+        sys.modules[name] = importlib.util.module_from_spec(spec)
+        keep, sys.dont_write_bytecode = sys.dont_write_bytecode, True  # no __pycache__ in examples/
+        try:
+            spec.loader.exec_module(sys.modules[name])
+        finally:
+            sys.dont_write_bytecode = keep
+    return sys.modules[name]
 
 
 @pytest.fixture(scope="module", params=["ipm", "clarabel"])
@@ -63,7 +70,7 @@ def test_design_verified(design):
     assert ver["passed"] is True
     assert all(c["passed"] for c in ver["checks"])
     stability = [c for c in ver["checks"] if "winding number" in c["name"]]
-    assert [c["name"] for c in stability] == ["stability [force] (winding number)"]  # the only subset
+    assert [c["name"] for c in stability] == ["stability [motor] (winding number)"]  # the only subset
     assert output.count("check: pass") == len(ver["checks"])
     assert metrics["settings"]["measured_points"] == 5000
     assert metrics["settings"]["measured_points"] >= 19 * metrics["settings"]["design_points"]

@@ -224,28 +224,19 @@ def test_max_iterations_status():
 
 # ---- the real benchmark problems (METHOD section 9's paper design) ------------------------------------
 def _paper_problems(points: int):
-    """K_0 and the first H2 step of the paper design (p = 12), the H2 step linearised at the IPM's K_0.
-
-    The specification repeats ``benchmarks/bench_solvers.py``; both should use the lead's preset once
-    the package has one."""
+    """K_0 and the first H2 step of the paper preset (p = 12) on its grid, the H2 step linearised at the
+    IPM's K_0."""
     from frdsynth.hdd import params as P
-    from frdsynth.hdd.disturbances import disturbance_spectra
-    from frdsynth.hdd.lifting import benchmark_frd, design_grid
+    from frdsynth.hdd.design import oracle
+    from frdsynth.hdd.lifting import CHANNELS
+    from frdsynth.hdd.presets import get_preset, preset_grid
     from frdsynth.parametrization import Parametrization
     from frdsynth.problem.assemble import DesignData, Reference
-    from frdsynth.spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 
-    omega = design_grid(points)
-    frd = benchmark_frd(omega)
-    stroke = tuple(H2Term("Y", s, channel="pzt") for s in ("d_p", "d_f", "rro"))
-    spec = Spec(
-        hinf=(HinfConstraint("S", Weight.bound(2.0)), HinfConstraint("S", Weight.bound(3.0), actuators=("vcm",))),
-        objective=(H2Term("S", "d_p"), H2Term("S", "d_f"), H2Term("T", "rro")),
-        h2=(H2Constraint(stroke, (50 / 3) ** 2),),
-        poles_at_one=2,
-    )
-    param = Parametrization(12, frd.channel_names, P.TS)
-    dd = DesignData(frd, spec, param, disturbance_spectra(omega))
+    pre = get_preset("paper")
+    frd, spectra = oracle(preset_grid(points))
+    param = Parametrization(pre.order, CHANNELS, P.TS)
+    dd = DesignData(frd, pre.spec, param, spectra)
     k0 = dd.problem(None, with_objective=False, with_h2_constraints=False)
     theta0 = _solve("ipm", k0).theta
     return k0, dd.problem(Reference(param, theta0))
@@ -264,11 +255,11 @@ def _compare_real(points: int):
 
 
 def test_paper_problems_n300():
-    pytest.importorskip("frdsynth.problem.assemble")
+    pytest.importorskip("frdsynth.hdd.presets")
     _compare_real(300)
 
 
 @pytest.mark.slow
 def test_paper_problems_n3000():
-    pytest.importorskip("frdsynth.problem.assemble")
+    pytest.importorskip("frdsynth.hdd.presets")
     _compare_real(3000)

@@ -106,7 +106,7 @@ def synthesize(
     oracle: Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]] | None = None,
     refine_factor: int = 20,
     dense_omega: np.ndarray | None = None,
-    max_refine: int = 4,
+    max_refine: int = 8,
     max_new: int = 60,
     center_rounds: int = 1,
 ) -> SynthesisResult:

@@ -56,7 +56,7 @@ def design_from_files(
     order: int | None = None,
     iterations: int | None = None,
     design_points: int | None = None,
-    solver: str = "ipm",
+    solver: str | None = None,
     progress: Callable[[str], None] | None = None,
     settings: SolverSettings | None = None,
 ) -> MeasuredDesign:
@@ -70,6 +70,7 @@ def design_from_files(
     iterations = sf.options.get("iterations", 2) if iterations is None else iterations
     design_points = design_points or sf.options.get("design_points")
     integrator = sf.options.get("integrator", False)
+    solver = solver or sf.options.get("solver", "ipm")
     param = Parametrization(order, full.channel_names, full.Ts, fixed_den=INTEGRATOR if integrator else np.ones(1))
     frd = subsample(full, design_points) if design_points else full
     spectra = sf.spectra(frd.omega, frd.n_plants)

@@ -29,8 +29,8 @@ def _write_outputs(out: FsPath, controller, metrics: dict, passed: bool) -> FsPa
 
 
 def _solver_opts(f):
-    f = click.option("--solver", type=click.Choice(["ipm", "clarabel"]), default="ipm", show_default=True,
-                     help="Conic solver backend.")(f)
+    f = click.option("--solver", type=click.Choice(["ipm", "clarabel"]), default=None,
+                     help="Conic solver backend [default: the spec's, else ipm].")(f)
     f = click.option("--verbose", is_flag=True, help="One line per interior-point iteration.")(f)
     return f
 
@@ -59,7 +59,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
     res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
-                 spec_file=spec_file, solver=solver, progress=_echo, settings=_settings(verbose))
+                 spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose))
     example = simulate_example() if res.sim is not None else None
     metrics = metrics_dict(res, example=example)
     out = FsPath(out_dir)
@@ -90,7 +90,8 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
 
 @main.command("design")
 @click.option("--frd", "frd_files", multiple=True, required=True,
-              help="FRD file(s): CSV (one per plant), .npz, .mat; repeat for several plants.")
+              help="FRD file(s): CSV (one per plant), .npz, .mat; --frd a.csv b.csv ... or repeated.")
+@click.argument("more_frd", nargs=-1)
 @click.option("--spec", "spec_file", required=True, help="The TOML specification.")
 @click.option("--ts", "Ts", type=float, default=None, help="Sampling time in s (required for CSV).")
 @click.option("--order", type=int, default=None, help="Controller order p (default: the spec's, or 8).")
@@ -99,11 +100,11 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
               help="Design on this many of the measured frequencies; verify on all of them.")
 @click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
 @_solver_opts
-def design_cmd(frd_files, spec_file, Ts, order, iterations, design_points, out_dir, solver, verbose):
+def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, out_dir, solver, verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
     from ..workflow import design_from_files
 
-    res = design_from_files(list(frd_files), spec_file, Ts=Ts, order=order, iterations=iterations,
+    res = design_from_files(list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order, iterations=iterations,
                             design_points=design_points, solver=solver, progress=_echo,
                             settings=_settings(verbose))
     out = FsPath(out_dir)

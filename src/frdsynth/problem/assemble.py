@@ -33,6 +33,7 @@ from ..spec import H2Term, Spec
 from .cones import ConicProblem, LinearBlock, SOCBlock
 
 LOW_POINTS = 12
+LOW_FIT = 8
 
 
 def trapezoid_weights(omega: np.ndarray) -> np.ndarray:
@@ -102,10 +103,21 @@ class Evaluator:
         self.h2_factor = frd.Ts / np.pi
         # The grid starts above DC, where the plain Re-condition would leave the sign of the loop's DC
         # gain free (the rigid-body pitfall of METHOD section 3). Anchor it: P~(z=1) with G~(1)
-        # extrapolated from the two lowest grid points (Re G~ is even in omega near 0).
-        w1, w2 = omega[0] ** 2, omega[1] ** 2
-        g1, g2 = self.Gt[:, :, 0].real, self.Gt[:, :, 1].real
-        self.Gt_dc = (g1 * w2 - g2 * w1) / (w2 - w1)  # (l, n)
+        # extrapolated by G~'s low-frequency expansion (G~ is analytic at z = 1, real coefficients):
+        # Re G~ = a + b omega^2, Im G~ = c omega, fitted by least squares to the lowest grid points (at
+        # most LOW_FIT, within 4x the lowest frequency) so that measurement noise is averaged, not
+        # amplified by a two-point extrapolation.
+        fit = np.flatnonzero(omega <= 4 * omega[0])[:LOW_FIT]
+        if fit.size < 3:
+            fit = np.arange(min(3, self.N))
+        wf = omega[fit]
+        A_re = np.stack([np.ones_like(wf), wf**2], axis=1)
+        coef_re = np.linalg.lstsq(A_re, self.Gt[:, :, fit].real.reshape(-1, fit.size).T, rcond=None)[0]
+        coef_im = np.linalg.lstsq(wf[:, None], self.Gt[:, :, fit].imag.reshape(-1, fit.size).T, rcond=None)[0]
+        shape = self.Gt.shape[:2]
+        self.Gt_dc = coef_re[0].reshape(shape)  # (l, n)
+        b_lf = coef_re[1].reshape(shape)
+        c_lf = coef_im[0].reshape(shape)
         Y0d, Ytd, Xtd = param.basis(np.zeros(1))
         self.delta_dc = 0.0 if spec.poles_at_one else 1.0
         self.Y0_dc, self.Yt_dc, self.Xt_dc = Y0d[0].real, Ytd[0].real, Xtd[:, 0, :].real
@@ -114,11 +126,8 @@ class Evaluator:
         # with stability-only points below the grid, where G~ is extrapolated by its low-frequency
         # expansion Re G~ = a + b omega^2, Im G~ = c omega (G~ is analytic at z = 1).
         self.low_omega = omega[0] * np.geomspace(1e-3, 1.0, LOW_POINTS + 1)[:-1]
-        a = self.Gt_dc[..., None]
-        b = (g1 - self.Gt_dc)[..., None] / w1
-        c = (self.Gt[:, :, 0].imag / omega[0])[..., None]
         wl = self.low_omega[None, None, :]
-        self.Gt_low = a + b * wl**2 + 1j * c * wl  # (l, n, M)
+        self.Gt_low = self.Gt_dc[..., None] + b_lf[..., None] * wl**2 + 1j * c_lf[..., None] * wl  # (l, n, M)
         self.zi_low = np.exp(-1j * self.low_omega * frd.Ts)
         self.delta_low = (1 - self.zi_low) ** spec.poles_at_one
 

@@ -63,7 +63,7 @@ class _GroupFactors:
 class KKTSystem:
     """Factorise once per iteration (``factor``), then ``solve`` for any number of right-hand sides."""
 
-    def __init__(self, data: StructuredData, *, delta: float = 1e-9, refine_steps: int = 3) -> None:
+    def __init__(self, data: StructuredData, *, delta: float = 1e-9, refine_steps: int = 1) -> None:
         self.data = data
         self.delta = delta
         self.refine_steps = refine_steps

@@ -1,0 +1,78 @@
+"""Benchmark designs end to end: synthesis -> verification -> time-domain simulation.
+
+Reference numbers: the paper's worst 3 sigma(y_c) of 18.8 % Tp (SPEC section 10), the example
+controllers' 14.54 % (SPEC section 9), the stroke limit 50 nm (SPEC section 3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from frdsynth.hdd import TRACK_PITCH
+from frdsynth.hdd.design import design, metrics_dict
+from frdsynth.problem.assemble import Evaluator
+
+
+@pytest.fixture(scope="module")
+def paper300():
+    return design(preset="paper", points=300, solver="ipm")
+
+
+@pytest.fixture(scope="module")
+def best300():
+    return design(preset="best", points=300, solver="ipm")
+
+
+def _check_design(d, worst_limit):
+    assert d.verification.passed, d.verification.summary()
+    assert all(d.stable_dsa) and all(d.stable_vcm_only)
+    assert d.sim is not None
+    # the stroke: 3 sigma(y_cp) <= 50 nm (the H2 constraint, averaged over the cases, on the grid) and
+    # max |y_cp| < 50 nm in the simulation of every case
+    stroke = [g for g in d.synthesis.history[-1].groups if "stroke" in g.name][0]
+    assert 3 * np.sqrt(stroke.worst) <= 50.0 * (1 + 1e-6)
+    assert d.sim.worst_max_abs_ycp_nm < 50.0
+    assert d.sim.worst_three_sigma_pct <= worst_limit
+    # the true objective never increases over the H2 steps
+    h = [r.objective for r in d.synthesis.history if r.kind == "h2"]
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(h, h[1:]))
+
+
+def test_paper_preset_beats_the_paper(paper300):
+    _check_design(paper300, 18.8)
+    m = metrics_dict(paper300)
+    assert len(m["cases"]) == 9 and set(m["worst"]) == {"three_sigma_pct", "max_abs_ycp_nm"}
+    assert m["timing_s"]["synthesis"] > 0 and len(m["objective_history"]) == 3
+
+
+def test_best_preset_reaches_9_percent(best300):
+    _check_design(best300, 9.0)
+
+
+def test_h2_objective_predicts_sampled_position(best300):
+    """The best preset's objective has every disturbance (d_p, d_f, RRO): per case it predicts the
+    variance of the sampled position y_d; compared with the simulation within 5 % in 3 sigma."""
+    d = best300
+    res = d.synthesis
+    from frdsynth.hdd import benchmark_frd, disturbance_spectra
+
+    om = res.design_omega
+    ev = Evaluator(benchmark_frd(om), res.spec, res.param, disturbance_spectra(om))
+    var = sum(ev.term_values(res.theta, t) for t in res.spec.objective)  # nm^2 per case
+    predicted = 3 * np.sqrt(var)
+    simulated = np.array([c.three_sigma_yd_nm for c in d.sim.cases])
+    np.testing.assert_allclose(predicted, simulated, rtol=0.05)
+    assert res.objective == pytest.approx(var.mean(), rel=1e-9)
+
+
+@pytest.mark.slow
+def test_paper_preset_10000_points():
+    d = design(preset="paper", points=10000, solver="ipm")
+    _check_design(d, 18.8)
+
+
+@pytest.mark.slow
+def test_best_preset_order_20():
+    d = design(preset="best", points=300, order=20, solver="ipm")
+    _check_design(d, 8.5)
