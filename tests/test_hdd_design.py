@@ -76,3 +76,29 @@ def test_paper_preset_10000_points():
 def test_best_preset_order_20():
     d = design(preset="best", points=300, order=20, solver="ipm")
     _check_design(d, 8.5)
+
+
+def test_cli_design_writes_controller_and_metrics(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from frdsynth.cli import main
+    from frdsynth.io.controller_json import load_controller
+
+    out = tmp_path / "run"
+    r = CliRunner().invoke(main, ["hdd", "design", "--preset", "paper", "--points", "150", "--iterations", "1",
+                                  "--out", str(out), "--no-report"])
+    assert r.exit_code == 0, r.output
+    assert "worst: 3σ(y_c)" in r.output and "[1] h2" in r.output
+    m = json.loads((out / "metrics.json").read_text())
+    for key in ("cases", "worst", "stable_dsa", "stable_vcm_only", "objective_history", "timing_s"):
+        assert key in m
+    assert len(m["stable_dsa"]) == 9 and all(m["stable_dsa"]) and all(m["stable_vcm_only"])
+    K = load_controller(out / "controller.json")
+    assert K.order == 12 and K.channel_names == ("vcm", "pzt")
+    # the file's controller is the one that was scored: re-simulate one case
+    from frdsynth.hdd import simulate
+
+    sim = simulate(K, cases=[m["cases"][8]["case"]])
+    assert sim.cases[0].three_sigma_pct == pytest.approx(m["cases"][8]["three_sigma_pct"], rel=1e-9)

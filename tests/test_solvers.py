@@ -224,8 +224,9 @@ def test_max_iterations_status():
 
 # ---- the real benchmark problems (METHOD section 9's paper design) ------------------------------------
 def _paper_problems(points: int):
-    """K_0 and the first H2 step of the paper preset (p = 12) on its grid, the H2 step linearised at the
-    IPM's K_0."""
+    """K_0 and the first H2 step of the ``best`` preset (p = 12; METHOD section 9's prototype design) on
+    its grid, the H2 step linearised at the IPM's K_0. (The ``paper`` preset's plain-form K_0 is
+    infeasible: both backends report it, see test_paper_preset_k0_infeasible.)"""
     from frdsynth.hdd import params as P
     from frdsynth.hdd.design import oracle
     from frdsynth.hdd.lifting import CHANNELS
@@ -233,7 +234,7 @@ def _paper_problems(points: int):
     from frdsynth.parametrization import Parametrization
     from frdsynth.problem.assemble import DesignData, Reference
 
-    pre = get_preset("paper")
+    pre = get_preset("best")
     frd, spectra = oracle(preset_grid(points))
     param = Parametrization(pre.order, CHANNELS, P.TS)
     dd = DesignData(frd, pre.spec, param, spectra)
@@ -252,6 +253,23 @@ def _compare_real(points: int):
     assert sol.iterations <= 45
     for m in h2.soc_margins(sol.theta, sol.gamma).values():
         assert m.min() >= -1e-6
+
+
+def test_paper_preset_k0_infeasible():
+    pytest.importorskip("frdsynth.hdd.presets")
+    from frdsynth.hdd import params as P
+    from frdsynth.hdd.design import oracle
+    from frdsynth.hdd.lifting import CHANNELS
+    from frdsynth.hdd.presets import get_preset, preset_grid
+    from frdsynth.parametrization import Parametrization
+    from frdsynth.problem.assemble import DesignData
+
+    pre = get_preset("paper")
+    frd, spectra = oracle(preset_grid(300))
+    dd = DesignData(frd, pre.spec, Parametrization(pre.order, CHANNELS, P.TS), spectra)
+    k0 = dd.problem(None, with_objective=False, with_h2_constraints=False)
+    for backend in BACKENDS:
+        assert _solve(backend, k0).status == Status.PRIMAL_INFEASIBLE, backend
 
 
 def test_paper_problems_n300():

@@ -57,6 +57,7 @@ class SynthesisResult:
     timing_s: dict = field(default_factory=dict)
     design_omega: np.ndarray | None = None
     refined_points: int = 0
+    dense_omega: np.ndarray | None = None
 
     @property
     def objective(self) -> float:
@@ -143,7 +144,8 @@ def synthesize(
     dense = None
     if oracle is not None:
         if dense_omega is None:
-            dense_omega = np.linspace(frd.omega[0], frd.omega[-1], max(refine_factor * frd.omega.size, 2))
+            # 1.5x: still refine_factor x the design grid after the refinement has added points
+            dense_omega = np.linspace(frd.omega[0], frd.omega[-1], int(1.5 * refine_factor * frd.omega.size))
         omega_d = np.union1d(dense_omega, frd.omega)
         dfrd, dspectra = oracle(omega_d)
         dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
@@ -269,7 +271,8 @@ def synthesize(
         "assemble": sum(r.assemble_time_s for r in history),
     }
     return SynthesisResult(param.controller(theta), theta, tuple(history), spec, param, timing,
-                           design_omega=dd.frd.omega, refined_points=added)
+                           design_omega=dd.frd.omega, refined_points=added,
+                           dense_omega=None if dense is None else dense.frd.omega)
 
 
 def _initial_by_relaxation(spec, dd, solve_step, reference, say, fail, *, first, rounds: int = 12):

@@ -262,8 +262,11 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
             alpha_a = min(alpha_a, -tau / dtau_a)
         if dkap_a < 0:
             alpha_a = min(alpha_a, -kappa / dkap_a)
+        if not (np.isfinite(alpha_a) and alpha_a >= 0):
+            status = _stalled(hist)
+            break
         mu = (float(s[ineq] @ z[ineq]) + tau * kappa) / (nu + 1)
-        sigma = min(1.0, max(0.0, (1.0 - alpha_a) ** 3))
+        sigma = (1.0 - alpha_a) ** 3
 
         # combined predictor-corrector step
         e = _identity(data)

@@ -130,13 +130,13 @@ def soc_max_step(x: np.ndarray, dx: np.ndarray) -> float:
     """Largest alpha (inf if unbounded) with x + alpha dx in SOC for every cone; x in int K, (d, K)."""
     if x.shape[1] == 0:
         return np.inf
-    a = dx[0] ** 2 - np.einsum("dk,dk->k", dx[1:], dx[1:])
-    b = x[0] * dx[0] - np.einsum("dk,dk->k", x[1:], dx[1:])
-    c = np.maximum(_det(x), 0.0)
-    disc = b * b - a * c
     alpha = np.full(x.shape[1], np.inf)
     # roots of a t^2 + 2 b t + c: the first positive one is where the ray leaves the cone
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a = dx[0] ** 2 - np.einsum("dk,dk->k", dx[1:], dx[1:])
+        b = x[0] * dx[0] - np.einsum("dk,dk->k", x[1:], dx[1:])
+        c = np.maximum(_det(x), 0.0)
+        disc = b * b - a * c
         sq = np.sqrt(np.maximum(disc, 0.0))
         qq = -(b + np.where(b >= 0, sq, -sq))
         real = (disc >= 0) & (a != 0)

@@ -56,7 +56,7 @@ class ConeGroup:
 class StructuredData:
     """The scaled problem. ``c`` (n,); ``groups``; linear rows ``L_theta`` (m_L, n_theta) dense and
     ``L_gamma`` (m_L, n_gamma) CSR, right-hand side ``h_lin``, the first ``m_zero`` of them equalities;
-    ``free`` (n_gamma,) marks gamma entries in no cone. ``d_theta``, ``d_gamma``, ``cone_scale``,
+    ``free`` (n_gamma,) marks gamma entries in no cone. ``d_theta``, ``d_gamma``, the groups' ``sig``,
     ``row_scale``, ``obj_scale`` map back to the original problem (see ``problem.scaling``)."""
 
     n_theta: int
@@ -70,7 +70,6 @@ class StructuredData:
     free: np.ndarray
     d_theta: np.ndarray
     d_gamma: np.ndarray
-    cone_scale: list[np.ndarray]
     row_scale: np.ndarray
     lin_members: list[tuple[int, int, int]]
     obj_scale: float
@@ -243,7 +242,6 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         free=~in_cone,
         d_theta=d_theta,
         d_gamma=d_gamma,
-        cone_scale=sig,
         row_scale=row_scale,
         lin_members=lin_members,
         obj_scale=obj_scale,
