@@ -1,9 +1,10 @@
 """Solver backends side by side on the same conic problems.
 
-Real mode (default): a benchmark preset (``--preset paper``: p = 12, S and U_vcm bounds, stroke bound,
-objective d_p + d_f, 2 H2 steps) on the 9 cases: the plain-form K_0 problem and the phase-aligned H2
-problems are assembled once, along the trajectory of the ``--driver`` backend, and every backend solves
-each of them in this process.
+Real mode (default): a benchmark preset on the 9 cases, by default ``best`` (p = 12, |S| bounds, stroke
+bound, objective d_p + d_f + RRO: METHOD section 9's prototype design) with 2 H2 steps. (The ``paper``
+preset's plain-form K_0 problem is infeasible at N = 300 with both backends, so its H2 steps are
+meaningless here.) The plain-form K_0 problem and the phase-aligned H2 problems are assembled once, along
+the trajectory of the ``--driver`` backend, and every backend solves each of them in this process.
 
     python benchmarks/bench_solvers.py --points 300
     python benchmarks/bench_solvers.py --points 3000 --backends ipm        # Clarabel takes ~5 min a step
@@ -25,8 +26,7 @@ import numpy as np
 from frdsynth.solvers.base import SolverSettings, get_backend
 
 
-def preset_problems(preset: str, points: int, order: int | None, steps: int | None, driver: str,
-                    settings: SolverSettings):
+def preset_problems(preset: str, points: int, order: int | None, steps: int | None, driver: str):
     """(label, ConicProblem) for K_0 and the H2 steps of a benchmark preset (``frdsynth.hdd.presets``),
     linearised along ``driver``'s solutions, on the preset's grid of ``points`` (+ low-frequency) points.
     No cutting-plane refinement: every backend sees exactly the same problems."""
@@ -42,14 +42,13 @@ def preset_problems(preset: str, points: int, order: int | None, steps: int | No
     fixed_den = INTEGRATOR if pre.integrator else np.ones(1)
     param = Parametrization(order or pre.order, CHANNELS, P.TS, fixed_den=fixed_den)
     dd = DesignData(frd, pre.spec, param, spectra)
-    backend = get_backend(driver)
-    prob = dd.problem(None, with_objective=False, with_h2_constraints=False)
-    yield "K0 (plain Hinf)", prob
-    theta = backend.solve(prob, settings).theta
+    # the caller sends back the driver's solution of each problem (generator.send)
+    sol = yield "K0 (plain Hinf)", dd.problem(None, with_objective=False, with_h2_constraints=False)
     for k in range(pre.iterations if steps is None else steps):
-        prob = dd.problem(Reference(param, theta))
-        yield f"H2 step {k + 1}", prob
-        theta = backend.solve(prob, settings).theta
+        if not sol.status.ok:
+            print(f"{driver} stopped with status '{sol.status.value}': no further linearisation points")
+            return
+        sol = yield f"H2 step {k + 1}", dd.problem(Reference(param, sol.theta))
 
 
 def synthetic_problems(points: list[int], orders: list[int]):
@@ -65,10 +64,10 @@ def synthetic_problems(points: list[int], orders: list[int]):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", default="300", help="design grid points N (comma list in synthetic mode)")
-    ap.add_argument("--preset", default="paper", help="benchmark preset (real mode)")
+    ap.add_argument("--preset", default="best", help="benchmark preset (real mode)")
     ap.add_argument("--order", default=None, help="controller order p (comma list in synthetic mode; "
                     "real mode: the preset's)")
-    ap.add_argument("--steps", type=int, default=None, help="H2 steps after K_0 (real mode; the preset's)")
+    ap.add_argument("--steps", type=int, default=2, help="H2 steps after K_0 (real mode)")
     ap.add_argument("--backends", default="clarabel,ipm")
     ap.add_argument("--driver", default="ipm", help="backend whose solutions define the linearisation points")
     ap.add_argument("--synthetic", action="store_true")
@@ -77,20 +76,23 @@ def main() -> None:
     args = ap.parse_args()
     backends = args.backends.split(",")
     settings = SolverSettings(verbose=args.verbose, log=print, max_iter=args.max_iter)
-    quiet = SolverSettings()
     if args.synthetic:
         orders = [int(v) for v in (args.order or "12").split(",")]
         problems = synthetic_problems([int(v) for v in args.points.split(",")], orders)
     else:
         order = int(args.order) if args.order else None
-        problems = preset_problems(args.preset, int(args.points), order, args.steps, args.driver, quiet)
+        problems = preset_problems(args.preset, int(args.points), order, args.steps, args.driver)
     totals = {b: 0.0 for b in backends}
     print(f"{'problem':32s} {'cones':>8s} {'n_th':>5s} " + " ".join(f"{b + ' s':>12s} {'it':>4s} {'s/it':>7s}" for b in backends)
           + "  ratio  objective rel. diff")
-    for label, prob in problems:
-        row, objs, times = [], [], []
+    item = next(problems, None)
+    while item is not None:
+        label, prob = item
+        row, objs, times, driver_sol = [], [], [], None
         for b in backends:
             sol = get_backend(b).solve(prob, settings)
+            if b == args.driver:
+                driver_sol = sol
             totals[b] += sol.solve_time_s
             times.append(sol.solve_time_s)
             objs.append(sol.objective)
@@ -103,6 +105,13 @@ def main() -> None:
         if len(objs) > 1 and np.isfinite(objs[0]) and np.isfinite(objs[-1]):
             diff = f"{abs(objs[-1] - objs[0]) / max(abs(objs[0]), 1e-300):.1e}"
         print(f"{label:32s} {prob.n_cones:8d} {prob.n_theta:5d} " + " ".join(row) + f"  {ratio}  {diff}", flush=True)
+        try:
+            if args.synthetic:
+                item = next(problems)
+            else:
+                item = problems.send(driver_sol or get_backend(args.driver).solve(prob, settings))
+        except StopIteration:
+            item = None
     print("total solve seconds: " + ", ".join(f"{b} {t:.2f}" for b, t in totals.items()))
     print(f"peak RSS of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f} GB")
 

@@ -46,8 +46,8 @@ def test_paper_preset_beats_the_paper(paper300):
     assert m["timing_s"]["synthesis"] > 0 and len(m["objective_history"]) == 3
 
 
-def test_best_preset_reaches_9_percent(best300):
-    _check_design(best300, 9.0)
+def test_best_preset_reaches_8_percent(best300):
+    _check_design(best300, 8.0)
 
 
 def test_h2_objective_predicts_sampled_position(best300):
@@ -73,9 +73,9 @@ def test_paper_preset_10000_points():
 
 
 @pytest.mark.slow
-def test_best_preset_order_20():
-    d = design(preset="best", points=300, order=20, solver="ipm")
-    _check_design(d, 8.5)
+def test_best_preset_order_12():
+    d = design(preset="best", points=300, order=12, iterations=6, solver="ipm")
+    _check_design(d, 9.0)
 
 
 def test_cli_design_writes_controller_and_metrics(tmp_path):

@@ -6,8 +6,9 @@ in nm. The weights below are our choices where the paper gives only plots:
 * ``paper`` (METHOD section 4): |S| <= 6 dB (DSA) and 9.5 dB (VCM only), |U_vcm| bounded (DSA and VCM
   only, every case), objective d_p + d_f, PZT stroke 3 sigma(y_cp) <= 50 nm averaged over the cases,
   p = 12, 2 H2 steps, equally spaced points up to 25.2 kHz.
-* ``best``: the same loop-shaping bounds without the U bound, RRO added to the objective (through T), and
-  6 H2 steps (the true objective still falls by a few per cent per step after 2).
+* ``best``: the same loop-shaping bounds without the U bound, RRO added to the objective (through T),
+  order 30 and 5 H2 steps (order and steps both help: at N = 300 the worst 3 sigma(y_c) is 8.7 % Tp at
+  p = 12 with 6 steps, 8.2 % at p = 20, 6.9 % at p = 30 with 8 steps).
 
 Both add 20 log-spaced points from 5 Hz up to the first equally spaced point: the equally spaced grid's
 first point is 84 Hz at N = 300, and below it the rigid body and d_f (large at low frequency) are
@@ -96,6 +97,6 @@ def get_preset(name: str) -> Preset:
         return Preset("paper", paper_spec(), 12, 2, False,
                       "the paper's constraints and objective (S, U_vcm bounds; d_p + d_f; stroke)")
     if name == "best":
-        return Preset("best", best_spec(), 12, 6, False,
-                      "S bounds, objective d_p + d_f + RRO, stroke, 6 H2 steps")
+        return Preset("best", best_spec(), 30, 5, False,
+                      "S bounds, objective d_p + d_f + RRO, stroke, order 30, 5 H2 steps")
     raise ValidationError(f"unknown preset {name!r}; choose 'paper' or 'best'")
