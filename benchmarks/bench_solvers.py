@@ -1,6 +1,6 @@
 """Solver backends side by side on the same conic problems.
 
-Real mode (default): a benchmark preset on the 9 cases, by default ``best`` (p = 12, |S| bounds, stroke
+Real mode (default): a benchmark preset on the 9 cases, by default ``best`` at p = 12 (|S| bounds, stroke
 bound, objective d_p + d_f + RRO: METHOD section 9's prototype design) with 2 H2 steps. (The ``paper``
 preset's plain-form K_0 problem is infeasible at N = 300 with both backends, so its H2 steps are
 meaningless here.) The plain-form K_0 problem and the phase-aligned H2 problems are assembled once, along
@@ -65,8 +65,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", default="300", help="design grid points N (comma list in synthetic mode)")
     ap.add_argument("--preset", default="best", help="benchmark preset (real mode)")
-    ap.add_argument("--order", default=None, help="controller order p (comma list in synthetic mode; "
-                    "real mode: the preset's)")
+    ap.add_argument("--order", default="12", help="controller order p (comma list in synthetic mode)")
     ap.add_argument("--steps", type=int, default=2, help="H2 steps after K_0 (real mode)")
     ap.add_argument("--backends", default="clarabel,ipm")
     ap.add_argument("--driver", default="ipm", help="backend whose solutions define the linearisation points")
@@ -77,11 +76,10 @@ def main() -> None:
     backends = args.backends.split(",")
     settings = SolverSettings(verbose=args.verbose, log=print, max_iter=args.max_iter)
     if args.synthetic:
-        orders = [int(v) for v in (args.order or "12").split(",")]
+        orders = [int(v) for v in args.order.split(",")]
         problems = synthetic_problems([int(v) for v in args.points.split(",")], orders)
     else:
-        order = int(args.order) if args.order else None
-        problems = preset_problems(args.preset, int(args.points), order, args.steps, args.driver)
+        problems = preset_problems(args.preset, int(args.points), int(args.order), args.steps, args.driver)
     totals = {b: 0.0 for b in backends}
     print(f"{'problem':32s} {'cones':>8s} {'n_th':>5s} " + " ".join(f"{b + ' s':>12s} {'it':>4s} {'s/it':>7s}" for b in backends)
           + "  ratio  objective rel. diff")

@@ -224,7 +224,7 @@ def test_max_iterations_status():
 
 # ---- the real benchmark problems (METHOD section 9's paper design) ------------------------------------
 def _paper_problems(points: int):
-    """K_0 and the first H2 step of the ``best`` preset (p = 12; METHOD section 9's prototype design) on
+    """K_0 and the first H2 step of the ``best`` preset at p = 12 (METHOD section 9's prototype design) on
     its grid, the H2 step linearised at the IPM's K_0. (The ``paper`` preset's plain-form K_0 is
     infeasible: both backends report it, see test_paper_preset_k0_infeasible.)"""
     from frdsynth.hdd import params as P
@@ -236,7 +236,7 @@ def _paper_problems(points: int):
 
     pre = get_preset("best")
     frd, spectra = oracle(preset_grid(points))
-    param = Parametrization(pre.order, CHANNELS, P.TS)
+    param = Parametrization(12, CHANNELS, P.TS)  # METHOD section 9's order, whatever the preset's
     dd = DesignData(frd, pre.spec, param, spectra)
     k0 = dd.problem(None, with_objective=False, with_h2_constraints=False)
     theta0 = _solve("ipm", k0).theta

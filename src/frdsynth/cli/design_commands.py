@@ -19,12 +19,19 @@ def _echo(line: str) -> None:
     sys.stdout.flush()
 
 
-def _write_outputs(out: FsPath, controller, metrics: dict, passed: bool) -> FsPath:
-    """controller.json (or controller.unverified.json when verification failed) and metrics.json."""
+def _write_outputs(out: FsPath, controller, metrics: dict, verification) -> FsPath:
+    """Print the checks; write controller.json and metrics.json, or, when verification failed,
+    controller.unverified.json and metrics.json for inspection and raise ``VerificationError``."""
+    for c in verification.checks:
+        _echo(f"check: {'pass' if c.passed else 'FAIL'}  {c.name}: {c.detail}")
     out.mkdir(parents=True, exist_ok=True)
-    name = "controller.json" if passed else "controller.unverified.json"
+    name = "controller.json" if verification.passed else "controller.unverified.json"
     save_controller(controller, out / name)
     write_json(out / "metrics.json", metrics)
+    if not verification.passed:
+        _echo(f"wrote {out / name} and {out / 'metrics.json'} for inspection")
+        bad = verification.failures()[0]
+        raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
     return out / name
 
 
@@ -63,13 +70,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     example = simulate_example() if res.sim is not None else None
     metrics = metrics_dict(res, example=example)
     out = FsPath(out_dir)
-    path = _write_outputs(out, res.controller, metrics, res.verification.passed)
-    for c in res.verification.checks:
-        _echo(f"check: {'pass' if c.passed else 'FAIL'}  {c.name}: {c.detail}")
-    if not res.verification.passed:
-        _echo(f"wrote {path} and {out / 'metrics.json'} for inspection")
-        bad = res.verification.failures()[0]
-        raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
+    path = _write_outputs(out, res.controller, metrics, res.verification)
     _echo("")
     _echo(f"{'case':>4} {'temp':>4} {'PZT gain':>8} {'3σ(y_c) %Tp':>12} {'max|y_cp| nm':>13}")
     for c in metrics["cases"]:
@@ -108,12 +109,6 @@ def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_poi
                             design_points=design_points, solver=solver, progress=_echo,
                             settings=_settings(verbose))
     out = FsPath(out_dir)
-    path = _write_outputs(out, res.controller, res.metrics, res.verification.passed)
-    for c in res.verification.checks:
-        _echo(f"check: {'pass' if c.passed else 'FAIL'}  {c.name}: {c.detail}")
-    if not res.verification.passed:
-        _echo(f"wrote {path} and {out / 'metrics.json'} for inspection")
-        bad = res.verification.failures()[0]
-        raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
+    path = _write_outputs(out, res.controller, res.metrics, res.verification)
     _echo(f"wrote {path}")
     _echo(f"wrote {out / 'metrics.json'}")

@@ -26,7 +26,8 @@ TARGETS = ("json", "sos", "c", "mat", "python-control")
 def export(controller: FsPath, target: str, out: FsPath | None, prefix: str) -> None:
     """Export the controller file CONTROLLER (frdsynth.controller/1 JSON) for firmware or MATLAB."""
     from .. import export as ex
-    from ..io.controller_json import atomic_write_text, controller_to_dict, load_controller
+    from ..io.controller_json import controller_to_dict, load_controller
+    from ..io.files import atomic_write_text
 
     ctrl = load_controller(controller)
     source = controller.name

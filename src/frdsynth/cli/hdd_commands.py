@@ -73,7 +73,7 @@ def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir):
     click.echo(f"worst: 3σ(y_c) = {sim.worst_three_sigma_pct:.4f} % Tp, "
                f"max|y_cp| = {sim.worst_max_abs_ycp_nm:.3f} nm (RRO: {rro_file or 'built-in'})")
     if json_path:
-        from ..io.controller_json import atomic_write_text
+        from ..io.files import atomic_write_text
 
         atomic_write_text(json_path, json.dumps(result_to_json(sim), indent=2) + "\n")
     if plots_dir:
@@ -145,7 +145,7 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
             f"{a.peak_sensitivity_hz:>8.0f} | {p.d_p:7.3f} {p.d_f:7.3f} {p.rro:7.3f} {p.total:7.3f}"
         )
     if json_path:
-        from ..io.controller_json import atomic_write_text
+        from ..io.files import atomic_write_text
 
         atomic_write_text(json_path, json.dumps({"cases": [a.as_dict() for a in res]}, indent=2) + "\n")
 

@@ -23,7 +23,7 @@ from pathlib import Path as FsPath
 
 from ..controller import Controller
 from ..errors import ValidationError
-from ..io.controller_json import atomic_write_text
+from ..io.files import atomic_write_text
 from .sos import controller_sos
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..controller import Controller
 from ..errors import ValidationError
-from ..io.controller_json import atomic_write_bytes
+from ..io.files import atomic_write_bytes
 
 _MATLAB_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,59}\Z")
 

@@ -13,6 +13,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ValidationError
+from ..io.files import read_text
 from ..frd import Spectrum
 from . import params as P
 from .params import resolve_cases
@@ -109,12 +110,7 @@ def builtin_rro() -> np.ndarray:
 def load_rro(path) -> np.ndarray:
     """Read the official ``Data_RRO.txt`` (420 comma-separated values x 0.5e-10 m); returns m, (420,)."""
     p = FsPath(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValidationError(f"{p}: no such RRO file") from None
-    except OSError as exc:
-        raise ValidationError(f"{p}: cannot read RRO file ({exc.strerror})") from None
+    text = read_text(p, "RRO file")
     try:
         values = np.array([float(v) for v in text.replace("\n", ",").split(",") if v.strip()])
     except ValueError:

@@ -13,39 +13,15 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from ..controller import FORMAT, Controller
 from ..errors import ValidationError
+from .files import atomic_write_text, read_text
 
 DEFAULT_CHANNELS = ("vcm", "pzt")
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers never see a half-written file (temporary file in the
-    same directory, then rename), with the permissions of a normally created file."""
-    path = FsPath(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def controller_to_dict(ctrl: Controller) -> dict:
@@ -129,12 +105,7 @@ def controller_from_dict(d, *, src: str = "controller") -> Controller:
 def load_controller(path) -> Controller:
     """Read a controller file; a missing or malformed file is a one-line ``ValidationError``."""
     p = FsPath(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValidationError(f"{p}: no such controller file") from None
-    except OSError as exc:
-        raise ValidationError(f"{p}: cannot read ({exc.strerror})") from None
+    text = read_text(p, "controller file")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -315,7 +315,7 @@ def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
     list of pathlib.Path
         The files written, in plant order.
     """
-    from .controller_json import atomic_write_text
+    from .files import atomic_write_text
 
     if form not in ("re_im", "mag_db"):
         raise ValidationError(f"form must be 're_im' or 'mag_db' (got {form!r})")
@@ -392,7 +392,7 @@ def write_npz(frd: FRD, path) -> None:
     """Write ``frd`` as an ``.npz`` archive (``freq_hz``, ``response``, ``Ts``, names), atomically."""
     import io
 
-    from .controller_json import atomic_write_bytes
+    from .files import atomic_write_bytes
 
     buf = io.BytesIO()
     np.savez(

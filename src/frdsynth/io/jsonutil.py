@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from .controller_json import atomic_write_text
+from .files import atomic_write_text
 
 
 def json_safe(obj):

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ValidationError
+from .files import read_text
 from ..frd import Spectrum
 from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 
@@ -231,12 +232,7 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
 
 def load_spec(path) -> SpecFile:
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValidationError(f"{p}: no such specification file") from None
-    except OSError as exc:
-        raise ValidationError(f"{p}: cannot read ({exc.strerror})") from None
+    text = read_text(p, "specification file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

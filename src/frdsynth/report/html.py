@@ -20,7 +20,7 @@ import numpy as np
 from .. import __version__
 from ..analysis import amplitude_spectral_density
 from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
-from ..io.controller_json import atomic_write_text
+from ..io.files import atomic_write_text
 from . import figures as F
 from . import reference as R
 from .data import ReportData, case_scores, compute, hinf_bounds, load_inputs

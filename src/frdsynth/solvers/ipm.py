@@ -292,7 +292,7 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         if not np.isfinite(alpha) or alpha < 1e-10:
             status = _stalled(hist)
             break
-        it = _Iterate(
+        new = _Iterate(
             x + alpha * dx,
             s + alpha * ds,
             z + alpha * dz,
@@ -300,10 +300,12 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
             kappa + alpha * dkap,
             it.gx + alpha * gdx,
         )
-        hist["step"] = alpha
-        if not (np.all(np.isfinite(it.x)) and np.isfinite(it.tau)):
-            status = Status.NUMERICAL_ERROR
+        if not (np.all(np.isfinite(new.x)) and np.all(np.isfinite(new.z)) and np.isfinite(new.tau)):
+            # keep the last finite iterate; it may be good enough
+            status = _stalled(hist)
             break
+        it = new
+        hist["step"] = alpha
     hist["kkt_workspace_bytes"] = kkt.workspace_bytes
     return status, it, k, hist
 
