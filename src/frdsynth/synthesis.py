@@ -125,9 +125,9 @@ def synthesize(
     progress : called with one line per step.
     center_rounds : phase-aligned feasibility solves that re-centre K_0 before the H2 steps.
     oracle : optional model of the plants: ``oracle(omega) -> (FRD, spectra)`` on any grid. With it,
-        every solution is checked on ``dense_omega`` (default: a grid ``refine_factor`` times denser); frequencies where it breaks a
-        bound or the Re-condition are added to the design grid and the step is solved again (at most
-        ``max_refine`` times, ``max_new`` frequencies each).
+        every solution is checked on ``dense_omega`` (default: a grid 1.5 ``refine_factor`` times
+        denser); frequencies where it breaks a bound or the Re-condition are added to the design grid
+        and the step is solved again (at most ``max_refine`` times, ``max_new`` frequencies each).
 
     Raises
     ------
@@ -147,7 +147,7 @@ def synthesize(
             # 1.5x: still refine_factor x the design grid after the refinement has added points
             dense_omega = np.linspace(frd.omega[0], frd.omega[-1], int(1.5 * refine_factor * frd.omega.size))
         omega_d = np.union1d(dense_omega, frd.omega)
-        dfrd, dspectra = oracle(omega_d)
+        dfrd, _ = oracle(omega_d)
         dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
     added = 0
 
