@@ -58,7 +58,12 @@ class StructuredIPM:
         with blas_threads(1):
             data = build(problem)
             t_setup = time.perf_counter() - t0
-            status, it, niter, hist = _run(data, settings, warm_start, t0)
+            # On a degenerate iterate (a slack or dual numerically on its cone's boundary, as on the way to
+            # an infeasibility certificate) the scalings overflow and the Newton step turns non-finite;
+            # _run checks every step length and the new iterate for that and stops with the last finite
+            # iterate, so the floating-point warnings on the way are expected and silenced here.
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                status, it, niter, hist = _run(data, settings, warm_start, t0)
             sol = _solution(problem, data, status, it, niter, hist, t0, t_setup, self.name)
         return sol
 

@@ -61,7 +61,9 @@ class NTScaling:
         w /= 2.0 * gam
         # w^T J w = 1 holds in exact arithmetic; renormalise the rounding away
         w[0] = np.sqrt(1.0 + np.einsum("dk,dk->k", w[1:], w[1:]))
-        sc = cls(w, (ds / dz) ** 0.25, np.empty_like(s))
+        # eta = (det s / det z)^(1/4) as a ratio of fourth roots: the ratio itself cannot underflow to 0
+        eta = np.sqrt(np.sqrt(ds)) / np.sqrt(np.sqrt(dz))
+        sc = cls(w, eta, np.empty_like(s))
         sc.lam = sc.apply(z)
         return sc
 
@@ -89,16 +91,23 @@ class NTScaling:
         return self._apply(x, True)
 
     def _apply_sq(self, x: np.ndarray, inverse: bool) -> np.ndarray:
+        # f (2 v v^T - J) x with v = w (f = eta^2) or v = J w (f = eta^-2), in four passes
         nd = x.ndim - 1
-        v = self.w.copy()
+        w0 = self.w[0] if nd == 0 else _col(self.w[0], nd)
+        w1 = self.w[1:] if nd == 1 else self.w[1:, :, None]
+        f = _col(self.eta**2 if not inverse else self.eta**-2, nd)
+        t = np.einsum("dk,dk->k", self.w[1:], x[1:]) if nd == 1 else np.einsum("dk,dkr->kr", self.w[1:], x[1:])
         if inverse:
-            v[1:] *= -1.0
-        t = np.einsum("dk,dk->k", v, x) if nd == 1 else np.einsum("dk,dkr->kr", v, x)
-        out = 2.0 * (v if nd == 1 else v[:, :, None]) * t
-        out[0] -= x[0]
-        out[1:] += x[1:]
-        f = _col(self.eta**2, nd)
-        return out / f if inverse else out * f
+            t = w0 * x[0] - t
+        else:
+            t += w0 * x[0]
+        t *= 2.0 * f
+        out = np.empty_like(x)
+        np.multiply(w0, t, out=out[0])
+        out[0] -= f * x[0]
+        np.multiply(w1, -t if inverse else t, out=out[1:])
+        out[1:] += f * x[1:]
+        return out
 
     def apply_sq(self, x: np.ndarray) -> np.ndarray:
         """W^2 x = eta^2 (2 w w^T - J) x."""

@@ -31,35 +31,39 @@ _CHUNK_BYTES = 2**20  # per-chunk temporaries stay in cache (measured: 1-2 MB be
 
 
 class _GroupFactors:
-    """Per-cone coefficients, (d, K), of X_k = (I - beta ghat ghat^T) W^{-1} G'_k for one group, with
-    G'_k = G_k diag(d_theta) / sig_k the scaled cone: X_k = Xraw_k diag(d_theta) and
+    """Per-cone d x d matrices A_k, (K, d, d), with X_k = (I - beta ghat ghat^T) W^{-1} G'_k = A_k G_k
+    diag(d_theta) for one group, G'_k = G_k diag(d_theta) / sig_k the scaled cone:
 
-        Xraw_k = c0 * G_k + c1 (Ju^T G_k) - bg (v^T G_k),
+        A_k = diag(c0) + c1 Ju^T - bg v^T,
 
     W^{-1} = (-J + Ju Ju^T / (1 + w_0)) / eta, Ju = J (w + e); c0 = -J / (eta sig), c1 = Ju / (eta sig
-    (1 + w_0)); ghat = W^{-1} g, v = W^{-1} ghat / sig, bg = beta ghat. ``JuT``, ``vT`` are (K, d)."""
+    (1 + w_0)); ghat = W^{-1} g, v = W^{-1} ghat / sig, bg = beta ghat. ``V`` (K, 1, d) holds v^T, whose
+    product with G_k is the theta column of the cone's gamma entry (before diag(d_theta)). X_k and that
+    column are then one batched matrix product each (``np.matmul`` over cones: 10x faster than d
+    multiply-adds of (K, n_theta) arrays, measured)."""
 
     def __init__(self, gr, sc: NTScaling, delta: float) -> None:
         K, d = gr.count, gr.dim
         w0 = sc.w[0]
         f = 1.0 / (sc.eta * gr.sig)
-        self.Ju = -sc.w
-        self.Ju[0] = 1.0 + w0
-        self.c0 = np.empty((d, K))
-        self.c0[0] = -f
-        self.c0[1:] = f
-        self.c1 = self.Ju * (f / (1.0 + w0))
-        self.JuT = np.ascontiguousarray(self.Ju.T)
+        Ju = -sc.w
+        Ju[0] = 1.0 + w0
+        c1 = Ju * (f / (1.0 + w0))
+        A = np.multiply(c1.T[:, :, None], Ju.T[:, None, :])
+        diag = A.reshape(K, d * d)[:, :: d + 1]
+        diag[:, 0] -= f
+        diag[:, 1:] += f[:, None]
         self.with_gamma = bool(gr.has_gamma.any())
         if self.with_gamma:
             ghat = sc.apply_inv(gr.g)
             self.a = np.einsum("dk,dk->k", ghat, ghat)
             with np.errstate(divide="ignore", invalid="ignore"):
                 beta = np.where(self.a > 0, (1.0 - np.sqrt(delta / (self.a + delta))) / self.a, 0.0)
-            # v^T G'_k is the theta column of the cone's gamma entry (before diag(d_theta))
-            self.vT = np.ascontiguousarray((sc.apply_inv(ghat) / gr.sig).T)
-            self.bg = beta * ghat
-
+            vT = np.ascontiguousarray((sc.apply_inv(ghat) / gr.sig).T)
+            bg = beta * ghat
+            A -= np.multiply(bg.T[:, :, None], vT[:, None, :])
+            self.V = vT[:, None, :]
+        self.A = A
 
 class KKTSystem:
     """Factorise once per iteration (``factor``), then ``solve`` for any number of right-hand sides."""
@@ -76,40 +80,36 @@ class KKTSystem:
         maxdim = max((gr.dim for gr in data.groups), default=1)
         self.chunk = max(128, _CHUNK_BYTES // (8 * maxdim * max(nt, 1)))
         self._X = np.empty(self.chunk * maxdim * nt)
-        self._T = np.empty(self.chunk * nt)
-        self._q = np.empty(self.chunk * nt)
         self._b = np.empty(self.chunk * nt)
+        # groups whose cones all carry gamma entries g0, g0 + 1, ...: their rows of B are written in place
+        self._gamma_range = {}
+        for gr in data.groups:
+            if gr.count and gr.has_gamma.all() and np.array_equal(gr.gidx, gr.gidx[0] + np.arange(gr.count)):
+                self._gamma_range[id(gr)] = int(gr.gidx[0])
         self.scalings: list[NTScaling] = []
         self.wl2 = np.zeros(data.m_lin)
 
     @property
     def workspace_bytes(self) -> int:
-        return self.B.nbytes + self._X.nbytes + 3 * self._T.nbytes
+        return self.B.nbytes + self._X.nbytes + self._b.nbytes
 
     # ------------------------------------------------------------------------------------------------
     def _chunk(self, S, gr, f: _GroupFactors, lo: int, hi: int, lc, out):
         """Add chunk [lo, hi) of group ``gr`` to S (Xraw^T Xraw), B and ``out`` (Graw^T lc)."""
         nt, d, k = self.data.n_theta, gr.dim, hi - lo
         Gc = gr.G[lo:hi]
-        X = self._X[: d * k * nt].reshape(d, k, nt)
-        T = self._T[: k * nt].reshape(k, nt)
-        q = self._q[: k * nt].reshape(k, nt)
-        # contractions over the cone rows: einsum is 1.6x faster here than d multiply-adds
-        np.einsum("kd,kdn->kn", f.JuT[lo:hi], Gc, out=q)
+        X = self._X[: d * k * nt].reshape(k, d, nt)
+        np.matmul(f.A[lo:hi], Gc, out=X)
+        S = dsyrk(1.0, X.reshape(k * d, nt).T, beta=1.0, c=S, trans=0, lower=0, overwrite_c=1)
         if f.with_gamma:
-            b = self._b[: k * nt].reshape(k, nt)
-            np.einsum("kd,kdn->kn", f.vT[lo:hi], Gc, out=b)
-        for j in range(d):
-            np.multiply(Gc[:, j], f.c0[j, lo:hi, None], out=X[j])
-            np.multiply(q, f.c1[j, lo:hi, None], out=T)
-            X[j] += T
-            if f.with_gamma:
-                np.multiply(b, f.bg[j, lo:hi, None], out=T)
-                X[j] -= T
-        S = dsyrk(1.0, X.reshape(d * k, nt).T, beta=1.0, c=S, trans=0, lower=0, overwrite_c=1)
-        if f.with_gamma:
-            has = gr.has_gamma[lo:hi]
-            self.B[gr.gidx[lo:hi][has]] = b[has] * self.data.d_theta
+            g0 = self._gamma_range.get(id(gr))
+            if g0 is not None:  # the group's gamma entries are one contiguous range: write B in place
+                np.einsum("kd,kdn->kn", f.V[lo:hi, 0], Gc, out=self.B[g0 + lo : g0 + hi])
+            else:
+                b = self._b[: k * nt].reshape(k, nt)
+                np.einsum("kd,kdn->kn", f.V[lo:hi, 0], Gc, out=b)
+                has = gr.has_gamma[lo:hi]
+                self.B[gr.gidx[lo:hi][has]] = b[has]
         if lc is not None:
             out += Gc.reshape(k * d, nt).T @ lc[lo:hi].reshape(k * d, -1)
         return S
@@ -141,6 +141,7 @@ class KKTSystem:
             if data.m_lin:
                 out[:nt] += data.L_theta.T @ left[: data.m_lin]
                 out[nt:] += data.L_gamma.T @ left[: data.m_lin]
+        self.B *= data.d_theta  # rows were written unscaled (Xraw); rows of no cone stay zero
         S = np.triu(S) + np.triu(S, 1).T
         S *= np.outer(data.d_theta, data.d_theta)
         self.Dg[data.free] = 1.0
