@@ -45,6 +45,7 @@ class IterationRecord:
     cones: int
     theta: np.ndarray
     note: str = ""
+    residuals: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ def synthesize(
     spectra: dict[str, Spectrum] | None = None,
     iterations: int = 2,
     rel_tol: float = 1e-3,
-    solver: str = "clarabel",
+    solver: str = "ipm",
     settings: SolverSettings | None = None,
     progress: Callable[[str], None] | None = None,
     oracle: Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]] | None = None,
@@ -121,7 +122,7 @@ def synthesize(
     spectra : disturbance spectra on the grid, by name (design units).
     iterations : maximum number of linearised H2 steps after K_0.
     rel_tol : stop when the true objective decreases by less than this fraction.
-    solver : backend name (``"clarabel"`` or ``"ipm"``).
+    solver : backend name: ``"ipm"`` (the structured interior-point method, default) or ``"clarabel"``.
     progress : called with one line per step.
     center_rounds : phase-aligned feasibility solves that re-centre K_0 before the H2 steps.
     oracle : optional model of the plants: ``oracle(omega) -> (FRD, spectra)`` on any grid. With it,
@@ -190,12 +191,18 @@ def synthesize(
     def record(kind: str, sol: Solution, prob: ConicProblem, ta: float, note: str = "") -> IterationRecord:
         obj = dd.objective_at(sol.theta)
         groups = tuple(dd.group_values(sol.theta))
+        res_ = {k: float(sol.info[k]) for k in ("primal_residual", "dual_residual", "relative_gap")
+                if isinstance(sol.info.get(k), (int, float))}
         rec = IterationRecord(len(history), kind, sol.status.value, sol.objective, obj, groups,
-                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note)
+                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note,
+                              res_)
         history.append(rec)
         worst = ", ".join(f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups)
+        resid = ""
+        if res_:
+            resid = " (residuals " + ", ".join(f"{v:.1e}" for v in res_.values()) + ")"
         say(f"[{rec.index}] {kind:7s} objective {obj:.5g} (bound {sol.objective:.5g})  "
-            f"{sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "
+            f"{sol.iterations} IPM iterations{resid}, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "
             f"{prob.n_cones} cones  | {worst}")
         return rec
 

@@ -110,6 +110,7 @@ def design_from_files(
         "iterations": [
             {"index": r.index, "kind": r.kind, "objective": r.objective, "bound": r.bound,
              "ipm_iterations": r.ipm_iterations, "solve_time_s": r.solve_time_s, "cones": r.cones,
+             "residuals": r.residuals,
              "groups": [{"name": g.name, "worst": g.worst, "limit": g.limit} for g in r.groups]}
             for r in res.history
         ],

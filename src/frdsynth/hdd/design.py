@@ -78,7 +78,7 @@ def design(
     iterations: int | None = None,
     integrator: bool | None = None,
     spec_file=None,
-    solver: str = "clarabel",
+    solver: str = "ipm",
     simulate_result: bool = True,
     progress: Callable[[str], None] | None = None,
     settings: SolverSettings | None = None,
@@ -184,7 +184,7 @@ def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None) -> dic
             "index": r.index, "kind": r.kind, "status": r.status, "objective": float(r.objective),
             "bound": float(r.bound), "ipm_iterations": int(r.ipm_iterations),
             "solve_time_s": float(r.solve_time_s), "assemble_time_s": float(r.assemble_time_s),
-            "cones": int(r.cones), "solver": r.solver, "note": r.note,
+            "cones": int(r.cones), "solver": r.solver, "note": r.note, "residuals": r.residuals,
             "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
                        for g in r.groups],
         }

@@ -80,5 +80,8 @@ class ClarabelBackend:
             solve_time_s=elapsed,
             solver=self.name,
             dual_soc=dual_soc,
-            info={"native_status": str(sol.status), "rows": int(A.shape[0]), "cols": int(n)},
+            info={"native_status": str(sol.status), "rows": int(A.shape[0]), "cols": int(n),
+                  "primal_residual": float(sol.r_prim), "dual_residual": float(sol.r_dual),
+                  "relative_gap": float(abs(sol.obj_val - sol.obj_val_dual)
+                                        / max(1.0, abs(sol.obj_val), abs(sol.obj_val_dual)))},
         )
