@@ -10,6 +10,8 @@ from .params import CASES, RRO_VARIANCE_NM2, TRACK_PITCH, TS, TS_FAST, Case, res
 from .plants import continuous_pzt_response, continuous_vcm_response, pzt_plant, vcm_plant
 from .simulate import CaseResult, SimResult, result_to_json, simulate
 from .stability import closed_loop_poles, is_stable
+from .presets import get_preset, preset_grid
+from .design import design, oracle
 
 __all__ = [
     "TS", "TS_FAST", "TRACK_PITCH", "CASES", "Case", "CHANNELS", "RRO_VARIANCE_NM2", "resolve_cases",
@@ -17,4 +19,5 @@ __all__ = [
     "continuous_vcm_response", "continuous_pzt_response", "vcm_plant", "pzt_plant", "fm_vcm", "fm_pzt",
     "example_controller", "simulate", "SimResult", "CaseResult", "result_to_json",
     "closed_loop_poles", "is_stable", "analyze", "CaseAnalysis", "PredictedThreeSigma",
+    "get_preset", "preset_grid", "design", "oracle",
 ]

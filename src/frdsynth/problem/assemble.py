@@ -3,8 +3,7 @@
 With Delta = (1 - z^-1)^r for the r known plant poles at z = 1, G~_j = Delta G_j and
 P~ = Delta Y + sum_j G~_j X_j (affine in theta), every closed-loop map is N/P~ with an affine numerator
 N (``S``: Delta Y, ``T``: sum G~_j X_j, ``U_j``: Delta X_j, ``Y_j``: G~_j X_j). With Pc the value of P~ at
-the current controller (the plain form of the initial design: Pc = R, a fixed reference with no zero
-outside the unit disc; R = 1 without fixed factors or known poles, as in the paper):
+a reference controller (the current one: phase-aligned form; Pc = 1: the paper's plain form):
 
 * H-infinity, one 3-dimensional cone per plant and frequency:
   ``|W N| <= (1 - eps) Re(P~ conj(Pc)) / |Pc|``. It implies |W M| < 1 and Re(P~ conj Pc) > 0 on the grid,
@@ -15,6 +14,10 @@ outside the unit disc; R = 1 without fixed factors or known poles, as in the pap
   ``||(2 Re F, 2 Im F, a gamma - c b)|| <= a gamma + c b`` with a c = 1 balancing the two factors at the
   current point. gamma bounds |M D|^2 from above, the objective is the plant-averaged trapezoid rule of
   (Ts/pi) sum_k w_k gamma_k (METHOD section 5).
+
+Below the grid: a DC row P~(z=1) >= dc_floor and stability-only cones Re(P~ conj Pc) >= 0 at points
+down to 1e-3 of the first frequency, with G~ extrapolated by its low-frequency expansion (the rigid-body
+pitfall, METHOD section 3). H2 constraints are linear rows over the slacks.
 
 Everything is vectorised over plants and frequencies; the only loops are over constraint groups.
 """
