@@ -232,14 +232,9 @@ def synthesize(
         say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s")
         dd = DesignData(dd.frd, spec, param, dd.spectra)
         reference = Reference(boot, sol.theta)
-    # K_0 should meet the H2 constraints (their plain/aligned form is conservative), else the first
-    # linearised step has no feasible point; without them only if that is infeasible
-    sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=bool(spec.h2))
-    if not sol.status.ok and spec.h2:
-        first = sol.status.value
-        sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False)
-        note = (note + "; " if note else "") + f"K_0 without the H2 constraints (with them: {first})"
-        say(f"note: {note}")
+    # K_0 from the H-infinity constraints; the H2 constraints join in the re-centring step below, in the
+    # phase-aligned form (their plain form is so conservative that the solver mostly fails on it)
+    sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False)
     if not sol.status.ok and len(spec.hinf) > 1:
         sol, prob, ta, reference, extra = _initial_by_relaxation(
             spec, dd, solve_step, reference, say, fail, first=sol)
@@ -249,10 +244,13 @@ def synthesize(
     # Re-centre: the plain form's feasible set is a conservative inner part of the true one; the
     # phase-aligned feasibility problem around K_0 is larger and its interior-point solution more
     # central (lower levels, a better linearisation point for the first H2 step).
-    for _ in range(center_rounds):
+    # It also brings in the H2 constraints: a K_0 that meets them (conservatively, so truly) makes the
+    # first H2 step feasible.
+    for _ in range(max(center_rounds, 1 if spec.h2 else 0)):
         sol_c, prob_c, ta_c, _ = solve_step("initial", Reference(param, sol.theta), with_objective=False,
                                             with_h2_constraints=bool(spec.h2))
         if not sol_c.status.ok:
+            say(f"note: re-centring K_0 with the H2 constraints: {sol_c.status.value}; keeping K_0")
             break
         sol, prob, ta = sol_c, prob_c, ta + ta_c
     record("initial", sol, prob, ta, note)
