@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frdsynth.hdd import TRACK_PITCH
 from frdsynth.hdd.design import design, metrics_dict
 from frdsynth.problem.assemble import Evaluator
 

@@ -12,7 +12,7 @@ Closed-loop maps (METHOD section 2), for a plant G = [G_1 .. G_n] and K = X/Y, P
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -23,7 +23,7 @@ from .frd import FRD, Spectrum
 from .parametrization import Parametrization
 from .problem.assemble import DesignData, Evaluator, GroupValue, Reference
 from .problem.cones import ConicProblem
-from .solvers.base import Solution, SolverSettings, Status, get_backend
+from .solvers.base import Solution, SolverSettings, get_backend
 from .spec import Spec
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from .cones import ConicProblem, LinearBlock, SOCBlock
+from .cones import ConicProblem
 
 
 @dataclass(frozen=True)
