@@ -58,7 +58,7 @@ class SynthesisResult:
     timing_s: dict = field(default_factory=dict)
     design_omega: np.ndarray | None = None
     refined_points: int = 0
-    dense_omega: np.ndarray | None = None
+    dense_frd: FRD | None = None
 
     @property
     def objective(self) -> float:
@@ -277,7 +277,7 @@ def synthesize(
     }
     return SynthesisResult(param.controller(theta), theta, tuple(history), spec, param, timing,
                            design_omega=dd.frd.omega, refined_points=added,
-                           dense_omega=None if dense is None else dense.frd.omega)
+                           dense_frd=None if dense is None else dense.frd)
 
 
 def _initial_by_relaxation(spec, dd, solve_step, reference, say, fail, *, first, rounds: int = 12):

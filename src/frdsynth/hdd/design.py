@@ -123,11 +123,10 @@ def design(
     t_syn = time.perf_counter() - t0
     say("verify: H-infinity bounds on a dense grid, closed-loop eigenvalues")
     t1 = time.perf_counter()
-    # the refinement's dense grid, which the design already meets, unless it is too coarse
-    verify_omega = res.dense_omega
-    if verify_omega is None or verify_omega.size < VERIFY_FACTOR * res.design_omega.size:
-        verify_omega = design_grid(VERIFY_FACTOR * res.design_omega.size)
-    dense = benchmark_frd(np.union1d(verify_omega, res.design_omega))
+    # the refinement's dense grid (it holds the design grid), unless it is too coarse
+    dense = res.dense_frd
+    if dense is None or dense.omega.size < VERIFY_FACTOR * res.design_omega.size:
+        dense = benchmark_frd(np.union1d(design_grid(VERIFY_FACTOR * res.design_omega.size), res.design_omega))
     ss_checks, dsa, vcm = state_space_checks(res.controller)
     ver = verify_design(res.theta, spec, param, dense_frd=dense, design_points=res.design_omega.size,
                         state_space_check=lambda _k: ss_checks)

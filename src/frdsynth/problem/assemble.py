@@ -104,6 +104,7 @@ class Evaluator:
         self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
         self.trap = trapezoid_weights(omega)
         self.h2_factor = frd.Ts / np.pi
+        self._polys_cache: dict = {}
         # The grid starts above DC, where the plain Re-condition would leave the sign of the loop's DC
         # gain free (the rigid-body pitfall of METHOD section 3). Anchor it: P~(z=1) with G~(1)
         # extrapolated by G~'s low-frequency expansion (G~ is analytic at z = 1, real coefficients):
@@ -166,10 +167,21 @@ class Evaluator:
         return P0, Pt
 
     def polys_at(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Y (N,) and X (channels, N) on the grid (``param``: another parametrisation of theta)."""
-        den, num = (param or self.param).polynomials(theta)
+        """Y (N,) and X (channels, N) on the grid (``param``: another parametrisation of theta).
+
+        The last two evaluations are kept: the maps, levels and violation checks of one controller
+        (and its reference) all need the same polynomials, on grids of up to 10^5-10^6 points."""
+        param = param or self.param
+        key = np.asarray(theta, dtype=float).tobytes()
+        hit = self._polys_cache.get(key)
+        if hit is not None and hit[0] is param:
+            return hit[1], hit[2]
+        den, num = param.polynomials(theta)
         Y = np.polyval(den[::-1], self.zi)
         X = np.stack([np.polyval(row[::-1], self.zi) for row in num])
+        if len(self._polys_cache) >= 2:
+            self._polys_cache.pop(next(iter(self._polys_cache)))
+        self._polys_cache[key] = (param, Y, X)
         return Y, X
 
     def P_at(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
