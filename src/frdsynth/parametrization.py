@@ -104,6 +104,26 @@ class Parametrization:
             names += [f"x_{ch}{i}" for i in range(self.n_x(j))]
         return tuple(names)
 
+    @property
+    def theta_blocks(self) -> tuple[tuple[int, int, int], ...]:
+        """((start, length, power), ...): block Y (y_1..y_m, powers 1..m of z^-1), then one block X_j
+        per channel (powers 0..m_j); each column is its block's fixed factor times z^-(power + j)."""
+        blocks = [(0, self.n_y, 1)]
+        for j in range(self.n_channels):
+            sl = self.x_slice(j)
+            blocks.append((sl.start, sl.stop - sl.start, 0))
+        return tuple(blocks)
+
+    def block_factors(self, zi: np.ndarray) -> np.ndarray:
+        """(1 + channels, P) complex: the fixed factor of every theta block at the points z^-1 = ``zi``."""
+        zi = np.asarray(zi, dtype=complex)
+        out = np.empty((1 + self.n_channels, zi.size), complex)
+        out[0] = np.polyval(self.fixed_den[::-1], zi)
+        for j, ch in enumerate(self.channel_names):
+            f = self.fixed_num.get(ch)
+            out[1 + j] = 1.0 if f is None else np.polyval(f[::-1], zi)
+        return out
+
     # ------------------------------------------------------------ frequency domain
     def basis(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Affine maps on the grid: Y = Y0 + Ytheta @ theta, X_j = Xtheta[j] @ theta.

@@ -33,7 +33,7 @@ from ..errors import ValidationError
 from ..frd import FRD, Spectrum
 from ..parametrization import Parametrization
 from ..spec import H2Term, Spec
-from .cones import ConicProblem, LinearBlock, SOCBlock
+from .cones import ConicProblem, LinearBlock, PolyRows, SOCBlock
 
 LOW_POINTS = 12
 LOW_FIT = 8
@@ -156,16 +156,6 @@ class Evaluator:
             P += self.Gt_low[:, j] * np.polyval(num[j][::-1], self.zi_low)[None]
         return P
 
-    def P_low_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """P~ = P0 + Pt theta at the points below the grid: P0 (l, M), Pt (l, M, nt)."""
-        Y0, Yt, Xt = self.param.basis(self.low_omega)
-        M = self.low_omega.size
-        P0 = np.broadcast_to(self.delta_low * Y0, (self.l, M)).copy()
-        Pt = np.broadcast_to((self.delta_low[:, None] * Yt)[None], (self.l, M, self.nt)).copy()
-        for j in A:
-            Pt += self.Gt_low[:, j, :, None] * Xt[j][None]
-        return P0, Pt
-
     def polys_at(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Y (N,) and X (channels, N) on the grid (``param``: another parametrisation of theta).
 
@@ -270,42 +260,66 @@ class Evaluator:
 
 
 class DesignData(Evaluator):
-    """The design grid's affine pieces (independent of the current controller) and the conic problem."""
+    """The design grid's affine pieces (independent of the current controller) and the conic problem.
+
+    The affine maps are kept in the parametrisation's block form (``Parametrization.theta_blocks``): a
+    map's coefficient of theta block beta is a complex number per plant and frequency times the block's
+    monomials z^-(power + j), so every cone is stored as a few complex numbers per row
+    (``problem.cones.PolyRows``), not n_theta reals."""
 
     def __init__(self, frd: FRD, spec: Spec, param: Parametrization, spectra: dict[str, Spectrum] | None = None):
         super().__init__(frd, spec, param, spectra)
-        Y0, Yt, Xt = param.basis(frd.omega)
-        self.Y0, self.Yt, self.Xt = Y0, Yt, Xt
-        self._P_cache: dict = {}
+        self.blocks = param.theta_blocks
+        self.nb = len(self.blocks)
+        self.fac = param.block_factors(self.zi)  # (nb, N)
+        self.fac_low = param.block_factors(self.zi_low)  # (nb, M)
+        self.Y0 = self.fac[0]  # the constant term of Y is its fixed factor
 
-    # ------------------------------------------------------------ affine pieces
-    def P_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """P~ = P0 + Pt theta for the active channels A: P0 (l, N), Pt (l, N, nt)."""
-        if A not in self._P_cache:
-            P0 = np.broadcast_to(self.delta * self.Y0, (self.l, self.N)).copy()
-            Pt = np.broadcast_to((self.delta[:, None] * self.Yt)[None], (self.l, self.N, self.nt)).copy()
-            for j in A:
-                Pt += self.Gt[:, j, :, None] * self.Xt[j][None]
-            self._P_cache[A] = (P0, Pt)
-        return self._P_cache[A]
+    # ------------------------------------------------------------ affine pieces, block form
+    def _blocks(self, delta, fac, Gt, A, which: str, j: int | None = None) -> np.ndarray:
+        """(l, P, nb) block coefficients of P~ (``which="P"``) or of a numerator (S, T, U, Y)."""
+        l, P = Gt.shape[0], fac.shape[1]
+        B = np.zeros((l, P, self.nb), complex)
+        if which in ("P", "S"):
+            B[:, :, 0] = (delta * fac[0])[None]
+        for i in A if which in ("P", "T") else ():
+            B[:, :, 1 + i] = Gt[:, i] * fac[1 + i][None]
+        if which == "U":
+            B[:, :, 1 + j] = (delta * fac[1 + j])[None]
+        if which == "Y":
+            B[:, :, 1 + j] = Gt[:, j] * fac[1 + j][None]
+        return B
 
-    def N_affine(self, m: str, channel: str | None, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """Numerator N = N0 + Nt theta of map ``m``: N0 (l, N), Nt (l, N, nt)."""
-        l, N, nt = self.l, self.N, self.nt
+    def P_blocks(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """P~ on the grid: constant part P0 (l, N) and block coefficients (l, N, nb)."""
+        return (np.broadcast_to(self.delta * self.Y0, (self.l, self.N)),
+                self._blocks(self.delta, self.fac, self.Gt, A, "P"))
+
+    def N_blocks(self, m: str, channel: str | None, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator of map ``m``: constant part N0 (l, N) and block coefficients (l, N, nb)."""
+        l, N = self.l, self.N
         if m == "S":
-            return (np.broadcast_to(self.delta * self.Y0, (l, N)),
-                    np.broadcast_to((self.delta[:, None] * self.Yt)[None], (l, N, nt)))
+            return np.broadcast_to(self.delta * self.Y0, (l, N)), self._blocks(self.delta, self.fac, self.Gt, A, "S")
         if m == "T":
-            Nt = np.zeros((l, N, nt), complex)
-            for j in A:
-                Nt += self.Gt[:, j, :, None] * self.Xt[j][None]
-            return np.zeros((l, N), complex), Nt
+            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "T")
         j = self.frd.channel_index(channel)
         if m == "U":
-            return np.zeros((l, N), complex), np.broadcast_to((self.delta[:, None] * self.Xt[j])[None], (l, N, nt))
+            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "U", j)
         if j not in A:
             raise ValidationError(f"map Y_{channel} with {channel!r} not among the acting actuators")
-        return np.zeros((l, N), complex), self.Gt[:, j, :, None] * self.Xt[j][None]
+        return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "Y", j)
+
+    def P_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """P~ = P0 + Pt theta on the grid, dense: P0 (l, N), Pt (l, N, n_theta) (for checks)."""
+        P0, Pb = self.P_blocks(A)
+        Pt = np.zeros((self.l, self.N, self.nt), complex)
+        for b, (start, length, power) in enumerate(self.blocks):
+            mono = self.zi[:, None] ** (power + np.arange(length))[None, :]
+            Pt[:, :, start : start + length] = Pb[:, :, b, None] * mono[None]
+        return np.array(P0), Pt
+
+    def _poly(self, z, point, C) -> PolyRows:
+        return PolyRows(z, point, np.ascontiguousarray(C))
 
     # ------------------------------------------------------------ the conic problem
     def problem(self, reference: "Reference | None" = None, *,
@@ -315,7 +329,7 @@ class DesignData(Evaluator):
         of another parametrisation; or None: the plain form, Pc = 1). ``hinf_relax``: one factor
         gamma >= 1 per H-infinity constraint, relaxing it to ||W M|| < gamma (the initial phase)."""
         eps = self.spec.margin
-        l, N, nt = self.l, self.N, self.nt
+        l, N, nb, nt = self.l, self.N, self.nb, self.nt
         plant_tag = np.repeat(np.arange(l), N)
         freq_tag = np.tile(np.arange(N), l)
         Pc_cache: dict = {}
@@ -329,37 +343,37 @@ class DesignData(Evaluator):
         relax = hinf_relax or (1.0,) * len(self.spec.hinf)
         for c, gam in zip(self.spec.hinf, relax):
             A = self.subset(c.actuators)
-            P0, Pt = self.P_affine(A)
+            P0, Pb = self.P_blocks(A)
             pc = Pc(A)
             u = np.conj(pc) / np.abs(pc)
-            N0, Nt = self.N_affine(c.map, c.channel, A)
+            N0, Nb = self.N_blocks(c.map, c.channel, A)
             W = c.weight.magnitude(self.frd.omega)[None, :] / gam
             plants = np.array(c.plants if c.plants is not None else range(l))
             h = np.stack([(1 - eps) * np.real(u * P0), np.real(W * N0), np.imag(W * N0)], axis=-1)
-            G = -np.stack(
-                [(1 - eps) * np.real(u[..., None] * Pt), np.real(W[..., None] * Nt), np.imag(W[..., None] * Nt)],
-                axis=2,
-            )
+            # G rows -(1-eps) Re(u P~), -Re(W N), -Im(W N) = -Re(-i W N)
+            C = np.stack([-(1 - eps) * u[..., None] * Pb, -W[..., None] * Nb, 1j * W[..., None] * Nb], axis=2)
             soc.append(SOCBlock(
-                c.name,
-                np.ascontiguousarray(G[plants].reshape(-1, 3, nt)),
+                c.name, None,
                 np.ascontiguousarray(h[plants].reshape(-1, 3)),
                 plant=np.repeat(plants, N), freq_index=np.tile(np.arange(N), plants.size),
+                poly=self._poly(self.zi, np.tile(np.arange(N), plants.size), C[plants].reshape(-1, 3, nb)),
             ))
 
         for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
-            P0, Pt = self.P_low_affine(A)
+            Pb = self._blocks(self.delta_low, self.fac_low, self.Gt_low, A, "P")
+            M = self.low_omega.size
+            P0 = np.broadcast_to(self.delta_low * self.fac_low[0], (l, M))
             pc = np.ones_like(P0) if reference is None else self.P_low_at(reference.theta, A, reference.param)
             u = np.conj(pc) / np.abs(pc)
-            M = P0.shape[1]
             h = np.zeros((l, M, 3))
-            G = np.zeros((l, M, 3, nt))
             h[..., 0] = np.real(u * P0)
-            G[..., 0, :] = -np.real(u[..., None] * Pt)
+            C = np.zeros((l, M, 3, nb), complex)
+            C[..., 0, :] = -u[..., None] * Pb
             names = "+".join(self.frd.channel_names[j] for j in A)
             soc.append(SOCBlock(
-                f"stability below the grid [{names}]", G.reshape(-1, 3, nt), h.reshape(-1, 3),
+                f"stability below the grid [{names}]", None, h.reshape(-1, 3),
                 plant=np.repeat(np.arange(l), M), freq_index=np.zeros(l * M, int),
+                poly=self._poly(self.zi_low, np.tile(np.arange(M), l), C.reshape(-1, 3, nb)),
             ))
 
         n_gamma = 0
@@ -369,14 +383,13 @@ class DesignData(Evaluator):
         def h2_block(term: H2Term, name: str) -> tuple[SOCBlock, np.ndarray]:
             nonlocal n_gamma
             A = self.subset(term.actuators)
-            P0, Pt = self.P_affine(A)
+            P0, Pb = self.P_blocks(A)
             pc = Pc(A)
-            N0, Nt = self.N_affine(term.map, term.channel, A)
+            N0, Nb = self.N_blocks(term.map, term.channel, A)
             D = self.spectrum(term)
             inv_pc = 1.0 / pc
             Fs = D / np.abs(pc)  # F' = D N / |Pc|
             F0 = Fs * N0
-            Ft = Fs[..., None] * Nt
             # balance the rotated cone at the reference: |F'| there is |D N/Pc| ~ |D M|
             M_ref = 1.0 if reference is None else np.abs(
                 self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))
@@ -385,19 +398,21 @@ class DesignData(Evaluator):
             a = 1.0 / np.sqrt(est)
             cc = np.sqrt(est)
             b0 = 2 * np.real(inv_pc * P0) - 1
-            bt = 2 * np.real(inv_pc[..., None] * Pt)
             h = np.stack([cc * b0, 2 * np.real(F0), 2 * np.imag(F0), -cc * b0], axis=-1)
-            G = -np.stack([cc[..., None] * bt, 2 * np.real(Ft), 2 * np.imag(Ft), -cc[..., None] * bt], axis=2)
+            # G rows -cc b_theta, -2 Re F_theta, -2 Im F_theta, +cc b_theta with b_theta = 2 Re(P~_theta / Pc)
+            bC = (2 * cc * inv_pc)[..., None] * Pb
+            FC = (2 * Fs)[..., None] * Nb
+            C = np.stack([-bC, -FC, 1j * FC, bC], axis=2)
             g = -np.stack([a, np.zeros_like(a), np.zeros_like(a), a], axis=-1)
             idx = n_gamma + np.arange(l * N)
             n_gamma += l * N
             blk = SOCBlock(
-                name,
-                np.ascontiguousarray(G.reshape(-1, 4, nt)),
+                name, None,
                 np.ascontiguousarray(h.reshape(-1, 4)),
                 gamma_index=idx,
                 g=np.ascontiguousarray(g.reshape(-1, 4)),
                 plant=plant_tag, freq_index=freq_tag,
+                poly=self._poly(self.zi, freq_tag, C.reshape(-1, 4, nb)),
             )
             return blk, idx
 
@@ -439,4 +454,5 @@ class DesignData(Evaluator):
                 Gg = sp.csr_matrix((w, (plant, idx)), shape=(l, n_gamma))
                 h = np.full(l, hc.bound)
             lin_blocks.append(LinearBlock(hc.name, np.zeros((h.size, nt)), Gg, h, "nonneg"))
-        return ConicProblem(np.zeros(nt), c_gamma, tuple(soc), tuple(lin_blocks), self.param.theta_names)
+        return ConicProblem(np.zeros(nt), c_gamma, tuple(soc), tuple(lin_blocks), self.param.theta_names,
+                           self.blocks)

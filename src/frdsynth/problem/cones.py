@@ -30,6 +30,49 @@ from ..errors import ValidationError
 
 
 @dataclass(frozen=True)
+class PolyRows:
+    """The rows of an SOC block in factored (polynomial) form, as the synthesis assembles them.
+
+    Every theta entry belongs to one block beta of ``ConicProblem.theta_blocks`` = ((start, length,
+    power), ...), and its column in the cone rows is a monomial of the evaluation point: with z the
+    point of cone k (``z[point[k]]``, on the unit circle: the values of z^-1 on a frequency grid),
+
+        G[k, a, start_beta + j] = Re(C[k, a, beta] * z^(power_beta + j)),   j = 0 .. length_beta - 1.
+
+    So a cone stores nb complex numbers per row instead of n_theta reals, products with G become
+    polynomial evaluations at the points, and G^T W G a sum of power moments over the points (what the
+    structured interior-point method exploits, ``solvers.ipm_kkt``).
+
+    Parameters
+    ----------
+    z : (P,) complex, the evaluation points.
+    point : (K,) int, the point of every cone.
+    C : (K, d, nb) complex.
+    """
+
+    z: np.ndarray
+    point: np.ndarray
+    C: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.C.ndim != 3 or self.point.shape != (self.C.shape[0],):
+            raise ValidationError("factored SOC rows: C must be (K, d, nb) and point (K,)")
+        if self.point.size and (self.point.min() < 0 or self.point.max() >= self.z.size):
+            raise ValidationError("factored SOC rows: point index out of range")
+
+    def dense(self, theta_blocks: tuple[tuple[int, int, int], ...], n_theta: int) -> np.ndarray:
+        """G (K, d, n_theta) from the factored form."""
+        K, d, nb = self.C.shape
+        if nb != len(theta_blocks):
+            raise ValidationError(f"factored SOC rows have {nb} blocks, the problem {len(theta_blocks)}")
+        G = np.zeros((K, d, n_theta))
+        zk = self.z[self.point]
+        for b, (start, length, power) in enumerate(theta_blocks):
+            pw = zk[:, None] ** (power + np.arange(length))[None, :]  # (K, length)
+            G[:, :, start : start + length] = np.real(self.C[:, :, b, None] * pw[:, None, :])
+        return G
+
+
 class SOCBlock:
     """``count`` second-order cones of one dimension. See the module docstring for the convention.
 
@@ -37,7 +80,8 @@ class SOCBlock:
     ----------
     name : str
         Constraint group, e.g. ``"Hinf S dsa"``.
-    G : (K, d, n_theta) float
+    G : (K, d, n_theta) float, or None with ``poly``
+        Dense coefficients; with ``poly`` given they are formed (once) only when ``G`` is read.
     h : (K, d) float
     gamma_index : (K,) int or None
         Index into gamma of the slack this cone touches; None when no cone of the block has one.
@@ -45,33 +89,65 @@ class SOCBlock:
         Coefficients of that slack.
     plant, freq_index : (K,) int
         Tags for diagnostics.
+    poly : PolyRows or None
+        The factored form of G (needs the problem's ``theta_blocks``).
     """
 
-    name: str
-    G: np.ndarray
-    h: np.ndarray
-    gamma_index: np.ndarray | None = None
-    g: np.ndarray | None = None
-    plant: np.ndarray | None = None
-    freq_index: np.ndarray | None = None
+    def __init__(self, name: str, G: np.ndarray | None, h: np.ndarray, gamma_index: np.ndarray | None = None,
+                 g: np.ndarray | None = None, plant: np.ndarray | None = None,
+                 freq_index: np.ndarray | None = None, poly: PolyRows | None = None) -> None:
+        self.name, self.h, self.gamma_index, self.g = name, h, gamma_index, g
+        self.plant, self.freq_index, self.poly = plant, freq_index, poly
+        self._G = G
+        self._theta_blocks: tuple | None = None
+        self._n_theta: int | None = None
+        if G is None and poly is None:
+            raise ValidationError(f"SOC block {name!r}: give G or its factored form")
+        if h.ndim != 2:
+            raise ValidationError(f"SOC block {name!r}: h must be (K, d), got {h.shape}")
+        if G is not None and (G.ndim != 3 or h.shape != G.shape[:2]):
+            raise ValidationError(f"SOC block {name!r}: G {G.shape} and h {h.shape} mismatch")
+        if poly is not None and poly.C.shape[:2] != h.shape:
+            raise ValidationError(f"SOC block {name!r}: factored rows {poly.C.shape[:2]} and h {h.shape} mismatch")
+        if h.shape[1] < 1:
+            raise ValidationError(f"SOC block {name!r}: cone dimension must be >= 1")
+        if (gamma_index is None) != (g is None):
+            raise ValidationError(f"SOC block {name!r}: gamma_index and g go together")
+        if g is not None and (g.shape != h.shape or gamma_index.shape != (self.count,)):
+            raise ValidationError(f"SOC block {name!r}: gamma coefficients have the wrong shape")
 
-    def __post_init__(self) -> None:
-        if self.G.ndim != 3 or self.h.shape != self.G.shape[:2]:
-            raise ValidationError(f"SOC block {self.name!r}: G {self.G.shape} and h {self.h.shape} mismatch")
-        if self.G.shape[1] < 1:
-            raise ValidationError(f"SOC block {self.name!r}: cone dimension must be >= 1")
-        if (self.gamma_index is None) != (self.g is None):
-            raise ValidationError(f"SOC block {self.name!r}: gamma_index and g go together")
-        if self.g is not None and (self.g.shape != self.h.shape or self.gamma_index.shape != (self.count,)):
-            raise ValidationError(f"SOC block {self.name!r}: gamma coefficients have the wrong shape")
+    def _attach(self, theta_blocks: tuple, n_theta: int) -> None:
+        """Called by ConicProblem: the theta layout the factored form refers to."""
+        self._theta_blocks, self._n_theta = theta_blocks, n_theta
+
+    @property
+    def G(self) -> np.ndarray:
+        if self._G is None:
+            if self._theta_blocks is None:
+                raise ValidationError(f"SOC block {self.name!r}: factored rows outside a ConicProblem")
+            self._G = self.poly.dense(self._theta_blocks, self._n_theta)
+        return self._G
+
+    def replace(self, **changes) -> "SOCBlock":
+        """A copy with some fields changed; changing ``G`` drops the factored form."""
+        kw = dict(name=self.name, G=self._G, h=self.h, gamma_index=self.gamma_index, g=self.g,
+                  plant=self.plant, freq_index=self.freq_index, poly=self.poly)
+        if "G" in changes:
+            kw["poly"] = None
+        kw.update(changes)
+        if kw["G"] is None and kw["poly"] is self.poly and self.poly is not None and self._theta_blocks is not None:
+            blk = SOCBlock(**kw)
+            blk._attach(self._theta_blocks, self._n_theta)
+            return blk
+        return SOCBlock(**kw)
 
     @property
     def count(self) -> int:
-        return self.G.shape[0]
+        return self.h.shape[0]
 
     @property
     def dim(self) -> int:
-        return self.G.shape[1]
+        return self.h.shape[1]
 
 
 @dataclass(frozen=True)
@@ -105,11 +181,27 @@ class ConicProblem:
     soc: tuple[SOCBlock, ...] = ()
     linear: tuple[LinearBlock, ...] = ()
     theta_names: tuple[str, ...] = field(default=())
+    theta_blocks: tuple[tuple[int, int, int], ...] | None = None
 
     def __post_init__(self) -> None:
         nt, ng = self.n_theta, self.n_gamma
+        if self.theta_blocks is not None:
+            tb = tuple((int(a), int(b), int(c)) for a, b, c in self.theta_blocks)
+            cover = np.zeros(nt, int)
+            for start, length, _ in tb:
+                cover[start : start + length] += 1
+            if not np.all(cover == 1):
+                raise ValidationError("theta_blocks must cover every theta entry exactly once")
+            object.__setattr__(self, "theta_blocks", tb)
         for b in self.soc:
-            if b.G.shape[2] != nt:
+            if b.poly is not None:
+                if self.theta_blocks is None:
+                    raise ValidationError(f"SOC block {b.name!r} is factored but the problem has no theta_blocks")
+                if b.poly.C.shape[2] != len(self.theta_blocks):
+                    raise ValidationError(f"SOC block {b.name!r} has {b.poly.C.shape[2]} factored blocks, "
+                                          f"expected {len(self.theta_blocks)}")
+                b._attach(self.theta_blocks, nt)
+            elif b.G.shape[2] != nt:
                 raise ValidationError(f"SOC block {b.name!r} has {b.G.shape[2]} theta columns, expected {nt}")
             if b.gamma_index is not None and b.count and (b.gamma_index.min() < 0 or b.gamma_index.max() >= ng):
                 raise ValidationError(f"SOC block {b.name!r} refers to a gamma entry out of range")

@@ -59,8 +59,7 @@ def equilibrate(problem: ConicProblem, *, passes: int = 3) -> tuple[ConicProblem
                 size = np.sqrt(size**2 + np.einsum("kd,kd->k", b.g, b.g) / b.dim)
             s = _safe(size)
             cone_scale[i] = cone_scale[i] * s
-            soc[i] = replace(
-                b,
+            soc[i] = b.replace(
                 G=b.G / s[:, None, None],
                 h=b.h / s[:, None],
                 g=None if b.g is None else b.g / s[:, None],
@@ -88,8 +87,7 @@ def equilibrate(problem: ConicProblem, *, passes: int = 3) -> tuple[ConicProblem
         d_theta *= ct
         d_gamma *= cg
         for i, b in enumerate(soc):
-            soc[i] = replace(
-                b,
+            soc[i] = b.replace(
                 G=b.G * ct[None, None, :],
                 g=None if b.g is None else b.g * cg[b.gamma_index][:, None],
             )

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..problem.cones import ConicProblem
 from .base import Solution, SolverSettings, Status
-from .ipm_cones import NTScaling, jordan, jordan_solve, min_eig, nonneg_max_step, soc_max_step
+from . import ipm_kernels as kr
 from .ipm_data import StructuredData, build
 from .ipm_kkt import KKTSystem
 from .ipm_threads import blas_threads
@@ -68,72 +68,77 @@ class StructuredIPM:
         return sol
 
 
-# ---- cone-vector helpers on the flat layout -----------------------------------------------------------
+# ---- cone-vector helpers on the flat layout [linear rows, cone rows] -----------------------------------
+class _Scaling:
+    """NT scaling of the iterate: cones (w, eta), linear rows W^2 = s / z (0 on equality rows)."""
+
+    def __init__(self, w, eta, wl2):
+        self.w, self.eta, self.wl2 = w, eta, wl2
+
+
 def _scalings(data: StructuredData, s: np.ndarray, z: np.ndarray):
-    sc = [NTScaling.of(data.cone_view(s, gr), data.cone_view(z, gr)) for gr in data.groups]
-    lo, hi = data.m_zero, data.m_lin
-    wl2 = np.zeros(data.m_lin)
-    wl2[lo:hi] = s[lo:hi] / z[lo:hi]
+    mL = data.m_lin
+    lo = data.m_zero
+    w = np.empty(data.m_soc)
+    eta = np.empty(data.n_cones)
     lam = np.zeros(data.m)
-    lam[lo:hi] = np.sqrt(s[lo:hi] * z[lo:hi])
-    for gr, c in zip(data.groups, sc):
-        data.cone_view(lam, gr)[...] = c.lam
-    return sc, wl2, lam
+    kr.nt_scaling(s[mL:], z[mL:], data.off, w, eta, lam[mL:], kr.nthreads())
+    wl2 = np.zeros(mL)
+    wl2[lo:] = s[lo:mL] / z[lo:mL]
+    lam[lo:mL] = np.sqrt(s[lo:mL] * z[lo:mL])
+    return _Scaling(w, eta, wl2), lam
 
 
-def _apply_w(data, sc, wl2, v, *, inverse=False):
+def _apply_w(data, sc: _Scaling, v, *, inverse=False):
     """W v (or W^{-1} v) on the inequality rows of a flat (m,) vector; equality rows set to 0."""
     out = np.zeros_like(v)
-    lo, hi = data.m_zero, data.m_lin
-    f = np.sqrt(wl2[lo:hi])
-    out[lo:hi] = v[lo:hi] / f if inverse else v[lo:hi] * f
-    for gr, c in zip(data.groups, sc):
-        vv = data.cone_view(v, gr)
-        data.cone_view(out, gr)[...] = c.apply_inv(vv) if inverse else c.apply(vv)
+    lo, mL = data.m_zero, data.m_lin
+    f = np.sqrt(sc.wl2[lo:])
+    out[lo:mL] = v[lo:mL] / f if inverse else v[lo:mL] * f
+    kr.apply_w(sc.w, sc.eta, data.off, v[mL:, None], out[mL:, None], 1 if inverse else 0, kr.nthreads())
     return out
 
 
 def _jordan(data, a, b):
     out = np.zeros_like(a)
-    lo, hi = data.m_zero, data.m_lin
-    out[lo:hi] = a[lo:hi] * b[lo:hi]
-    for gr in data.groups:
-        data.cone_view(out, gr)[...] = jordan(data.cone_view(a, gr), data.cone_view(b, gr))
+    lo, mL = data.m_zero, data.m_lin
+    out[lo:mL] = a[lo:mL] * b[lo:mL]
+    kr.jordan(a[mL:], b[mL:], data.off, out[mL:], kr.nthreads())
     return out
 
 
 def _jordan_solve(data, lam, v):
     out = np.zeros_like(v)
-    lo, hi = data.m_zero, data.m_lin
-    out[lo:hi] = v[lo:hi] / lam[lo:hi]
-    for gr in data.groups:
-        data.cone_view(out, gr)[...] = jordan_solve(data.cone_view(lam, gr), data.cone_view(v, gr))
+    lo, mL = data.m_zero, data.m_lin
+    out[lo:mL] = v[lo:mL] / lam[lo:mL]
+    kr.jordan_solve(lam[mL:], v[mL:], data.off, out[mL:], kr.nthreads())
     return out
 
 
 def _identity(data) -> np.ndarray:
     e = np.zeros(data.m)
     e[data.m_zero : data.m_lin] = 1.0
-    for gr in data.groups:
-        data.cone_view(e, gr)[0] = 1.0
+    kr.add_identity(e[data.m_lin :], data.off, 1.0)
     return e
 
 
 def _max_step(data, x, dx) -> float:
-    lo, hi = data.m_zero, data.m_lin
-    a = nonneg_max_step(x[lo:hi], dx[lo:hi])
-    for gr in data.groups:
-        a = min(a, soc_max_step(data.cone_view(x, gr), data.cone_view(dx, gr)))
-    return a
+    lo, mL = data.m_zero, data.m_lin
+    a = nonneg_max_step(x[lo:mL], dx[lo:mL])
+    return min(a, kr.max_step(x[mL:], dx[mL:], data.off, kr.nthreads()))
 
 
 def _min_eig(data, v) -> float:
-    lo, hi = data.m_zero, data.m_lin
-    e = np.min(v[lo:hi], initial=np.inf)
-    for gr in data.groups:
-        if gr.count:
-            e = min(e, float(min_eig(data.cone_view(v, gr)).min()))
-    return e
+    lo, mL = data.m_zero, data.m_lin
+    e = np.min(v[lo:mL], initial=np.inf)
+    return min(e, kr.min_eig(v[mL:], data.off))
+
+
+def nonneg_max_step(x: np.ndarray, dx: np.ndarray) -> float:
+    neg = dx < 0
+    if not np.any(neg):
+        return np.inf
+    return float(np.min(-x[neg] / dx[neg]))
 
 
 def _shift_into_cone(data, v) -> np.ndarray:
@@ -154,10 +159,11 @@ def _initial_point(data: StructuredData, kkt: KKTSystem, h: np.ndarray) -> _Iter
     iterations cold; 24-28 from the previous step's or even this problem's own optimum, with the slacks
     lifted per cone to margins 1e-3..1 or shifted as here. Without a matching dual point the iterate is
     badly centred and the gain is nil, so warm starts are accepted and not used."""
-    sc = [NTScaling.identity(gr.dim, gr.count) for gr in data.groups]
+    w = np.zeros(data.m_soc)
+    w[data.off[:-1]] = 1.0
     wl2 = np.ones(data.m_lin)
     wl2[: data.m_zero] = 0.0
-    kkt.factor(sc, wl2)
+    kkt.factor(w, np.ones(data.n_cones), wl2)
     n = data.n
     r1 = np.zeros((n, 2))
     r1[:, 1] = -data.c
@@ -194,18 +200,14 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
     k = 0
     for k in range(settings.max_iter + 1):
         x, s, z, tau, kappa = it.x, it.s, it.z, it.tau, it.kappa
-        sc, wl2, lam = _scalings(data, s, z)
+        sc, lam = _scalings(data, s, z)
         # residuals of the embedding
         fz = -it.gx + h * tau - s  # F_z; zero on a feasible point
         r3a = it.gx - h * tau  # affine r3 = -F_z + W xi_a with xi_a = -lambda, W lambda = s
-        w2 = np.zeros((data.m, 3))
-        for gr, scg in zip(data.groups, sc):
-            data.cone_view(w2, gr)[..., :2] = scg.apply_inv_sq(
-                np.stack([data.cone_view(r3a, gr), data.cone_view(h, gr)], axis=-1)
-            )
-        w2[:, 2] = z
-        w2[: data.m_lin, :2] = 0.0
-        gt = kkt.factor(sc, wl2, left=w2)
+        kkt.factor(sc.w, sc.eta, sc.wl2)
+        w2 = kkt.w_inv_sq(np.stack([r3a, h], axis=1))
+        w2 = np.concatenate([w2, z[:, None]], axis=1)
+        gt = data.rmatvec(w2)
         gtz = gt[:, 2].copy()  # G^T z, all rows (the first two columns are zero on the linear rows)
         fx = gtz + c * tau
         cx, hz = float(c @ x), float(h @ z)
@@ -257,11 +259,11 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         rk_a = -tau * kappa
         dxa, dza, gdxa, dtau_a = combine(d_x[:, 1], d_z[:, 1], g_dx[:, 1], -ftau + rk_a / tau)
         dkap_a = (rk_a - kappa * dtau_a) / tau
-        dzt_a = _apply_w(data, sc, wl2, dza)
+        dzt_a = _apply_w(data, sc, dza)
         # ds from the linearised primal rows themselves keeps the primal residual exact (W W^{-1} would not)
         ds_a = fz - gdxa + h * dtau_a
         ds_a[:mz] = 0.0
-        dst_a = _apply_w(data, sc, wl2, ds_a, inverse=True)
+        dst_a = _apply_w(data, sc, ds_a, inverse=True)
         alpha_a = min(_max_step(data, lam, dst_a), _max_step(data, lam, dzt_a), 1.0)
         if dtau_a < 0:
             alpha_a = min(alpha_a, -tau / dtau_a)
@@ -278,16 +280,16 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         rc = -_jordan(data, lam, lam) - _jordan(data, dst_a, dzt_a) + sigma * mu * e
         xi = _jordan_solve(data, lam, rc)
         xi[:mz] = 0.0
-        r3c = -(1.0 - sigma) * fz + _apply_w(data, sc, wl2, xi)
+        r3c = -(1.0 - sigma) * fz + _apply_w(data, sc, xi)
         r1c = -(1.0 - sigma) * fx
         rk = -tau * kappa - dtau_a * dkap_a + sigma * mu
         d_x, d_z, g_dx = kkt.solve(r1c[:, None], r3c[:, None])
         dx, dz, gdx, dtau = combine(d_x[:, 0], d_z[:, 0], g_dx[:, 0], -(1.0 - sigma) * ftau + rk / tau)
         dkap = (rk - kappa * dtau) / tau
-        dzt = _apply_w(data, sc, wl2, dz)
+        dzt = _apply_w(data, sc, dz)
         ds = (1.0 - sigma) * fz - gdx + h * dtau
         ds[:mz] = 0.0
-        dst = _apply_w(data, sc, wl2, ds, inverse=True)
+        dst = _apply_w(data, sc, ds, inverse=True)
         amax = min(_max_step(data, lam, dst), _max_step(data, lam, dzt))
         if dtau < 0:
             amax = min(amax, -tau / dtau)
@@ -332,9 +334,11 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
     if status == Status.PRIMAL_INFEASIBLE:
         z = z / max(-float(data.h_flat() @ it.z), 1e-300)
     dual_soc: list[np.ndarray] = [np.zeros((b.count, b.dim)) for b in problem.soc]
-    for gr in data.groups:
-        zc = data.cone_view(z, gr)
-        dual_soc[gr.block] = zc.T / gr.sig[:, None]
+    mL = data.m_lin
+    for i, c0, cnt in data.soc_members:
+        d = problem.soc[i].dim
+        a, b = data.off[c0], data.off[c0 + cnt]
+        dual_soc[i] = z[mL + a : mL + b].reshape(cnt, d) / data.sig[c0 : c0 + cnt, None]
     dual_linear: list[np.ndarray] = [np.zeros(b.rows) for b in problem.linear]
     for i, a, cnt in data.lin_members:
         dual_linear[i] = z[a : a + cnt] / data.row_scale[a : a + cnt]
@@ -345,7 +349,7 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
         "dual_residual": hist["dres"],
         "relative_gap": hist["gap"],
         "setup_time_s": t_setup,
-        "cones": sum(gr.count for gr in data.groups),
+        "cones": data.n_cones,
         "scaled_data_bytes": data.nbytes,
         "kkt_workspace_bytes": hist.get("kkt_workspace_bytes", 0),
         "warm_start": "ignored" if hist.get("warm_start") else "none",

@@ -1,15 +1,21 @@
 """The scaled problem in the layout the structured interior-point method works on.
 
+Cones: all second-order cones of the problem one after another (cone-major), cone k with dimension
+``dim[k]`` on rows ``off[k] .. off[k + 1]`` of the cone part of every slack-sized vector. Slack and dual
+vectors are flat: ``[zero rows, nonnegative rows, cone rows]``; the decision vector is x = (theta, gamma),
+scaled (x = d * x').
+
+The cone rows are kept factored (``problem.cones.PolyRows``): row r of cone k is
+Re(C[r, beta] z_k^(power_beta + j)) on column j of theta block beta, z_k the cone's evaluation point. G x
+is then a polynomial evaluation at the points followed by nb complex products per row, G^T v an
+accumulation per point followed by power sums, and no (rows x n_theta) array is ever formed: the solver's
+work per cone does not grow with the controller order. A problem with dense SOC blocks (the conformance
+problems, anything not from the synthesis) is put in the same form with one block per theta column and a
+single point z = 1.
+
 The diagonal scaling is the one of ``problem.scaling.equilibrate`` (same passes, same formulas), computed
-from per-cone column sums, and it is never applied to the big (K, d, n_theta) arrays: the solver keeps
-the problem's own G of every SOC block and applies the column scaling d_theta and the cone scaling sigma
-on the fly (a scaled copy is 0.8-1.6 GB at N = 10000). Each SOC block is one cone group. Cone vectors are
-stored component-major, (d, K) per group, so per-cone operations are a few contiguous length-K array
-operations. The slack and dual vectors are flat arrays in the row order
-
-    [zero rows, nonnegative rows, SOC group 1 (d_1 * K_1, component-major), SOC group 2, ...]
-
-and the decision vector is x = (theta, gamma), scaled (x = d * x'), as in ConicProblem.
+from the factored rows: with A_k,beta = sum_a |C_a,beta|^2 and B_k,beta = sum_a C_a,beta^2, the column sums
+of squares of cone k are (A_k,beta + Re(B_k,beta z_k^(2 e))) / 2 for exponent e.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..problem.cones import ConicProblem
+from . import ipm_kernels as kr
 
 
 def _safe(x: np.ndarray) -> np.ndarray:
@@ -27,42 +34,32 @@ def _safe(x: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class ConeGroup:
-    """The cones of one SOC block. ``G`` (K, d, n_theta) is the block's own, unscaled array: the scaled
-    cone k is G_k diag(d_theta) / sig_k. ``h`` and ``g`` (d, K) are scaled; ``gidx`` (K,) the gamma
-    entry of each cone (0 with a zero ``g`` column where the cone has none); ``has_gamma`` (K,);
-    ``offset`` the position of the group in the flat slack vector; ``block`` its index in problem.soc."""
-
-    dim: int
-    G: np.ndarray
-    sig: np.ndarray
-    h: np.ndarray
-    g: np.ndarray
-    gidx: np.ndarray
-    has_gamma: np.ndarray
-    offset: int
-    block: int
-
-    @property
-    def count(self) -> int:
-        return self.G.shape[0]
-
-    @property
-    def rows(self) -> int:
-        return self.count * self.dim
-
-
-@dataclass
 class StructuredData:
-    """The scaled problem. ``c`` (n,); ``groups``; linear rows ``L_theta`` (m_L, n_theta) dense and
-    ``L_gamma`` (m_L, n_gamma) CSR, right-hand side ``h_lin``, the first ``m_zero`` of them equalities;
-    ``free`` (n_gamma,) marks gamma entries in no cone. ``d_theta``, ``d_gamma``, the groups' ``sig``,
-    ``row_scale``, ``obj_scale`` map back to the original problem (see ``problem.scaling``)."""
+    """The scaled problem (module docstring).
+
+    Cones: ``off`` (K + 1,), ``pt`` (K,) point index, ``C`` (m_soc, nb) complex (divided by the cone
+    scale ``sig``), ``h_soc``, ``g_soc`` (m_soc,), ``gidx`` (K,) gamma entry or -1. Points ``z`` (P,);
+    theta blocks ``b_start``, ``b_len``, ``b_pow``; ``Z`` (P, E) the powers z^e for e = ``e_min`` ..
+    Linear rows ``L_theta`` (m_L, n_theta) dense, ``L_gamma`` CSR, ``h_lin``, the first ``m_zero`` of
+    them equalities; ``free`` marks gamma entries in no cone. ``d_theta``, ``d_gamma``, ``sig``,
+    ``row_scale``, ``obj_scale`` map back to the original problem."""
 
     n_theta: int
     n_gamma: int
     c: np.ndarray
-    groups: list[ConeGroup]
+    off: np.ndarray
+    pt: np.ndarray
+    C: np.ndarray
+    h_soc: np.ndarray
+    g_soc: np.ndarray
+    gidx: np.ndarray
+    sig: np.ndarray
+    z: np.ndarray
+    b_start: np.ndarray
+    b_len: np.ndarray
+    b_pow: np.ndarray
+    Z: np.ndarray
+    e_min: int
     L_theta: np.ndarray
     L_gamma: sp.csr_matrix
     h_lin: np.ndarray
@@ -71,7 +68,8 @@ class StructuredData:
     d_theta: np.ndarray
     d_gamma: np.ndarray
     row_scale: np.ndarray
-    lin_members: list[tuple[int, int, int]]
+    lin_members: list
+    soc_members: list
     obj_scale: float
 
     @property
@@ -79,107 +77,188 @@ class StructuredData:
         return self.n_theta + self.n_gamma
 
     @property
+    def n_cones(self) -> int:
+        return self.off.size - 1
+
+    @property
+    def nb(self) -> int:
+        return self.b_start.size
+
+    @property
     def m_lin(self) -> int:
         return self.h_lin.size
 
     @property
+    def m_soc(self) -> int:
+        return self.h_soc.size
+
+    @property
     def m(self) -> int:
-        return self.m_lin + sum(gr.rows for gr in self.groups)
+        return self.m_lin + self.m_soc
 
     @property
     def degree(self) -> int:
         """Barrier degree: one per nonnegative row and per second-order cone."""
-        return self.m_lin - self.m_zero + sum(gr.count for gr in self.groups)
+        return self.m_lin - self.m_zero + self.n_cones
 
     @property
     def nbytes(self) -> int:
-        """Bytes this object allocated (the cone coefficient arrays G are the problem's, shared)."""
-        return sum(gr.h.nbytes + gr.g.nbytes + gr.sig.nbytes for gr in self.groups)
+        return sum(a.nbytes for a in (self.C, self.h_soc, self.g_soc, self.off, self.pt, self.gidx, self.sig, self.Z))
 
     def h_flat(self) -> np.ndarray:
-        return np.concatenate([self.h_lin] + [gr.h.ravel() for gr in self.groups])
+        return np.concatenate([self.h_lin, self.h_soc])
 
-    def cone_view(self, v: np.ndarray, gr: ConeGroup) -> np.ndarray:
-        """The rows of group ``gr`` of a flat (m, ...) array as (d, K, ...), a view."""
-        return v[self.m_lin + gr.offset : self.m_lin + gr.offset + gr.rows].reshape(
-            (gr.dim, gr.count) + v.shape[1:]
-        )
+    def powers(self, b: int) -> np.ndarray:
+        """(P, len_b) the monomials of theta block b at the points."""
+        lo = self.b_pow[b] - self.e_min
+        return self.Z[:, lo : lo + self.b_len[b]]
 
-    # ---- the scaled constraint matrix (s = h - G x): products with columns of vectors ----------------
+    # ---- theta <-> values at the points ---------------------------------------------------------------
+    def phi(self, th: np.ndarray) -> np.ndarray:
+        """(P, nb, r): every block's polynomial (scaled theta columns th (n_theta, r)) at the points."""
+        th = self.d_theta[:, None] * th
+        out = np.empty((self.z.size, self.nb, th.shape[1]), complex)
+        for b in range(self.nb):
+            s = self.b_start[b]
+            out[:, b, :] = self.powers(b) @ th[s : s + self.b_len[b]]
+        return out
+
+    def from_points(self, acc: np.ndarray) -> np.ndarray:
+        """(n_theta, r): theta_j of block b = d_j Re(sum_points acc[p, b] z_p^(power_b + j))."""
+        out = np.empty((self.n_theta, acc.shape[2]))
+        for b in range(self.nb):
+            s = self.b_start[b]
+            out[s : s + self.b_len[b]] = np.real(self.powers(b).T @ acc[:, b, :])
+        return self.d_theta[:, None] * out
+
+    # ---- the scaled constraint matrix (s = h - G x) --------------------------------------------------
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """G x for x (n, r); returns (m, r)."""
         nt, mL = self.n_theta, self.m_lin
         out = np.empty((self.m, x.shape[1]))
-        th, ga = self.d_theta[:, None] * x[:nt], x[nt:]
         if mL:
-            out[:mL] = self.L_theta @ x[:nt] + self.L_gamma @ ga
-        for gr in self.groups:
-            y = (gr.G.reshape(gr.rows, nt) @ th).reshape(gr.count, gr.dim, -1)
-            v = self.cone_view(out, gr)
-            np.divide(y.transpose(1, 0, 2), gr.sig[None, :, None], out=v)
-            if gr.has_gamma.any():
-                v += gr.g[:, :, None] * ga[gr.gidx][None, :, :]
+            out[:mL] = self.L_theta @ x[:nt] + self.L_gamma @ x[nt:]
+        kr.matvec(self.C, self.g_soc, self.off, self.pt, self.gidx, self.phi(x[:nt]),
+                  np.ascontiguousarray(x[nt:]), out[mL:])
         return out
 
-    def rmatvec(self, z: np.ndarray) -> np.ndarray:
-        """G^T z for z (m, r); returns (n, r)."""
+    def rmatvec(self, v: np.ndarray) -> np.ndarray:
+        """G^T v for v (m, r); returns (n, r)."""
         nt, mL = self.n_theta, self.m_lin
-        out = np.zeros((self.n, z.shape[1]))
+        r = v.shape[1]
+        out = np.zeros((self.n, r))
         if mL:
-            out[:nt] += self.L_theta.T @ z[:mL]
-            out[nt:] += self.L_gamma.T @ z[:mL]
-        acc = np.zeros((nt, z.shape[1]))
-        for gr in self.groups:
-            zc = self.cone_view(z, gr)
-            zk = np.ascontiguousarray((zc / gr.sig[None, :, None]).transpose(1, 0, 2))
-            acc += gr.G.reshape(gr.rows, nt).T @ zk.reshape(gr.rows, -1)
-            self.add_gamma_part(out[nt:], gr, zc)
-        out[:nt] += self.d_theta[:, None] * acc
+            out[:nt] += self.L_theta.T @ v[:mL]
+            out[nt:] += self.L_gamma.T @ v[:mL]
+        acc = np.zeros((kr.nthreads(), self.z.size, self.nb, r), complex)
+        og = np.zeros((self.n_gamma, r))
+        kr.rmatvec(self.C, self.g_soc, self.off, self.pt, self.gidx, np.ascontiguousarray(v[mL:]), acc, og)
+        out[:nt] += self.from_points(acc.sum(axis=0))
+        out[nt:] += og
         return out
 
-    @staticmethod
-    def add_gamma_part(out_gamma: np.ndarray, gr: ConeGroup, zc: np.ndarray) -> None:
-        """out_gamma[gidx] += g . z per cone (each gamma entry is in at most one cone)."""
-        if not gr.has_gamma.any():
-            return
-        w = np.einsum("dk,dkr->kr", gr.g, zc)
-        idx = gr.gidx[gr.has_gamma]
-        out_gamma[idx] += w[gr.has_gamma]
+
+def _factored_blocks(problem: ConicProblem):
+    """(theta_blocks, [(z, point, C (K, d, nb))] per SOC block) for the solver's layout."""
+    socs = [b for b in problem.soc if b.count]
+    if problem.theta_blocks is not None and all(b.poly is not None for b in socs):
+        return problem.theta_blocks, [(b.poly.z, b.poly.point, b.poly.C) for b in socs]
+    nt = problem.n_theta
+    one = np.ones(1, complex)
+    return (tuple((i, 1, 0) for i in range(nt)),
+            [(one, np.zeros(b.count, np.int64), b.G.astype(complex)) for b in socs])
 
 
 def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
-    """Scale ``problem`` like ``equilibrate`` and merge its SOC blocks by dimension."""
+    """Scale ``problem`` like ``equilibrate`` and lay it out for the solver (module docstring)."""
     nt, ng = problem.n_theta, problem.n_gamma
-    soc = [b for b in problem.soc]
+    blocks, parts = _factored_blocks(problem)
+    socs = [(i, b) for i, b in enumerate(problem.soc) if b.count]
+    nb = len(blocks)
+    b_start = np.array([b[0] for b in blocks], np.int64)
+    b_len = np.array([b[1] for b in blocks], np.int64)
+    b_pow = np.array([b[2] for b in blocks], np.int64)
+
+    # global points (blocks sharing a grid share its array)
+    zs, zoff, P = [], {}, 0
+    for z, _, _ in parts:
+        if id(z) not in zoff:
+            zoff[id(z)] = P
+            zs.append(np.asarray(z, complex))
+            P += z.size
+    zpts = np.concatenate(zs) if zs else np.ones(1, complex)
+    P = zpts.size
+    pmax = int((b_pow + b_len - 1).max(initial=0))
+    pmin = int(b_pow.min(initial=0))
+    e_min, e_max = pmin - pmax, 2 * pmax
+    with np.errstate(all="ignore"):
+        Z = zpts[:, None] ** np.arange(e_min, e_max + 1)[None, :]
+
+    # flat cone layout
+    dims = np.concatenate([np.full(b.count, b.dim, np.int64) for _, b in socs]) if socs else np.zeros(0, np.int64)
+    off = np.zeros(dims.size + 1, np.int64)
+    np.cumsum(dims, out=off[1:])
+    pt = np.concatenate([zoff[id(z)] + np.asarray(p, np.int64) for z, p, _ in parts]) if socs else np.zeros(0, np.int64)
+    C = np.concatenate([c.reshape(-1, nb) for _, _, c in parts]) if socs else np.zeros((0, nb), complex)
+    h_raw = np.concatenate([b.h.reshape(-1) for _, b in socs]) if socs else np.zeros(0)
+    g_raw = np.concatenate([(b.g if b.g is not None else np.zeros_like(b.h)).reshape(-1) for _, b in socs]) \
+        if socs else np.zeros(0)
+    gidx = np.concatenate([b.gamma_index if b.g is not None else np.full(b.count, -1) for _, b in socs]) \
+        if socs else np.zeros(0, np.int64)
+    gidx = np.asarray(gidx, np.int64)
+    cone_of_row = np.repeat(np.arange(dims.size), dims)
+    starts = off[:-1]
+    has = np.add.reduceat((g_raw != 0).astype(np.int64), starts) > 0 if dims.size else np.zeros(0, bool)
+    gidx = np.where(has, gidx, -1)
+    dim_of = dims.astype(float)
+
+    # per-cone sums for the equilibration: A (K, nb) = sum_a |C|^2, B = sum_a C^2, gq = sum_a g^2
+    Kc = dims.size
+    if Kc:
+        A = np.add.reduceat(C.real**2 + C.imag**2, starts, axis=0)
+        B = np.add.reduceat(C * C, starts, axis=0)
+        gq = np.add.reduceat(g_raw**2, starts)
+    else:
+        A, B, gq = np.zeros((0, nb)), np.zeros((0, nb), complex), np.zeros(0)
+    # powers z^(2e) of every block's columns, (P, total columns) arranged by block
+    Z2 = [zpts[:, None] ** (2 * (b_pow[b] + np.arange(b_len[b])))[None, :] for b in range(nb)]
+
     lin_order = [i for i, b in enumerate(problem.linear) if b.kind == "zero" and b.rows] + [
         i for i, b in enumerate(problem.linear) if b.kind == "nonneg" and b.rows
     ]
     lin = [problem.linear[i] for i in lin_order]
-    # per-cone column sums of squares: the row and column norms of every scaled version follow from these
-    Q = [np.einsum("kdn,kdn->kn", b.G, b.G) for b in soc]
-    gq = [np.einsum("kd,kd->k", b.g, b.g) if b.g is not None else None for b in soc]
     Lt = [np.asarray(b.G_theta, dtype=float) for b in lin]
     Lg = [sp.csr_matrix(b.G_gamma, dtype=float) for b in lin]
     d_theta, d_gamma = np.ones(nt), np.ones(ng)
-    sig = [np.ones(b.count) for b in soc]
+    sig = np.ones(Kc)
     rho = [np.ones(b.rows) for b in lin]
+    gsafe = np.where(gidx >= 0, gidx, 0)
     for _ in range(passes):
-        for i, b in enumerate(soc):
-            size2 = (Q[i] @ d_theta**2) / sig[i] ** 2 / b.dim
-            if gq[i] is not None:
-                size2 = size2 + gq[i] * d_gamma[b.gamma_index] ** 2 / sig[i] ** 2 / b.dim
-            sig[i] = sig[i] * _safe(np.sqrt(size2))
+        # cone sizes: sum_i Q[k, i] d_i^2 / sig^2 / dim
+        d2 = d_theta**2
+        size2 = np.zeros(Kc)
+        for b in range(nb):
+            s, ln = b_start[b], b_len[b]
+            Sb = d2[s : s + ln].sum()
+            Eb = Z2[b] @ d2[s : s + ln]  # (P,)
+            size2 += 0.5 * (A[:, b] * Sb + np.real(B[:, b] * Eb[pt]))
+        dg_k = d_gamma[gsafe] * (gidx >= 0) if ng else np.zeros(Kc)
+        size2 = size2 / sig**2 / dim_of + gq * dg_k**2 / sig**2 / dim_of
+        sig = sig * _safe(np.sqrt(size2))
         for i in range(len(lin)):
             rt = Lt[i] * d_theta[None, :] / rho[i][:, None]
             rg = sp.diags(1 / rho[i]) @ Lg[i] @ sp.diags(d_gamma)
             size = np.sqrt(np.sum(rt**2, axis=1) + np.asarray(rg.multiply(rg).sum(axis=1)).ravel())
             rho[i] = rho[i] * _safe(size)
-        col_t, cnt_t, col_g = np.zeros(nt), 0, np.zeros(ng)
-        for i, b in enumerate(soc):
-            col_t += (Q[i] / sig[i][:, None] ** 2).sum(axis=0) * d_theta**2
-            cnt_t += b.count * b.dim
-            if gq[i] is not None:
-                np.add.at(col_g, b.gamma_index, gq[i] * d_gamma[b.gamma_index] ** 2 / sig[i] ** 2)
+        col_t, cnt_t, col_g = np.zeros(nt), int(dims.sum()), np.zeros(ng)
+        is2 = 1.0 / sig**2
+        for b in range(nb):
+            s, ln = b_start[b], b_len[b]
+            Bp = np.bincount(pt, weights=B[:, b].real * is2, minlength=P) + 1j * np.bincount(
+                pt, weights=B[:, b].imag * is2, minlength=P)
+            col_t[s : s + ln] += 0.5 * (float(A[:, b] @ is2) + np.real(Bp @ Z2[b])) * d2[s : s + ln]
+        wg = gidx >= 0
+        np.add.at(col_g, gidx[wg], gq[wg] * d_gamma[gidx[wg]] ** 2 / sig[wg] ** 2)
         for i in range(len(lin)):
             rt = Lt[i] * d_theta[None, :] / rho[i][:, None]
             rg = sp.diags(1 / rho[i]) @ Lg[i] @ sp.diags(d_gamma)
@@ -188,13 +267,12 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
             col_g += np.asarray(rg.multiply(rg).sum(axis=0)).ravel()
         d_theta = d_theta / _safe(np.sqrt(col_t / max(cnt_t, 1)))
         d_gamma = d_gamma / _safe(np.sqrt(col_g))
-    del Q
+    del A, B
     c = np.concatenate([problem.c_theta * d_theta, problem.c_gamma * d_gamma])
     cmax = np.abs(c).max(initial=0.0)
     obj_scale = 1.0 / cmax if cmax > 0 else 1.0
     c = c * obj_scale
 
-    # linear rows, equalities first
     if lin:
         L_theta = np.vstack([Lt[i] * d_theta[None, :] / rho[i][:, None] for i in range(len(lin))])
         L_gamma = sp.vstack(
@@ -206,43 +284,25 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         L_theta, L_gamma = np.zeros((0, nt)), sp.csr_matrix((0, ng))
         h_lin, row_scale = np.zeros(0), np.zeros(0)
     m_zero = sum(b.rows for b in lin if b.kind == "zero")
-    lin_members, off = [], 0
+    lin_members, o = [], 0
     for i, b in zip(lin_order, lin):
-        lin_members.append((i, off, b.rows))
-        off += b.rows
+        lin_members.append((i, o, b.rows))
+        o += b.rows
+    soc_members, o = [], 0
+    for i, b in socs:
+        soc_members.append((i, o, b.count))
+        o += b.count
 
-    # one cone group per SOC block; G stays the problem's own array
-    groups, offset = [], 0
+    sig_row = sig[cone_of_row]
+    C /= sig_row[:, None]  # C is this function's own concatenation
+    h_soc = h_raw / sig_row
+    g_soc = (g_raw * d_gamma[np.repeat(gsafe, dims)] * (np.repeat(gidx, dims) >= 0) / sig_row) if ng else np.zeros_like(h_soc)
     in_cone = np.zeros(ng, dtype=bool)
-    for i, b in enumerate(soc):
-        if not b.count:
-            continue
-        K, dim = b.count, b.dim
-        G = np.ascontiguousarray(b.G, dtype=float)
-        h = np.ascontiguousarray((b.h / sig[i][:, None]).T)
-        g = np.zeros((dim, K))
-        gidx = np.zeros(K, dtype=np.int64)
-        has = np.zeros(K, dtype=bool)
-        if b.g is not None:
-            g[...] = (b.g * (d_gamma[b.gamma_index] / sig[i])[:, None]).T
-            gidx[...] = b.gamma_index
-            has[...] = np.any(b.g != 0, axis=1)
-        in_cone[gidx[has]] = True
-        groups.append(ConeGroup(dim, G, sig[i], h, g, gidx, has, offset, i))
-        offset += K * dim
+    in_cone[gidx[gidx >= 0]] = True
     return StructuredData(
-        n_theta=nt,
-        n_gamma=ng,
-        c=c,
-        groups=groups,
-        L_theta=L_theta,
-        L_gamma=L_gamma,
-        h_lin=h_lin,
-        m_zero=m_zero,
-        free=~in_cone,
-        d_theta=d_theta,
-        d_gamma=d_gamma,
-        row_scale=row_scale,
-        lin_members=lin_members,
-        obj_scale=obj_scale,
+        n_theta=nt, n_gamma=ng, c=c, off=off, pt=pt, C=C, h_soc=h_soc, g_soc=g_soc, gidx=gidx, sig=sig,
+        z=zpts, b_start=b_start, b_len=b_len, b_pow=b_pow, Z=Z, e_min=e_min,
+        L_theta=L_theta, L_gamma=L_gamma, h_lin=h_lin, m_zero=m_zero, free=~in_cone,
+        d_theta=d_theta, d_gamma=d_gamma, row_scale=row_scale, lin_members=lin_members,
+        soc_members=soc_members, obj_scale=obj_scale,
     )

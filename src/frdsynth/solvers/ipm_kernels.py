@@ -1,0 +1,434 @@
+"""Compiled per-cone kernels of the structured interior-point method (numba).
+
+Measured before this module existed: with every cone operation a few numpy calls on (d, K) arrays, an
+iteration made about 200 passes over the cone data, and at N = 10000 (720k cones) that cost about 1 s an
+iteration, more than the reduced-matrix work itself. Each kernel here is one pass over the cones.
+
+Layout (``ipm_data``): the second-order cones are stored one after another ("cone-major"): cone k has
+dimension ``dim[k]`` and rows ``off[k] .. off[k + 1]`` of every slack-sized vector. A cone's rows in the
+constraint matrix are factored (``problem.cones.PolyRows``): row r of cone k is Re(C[r, beta] z^e) over the
+theta blocks beta, with z the cone's evaluation point ``pt[k]``; C is already divided by the cone's scale.
+
+Nesterov-Todd scaling of a pair (s, z) (CVXOPT's coneprog notes, ECOS): W = eta Wbar with
+Wbar = [[w0, w1^T], [w1, I + w1 w1^T / (1 + w0)]], w^T J w = 1, J = diag(1, -1, ..., -1), so that
+W z = W^{-1} s = lambda, and W^{-2} = eta^{-2} (2 (J w)(J w)^T - J).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import get_num_threads, njit, prange
+
+_TINY = np.finfo(float).tiny
+_JIT = dict(cache=True, nogil=True)
+# one pass over the cones split over the threads (prange); kernels that accumulate per evaluation point
+# give every thread its own accumulator (leading axis ``nthreads()``) and the caller sums them
+_PJIT = dict(cache=True, nogil=True, parallel=True)
+
+
+def nthreads() -> int:
+    return int(get_num_threads())
+
+
+@njit(**_JIT)
+def _chunk(t, T, K):
+    return (K * t) // T, (K * (t + 1)) // T
+
+
+@njit(**_JIT)
+def _det(x, a, b):
+    """x^T J x of x[a:b], as (x0 - |x1|)(x0 + |x1|)."""
+    t = 0.0
+    for i in range(a + 1, b):
+        t += x[i] * x[i]
+    n = math.sqrt(t)
+    return (x[a] - n) * (x[a] + n)
+
+
+@njit(**_PJIT)
+def nt_scaling(s, z, off, w, eta, lam, T):
+    """NT scaling of every cone: fills w (m,), eta (K,), lam = W z (m,)."""
+    K = off.size - 1
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _nt_scaling_range(s, z, off, w, eta, lam, lo, hi)
+
+
+@njit(**_JIT)
+def _nt_scaling_range(s, z, off, w, eta, lam, lo, hi):
+    for k in range(lo, hi):
+        a, b = off[k], off[k + 1]
+        ds = max(_det(s, a, b), _TINY)
+        dz = max(_det(z, a, b), _TINY)
+        rs, rz = 1.0 / math.sqrt(ds), 1.0 / math.sqrt(dz)
+        dot = 0.0
+        for i in range(a, b):
+            dot += (s[i] * rs) * (z[i] * rz)
+        gam = math.sqrt(max(0.5 * (1.0 + dot), _TINY))
+        f = 1.0 / (2.0 * gam)
+        t = 0.0
+        for i in range(a + 1, b):
+            wi = (s[i] * rs - z[i] * rz) * f
+            w[i] = wi
+            t += wi * wi
+        w0 = math.sqrt(1.0 + t)  # renormalised: w^T J w = 1 up to rounding
+        w[a] = w0
+        e = math.sqrt(math.sqrt(ds)) / math.sqrt(math.sqrt(dz))
+        eta[k] = e
+        # lam = W z
+        t = 0.0
+        for i in range(a + 1, b):
+            t += w[i] * z[i]
+        lam[a] = (w0 * z[a] + t) * e
+        c = t / (1.0 + w0) + z[a]
+        for i in range(a + 1, b):
+            lam[i] = (z[i] + c * w[i]) * e
+
+
+@njit(**_PJIT)
+def apply_w(w, eta, off, v, out, mode, T):
+    """out = W v (mode 0), W^{-1} v (1), W^{-2} v (2), W^2 v (3) per cone; v, out (m, r)."""
+    K = off.size - 1
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _apply_w_range(w, eta, off, v, out, mode, lo, hi)
+
+
+@njit(**_JIT)
+def _apply_w_range(w, eta, off, v, out, mode, lo, hi):
+    r = v.shape[1]
+    for k in range(lo, hi):
+        a, b = off[k], off[k + 1]
+        w0 = w[a]
+        e = eta[k]
+        for j in range(r):
+            t = 0.0
+            for i in range(a + 1, b):
+                t += w[i] * v[i, j]
+            x0 = v[a, j]
+            if mode == 0:
+                out[a, j] = (w0 * x0 + t) * e
+                c = t / (1.0 + w0) + x0
+                for i in range(a + 1, b):
+                    out[i, j] = (v[i, j] + c * w[i]) * e
+            elif mode == 1:
+                out[a, j] = (w0 * x0 - t) / e
+                c = t / (1.0 + w0) - x0
+                for i in range(a + 1, b):
+                    out[i, j] = (v[i, j] + c * w[i]) / e
+            elif mode == 2:
+                f = 1.0 / (e * e)
+                q = 2.0 * f * (w0 * x0 - t)
+                out[a, j] = w0 * q - f * x0
+                for i in range(a + 1, b):
+                    out[i, j] = -w[i] * q + f * v[i, j]
+            else:
+                f = e * e
+                q = 2.0 * f * (w0 * x0 + t)
+                out[a, j] = w0 * q - f * x0
+                for i in range(a + 1, b):
+                    out[i, j] = w[i] * q + f * v[i, j]
+
+
+@njit(**_PJIT)
+def jordan(x, y, off, out, T):
+    """out = x o y = (x^T y, x0 y1 + y0 x1) per cone."""
+    K = off.size - 1
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _jordan_range(x, y, off, out, lo, hi)
+
+
+@njit(**_JIT)
+def _jordan_range(x, y, off, out, lo, hi):
+    for k in range(lo, hi):
+        a, b = off[k], off[k + 1]
+        t = 0.0
+        for i in range(a, b):
+            t += x[i] * y[i]
+        x0, y0 = x[a], y[a]
+        out[a] = t
+        for i in range(a + 1, b):
+            out[i] = x0 * y[i] + y0 * x[i]
+
+
+@njit(**_PJIT)
+def jordan_solve(lam, v, off, out, T):
+    """out = u with lam o u = v per cone (lam interior)."""
+    K = off.size - 1
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _jordan_solve_range(lam, v, off, out, lo, hi)
+
+
+@njit(**_JIT)
+def _jordan_solve_range(lam, v, off, out, lo, hi):
+    for k in range(lo, hi):
+        a, b = off[k], off[k + 1]
+        t = 0.0
+        for i in range(a + 1, b):
+            t += lam[i] * v[i]
+        u0 = (lam[a] * v[a] - t) / _det(lam, a, b)
+        out[a] = u0
+        l0 = lam[a]
+        for i in range(a + 1, b):
+            out[i] = (v[i] - u0 * lam[i]) / l0
+
+
+@njit(**_JIT)
+def _cone_step(x, dx, a, b):
+    aa = dx[a] * dx[a]
+    bb = x[a] * dx[a]
+    for i in range(a + 1, b):
+        aa -= dx[i] * dx[i]
+        bb -= x[i] * dx[i]
+    c = max(_det(x, a, b), 0.0)
+    alpha = np.inf
+    disc = bb * bb - aa * c
+    if aa != 0.0 and disc >= 0.0:
+        sq = math.sqrt(disc)
+        qq = -(bb + (sq if bb >= 0 else -sq))
+        if qq != 0.0:
+            r1 = qq / aa
+            r2 = c / qq
+            if r1 > 0 and r1 < alpha:
+                alpha = r1
+            if r2 > 0 and r2 < alpha:
+                alpha = r2
+    elif aa == 0.0 and bb < 0.0:
+        alpha = min(alpha, -c / (2.0 * bb))
+    if dx[a] < 0:
+        alpha = min(alpha, -x[a] / dx[a])
+    return alpha
+
+
+@njit(**_PJIT)
+def max_step(x, dx, off, T):
+    """Largest alpha (inf if unbounded) with x + alpha dx in every cone; x interior."""
+    K = off.size - 1
+    best = np.full(T, np.inf)
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        m = np.inf
+        for k in range(lo, hi):
+            al = _cone_step(x, dx, off[k], off[k + 1])
+            if al < m:
+                m = al
+        best[t] = m
+    return best.min()
+
+
+@njit(**_JIT)
+def min_eig(x, off):
+    """min over cones of x0 - ||x1:|| (used once per solve)."""
+    K = off.size - 1
+    best = np.inf
+    for k in range(K):
+        a, b = off[k], off[k + 1]
+        t = 0.0
+        for i in range(a + 1, b):
+            t += x[i] * x[i]
+        e = x[a] - math.sqrt(t)
+        if e < best:
+            best = e
+    return best
+
+
+@njit(**_JIT)
+def add_identity(v, off, alpha):
+    """v += alpha e (e = (1, 0, ..., 0) per cone)."""
+    K = off.size - 1
+    for k in range(K):
+        v[off[k]] += alpha
+
+
+# ---- the constraint matrix in factored form ----------------------------------------------------------
+@njit(**_PJIT)
+def matvec(C, g, off, pt, gidx, phi, gam, out):
+    """out[row, j] = Re(sum_beta C[row, beta] phi[pt_k, beta, j]) + g[row] gam[gidx_k, j] per cone row."""
+    K = off.size - 1
+    nb = C.shape[1]
+    r = phi.shape[2]
+    for k in prange(K):
+        p = pt[k]
+        gi = gidx[k]
+        for j in range(r):
+            for i in range(off[k], off[k + 1]):
+                acc = 0.0
+                for q in range(nb):
+                    c = C[i, q]
+                    f = phi[p, q, j]
+                    acc += c.real * f.real - c.imag * f.imag
+                if gi >= 0:
+                    acc += g[i] * gam[gi, j]
+                out[i, j] = acc
+
+
+@njit(**_PJIT)
+def rmatvec(C, g, off, pt, gidx, v, acc, out_gamma):
+    """acc[t, pt_k, beta, j] += sum_rows C[row, beta] v[row, j] (t: the thread's accumulator);
+    out_gamma[gidx_k, j] = sum_rows g v."""
+    K = off.size - 1
+    nb = C.shape[1]
+    r = v.shape[1]
+    T = acc.shape[0]
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        loc = np.empty(nb, np.complex128)
+        for k in range(lo, hi):
+            p = pt[k]
+            gi = gidx[k]
+            for j in range(r):
+                for q in range(nb):
+                    loc[q] = 0.0
+                sg = 0.0
+                for i in range(off[k], off[k + 1]):
+                    x = v[i, j]
+                    for q in range(nb):
+                        loc[q] += C[i, q] * x
+                    sg += g[i] * x
+                for q in range(nb):
+                    acc[t, p, q, j] += loc[q]
+                if gi >= 0:
+                    out_gamma[gi, j] = sg
+
+
+@njit(**_PJIT)
+def j_gram(C, off, pair1, pair2, JU, JV):
+    """Per cone and block pair (u, v): JU = -sum_a J_a C_a,u C_a,v, JV = -sum_a J_a C_a,u conj(C_a,v)
+    (constant over the iterations: the -J part of W^{-2} = eta^{-2} (2 (J w)(J w)^T - J))."""
+    K = off.size - 1
+    npair = pair1.size
+    for k in prange(K):
+        a0, b0 = off[k], off[k + 1]
+        for s in range(npair):
+            u, v = pair1[s], pair2[s]
+            cu0, cv0 = C[a0, u], C[a0, v]
+            ju = -cu0 * cv0
+            jv = -cu0 * cv0.conjugate()
+            for i in range(a0 + 1, b0):
+                cu, cv = C[i, u], C[i, v]
+                ju += cu * cv
+                jv += cu * cv.conjugate()
+            JU[k, s] = ju
+            JV[k, s] = jv
+
+
+@njit(**_PJIT)
+def reduced_weights(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg):
+    """Accumulate, per evaluation point, the factored pieces of sum_k G_k^T H_k G_k with the cone's
+    gamma eliminated: H_k = W^{-2} - q q^T, q = W^{-2} g / sqrt(a + delta), a = g^T W^{-2} g.
+
+    For the block pair (beta, beta') = (pair1[s], pair2[s]): AU[t, pt, s] += sum_ab H_ab C_a,beta C_b,beta'
+    and AV[t, pt, s] += sum_ab H_ab C_a,beta conj(C_b,beta') (t: the thread's accumulator), with the
+    constant -J parts JU, JV from ``j_gram``. For a cone with gamma: Bc[k, beta] = sum_a (W^{-2} g)_a
+    C_a,beta (its row of the coupling block B) and Dg[gidx_k] = a + delta."""
+    K = off.size - 1
+    T = AU.shape[0]
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU[t], AV[t], Bc, Dg,
+                               lo, hi)
+
+
+@njit(**_JIT)
+def _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, lo, hi):
+    nb = C.shape[1]
+    npair = pair1.size
+    r1 = np.empty(nb, np.complex128)
+    r2 = np.empty(nb, np.complex128)
+    bw = np.empty(64)
+    for k in range(lo, hi):
+        a0, b0 = off[k], off[k + 1]
+        d = b0 - a0
+        if d > bw.size:
+            bw = np.empty(d)
+        p = pt[k]
+        e = eta[k]
+        al = 1.0 / (e * e)
+        w0 = w[a0]
+        # v = J w: r1 = v^T C
+        for q in range(nb):
+            acc = w0 * C[a0, q]
+            for i in range(a0 + 1, b0):
+                acc -= w[i] * C[i, q]
+            r1[q] = acc
+        gi = gidx[k]
+        if gi >= 0:
+            # bw = W^{-2} g, a = g^T W^{-2} g
+            tt = w0 * g[a0]
+            for i in range(a0 + 1, b0):
+                tt -= w[i] * g[i]
+            qv = 2.0 * al * tt
+            bw[0] = w0 * qv - al * g[a0]
+            for i in range(a0 + 1, b0):
+                bw[i - a0] = -w[i] * qv + al * g[i]
+            aa = 0.0
+            for i in range(d):
+                aa += g[a0 + i] * bw[i]
+            Dg[gi] = aa + delta
+            qs = 1.0 / math.sqrt(aa + delta)
+            for q in range(nb):
+                acc = 0.0j
+                for i in range(d):
+                    acc += bw[i] * C[a0 + i, q]
+                Bc[k, q] = acc
+                r2[q] = acc * qs
+            for s in range(npair):
+                u, v = pair1[s], pair2[s]
+                AU[p, s] += al * (2.0 * r1[u] * r1[v] + JU[k, s]) - r2[u] * r2[v]
+                AV[p, s] += al * (2.0 * r1[u] * r1[v].conjugate() + JV[k, s]) - r2[u] * r2[v].conjugate()
+        else:
+            for s in range(npair):
+                u, v = pair1[s], pair2[s]
+                AU[p, s] += al * (2.0 * r1[u] * r1[v] + JU[k, s])
+                AV[p, s] += al * (2.0 * r1[u] * r1[v].conjugate() + JV[k, s])
+
+
+@njit(**_PJIT)
+def gamma_rows_matvec(Bc, pt, gidx, phi, out, T):
+    """out[gidx_k, j] = Re(sum_beta Bc[k, beta] phi[pt_k, beta, j]) for the cones with gamma."""
+    K = pt.size
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _gamma_rows_matvec_range(Bc, pt, gidx, phi, out, lo, hi)
+
+
+@njit(**_JIT)
+def _gamma_rows_matvec_range(Bc, pt, gidx, phi, out, lo, hi):
+    nb = Bc.shape[1]
+    r = phi.shape[2]
+    for k in range(lo, hi):
+        gi = gidx[k]
+        if gi < 0:
+            continue
+        p = pt[k]
+        for j in range(r):
+            acc = 0.0
+            for q in range(nb):
+                c = Bc[k, q]
+                f = phi[p, q, j]
+                acc += c.real * f.real - c.imag * f.imag
+            out[gi, j] = acc
+
+
+@njit(**_PJIT)
+def gamma_rows_rmatvec(Bc, pt, gidx, v, acc):
+    """acc[t, pt_k, beta, j] += Bc[k, beta] v[gidx_k, j] for the cones with gamma."""
+    K = pt.size
+    nb = Bc.shape[1]
+    r = v.shape[1]
+    T = acc.shape[0]
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        for k in range(lo, hi):
+            gi = gidx[k]
+            if gi < 0:
+                continue
+            p = pt[k]
+            for j in range(r):
+                x = v[gi, j]
+                for q in range(nb):
+                    acc[t, p, q, j] += Bc[k, q] * x
