@@ -91,7 +91,8 @@ def _scalings(data: StructuredData, s: np.ndarray, z: np.ndarray):
 
 def _apply_w(data, sc: _Scaling, v, *, inverse=False):
     """W v (or W^{-1} v) on the inequality rows of a flat (m,) vector; equality rows set to 0."""
-    out = np.zeros_like(v)
+    out = np.empty_like(v)
+    out[: data.m_zero] = 0.0
     lo, mL = data.m_zero, data.m_lin
     f = np.sqrt(sc.wl2[lo:])
     out[lo:mL] = v[lo:mL] / f if inverse else v[lo:mL] * f
@@ -100,7 +101,8 @@ def _apply_w(data, sc: _Scaling, v, *, inverse=False):
 
 
 def _jordan(data, a, b):
-    out = np.zeros_like(a)
+    out = np.empty_like(a)
+    out[: data.m_zero] = 0.0
     lo, mL = data.m_zero, data.m_lin
     out[lo:mL] = a[lo:mL] * b[lo:mL]
     kr.jordan(a[mL:], b[mL:], data.off, out[mL:], kr.nthreads())
@@ -108,7 +110,8 @@ def _jordan(data, a, b):
 
 
 def _jordan_solve(data, lam, v):
-    out = np.zeros_like(v)
+    out = np.empty_like(v)
+    out[: data.m_zero] = 0.0
     lo, mL = data.m_zero, data.m_lin
     out[lo:mL] = v[lo:mL] / lam[lo:mL]
     kr.jordan_solve(lam[mL:], v[mL:], data.off, out[mL:], kr.nthreads())
@@ -198,24 +201,30 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
     if log:
         log(f"{'iter':>4} {'pcost':>13} {'dcost':>13} {'gap':>9} {'pres':>9} {'dres':>9} {'k/t':>9} {'step':>6} {'time':>7}")
     k = 0
+    m = data.m
+    lc = kr.lincomb
     for k in range(settings.max_iter + 1):
         x, s, z, tau, kappa = it.x, it.s, it.z, it.tau, it.kappa
         sc, lam = _scalings(data, s, z)
         # residuals of the embedding
-        fz = -it.gx + h * tau - s  # F_z; zero on a feasible point
-        r3a = it.gx - h * tau  # affine r3 = -F_z + W xi_a with xi_a = -lambda, W lambda = s
+        fz = np.empty(m)
+        lc(fz, -1.0, it.gx, tau, h, -1.0, s)  # F_z = -G x + h tau - s; zero on a feasible point
         kkt.factor(sc.w, sc.eta, sc.wl2)
-        w2 = kkt.w_inv_sq(np.stack([r3a, h], axis=1))
-        w2 = np.concatenate([w2, z[:, None]], axis=1)
+        # columns: W^{-2} r3a (affine r3 = -F_z + W xi_a = G x - h tau, xi_a = -lambda), W^{-2} h, z
+        w2 = np.empty((m, 3))
+        r3a = np.empty(m)
+        lc(r3a, 1.0, it.gx, -tau, h, 0.0, h)
+        w2[:, :2] = kkt.w_inv_sq(np.stack([r3a, h], axis=1))
+        w2[:, 2] = z
         gt = data.rmatvec(w2)
         gtz = gt[:, 2].copy()  # G^T z, all rows (the first two columns are zero on the linear rows)
         fx = gtz + c * tau
         cx, hz = float(c @ x), float(h @ z)
         ftau = -cx - hz - kappa
         # termination, in the scaled problem
-        xs, ss, zs = x / tau, s / tau, z / tau
-        pres = _norm_inf(fz) / tau / max(1.0, norm_h + _norm_inf(xs) + _norm_inf(ss))
-        dres = _norm_inf(fx) / tau / max(1.0, norm_c + _norm_inf(xs) + _norm_inf(zs))
+        nx, ns, nz = _norm_inf(x) / tau, _norm_inf(s) / tau, _norm_inf(z) / tau
+        pres = _norm_inf(fz) / tau / max(1.0, norm_h + nx + ns)
+        dres = _norm_inf(fx) / tau / max(1.0, norm_c + nx + nz)
         pcost, dcost = cx / tau, -hz / tau
         gap = abs(pcost - dcost)
         gap_rel = gap / max(1.0, min(abs(pcost), abs(dcost)))
@@ -228,11 +237,11 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         if pres <= settings.tol_feas and dres <= settings.tol_feas and min(gap, gap_rel) <= settings.tol_gap:
             status = Status.OPTIMAL
             break
-        zn = max(_norm_inf(z), 1e-300)
+        zn = max(nz * tau, 1e-300)
         if hz < 0 and -hz / zn > _TOL_INFEAS and _norm_inf(gtz) / zn <= _TOL_INFEAS * (-hz / zn):
             status = Status.PRIMAL_INFEASIBLE
             break
-        xn = max(_norm_inf(x), 1e-300)
+        xn = max(nx * tau, 1e-300)
         if cx < 0 and -cx / xn > _TOL_INFEAS and _norm_inf(it.gx + s) / xn <= _TOL_INFEAS * (-cx / xn):
             status = Status.DUAL_INFEASIBLE
             break
@@ -244,24 +253,27 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         r1 = np.empty((data.n, 2))
         r1[:, 0] = c
         r1[:, 1] = -fx
-        r3 = np.empty((data.m, 2))
+        r3 = np.empty((m, 2))
         r3[:, 0] = h
         r3[:, 1] = r3a
-        pre = gt[:, [1, 0]]
-        d_x, d_z, g_dx = kkt.solve(r1, r3, pre=pre)
-        qx, qz, gq = d_x[:, 0], d_z[:, 0], g_dx[:, 0]
+        d_x, d_z, g_dx = kkt.solve(r1, r3, pre=gt[:, [1, 0]], w2r3=w2[:, [1, 0]])
+        qx, qz, gq = d_x[:, 0], np.ascontiguousarray(d_z[:, 0]), np.ascontiguousarray(g_dx[:, 0])
         denom = float(c @ qx + h @ qz) + kappa / tau
 
         def combine(px, pz, gp, r4):
+            pz, gp = np.ascontiguousarray(pz), np.ascontiguousarray(gp)
             dtau = (r4 + float(c @ px + h @ pz)) / denom
-            return px - dtau * qx, pz - dtau * qz, gp - dtau * gq, dtau
+            lc(pz, 1.0, pz, -dtau, qz, 0.0, qz)
+            lc(gp, 1.0, gp, -dtau, gq, 0.0, gq)
+            return px - dtau * qx, pz, gp, dtau
 
         rk_a = -tau * kappa
         dxa, dza, gdxa, dtau_a = combine(d_x[:, 1], d_z[:, 1], g_dx[:, 1], -ftau + rk_a / tau)
         dkap_a = (rk_a - kappa * dtau_a) / tau
         dzt_a = _apply_w(data, sc, dza)
         # ds from the linearised primal rows themselves keeps the primal residual exact (W W^{-1} would not)
-        ds_a = fz - gdxa + h * dtau_a
+        ds_a = np.empty(m)
+        lc(ds_a, 1.0, fz, -1.0, gdxa, dtau_a, h)
         ds_a[:mz] = 0.0
         dst_a = _apply_w(data, sc, ds_a, inverse=True)
         alpha_a = min(_max_step(data, lam, dst_a), _max_step(data, lam, dzt_a), 1.0)
@@ -276,18 +288,20 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         sigma = (1.0 - alpha_a) ** 3
 
         # combined predictor-corrector step
-        e = _identity(data)
-        rc = -_jordan(data, lam, lam) - _jordan(data, dst_a, dzt_a) + sigma * mu * e
+        rc = _jordan(data, lam, lam)
+        lc(rc, -1.0, rc, -1.0, _jordan(data, dst_a, dzt_a), sigma * mu, _identity(data))
         xi = _jordan_solve(data, lam, rc)
         xi[:mz] = 0.0
-        r3c = -(1.0 - sigma) * fz + _apply_w(data, sc, xi)
+        r3c = _apply_w(data, sc, xi)
+        lc(r3c, 1.0, r3c, -(1.0 - sigma), fz, 0.0, fz)
         r1c = -(1.0 - sigma) * fx
         rk = -tau * kappa - dtau_a * dkap_a + sigma * mu
         d_x, d_z, g_dx = kkt.solve(r1c[:, None], r3c[:, None])
         dx, dz, gdx, dtau = combine(d_x[:, 0], d_z[:, 0], g_dx[:, 0], -(1.0 - sigma) * ftau + rk / tau)
         dkap = (rk - kappa * dtau) / tau
         dzt = _apply_w(data, sc, dz)
-        ds = (1.0 - sigma) * fz - gdx + h * dtau
+        ds = np.empty(m)
+        lc(ds, 1.0 - sigma, fz, -1.0, gdx, dtau, h)
         ds[:mz] = 0.0
         dst = _apply_w(data, sc, ds, inverse=True)
         amax = min(_max_step(data, lam, dst), _max_step(data, lam, dzt))
@@ -299,15 +313,12 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         if not np.isfinite(alpha) or alpha < 1e-10:
             status = _stalled(hist)
             break
-        new = _Iterate(
-            x + alpha * dx,
-            s + alpha * ds,
-            z + alpha * dz,
-            tau + alpha * dtau,
-            kappa + alpha * dkap,
-            it.gx + alpha * gdx,
-        )
-        if not (np.all(np.isfinite(new.x)) and np.all(np.isfinite(new.z)) and np.isfinite(new.tau)):
+        ns_, nz_, ngx = np.empty(m), np.empty(m), np.empty(m)
+        lc(ns_, 1.0, s, alpha, ds, 0.0, ds)
+        lc(nz_, 1.0, z, alpha, dz, 0.0, dz)
+        lc(ngx, 1.0, it.gx, alpha, gdx, 0.0, gdx)
+        new = _Iterate(x + alpha * dx, ns_, nz_, tau + alpha * dtau, kappa + alpha * dkap, ngx)
+        if not (np.all(np.isfinite(new.x)) and kr.all_finite(new.z) and np.isfinite(new.tau)):
             # keep the last finite iterate; it may be good enough
             status = _stalled(hist)
             break

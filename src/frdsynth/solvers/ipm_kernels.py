@@ -22,10 +22,10 @@ import numpy as np
 from numba import get_num_threads, njit, prange
 
 _TINY = np.finfo(float).tiny
-_JIT = dict(cache=True, nogil=True)
+_JIT = dict(cache=True, nogil=True, error_model="numpy")
 # one pass over the cones split over the threads (prange); kernels that accumulate per evaluation point
 # give every thread its own accumulator (leading axis ``nthreads()``) and the caller sums them
-_PJIT = dict(cache=True, nogil=True, parallel=True)
+_PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
 
 
 def nthreads() -> int:
@@ -432,3 +432,22 @@ def gamma_rows_rmatvec(Bc, pt, gidx, v, acc):
                 x = v[gi, j]
                 for q in range(nb):
                     acc[t, p, q, j] += Bc[k, q] * x
+
+
+# ---- fused vector updates (one pass instead of a numpy temporary per operation) --------------------------
+@njit(**_PJIT)
+def lincomb(out, a, x, b, y, c, v):
+    """out = a x + b y + c v, elementwise (any of them may alias out)."""
+    n = out.size
+    for i in prange(n):
+        out[i] = a * x[i] + b * y[i] + c * v[i]
+
+
+@njit(**_PJIT)
+def all_finite(x):
+    n = x.size
+    bad = 0
+    for i in prange(n):
+        if not np.isfinite(x[i]):
+            bad += 1
+    return bad == 0
