@@ -58,7 +58,7 @@ def synthetic_problems(points: list[int], orders: list[int]):
         nt = 2 * (p + 1) + p
         for N in points:
             # 9 plants x (Hinf: 4 groups of N) + H2: 5 terms x 9 x N, as in the brief
-            yield f"synthetic N={N} n_theta={nt}", random_synthesis_problem(nt, 36 * N, 9 * N, seed=N, h2_terms=5)
+            yield f"synthetic N={N} n_theta={nt}", random_synthesis_problem(nt, 36 * N, 9 * N, seed=N, h2_terms=5, factored=True)
 
 
 def main() -> None:

@@ -166,6 +166,9 @@ def structured_pairs():
         dict(n_theta=12, n_hinf=800, n_h2=300, seed=1, h2_terms=3),
         dict(n_theta=20, n_hinf=1500, n_h2=500, seed=2, h2_terms=2, coupling=False),
         dict(n_theta=8, n_hinf=400, n_h2=0, seed=3),
+        # the factored (polynomial) cone rows the synthesis produces
+        dict(n_theta=38, n_hinf=1800, n_h2=400, seed=4, h2_terms=2, factored=True),
+        dict(n_theta=14, n_hinf=900, n_h2=300, seed=5, h2_terms=3, factored=True, points=7),
     ]
     out = []
     for kw in cases:

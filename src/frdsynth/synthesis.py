@@ -69,6 +69,9 @@ class SynthesisResult:
         return [r.objective for r in self.history]
 
 
+DENSE_MAX = 60000
+
+
 def diagnose_infeasibility(problem: ConicProblem, sol: Solution, freq_hz: np.ndarray, plant_names) -> str:
     """Name the constraint group (and frequencies, plants) that carry the infeasibility certificate."""
     if not sol.dual_soc:
@@ -127,7 +130,7 @@ def synthesize(
     center_rounds : phase-aligned feasibility solves that re-centre K_0 before the H2 steps.
     oracle : optional model of the plants: ``oracle(omega) -> (FRD, spectra)`` on any grid. With it,
         every solution is checked on ``dense_omega`` (default: a grid 1.5 ``refine_factor`` times
-        denser); frequencies where it breaks a bound or the Re-condition are added to the design grid
+        denser, at most ``DENSE_MAX`` points unless that is below 3x the design grid); frequencies where it breaks a bound or the Re-condition are added to the design grid
         and the step is solved again (at most ``max_refine`` times, ``max_new`` frequencies each).
 
     Raises
@@ -146,7 +149,10 @@ def synthesize(
     if oracle is not None:
         if dense_omega is None:
             # 1.5x: still refine_factor x the design grid after the refinement has added points
-            dense_omega = np.linspace(frd.omega[0], frd.omega[-1], int(1.5 * refine_factor * frd.omega.size))
+            # capped at DENSE_MAX points (but >= 3x the design grid): at N = 10000 the design grid is
+            # already far finer than the narrowest resonance, and 300k oracle points cost ~10 s
+            n_dense = min(int(1.5 * refine_factor * frd.omega.size), max(DENSE_MAX, 3 * frd.omega.size))
+            dense_omega = np.linspace(frd.omega[0], frd.omega[-1], n_dense)
         omega_d = np.union1d(dense_omega, frd.omega)
         dfrd, _ = oracle(omega_d)
         dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})

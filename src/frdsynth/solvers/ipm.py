@@ -137,6 +137,34 @@ def _min_eig(data, v) -> float:
     return min(e, kr.min_eig(v[mL:], data.off))
 
 
+def _steps(data, sc: _Scaling, lam, dz, ds):
+    """(W dz, W^{-1} ds, largest alpha keeping lam + alpha of each in the cone), zero on equality rows."""
+    lo, mL = data.m_zero, data.m_lin
+    dzt, dst = np.empty_like(dz), np.empty_like(ds)
+    dzt[:lo] = 0.0
+    dst[:lo] = 0.0
+    f = np.sqrt(sc.wl2[lo:])
+    dzt[lo:mL] = dz[lo:mL] * f
+    dst[lo:mL] = ds[lo:mL] / f
+    a = min(nonneg_max_step(lam[lo:mL], dzt[lo:mL]), nonneg_max_step(lam[lo:mL], dst[lo:mL]))
+    a = min(a, kr.scaled_steps(sc.w, sc.eta, data.off, lam[mL:], dz[mL:], ds[mL:], dzt[mL:], dst[mL:],
+                               kr.nthreads()))
+    return dzt, dst, a
+
+
+def _corrector(data, sc: _Scaling, lam, dst, dzt, sm, c1, fz):
+    """W (lam \ (-(lam o lam) - (dst o dzt) + sm e)) + c1 fz; c1 fz alone on equality rows."""
+    lo, mL = data.m_zero, data.m_lin
+    out = np.empty_like(fz)
+    out[:lo] = c1 * fz[:lo]
+    ll = lam[lo:mL]
+    rc = -ll * ll - dst[lo:mL] * dzt[lo:mL] + sm
+    out[lo:mL] = rc / ll * np.sqrt(sc.wl2[lo:]) + c1 * fz[lo:mL]
+    kr.corrector_rhs(sc.w, sc.eta, data.off, lam[mL:], dst[mL:], dzt[mL:], sm, c1, fz[mL:], out[mL:],
+                     kr.nthreads())
+    return out
+
+
 def nonneg_max_step(x: np.ndarray, dx: np.ndarray) -> float:
     neg = dx < 0
     if not np.any(neg):
@@ -250,33 +278,32 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
             break
 
         # tau-direction and affine systems, one pass
+        # columns: the affine system (r3a), the tau direction (h)
         r1 = np.empty((data.n, 2))
-        r1[:, 0] = c
-        r1[:, 1] = -fx
+        r1[:, 0] = -fx
+        r1[:, 1] = c
         r3 = np.empty((m, 2))
-        r3[:, 0] = h
-        r3[:, 1] = r3a
-        d_x, d_z, g_dx = kkt.solve(r1, r3, pre=gt[:, [1, 0]], w2r3=w2[:, [1, 0]])
-        qx, qz, gq = d_x[:, 0], np.ascontiguousarray(d_z[:, 0]), np.ascontiguousarray(g_dx[:, 0])
+        r3[:, 0] = r3a
+        r3[:, 1] = h
+        d_x, d_z, g_dx = kkt.solve(r1, r3, pre=gt[:, :2], w2r3=w2[:, :2])
+        qx, qz, gq = d_x[:, 1], d_z[:, 1], g_dx[:, 1]
         denom = float(c @ qx + h @ qz) + kappa / tau
 
         def combine(px, pz, gp, r4):
-            pz, gp = np.ascontiguousarray(pz), np.ascontiguousarray(gp)
             dtau = (r4 + float(c @ px + h @ pz)) / denom
             lc(pz, 1.0, pz, -dtau, qz, 0.0, qz)
             lc(gp, 1.0, gp, -dtau, gq, 0.0, gq)
             return px - dtau * qx, pz, gp, dtau
 
         rk_a = -tau * kappa
-        dxa, dza, gdxa, dtau_a = combine(d_x[:, 1], d_z[:, 1], g_dx[:, 1], -ftau + rk_a / tau)
+        dxa, dza, gdxa, dtau_a = combine(d_x[:, 0], d_z[:, 0], g_dx[:, 0], -ftau + rk_a / tau)
         dkap_a = (rk_a - kappa * dtau_a) / tau
-        dzt_a = _apply_w(data, sc, dza)
         # ds from the linearised primal rows themselves keeps the primal residual exact (W W^{-1} would not)
         ds_a = np.empty(m)
         lc(ds_a, 1.0, fz, -1.0, gdxa, dtau_a, h)
         ds_a[:mz] = 0.0
-        dst_a = _apply_w(data, sc, ds_a, inverse=True)
-        alpha_a = min(_max_step(data, lam, dst_a), _max_step(data, lam, dzt_a), 1.0)
+        dzt_a, dst_a, amax_a = _steps(data, sc, lam, dza, ds_a)
+        alpha_a = min(amax_a, 1.0)
         if dtau_a < 0:
             alpha_a = min(alpha_a, -tau / dtau_a)
         if dkap_a < 0:
@@ -288,23 +315,16 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         sigma = (1.0 - alpha_a) ** 3
 
         # combined predictor-corrector step
-        rc = _jordan(data, lam, lam)
-        lc(rc, -1.0, rc, -1.0, _jordan(data, dst_a, dzt_a), sigma * mu, _identity(data))
-        xi = _jordan_solve(data, lam, rc)
-        xi[:mz] = 0.0
-        r3c = _apply_w(data, sc, xi)
-        lc(r3c, 1.0, r3c, -(1.0 - sigma), fz, 0.0, fz)
+        r3c = _corrector(data, sc, lam, dst_a, dzt_a, sigma * mu, -(1.0 - sigma), fz)
         r1c = -(1.0 - sigma) * fx
         rk = -tau * kappa - dtau_a * dkap_a + sigma * mu
         d_x, d_z, g_dx = kkt.solve(r1c[:, None], r3c[:, None])
         dx, dz, gdx, dtau = combine(d_x[:, 0], d_z[:, 0], g_dx[:, 0], -(1.0 - sigma) * ftau + rk / tau)
         dkap = (rk - kappa * dtau) / tau
-        dzt = _apply_w(data, sc, dz)
         ds = np.empty(m)
         lc(ds, 1.0 - sigma, fz, -1.0, gdx, dtau, h)
         ds[:mz] = 0.0
-        dst = _apply_w(data, sc, ds, inverse=True)
-        amax = min(_max_step(data, lam, dst), _max_step(data, lam, dzt))
+        _, _, amax = _steps(data, sc, lam, dz, ds)
         if dtau < 0:
             amax = min(amax, -tau / dtau)
         if dkap < 0:

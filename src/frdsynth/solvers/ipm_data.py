@@ -132,10 +132,10 @@ class StructuredData:
         return self.d_theta[:, None] * out
 
     # ---- the scaled constraint matrix (s = h - G x) --------------------------------------------------
-    def matvec(self, x: np.ndarray) -> np.ndarray:
-        """G x for x (n, r); returns (m, r)."""
+    def matvec(self, x: np.ndarray, order: str = "C") -> np.ndarray:
+        """G x for x (n, r); returns (m, r) in memory ``order``."""
         nt, mL = self.n_theta, self.m_lin
-        out = np.empty((self.m, x.shape[1]))
+        out = np.empty((self.m, x.shape[1]), order=order)
         if mL:
             out[:mL] = self.L_theta @ x[:nt] + self.L_gamma @ x[nt:]
         kr.matvec(self.C, self.g_soc, self.off, self.pt, self.gidx, self.phi(x[:nt]),

@@ -451,3 +451,86 @@ def all_finite(x):
         if not np.isfinite(x[i]):
             bad += 1
     return bad == 0
+
+
+# ---- fused steps of the iteration ----------------------------------------------------------------------
+@njit(**_JIT)
+def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi):
+    m = np.inf
+    for k in range(lo, hi):
+        a, b = off[k], off[k + 1]
+        w0 = w[a]
+        e = eta[k]
+        t = 0.0
+        u = 0.0
+        for i in range(a + 1, b):
+            t += w[i] * dz[i]
+            u += w[i] * ds[i]
+        dzt[a] = (w0 * dz[a] + t) * e
+        dst[a] = (w0 * ds[a] - u) / e
+        c = t / (1.0 + w0) + dz[a]
+        cs = u / (1.0 + w0) - ds[a]
+        for i in range(a + 1, b):
+            dzt[i] = (dz[i] + c * w[i]) * e
+            dst[i] = (ds[i] + cs * w[i]) / e
+        al = min(_cone_step(lam, dst, a, b), _cone_step(lam, dzt, a, b))
+        if al < m:
+            m = al
+    return m
+
+
+@njit(**_PJIT)
+def scaled_steps(w, eta, off, lam, dz, ds, dzt, dst, T):
+    """dzt = W dz and dst = W^{-1} ds per cone, and the largest alpha (inf if unbounded) with
+    lam + alpha dst and lam + alpha dzt in every cone: one pass for four."""
+    K = off.size - 1
+    best = np.full(T, np.inf)
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        best[t] = _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi)
+    return best.min()
+
+
+@njit(**_JIT)
+def _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, lo, hi):
+    rc = np.empty(64)
+    for k in range(lo, hi):
+        a, b = off[k], off[k + 1]
+        d = b - a
+        if d > rc.size:
+            rc = np.empty(d)
+        # rc = -(lam o lam) - (dst o dzt) + sm e
+        t0 = 0.0
+        for i in range(a, b):
+            t0 += lam[i] * lam[i] + dst[i] * dzt[i]
+        rc[0] = -t0 + sm
+        for i in range(a + 1, b):
+            rc[i - a] = -(2.0 * lam[a] * lam[i]) - (dst[a] * dzt[i] + dzt[a] * dst[i])
+        # u = lam \ rc
+        t = 0.0
+        for i in range(a + 1, b):
+            t += lam[i] * rc[i - a]
+        u0 = (lam[a] * rc[0] - t) / _det(lam, a, b)
+        l0 = lam[a]
+        for i in range(a + 1, b):
+            rc[i - a] = (rc[i - a] - u0 * lam[i]) / l0
+        rc[0] = u0
+        # out = W u + c1 fz
+        w0 = w[a]
+        e = eta[k]
+        t = 0.0
+        for i in range(a + 1, b):
+            t += w[i] * rc[i - a]
+        out[a] = (w0 * u0 + t) * e + c1 * fz[a]
+        c = t / (1.0 + w0) + u0
+        for i in range(a + 1, b):
+            out[i] = (rc[i - a] + c * w[i]) * e + c1 * fz[i]
+
+
+@njit(**_PJIT)
+def corrector_rhs(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
+    """out = W (lam \\ (-(lam o lam) - (dst o dzt) + sm e)) + c1 fz per cone (the combined step's r3)."""
+    K = off.size - 1
+    for t in prange(T):
+        lo, hi = _chunk(t, T, K)
+        _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, lo, hi)

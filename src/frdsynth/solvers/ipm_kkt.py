@@ -173,26 +173,27 @@ class KKTSystem:
         return dx, dzl
 
     def w_inv_sq(self, v: np.ndarray) -> np.ndarray:
-        """W^{-2} v on the cone rows of a flat (m, r) array; zero on the linear rows."""
+        """W^{-2} v on the cone rows of a flat (m, r) array (same memory order); zero on the linear rows."""
         mL = self.data.m_lin
         out = np.empty_like(v)
         out[:mL] = 0.0
-        kr.apply_w(self.w, self.eta, self.data.off, np.ascontiguousarray(v[mL:]), out[mL:], 2, kr.nthreads())
+        kr.apply_w(self.w, self.eta, self.data.off, v[mL:], out[mL:], 2, kr.nthreads())
         return out
 
     def solve(self, r1: np.ndarray, r3: np.ndarray, *, pre: np.ndarray | None = None,
               w2r3: np.ndarray | None = None):
         """Solve the Newton system for r1 (n, r), r3 (m, r). ``pre`` = G_c^T W_c^{-2} r3_c and ``w2r3`` =
         W_c^{-2} r3_c (zero on the linear rows) if already known. Returns dx (n, r), dz (m, r) and
-        G dx (m, r)."""
+        G dx (m, r), the last two column-major (each column contiguous)."""
         data = self.data
         mL = data.m_lin
-        w2r3 = self.w_inv_sq(r3) if w2r3 is None else w2r3.copy()
+        if w2r3 is None:
+            w2r3 = self.w_inv_sq(r3)
         if pre is None:
             pre = data.rmatvec(w2r3)
         dx, dzl = self.solve_reduced(r1 - pre, -r3[:mL])
-        gdx = data.matvec(dx)
-        dz = w2r3
+        gdx = data.matvec(dx, order="F")
+        dz = self.w_inv_sq(gdx)
+        dz += w2r3
         dz[:mL] = dzl
-        dz[mL:] += self.w_inv_sq(gdx)[mL:]
         return dx, dz, gdx
