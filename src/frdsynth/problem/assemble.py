@@ -9,10 +9,11 @@ a reference controller (the current one: phase-aligned form; Pc = 1: the paper's
   ``|W N| <= (1 - eps) Re(P~ conj(Pc)) / |Pc|``. It implies |W M| < 1 and Re(P~ conj Pc) > 0 on the grid,
   hence the winding-number stability argument of METHOD section 3. The margin is relative, so the current
   controller (|W Mc| <= 1 - eps) is feasible for the next linearisation.
-* H2, one 4-dimensional cone and one slack per plant, frequency and term: the rotated cone
-  ``gamma * b >= |F|^2`` with F = D N / |Pc| and b = 2 Re(P~/Pc) - 1 <= |P~|^2/|Pc|^2, written as
-  ``||(2 Re F, 2 Im F, a gamma - c b)|| <= a gamma + c b`` with a c = 1 balancing the two factors at the
-  current point. gamma bounds |M D|^2 from above, the objective is the plant-averaged trapezoid rule of
+* H2, one cone and one slack per plant, frequency and group of terms with the same actuators (the
+  same P~): the rotated cone ``gamma * b >= sum_t |F_t|^2`` with F_t = D_t N_t / |Pc| and
+  b = 2 Re(P~/Pc) - 1 <= |P~|^2/|Pc|^2, written as
+  ``||(2 Re F_1, 2 Im F_1, ..., a gamma - c b)|| <= a gamma + c b`` (dimension 2 + 2T) with a c = 1
+  balancing the two factors at the current point. gamma bounds |M D|^2 from above, the objective is the plant-averaged trapezoid rule of
   (Ts/pi) sum_k w_k gamma_k (METHOD section 5).
 
 Below the grid: a DC row P~(z=1) >= dc_floor and stability-only cones Re(P~ conj Pc) >= 0 at points
@@ -380,53 +381,80 @@ class DesignData(Evaluator):
         c_gamma_parts: list[np.ndarray] = []
         base = self.h2_factor * self.trap  # (N,)
 
-        def h2_block(term: H2Term, name: str) -> tuple[SOCBlock, np.ndarray]:
+        def h2_block(terms: list[H2Term], name: str) -> tuple[SOCBlock, np.ndarray]:
+            """One rotated cone per plant and frequency for terms sharing the actuator set (so the
+            denominator P~): gamma b >= sum_t |F_t|^2, i.e. ||(2 F_1, ..., 2 F_T, a gamma - c b)||
+            <= a gamma + c b, dimension 2 + 2T. Equivalent to one cone and slack per term (the terms
+            of a sum carry the same weights), with fewer cones and slacks."""
             nonlocal n_gamma
-            A = self.subset(term.actuators)
+            A = self.subset(terms[0].actuators)
             P0, Pb = self.P_blocks(A)
             pc = Pc(A)
-            N0, Nb = self.N_blocks(term.map, term.channel, A)
-            D = self.spectrum(term)
             inv_pc = 1.0 / pc
-            Fs = D / np.abs(pc)  # F' = D N / |Pc|
-            F0 = Fs * N0
-            # balance the rotated cone at the reference: |F'| there is |D N/Pc| ~ |D M|
-            M_ref = 1.0 if reference is None else np.abs(
-                self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))
-            mag2 = (D * M_ref) ** 2
-            est = mag2 + 1e-6 * mag2.max(initial=0.0) + 1e-12 * D**2 + 1e-300
+            T = len(terms)
+            d = 2 + 2 * T
+            h = np.empty((l, N, d))
+            C = np.empty((l, N, d, nb), complex)
+            mag2 = np.zeros((l, N))
+            dd2 = np.zeros((l, N))
+            for i, term in enumerate(terms):
+                N0, Nb = self.N_blocks(term.map, term.channel, A)
+                D = self.spectrum(term)
+                Fs = D / np.abs(pc)  # F' = D N / |Pc|
+                F0 = Fs * N0
+                h[..., 1 + 2 * i] = 2 * np.real(F0)
+                h[..., 2 + 2 * i] = 2 * np.imag(F0)
+                FC = (2 * Fs)[..., None] * Nb
+                # G rows -2 Re F_theta, -2 Im F_theta = -Re(-i 2 F_theta)
+                C[..., 1 + 2 * i, :] = -FC
+                C[..., 2 + 2 * i, :] = 1j * FC
+                # balance the rotated cone at the reference: |F'| there is |D N/Pc| ~ |D M|
+                M_ref = 1.0 if reference is None else np.abs(
+                    self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))
+                mag2 = mag2 + (D * M_ref) ** 2
+                dd2 = dd2 + D**2
+            est = mag2 + 1e-6 * mag2.max(initial=0.0) + 1e-12 * dd2 + 1e-300
             a = 1.0 / np.sqrt(est)
             cc = np.sqrt(est)
             b0 = 2 * np.real(inv_pc * P0) - 1
-            h = np.stack([cc * b0, 2 * np.real(F0), 2 * np.imag(F0), -cc * b0], axis=-1)
-            # G rows -cc b_theta, -2 Re F_theta, -2 Im F_theta, +cc b_theta with b_theta = 2 Re(P~_theta / Pc)
+            h[..., 0] = cc * b0
+            h[..., d - 1] = -cc * b0
+            # G rows -cc b_theta (first), +cc b_theta (last) with b_theta = 2 Re(P~_theta / Pc)
             bC = (2 * cc * inv_pc)[..., None] * Pb
-            FC = (2 * Fs)[..., None] * Nb
-            C = np.stack([-bC, -FC, 1j * FC, bC], axis=2)
-            g = -np.stack([a, np.zeros_like(a), np.zeros_like(a), a], axis=-1)
+            C[..., 0, :] = -bC
+            C[..., d - 1, :] = bC
+            g = np.zeros((l, N, d))
+            g[..., 0] = -a
+            g[..., d - 1] = -a
             idx = n_gamma + np.arange(l * N)
             n_gamma += l * N
             blk = SOCBlock(
                 name, None,
-                np.ascontiguousarray(h.reshape(-1, 4)),
+                np.ascontiguousarray(h.reshape(-1, d)),
                 gamma_index=idx,
-                g=np.ascontiguousarray(g.reshape(-1, 4)),
+                g=np.ascontiguousarray(g.reshape(-1, d)),
                 plant=plant_tag, freq_index=freq_tag,
-                poly=self._poly(self.zi, freq_tag, C.reshape(-1, 4, nb)),
+                poly=self._poly(self.zi, freq_tag, C.reshape(-1, d, nb)),
             )
             return blk, idx
 
+        def by_actuators(terms) -> list[list[H2Term]]:
+            groups: dict = {}
+            for t in terms:
+                groups.setdefault(self.subset(t.actuators), []).append(t)
+            return list(groups.values())
+
         if with_objective:
-            for t in self.spec.objective:
-                blk, idx = h2_block(t, f"H2 objective {t.label}")
+            for ts in by_actuators(self.spec.objective):
+                blk, idx = h2_block(ts, "H2 objective " + " + ".join(t.label for t in ts))
                 soc.append(blk)
                 c_gamma_parts.append((idx, np.tile(base, l) / l))
         linear: list[tuple] = []
         if with_h2_constraints:
             for hc in self.spec.h2:
                 rows = []
-                for t in hc.terms:
-                    blk, idx = h2_block(t, f"{hc.name}: {t.label}")
+                for ts in by_actuators(hc.terms):
+                    blk, idx = h2_block(ts, f"{hc.name}: " + " + ".join(t.label for t in ts))
                     soc.append(blk)
                     rows.append(idx)
                 linear.append((hc, rows))

@@ -153,7 +153,7 @@ def _steps(data, sc: _Scaling, lam, dz, ds):
 
 
 def _corrector(data, sc: _Scaling, lam, dst, dzt, sm, c1, fz):
-    """W (lam \ (-(lam o lam) - (dst o dzt) + sm e)) + c1 fz; c1 fz alone on equality rows."""
+    """W (lam \\ (-(lam o lam) - (dst o dzt) + sm e)) + c1 fz; c1 fz alone on equality rows."""
     lo, mL = data.m_zero, data.m_lin
     out = np.empty_like(fz)
     out[:lo] = c1 * fz[:lo]
@@ -239,10 +239,12 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         lc(fz, -1.0, it.gx, tau, h, -1.0, s)  # F_z = -G x + h tau - s; zero on a feasible point
         kkt.factor(sc.w, sc.eta, sc.wl2)
         # columns: W^{-2} r3a (affine r3 = -F_z + W xi_a = G x - h tau, xi_a = -lambda), W^{-2} h, z
-        w2 = np.empty((m, 3))
+        w2 = np.empty((m, 3), order="F")
         r3a = np.empty(m)
         lc(r3a, 1.0, it.gx, -tau, h, 0.0, h)
-        w2[:, :2] = kkt.w_inv_sq(np.stack([r3a, h], axis=1))
+        w2[:, 0] = r3a
+        w2[:, 1] = h
+        w2[:, :2] = kkt.w_inv_sq(w2[:, :2])
         w2[:, 2] = z
         gt = data.rmatvec(w2)
         gtz = gt[:, 2].copy()  # G^T z, all rows (the first two columns are zero on the linear rows)
@@ -282,10 +284,8 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
         r1 = np.empty((data.n, 2))
         r1[:, 0] = -fx
         r1[:, 1] = c
-        r3 = np.empty((m, 2))
-        r3[:, 0] = r3a
-        r3[:, 1] = h
-        d_x, d_z, g_dx = kkt.solve(r1, r3, pre=gt[:, :2], w2r3=w2[:, :2])
+        r3_lin = np.stack([r3a[: data.m_lin], h[: data.m_lin]], axis=1)
+        d_x, d_z, g_dx = kkt.solve(r1, None, pre=gt[:, :2], w2r3=w2[:, :2], r3_lin=r3_lin)
         qx, qz, gq = d_x[:, 1], d_z[:, 1], g_dx[:, 1]
         denom = float(c @ qx + h @ qz) + kappa / tau
 

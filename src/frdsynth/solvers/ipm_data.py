@@ -152,7 +152,7 @@ class StructuredData:
             out[nt:] += self.L_gamma.T @ v[:mL]
         acc = np.zeros((kr.nthreads(), self.z.size, self.nb, r), complex)
         og = np.zeros((self.n_gamma, r))
-        kr.rmatvec(self.C, self.g_soc, self.off, self.pt, self.gidx, np.ascontiguousarray(v[mL:]), acc, og)
+        kr.rmatvec(self.C, self.g_soc, self.off, self.pt, self.gidx, v[mL:], acc, og)
         out[:nt] += self.from_points(acc.sum(axis=0))
         out[nt:] += og
         return out

@@ -388,22 +388,22 @@ def _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU,
 
 
 @njit(**_PJIT)
-def gamma_rows_matvec(Bc, pt, gidx, phi, out, T):
-    """out[gidx_k, j] = Re(sum_beta Bc[k, beta] phi[pt_k, beta, j]) for the cones with gamma."""
-    K = pt.size
+def gamma_rows_matvec(Bc, pt, gidx, cones, phi, out, T):
+    """out[gidx_k, j] = Re(sum_beta Bc[k, beta] phi[pt_k, beta, j]) for the cones k in ``cones`` (those
+    with gamma)."""
+    K = cones.size
     for t in prange(T):
         lo, hi = _chunk(t, T, K)
-        _gamma_rows_matvec_range(Bc, pt, gidx, phi, out, lo, hi)
+        _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, lo, hi)
 
 
 @njit(**_JIT)
-def _gamma_rows_matvec_range(Bc, pt, gidx, phi, out, lo, hi):
+def _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, lo, hi):
     nb = Bc.shape[1]
     r = phi.shape[2]
-    for k in range(lo, hi):
+    for n in range(lo, hi):
+        k = cones[n]
         gi = gidx[k]
-        if gi < 0:
-            continue
         p = pt[k]
         for j in range(r):
             acc = 0.0
@@ -415,18 +415,17 @@ def _gamma_rows_matvec_range(Bc, pt, gidx, phi, out, lo, hi):
 
 
 @njit(**_PJIT)
-def gamma_rows_rmatvec(Bc, pt, gidx, v, acc):
-    """acc[t, pt_k, beta, j] += Bc[k, beta] v[gidx_k, j] for the cones with gamma."""
-    K = pt.size
+def gamma_rows_rmatvec(Bc, pt, gidx, cones, v, acc):
+    """acc[t, pt_k, beta, j] += Bc[k, beta] v[gidx_k, j] for the cones k in ``cones``."""
+    K = cones.size
     nb = Bc.shape[1]
     r = v.shape[1]
     T = acc.shape[0]
     for t in prange(T):
         lo, hi = _chunk(t, T, K)
-        for k in range(lo, hi):
+        for n in range(lo, hi):
+            k = cones[n]
             gi = gidx[k]
-            if gi < 0:
-                continue
             p = pt[k]
             for j in range(r):
                 x = v[gi, j]

@@ -56,6 +56,7 @@ class KKTSystem:
         kr.j_gram(data.C, data.off, self.pair1, self.pair2, self.JU, self.JV)
         self.Dg = np.ones(data.n_gamma)
         self.free_idx = np.flatnonzero(data.free)
+        self.gcones = np.flatnonzero(data.gidx >= 0)
         self.cone_gamma = ~data.free
         # index tables of the power sums, per block pair
         self._pair_idx = []
@@ -103,13 +104,14 @@ class KKTSystem:
     # ---- the coupling block B (n_gamma x n_theta) as an operator ----------------------------------------
     def B_times(self, th: np.ndarray) -> np.ndarray:
         out = np.zeros((self.data.n_gamma, th.shape[1]))
-        kr.gamma_rows_matvec(self.Bc, self.data.pt, self.data.gidx, self.data.phi(th), out, kr.nthreads())
+        kr.gamma_rows_matvec(self.Bc, self.data.pt, self.data.gidx, self.gcones, self.data.phi(th), out,
+                             kr.nthreads())
         return out
 
     def BT_times(self, v: np.ndarray) -> np.ndarray:
         data = self.data
         acc = np.zeros((kr.nthreads(), data.z.size, data.nb, v.shape[1]), complex)
-        kr.gamma_rows_rmatvec(self.Bc, data.pt, data.gidx, np.ascontiguousarray(v), acc)
+        kr.gamma_rows_rmatvec(self.Bc, data.pt, data.gidx, self.gcones, v, acc)
         return data.from_points(acc.sum(axis=0))
 
     def _assemble(self, S: np.ndarray) -> None:
@@ -180,18 +182,21 @@ class KKTSystem:
         kr.apply_w(self.w, self.eta, self.data.off, v[mL:], out[mL:], 2, kr.nthreads())
         return out
 
-    def solve(self, r1: np.ndarray, r3: np.ndarray, *, pre: np.ndarray | None = None,
-              w2r3: np.ndarray | None = None):
+    def solve(self, r1: np.ndarray, r3: np.ndarray | None, *, pre: np.ndarray | None = None,
+              w2r3: np.ndarray | None = None, r3_lin: np.ndarray | None = None):
         """Solve the Newton system for r1 (n, r), r3 (m, r). ``pre`` = G_c^T W_c^{-2} r3_c and ``w2r3`` =
-        W_c^{-2} r3_c (zero on the linear rows) if already known. Returns dx (n, r), dz (m, r) and
-        G dx (m, r), the last two column-major (each column contiguous)."""
+        W_c^{-2} r3_c (zero on the linear rows) if already known; then r3 may be None and only its
+        linear rows ``r3_lin`` are given. Returns dx (n, r), dz (m, r) and G dx (m, r), the last two
+        column-major (each column contiguous)."""
         data = self.data
         mL = data.m_lin
         if w2r3 is None:
             w2r3 = self.w_inv_sq(r3)
+        if r3_lin is None:
+            r3_lin = r3[:mL]
         if pre is None:
             pre = data.rmatvec(w2r3)
-        dx, dzl = self.solve_reduced(r1 - pre, -r3[:mL])
+        dx, dzl = self.solve_reduced(r1 - pre, -r3_lin)
         gdx = data.matvec(dx, order="F")
         dz = self.w_inv_sq(gdx)
         dz += w2r3
