@@ -73,7 +73,11 @@ def test_design_verified(design):
     assert [c["name"] for c in stability] == ["stability [motor] (winding number)"]  # the only subset
     assert output.count("check: pass") == len(ver["checks"])
     assert metrics["settings"]["measured_points"] == 5000
-    assert metrics["settings"]["measured_points"] >= 19 * metrics["settings"]["design_points"]
+    # the initial design grid is a 1/20 subset of the measured one (240 of 5000); the refinement adds
+    # the measured frequencies where a solution broke a bound, at most max_new = 60 per solve
+    st = metrics["settings"]
+    assert st["measured_points"] >= 20 * (st["design_points"] - st["refined_points"])
+    assert 0 <= st["refined_points"] <= 60 * 10
     hist = metrics["objective_history"]
     assert all(b <= a * (1 + 1e-9) for a, b in zip(hist[1:], hist[2:]))  # monotone after K_0
     for p in metrics["plants"]:

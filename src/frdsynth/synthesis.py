@@ -159,9 +159,9 @@ def synthesize(
     added = 0
 
     def solve_step(kind: str, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
-                   hinf_relax=None):
-        """Solve one convex problem; with a model oracle, add the dense-grid frequencies where the
-        solution breaks a bound or the Re-condition and solve again (cutting planes)."""
+                   hinf_relax=None, refine=True):
+        """Solve one convex problem; with a model oracle (and ``refine``), add the dense-grid frequencies
+        where the solution breaks a bound or the Re-condition and solve again (cutting planes)."""
         nonlocal dd, added
         ta_total = ts_total = 0.0
         its = 0
@@ -178,7 +178,7 @@ def synthesize(
             sol = backend.solve(prob, settings, warm_start=None)
             ts_total += sol.solve_time_s
             its += sol.iterations
-            if not sol.status.ok or dense is None or rnd == max_refine:
+            if not sol.status.ok or dense is None or not refine or rnd == max_refine:
                 return done(sol, prob)
             t0 = time.perf_counter()
             bad = dense.violations(sol.theta, reference, dd.param, hinf_relax)
@@ -243,7 +243,7 @@ def synthesize(
     sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False)
     if not sol.status.ok and len(spec.hinf) > 1:
         sol, prob, ta, reference, extra = _initial_by_relaxation(
-            spec, dd, solve_step, reference, say, fail, first=sol)
+            spec, lambda: dd, solve_step, reference, say, fail, first=sol)
         note = (note + "; " if note else "") + extra
     if not sol.status.ok:
         fail(sol, prob, "the initial (plain-form H-infinity) problem")
@@ -286,31 +286,33 @@ def synthesize(
                            dense_frd=None if dense is None else dense.frd)
 
 
-def _initial_by_relaxation(spec, dd, solve_step, reference, say, fail, *, first, rounds: int = 12):
+def _initial_by_relaxation(spec, current_dd, solve_step, reference, say, fail, *, first, rounds: int = 12,
+                           loose: float = 1e6):
     """K_0 when the plain form of all H-infinity constraints is infeasible (it is conservative: a
     U bound, for instance, then asks Re P~ > |W Delta X| for a phase-unaligned P~).
 
-    Start from the constraints on S alone (plain form), then tighten: every round solves the
+    Start from the constraints on S alone (plain form; the other groups relaxed by ``loose``, which
+    leaves only their Re-condition, the stability of their loop), then tighten: every round solves the
     phase-aligned feasibility problem with each group relaxed to ||W M|| < gamma_g, gamma_g the group's
     current level; the interior-point solution lies inside the relaxed set, so the levels fall round
-    by round until every gamma_g = 1. A group that stops falling is reported as infeasible.
+    by round until every gamma_g = 1. A group that stops falling is reported as infeasible. Every solve
+    goes through ``solve_step`` (the caller's solver settings; the rounds with grid refinement), and the
+    levels are evaluated on the design grid as refined so far (``current_dd()``).
     """
-    from dataclasses import replace as _replace
-
     eps = spec.margin
-    s_only = tuple(c for c in spec.hinf if c.map == "S")
-    if not s_only or len(s_only) == len(spec.hinf):
+    is_s = [c.map == "S" for c in spec.hinf]
+    if not any(is_s) or all(is_s):
         return first, None, 0.0, reference, ""
     say(f"note: the plain form is {first.status.value}; starting from the S constraints alone")
-    dd_s = DesignData(dd.frd, _replace(spec, hinf=s_only), dd.param, dd.spectra)
-    prob = dd_s.problem(reference, with_objective=False, with_h2_constraints=False)
-    sol = get_backend(first.solver).solve(prob, SolverSettings())
+    # a starting point only (the rounds below are refined): no grid refinement
+    sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False,
+                                  hinf_relax=tuple(1.0 if s_ else loose for s_ in is_s), refine=False)
     if not sol.status.ok:
         fail(sol, prob, "the initial (plain-form) problem with the S constraints alone")
     theta = sol.theta
     levels_prev = None
-    ta = 0.0
     for rnd in range(rounds):
+        dd = current_dd()
         levels = [g.worst for g in dd.group_values(theta)[: len(spec.hinf)]]
         gam = tuple(max(1.0, w / (1 - 2 * eps)) for w in levels)
         say(f"    relax round {rnd}: levels " + ", ".join(f"{w:.3g}" for w in levels))
