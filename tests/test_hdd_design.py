@@ -65,8 +65,8 @@ def test_h2_objective_predicts_sampled_position(best300):
     assert res.objective == pytest.approx(var.mean(), rel=1e-9)
 
 
-@pytest.mark.slow
 def test_paper_preset_10000_points():
+    # the paper's full grid (540k cones): about a minute with the structured IPM, so it runs in CI
     d = design(preset="paper", points=10000, solver="ipm")
     _check_design(d, 18.8)
 
