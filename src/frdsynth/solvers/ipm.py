@@ -55,7 +55,7 @@ class StructuredIPM:
         import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS so blas_threads finds it)
 
         t0 = time.perf_counter()
-        with blas_threads(1):
+        with blas_threads(1), kr.kernel_threads(problem.n_cones):
             data = build(problem)
             t_setup = time.perf_counter() - t0
             # On a degenerate iterate (a slack or dual numerically on its cone's boundary, as on the way to

@@ -229,6 +229,11 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
     lin = [problem.linear[i] for i in lin_order]
     Lt = [np.asarray(b.G_theta, dtype=float) for b in lin]
     Lg = [sp.csr_matrix(b.G_gamma, dtype=float) for b in lin]
+    Lrow = [np.repeat(np.arange(b.rows), np.diff(m.indptr)) for b, m in zip(lin, Lg)]
+
+    def lg_scaled(i):
+        """data of diag(1/rho) Lg[i] diag(d_gamma) (same sparsity), without scipy's diagonal products."""
+        return Lg[i].data / rho[i][Lrow[i]] * d_gamma[Lg[i].indices]
     d_theta, d_gamma = np.ones(nt), np.ones(ng)
     sig = np.ones(Kc)
     rho = [np.ones(b.rows) for b in lin]
@@ -247,8 +252,8 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         sig = sig * _safe(np.sqrt(size2))
         for i in range(len(lin)):
             rt = Lt[i] * d_theta[None, :] / rho[i][:, None]
-            rg = sp.diags(1 / rho[i]) @ Lg[i] @ sp.diags(d_gamma)
-            size = np.sqrt(np.sum(rt**2, axis=1) + np.asarray(rg.multiply(rg).sum(axis=1)).ravel())
+            rg2 = np.bincount(Lrow[i], weights=lg_scaled(i) ** 2, minlength=lin[i].rows)
+            size = np.sqrt(np.sum(rt**2, axis=1) + rg2)
             rho[i] = rho[i] * _safe(size)
         col_t, cnt_t, col_g = np.zeros(nt), int(dims.sum()), np.zeros(ng)
         is2 = 1.0 / sig**2
@@ -261,10 +266,9 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         np.add.at(col_g, gidx[wg], gq[wg] * d_gamma[gidx[wg]] ** 2 / sig[wg] ** 2)
         for i in range(len(lin)):
             rt = Lt[i] * d_theta[None, :] / rho[i][:, None]
-            rg = sp.diags(1 / rho[i]) @ Lg[i] @ sp.diags(d_gamma)
             col_t += np.sum(rt**2, axis=0)
             cnt_t += lin[i].rows
-            col_g += np.asarray(rg.multiply(rg).sum(axis=0)).ravel()
+            col_g += np.bincount(Lg[i].indices, weights=lg_scaled(i) ** 2, minlength=ng)
         d_theta = d_theta / _safe(np.sqrt(col_t / max(cnt_t, 1)))
         d_gamma = d_gamma / _safe(np.sqrt(col_g))
     del A, B
@@ -276,7 +280,8 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
     if lin:
         L_theta = np.vstack([Lt[i] * d_theta[None, :] / rho[i][:, None] for i in range(len(lin))])
         L_gamma = sp.vstack(
-            [sp.diags(1 / rho[i]) @ Lg[i] @ sp.diags(d_gamma) for i in range(len(lin))], format="csr"
+            [sp.csr_matrix((lg_scaled(i), Lg[i].indices, Lg[i].indptr), shape=Lg[i].shape)
+             for i in range(len(lin))], format="csr"
         )
         h_lin = np.concatenate([b.h / rho[i] for i, b in enumerate(lin)])
         row_scale = np.concatenate(rho)

@@ -16,10 +16,11 @@ W z = W^{-1} s = lambda, and W^{-2} = eta^{-2} (2 (J w)(J w)^T - J).
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import get_num_threads, njit, prange, set_num_threads
 
 _TINY = np.finfo(float).tiny
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
@@ -30,6 +31,24 @@ _PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
 
 def nthreads() -> int:
     return int(get_num_threads())
+
+
+# Below this many cones a kernel call lasts tens of microseconds and a second thread costs about what it
+# saves: the paper design at N = 300 (18k cones) took 2.7-3.4 s over five runs with two threads and
+# 2.97-3.07 s with one.
+SERIAL_BELOW = 50_000
+
+
+@contextlib.contextmanager
+def kernel_threads(n_cones: int):
+    """Run the kernels on one thread for small problems (``SERIAL_BELOW``), on all otherwise."""
+    prev = get_num_threads()
+    if n_cones < SERIAL_BELOW:
+        set_num_threads(1)
+    try:
+        yield
+    finally:
+        set_num_threads(prev)
 
 
 @njit(**_JIT)

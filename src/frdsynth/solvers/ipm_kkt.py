@@ -56,6 +56,13 @@ class KKTSystem:
         kr.j_gram(data.C, data.off, self.pair1, self.pair2, self.JU, self.JV)
         self.Dg = np.ones(data.n_gamma)
         self.free_idx = np.flatnonzero(data.free)
+        # the linear rows' gamma part, dense on the gamma entries they touch (few rows; scipy's sparse
+        # products cost more in overhead than in work here)
+        Lg = sp.csr_matrix(data.L_gamma)
+        self.lg_cols = np.unique(Lg.indices)
+        self.Lgd = Lg[:, self.lg_cols].toarray()
+        self.lg_rows = np.flatnonzero(np.abs(self.Lgd).sum(axis=1) > 0)
+        self.Lf = Lg[:, self.free_idx].toarray()
         self.gcones = np.flatnonzero(data.gidx >= 0)
         self.cone_gamma = ~data.free
         # index tables of the power sums, per block pair
@@ -122,21 +129,22 @@ class KKTSystem:
         M[:nt, :nt] = S + delta * np.eye(nt)
         M[nt : nt + f, nt : nt + f] = delta * np.eye(f)
         if mL:
-            T = sp.csr_matrix(data.L_gamma @ sp.diags(self.Dinv))
-            self.T = T
-            rows = np.flatnonzero(np.diff(T.indptr))
+            Td = self.Lgd * self.Dinv[self.lg_cols][None, :]
+            self.Td = Td
             TB = np.zeros((mL, nt))
+            rows = self.lg_rows
             if rows.size:
-                TB[rows] = self.BT_times(T[rows].T.toarray()).T
+                V = np.zeros((data.n_gamma, rows.size))
+                V[self.lg_cols] = Td[rows].T
+                TB[rows] = self.BT_times(V).T
             ML = data.L_theta - TB
             M[nt + f :, :nt] = ML
             M[:nt, nt + f :] = ML.T
-            Lf = data.L_gamma[:, self.free_idx].toarray()
-            M[nt + f :, nt : nt + f] = Lf
-            M[nt : nt + f, nt + f :] = Lf.T
+            M[nt + f :, nt : nt + f] = self.Lf
+            M[nt : nt + f, nt + f :] = self.Lf.T
             reg = self.wl2.copy()
             reg[: data.m_zero] += delta
-            M[nt + f :, nt + f :] = -np.diag(reg) - (T @ data.L_gamma.T).toarray()
+            M[nt + f :, nt + f :] = -np.diag(reg) - Td @ self.Lgd.T
         self.M = M
         self.lu = sla.lu_factor(M, check_finite=False)
         self.reg_primal = delta
@@ -149,12 +157,13 @@ class KKTSystem:
         nt, f = data.n_theta, self.free_idx.size
         rt, rg = rx[:nt], rx[nt:]
         dr = self.Dinv[:, None] * rg
-        rhs = np.concatenate([rt - self.BT_times(dr), rg[self.free_idx], rl - (self.T @ rg if data.m_lin else rl)])
+        rhs = np.concatenate([rt - self.BT_times(dr), rg[self.free_idx],
+                              rl - (self.Td @ rg[self.lg_cols] if data.m_lin else rl)])
         sol = sla.lu_solve(self.lu, rhs, check_finite=False)
         dth, dzl = sol[:nt], sol[nt + f :]
         back = rg - self.B_times(dth)
         if data.m_lin:
-            back -= data.L_gamma.T @ dzl
+            back[self.lg_cols] -= self.Lgd.T @ dzl
         dga = self.Dinv[:, None] * back
         dga[self.free_idx] = sol[nt : nt + f]
         return np.concatenate([dth, dga]), dzl
