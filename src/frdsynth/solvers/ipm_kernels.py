@@ -473,6 +473,36 @@ def all_finite(x):
 
 # ---- fused steps of the iteration ----------------------------------------------------------------------
 @njit(**_JIT)
+def _ray_step(x, dx, a, b, c):
+    """_cone_step with det(x) = c given; inf at once when dx is in the cone (then x + alpha dx is
+    interior for every alpha >= 0)."""
+    aa = dx[a] * dx[a]
+    bb = x[a] * dx[a]
+    for i in range(a + 1, b):
+        aa -= dx[i] * dx[i]
+        bb -= x[i] * dx[i]
+    if aa >= 0.0 and dx[a] >= 0.0:
+        return np.inf
+    alpha = np.inf
+    disc = bb * bb - aa * c
+    if aa != 0.0 and disc >= 0.0:
+        sq = math.sqrt(disc)
+        qq = -(bb + (sq if bb >= 0 else -sq))
+        if qq != 0.0:
+            r1 = qq / aa
+            r2 = c / qq
+            if r1 > 0 and r1 < alpha:
+                alpha = r1
+            if r2 > 0 and r2 < alpha:
+                alpha = r2
+    elif aa == 0.0 and bb < 0.0:
+        alpha = min(alpha, -c / (2.0 * bb))
+    if dx[a] < 0:
+        alpha = min(alpha, -x[a] / dx[a])
+    return alpha
+
+
+@njit(**_JIT)
 def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi):
     m = np.inf
     for k in range(lo, hi):
@@ -491,7 +521,8 @@ def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi):
         for i in range(a + 1, b):
             dzt[i] = (dz[i] + c * w[i]) * e
             dst[i] = (ds[i] + cs * w[i]) / e
-        al = min(_cone_step(lam, dst, a, b), _cone_step(lam, dzt, a, b))
+        dl = max(_det(lam, a, b), 0.0)
+        al = min(_ray_step(lam, dst, a, b, dl), _ray_step(lam, dzt, a, b, dl))
         if al < m:
             m = al
     return m
