@@ -7,7 +7,7 @@ meaningless here.) The plain-form K_0 problem and the phase-aligned H2 problems 
 the trajectory of the ``--driver`` backend, and every backend solves each of them in this process.
 
     python benchmarks/bench_solvers.py --points 300
-    python benchmarks/bench_solvers.py --points 3000 --backends ipm        # Clarabel takes ~5 min a step
+    python benchmarks/bench_solvers.py --points 3000 --steps 1            # Clarabel: ~3 min an H2 step
 
 Synthetic mode: random problems with the synthesis shape (``frdsynth.solvers.ipm_synthetic``), to see how
 the structured IPM's time per iteration scales with the number of cones and n_theta.

@@ -284,3 +284,49 @@ def test_paper_problems_n300():
 def test_paper_problems_n3000():
     pytest.importorskip("frdsynth.hdd.presets")
     _compare_real(3000)
+
+
+def test_factored_rows_equal_dense_products():
+    """The IPM's factored G (per-point polynomial evaluations and power sums) against the dense G that
+    PolyRows materialises: G x, G^T v and the reduced matrix sum_k G_k^T W_k^-2 G_k (no gamma, so no
+    elimination term) agree to rounding."""
+    from frdsynth.solvers.ipm_data import build
+    from frdsynth.solvers.ipm_kkt import KKTSystem
+
+    p = random_synthesis_problem(17, 120, 60, seed=11, h2_terms=2, factored=True, points=9, coupling=False)
+    data = build(p)
+    rng = np.random.default_rng(0)
+    # dense scaled G of the cone rows, in the solver's row order (blocks one after another, cone-major)
+    Gd = np.concatenate([b.G.reshape(-1, p.n_theta) for b in p.soc])
+    sig_row = np.repeat(data.sig, np.diff(data.off))
+    Gs = Gd * data.d_theta[None, :] / sig_row[:, None]
+    x = rng.standard_normal((data.n, 2))
+    x[data.n_theta :] = 0.0  # theta part only: the gamma part is a plain scatter
+    y = data.matvec(x)[data.m_lin :]
+    np.testing.assert_allclose(y, Gs @ x[: data.n_theta], rtol=1e-10, atol=1e-12 * np.abs(y).max())
+    v = rng.standard_normal((data.m, 3))
+    v[: data.m_lin] = 0.0
+    gt = data.rmatvec(v)[: data.n_theta]
+    np.testing.assert_allclose(gt, Gs.T @ v[data.m_lin :], rtol=1e-10, atol=1e-12 * np.abs(gt).max())
+    # a random NT scaling (w with w^T J w = 1, eta > 0) and W^-2 = eta^-2 (2 (J w)(J w)^T - J) per cone
+    w = rng.standard_normal(data.m_soc) * 0.5
+    eta = rng.uniform(0.5, 2.0, data.n_cones)
+    H = np.zeros((data.m_soc, data.m_soc))
+    for k in range(data.n_cones):
+        a, b = data.off[k], data.off[k + 1]
+        t = w[a + 1 : b] @ w[a + 1 : b]
+        w[a] = np.sqrt(1.0 + t)
+        Jw = w[a:b].copy()
+        Jw[1:] *= -1
+        J = -np.eye(b - a)
+        J[0, 0] = 1.0
+        H[a:b, a:b] = (2 * np.outer(Jw, Jw) - J) / eta[k] ** 2
+    kkt = KKTSystem(data, delta=0.0)
+    g_soc, data.g_soc = data.g_soc, np.zeros_like(data.g_soc)  # no gamma: S is G^T W^-2 G itself
+    gidx, data.gidx = data.gidx, np.full_like(data.gidx, -1)
+    captured = {}
+    kkt._assemble = lambda S: captured.setdefault("S", S)
+    kkt.factor(w, eta, np.ones(data.m_lin))
+    data.g_soc, data.gidx = g_soc, gidx
+    S_dense = Gs.T @ H @ Gs
+    np.testing.assert_allclose(captured["S"], S_dense, rtol=1e-9, atol=1e-11 * np.abs(S_dense).max())

@@ -1,12 +1,12 @@
 """Run a block with single-threaded OpenBLAS (numpy's and scipy's copies).
 
-The interior-point iteration is a long sequence of small and medium BLAS calls (matrix-vector products
-over the cone data, SYRK on cache-sized chunks, a dense LU of a few dozen unknowns). On the 2-core test
-machine, OpenBLAS's threading made those calls 3-10x slower (a (86400 x 38) @ (38 x 2) product: 21 ms
-with 2 threads, 2.2 ms with 1), and the chunked SYRK gains nothing from a second thread. Without
-threadpoolctl installed, the thread count is set through the libraries' own entry points, found among
-the shared objects already loaded; if none is found this is a no-op.
-"""
+The interior-point iteration's BLAS calls are small (power sums over the grid points, a dense LU of a
+few dozen unknowns); the cone work runs in the numba kernels on their own threads. OpenBLAS's threads
+made small calls 3-10x slower on the 2-core test machine (a (86400 x 38) @ (38 x 2) product: 21 ms with
+2 threads, 2.2 ms with 1), and, spinning after a call, they took the core the kernels' second thread
+needed (a kernel that takes 0.5 ms took 5-8 ms). Without threadpoolctl installed, the thread count is
+set through the libraries' own entry points, found among the shared objects already loaded; if none is
+found this is a no-op."""
 
 from __future__ import annotations
 
