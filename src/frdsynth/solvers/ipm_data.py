@@ -72,6 +72,9 @@ class StructuredData:
     soc_members: list
     obj_scale: float
 
+    def __post_init__(self) -> None:
+        self.L_gammaT = sp.csr_matrix(self.L_gamma.T)
+
     @property
     def n(self) -> int:
         return self.n_theta + self.n_gamma
@@ -149,7 +152,7 @@ class StructuredData:
         out = np.zeros((self.n, r))
         if mL:
             out[:nt] += self.L_theta.T @ v[:mL]
-            out[nt:] += self.L_gamma.T @ v[:mL]
+            out[nt:] += self.L_gammaT @ v[:mL]
         acc = np.zeros((kr.nthreads(), self.z.size, self.nb, r), complex)
         og = np.zeros((self.n_gamma, r))
         kr.rmatvec(self.C, self.g_soc, self.off, self.pt, self.gidx, v[mL:], acc, og)
