@@ -89,46 +89,11 @@ def _scalings(data: StructuredData, s: np.ndarray, z: np.ndarray):
     return _Scaling(w, eta, wl2), lam
 
 
-def _apply_w(data, sc: _Scaling, v, *, inverse=False):
-    """W v (or W^{-1} v) on the inequality rows of a flat (m,) vector; equality rows set to 0."""
-    out = np.empty_like(v)
-    out[: data.m_zero] = 0.0
-    lo, mL = data.m_zero, data.m_lin
-    f = np.sqrt(sc.wl2[lo:])
-    out[lo:mL] = v[lo:mL] / f if inverse else v[lo:mL] * f
-    kr.apply_w(sc.w, sc.eta, data.off, v[mL:, None], out[mL:, None], 1 if inverse else 0, kr.nthreads())
-    return out
-
-
-def _jordan(data, a, b):
-    out = np.empty_like(a)
-    out[: data.m_zero] = 0.0
-    lo, mL = data.m_zero, data.m_lin
-    out[lo:mL] = a[lo:mL] * b[lo:mL]
-    kr.jordan(a[mL:], b[mL:], data.off, out[mL:], kr.nthreads())
-    return out
-
-
-def _jordan_solve(data, lam, v):
-    out = np.empty_like(v)
-    out[: data.m_zero] = 0.0
-    lo, mL = data.m_zero, data.m_lin
-    out[lo:mL] = v[lo:mL] / lam[lo:mL]
-    kr.jordan_solve(lam[mL:], v[mL:], data.off, out[mL:], kr.nthreads())
-    return out
-
-
 def _identity(data) -> np.ndarray:
     e = np.zeros(data.m)
     e[data.m_zero : data.m_lin] = 1.0
     kr.add_identity(e[data.m_lin :], data.off, 1.0)
     return e
-
-
-def _max_step(data, x, dx) -> float:
-    lo, mL = data.m_zero, data.m_lin
-    a = nonneg_max_step(x[lo:mL], dx[lo:mL])
-    return min(a, kr.max_step(x[mL:], dx[mL:], data.off, kr.nthreads()))
 
 
 def _min_eig(data, v) -> float:
