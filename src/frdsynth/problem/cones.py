@@ -59,6 +59,9 @@ class PolyRows:
             raise ValidationError("factored SOC rows: C must be (K, d, nb) and point (K,)")
         if self.point.size and (self.point.min() < 0 or self.point.max() >= self.z.size):
             raise ValidationError("factored SOC rows: point index out of range")
+        # the solver's power sums use conj(z^e) = z^-e
+        if self.z.size and np.max(np.abs(np.abs(self.z) - 1.0)) > 1e-12:
+            raise ValidationError("factored SOC rows: the evaluation points must lie on the unit circle")
 
     def dense(self, theta_blocks: tuple[tuple[int, int, int], ...], n_theta: int) -> np.ndarray:
         """G (K, d, n_theta) from the factored form."""
