@@ -54,15 +54,20 @@ def disc():
     return ConicProblem(np.array([0.0, -1.0]), np.zeros(0), (_soc("disc", G, h),)), -1.0, [0.5, 1.0]
 
 
-def h2_pair():
-    """min G1 + G2  s.t.  G_i >= theta_i^2 (the H2 4-cone with b = 1), theta_1 + theta_2 = 2 (a zero
-    row), theta_1 <= 5: optimum 2 at theta = (1, 1), Gamma = (1, 1)."""
+def _two_h2_cones():
+    """Gamma_i >= theta_i^2, i = 1, 2: the H2 4-cones ||(2 theta_i, Gamma_i - 1)|| <= Gamma_i + 1 (b = 1)."""
     G = np.zeros((2, 4, 2))
     G[0, 1, 0] = -2.0
     G[1, 1, 1] = -2.0
     h = np.tile([1.0, 0.0, 0.0, -1.0], (2, 1))
     g = np.tile([-1.0, 0.0, 0.0, -1.0], (2, 1))
-    soc = (_soc("h2", G, h, np.array([0, 1]), g),)
+    return (_soc("h2", G, h, np.array([0, 1]), g),)
+
+
+def h2_pair():
+    """min G1 + G2  s.t.  G_i >= theta_i^2 (the H2 4-cone with b = 1), theta_1 + theta_2 = 2 (a zero
+    row), theta_1 <= 5: optimum 2 at theta = (1, 1), Gamma = (1, 1)."""
+    soc = _two_h2_cones()
     lin = (_lin("sum", [[1.0, 1.0]], [2.0], "zero", 2), _lin("ub", [[1.0, 0.0]], [5.0], "nonneg", 2))
     return ConicProblem(np.zeros(2), np.ones(2), soc, lin), 2.0, [1.0, 1.0]
 
@@ -72,12 +77,7 @@ def averaged_h2():
     G_i >= t_i^2 (4-cones), G1 + G2 + G3 >= 1, G3 >= 0. With t_i = sqrt(G_i) the cost is
     sum (G_i - sqrt(G_i)) + 3 G3; the row is active, G3 = 0 (its price 3 exceeds the marginal cost
     1 - 1/(2 sqrt(1/2)) of G_i), so G_i = 1/2, t_i = sqrt(1/2), optimum 1 - sqrt(2)."""
-    G = np.zeros((2, 4, 2))
-    G[0, 1, 0] = -2.0
-    G[1, 1, 1] = -2.0
-    h = np.tile([1.0, 0.0, 0.0, -1.0], (2, 1))
-    g = np.tile([-1.0, 0.0, 0.0, -1.0], (2, 1))
-    soc = (_soc("h2", G, h, np.array([0, 1]), g),)
+    soc = _two_h2_cones()
     row = LinearBlock("avg", np.zeros((1, 2)), sp.csr_matrix([[-1.0, -1.0, -1.0]]), np.array([-1.0]))
     pos = LinearBlock("g3", np.zeros((1, 2)), sp.csr_matrix([[0.0, 0.0, -1.0]]), np.array([0.0]))
     r = np.sqrt(0.5)

@@ -66,6 +66,28 @@ def _det(x, a, b):
     return (x[a] - n) * (x[a] + n)
 
 
+@njit(**_JIT)
+def _w_cone(w, e, a, b, x, xa, out, inverse):
+    """out[a:b] = W x (or W^{-1} x) for the cone on rows a..b, x read from x[xa : xa + b - a]:
+    W x = e (w0 x0 + t, x1 + (t / (1 + w0) + x0) w1), W^{-1} x = (w0 x0 - t, x1 + (t / (1 + w0) - x0) w1) / e,
+    t = w1 . x1."""
+    w0 = w[a]
+    t = 0.0
+    for i in range(a + 1, b):
+        t += w[i] * x[xa + i - a]
+    x0 = x[xa]
+    if inverse:
+        out[a] = (w0 * x0 - t) / e
+        c = t / (1.0 + w0) - x0
+        for i in range(a + 1, b):
+            out[i] = (x[xa + i - a] + c * w[i]) / e
+    else:
+        out[a] = (w0 * x0 + t) * e
+        c = t / (1.0 + w0) + x0
+        for i in range(a + 1, b):
+            out[i] = (x[xa + i - a] + c * w[i]) * e
+
+
 @njit(**_PJIT)
 def nt_scaling(s, z, off, w, eta, lam, T):
     """NT scaling of every cone: fills w (m,), eta (K,), lam = W z (m,)."""
@@ -96,59 +118,35 @@ def _nt_scaling_range(s, z, off, w, eta, lam, lo, hi):
         w[a] = w0
         e = math.sqrt(math.sqrt(ds)) / math.sqrt(math.sqrt(dz))
         eta[k] = e
-        # lam = W z
-        t = 0.0
-        for i in range(a + 1, b):
-            t += w[i] * z[i]
-        lam[a] = (w0 * z[a] + t) * e
-        c = t / (1.0 + w0) + z[a]
-        for i in range(a + 1, b):
-            lam[i] = (z[i] + c * w[i]) * e
+        _w_cone(w, e, a, b, z, a, lam, False)  # lam = W z
 
 
 @njit(**_PJIT)
-def apply_w(w, eta, off, v, out, mode, T):
-    """out = W v (mode 0), W^{-1} v (1), W^{-2} v (2), W^2 v (3) per cone; v, out (m, r)."""
+def apply_w_inv_sq(w, eta, off, v, out, T):
+    """out = W^{-2} v = eta^{-2} (2 (J w)(J w)^T - J) v per cone; v, out (m, r)."""
     K = off.size - 1
     for t in prange(T):
         lo, hi = _chunk(t, T, K)
-        _apply_w_range(w, eta, off, v, out, mode, lo, hi)
+        _apply_w_inv_sq_range(w, eta, off, v, out, lo, hi)
 
 
 @njit(**_JIT)
-def _apply_w_range(w, eta, off, v, out, mode, lo, hi):
+def _apply_w_inv_sq_range(w, eta, off, v, out, lo, hi):
     r = v.shape[1]
     for k in range(lo, hi):
         a, b = off[k], off[k + 1]
         w0 = w[a]
         e = eta[k]
+        f = 1.0 / (e * e)
         for j in range(r):
             t = 0.0
             for i in range(a + 1, b):
                 t += w[i] * v[i, j]
             x0 = v[a, j]
-            if mode == 0:
-                out[a, j] = (w0 * x0 + t) * e
-                c = t / (1.0 + w0) + x0
-                for i in range(a + 1, b):
-                    out[i, j] = (v[i, j] + c * w[i]) * e
-            elif mode == 1:
-                out[a, j] = (w0 * x0 - t) / e
-                c = t / (1.0 + w0) - x0
-                for i in range(a + 1, b):
-                    out[i, j] = (v[i, j] + c * w[i]) / e
-            elif mode == 2:
-                f = 1.0 / (e * e)
-                q = 2.0 * f * (w0 * x0 - t)
-                out[a, j] = w0 * q - f * x0
-                for i in range(a + 1, b):
-                    out[i, j] = -w[i] * q + f * v[i, j]
-            else:
-                f = e * e
-                q = 2.0 * f * (w0 * x0 + t)
-                out[a, j] = w0 * q - f * x0
-                for i in range(a + 1, b):
-                    out[i, j] = w[i] * q + f * v[i, j]
+            q = 2.0 * f * (w0 * x0 - t)
+            out[a, j] = w0 * q - f * x0
+            for i in range(a + 1, b):
+                out[i, j] = -w[i] * q + f * v[i, j]
 
 
 @njit(**_JIT)
@@ -419,20 +417,8 @@ def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi):
     m = np.inf
     for k in range(lo, hi):
         a, b = off[k], off[k + 1]
-        w0 = w[a]
-        e = eta[k]
-        t = 0.0
-        u = 0.0
-        for i in range(a + 1, b):
-            t += w[i] * dz[i]
-            u += w[i] * ds[i]
-        dzt[a] = (w0 * dz[a] + t) * e
-        dst[a] = (w0 * ds[a] - u) / e
-        c = t / (1.0 + w0) + dz[a]
-        cs = u / (1.0 + w0) - ds[a]
-        for i in range(a + 1, b):
-            dzt[i] = (dz[i] + c * w[i]) * e
-            dst[i] = (ds[i] + cs * w[i]) / e
+        _w_cone(w, eta[k], a, b, dz, a, dzt, False)
+        _w_cone(w, eta[k], a, b, ds, a, dst, True)
         dl = max(_det(lam, a, b), 0.0)
         al = min(_ray_step(lam, dst, a, b, dl), _ray_step(lam, dzt, a, b, dl))
         if al < m:
@@ -477,15 +463,9 @@ def _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, lo, hi):
             rc[i - a] = (rc[i - a] - u0 * lam[i]) / l0
         rc[0] = u0
         # out = W u + c1 fz
-        w0 = w[a]
-        e = eta[k]
-        t = 0.0
-        for i in range(a + 1, b):
-            t += w[i] * rc[i - a]
-        out[a] = (w0 * u0 + t) * e + c1 * fz[a]
-        c = t / (1.0 + w0) + u0
-        for i in range(a + 1, b):
-            out[i] = (rc[i - a] + c * w[i]) * e + c1 * fz[i]
+        _w_cone(w, eta[k], a, b, rc, 0, out, False)
+        for i in range(a, b):
+            out[i] += c1 * fz[i]
 
 
 @njit(**_PJIT)

@@ -188,7 +188,7 @@ class KKTSystem:
         mL = self.data.m_lin
         out = np.empty_like(v)
         out[:mL] = 0.0
-        kr.apply_w(self.w, self.eta, self.data.off, v[mL:], out[mL:], 2, kr.nthreads())
+        kr.apply_w_inv_sq(self.w, self.eta, self.data.off, v[mL:], out[mL:], kr.nthreads())
         return out
 
     def solve(self, r1: np.ndarray, r3: np.ndarray | None, *, pre: np.ndarray | None = None,
