@@ -13,7 +13,7 @@ def test_simulate_json(tmp_path):
     res = CliRunner().invoke(main, ["hdd", "simulate", "--cases", "2", "--json", str(out)])
     assert res.exit_code == 0, res.output
     assert "worst" in res.output
-    d = json.loads(out.read_text())
+    d = json.loads(out.read_text(), parse_constant=_reject_constant)
     assert d["cases"][0]["case"] == 2 and d["cases"][0]["temperature"] == "RT"
     assert abs(d["worst"]["three_sigma_pct"] - 13.18) < 0.05
 
@@ -22,11 +22,19 @@ def test_analyze_json(tmp_path):
     out = tmp_path / "an.json"
     res = CliRunner().invoke(main, ["hdd", "analyze", "--cases", "1-2", "--json", str(out)])
     assert res.exit_code == 0, res.output
-    c = json.loads(out.read_text())["cases"][0]
-    for key in ("crossover_hz", "phase_margin_deg", "gain_margin_db", "peak_sensitivity_db",
-                "peak_sensitivity_hz", "stable_dsa", "stable_vcm_only", "predicted_three_sigma_pct"):
+    c = json.loads(out.read_text(), parse_constant=_reject_constant)["cases"][0]
+    for key in ("crossover_hz", "phase_margin_deg", "phase_margin_hz", "gain_margin_db", "gain_margin_hz",
+                "phase_crossings", "gain_crossings", "disk_margin", "disk_gain_margin_db",
+                "disk_phase_margin_deg", "peak_sensitivity_db", "peak_sensitivity_hz", "stable_dsa",
+                "stable_vcm_only", "predicted_three_sigma_pct"):
         assert key in c
     assert set(c["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total"}
+    assert all(set(x) == {"freq_hz", "margin"} for x in c["phase_crossings"] + c["gain_crossings"])
+    assert "@" in res.output and "disk" in res.output
+
+
+def _reject_constant(name):
+    raise ValueError(f"non-standard JSON constant {name}")
 
 
 def _err(args):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import math
 from pathlib import Path as FsPath
 
 import click
@@ -73,9 +73,9 @@ def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir):
     click.echo(f"worst: 3σ(y_c) = {sim.worst_three_sigma_pct:.4f} % Tp, "
                f"max|y_cp| = {sim.worst_max_abs_ycp_nm:.3f} nm (RRO: {rro_file or 'built-in'})")
     if json_path:
-        from ..io.files import atomic_write_text
+        from ..io.jsonutil import write_json
 
-        atomic_write_text(json_path, json.dumps(result_to_json(sim), indent=2) + "\n")
+        write_json(json_path, result_to_json(sim))
     if plots_dir:
         _write_plots(FsPath(plots_dir), ctrl, sim)
         click.echo(f"figures written to {plots_dir}")
@@ -129,25 +129,37 @@ def _write_plots(out: FsPath, ctrl, sim) -> None:
 @click.option("--cases", "cases_arg", default=None, help="Cases, e.g. 1,4,9 or 1-3 (default all 9).")
 @click.option("--json", "json_path", default=None, type=str, help="Write the analysis as JSON.")
 def analyze_cmd(controller_arg, cases_arg, json_path):
-    """Stability (DSA, VCM only), margins, |S| peak and predicted 3σ(y_d) per disturbance, per case."""
+    """Stability (DSA, VCM only), margins, |S| peak and predicted 3σ(y_d) per disturbance, per case.
+
+    GM: the phase crossing closest to 0 dB, PM: the gain crossing of smallest |PM| (python-control's
+    ``stability_margins``), each with its frequency; disk: the balanced disk margin alpha and the
+    gain (±dB) and phase (±deg) variations it allows. No prediction for an unstable DSA loop.
+    """
     from ..hdd import analyze
+    from ..io.jsonutil import write_json
 
     cases = parse_cases(cases_arg)
     ctrl = load_controller_option(controller_arg)
     res = analyze(ctrl, cases=cases)
-    click.echo(f"{'case':>4} {'DSA':>8} {'VCMonly':>8} {'fc [Hz]':>8} {'PM [deg]':>8} {'GM [dB]':>8} "
-               f"{'|S|max dB':>9} {'at [Hz]':>8} | predicted 3σ(y_d) [% Tp]: d_p, d_f, RRO, total")
+    click.echo(f"{'case':>4} {'DSA':>8} {'VCMonly':>8} {'fc [Hz]':>8} {'PM [deg] @ Hz':>14} "
+               f"{'GM [dB] @ Hz':>14} {'disk α':>6} {'±dB':>5} {'±deg':>5} {'|S|max dB':>9} {'at [Hz]':>8} "
+               f"| predicted 3σ(y_d) [% Tp]: d_p, d_f, RRO, total")
     for a in res:
-        p = a.predicted_three_sigma
+        m, p = a.margins, a.predicted_three_sigma
+        pred = "unstable: no prediction" if p is None else f"{p.d_p:7.3f} {p.d_f:7.3f} {p.rro:7.3f} {p.total:7.3f}"
         click.echo(
-            f"{a.case.number:>4} {_stab(a.stable_dsa):>8} {_stab(a.stable_vcm_only):>8} {a.crossover_hz:>8.0f} "
-            f"{a.phase_margin_deg:>8.1f} {a.gain_margin_db:>8.2f} {a.peak_sensitivity_db:>9.2f} "
-            f"{a.peak_sensitivity_hz:>8.0f} | {p.d_p:7.3f} {p.d_f:7.3f} {p.rro:7.3f} {p.total:7.3f}"
+            f"{a.case.number:>4} {_stab(a.stable_dsa):>8} {_stab(a.stable_vcm_only):>8} {m.crossover_hz:>8.0f} "
+            f"{_at(m.phase_margin_deg, m.phase_margin_hz):>14} {_at(m.gain_margin_db, m.gain_margin_hz):>14} "
+            f"{m.disk_margin:>6.3f} {m.disk_gain_margin_db:>5.2f} {m.disk_phase_margin_deg:>5.1f} "
+            f"{m.peak_sensitivity_db:>9.2f} {m.peak_sensitivity_hz:>8.0f} | {pred}"
         )
     if json_path:
-        from ..io.files import atomic_write_text
+        write_json(json_path, {"cases": [a.as_dict() for a in res]})
 
-        atomic_write_text(json_path, json.dumps({"cases": [a.as_dict() for a in res]}, indent=2) + "\n")
+
+def _at(margin: float, freq_hz: float) -> str:
+    """``"57.0 @ 2905"``; ``"∞"`` when there is no crossing (margin inf, frequency NaN)."""
+    return "∞" if math.isnan(freq_hz) else f"{margin:.1f} @ {freq_hz:.0f}"
 
 
 def _stab(flag: bool) -> str:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis import closed_loop, h2_norm_sq, loop_margins
+from ..analysis import Margins, closed_loop, h2_norm_sq, loop_margins
 from ..controller import Controller
 from . import params as P
 from .disturbances import disturbance_spectra
@@ -31,31 +31,31 @@ class PredictedThreeSigma:
 
 @dataclass(frozen=True)
 class CaseAnalysis:
-    """Analysis of one case (DSA loop L = G_v K_v + G_p K_p at TS); frequencies in Hz."""
+    """Analysis of one case (DSA loop L = G_v K_v + G_p K_p at TS); frequencies in Hz.
+
+    ``margins``: gain, phase and disk margins and the |S| peak of the DSA loop
+    (:class:`frdsynth.analysis.Margins`); ``predicted_three_sigma``: None when the DSA loop is
+    unstable, where the H2 integrals are no variances.
+    """
 
     case: Case
-    crossover_hz: float
-    phase_margin_deg: float
-    gain_margin_db: float
-    peak_sensitivity_db: float
-    peak_sensitivity_hz: float
+    margins: Margins
     stable_dsa: bool
     stable_vcm_only: bool
-    predicted_three_sigma: PredictedThreeSigma
+    predicted_three_sigma: PredictedThreeSigma | None
 
     def as_dict(self) -> dict:
+        """JSON-ready: case, temperature, pzt_gain, the :meth:`Margins.as_dict` keys, stable_dsa,
+        stable_vcm_only and predicted_three_sigma_pct (a dict, or None for an unstable DSA loop)."""
+        p = self.predicted_three_sigma
         return {
             "case": self.case.number,
             "temperature": self.case.temperature,
             "pzt_gain": self.case.pzt_gain,
-            "crossover_hz": self.crossover_hz,
-            "phase_margin_deg": self.phase_margin_deg,
-            "gain_margin_db": self.gain_margin_db,
-            "peak_sensitivity_db": self.peak_sensitivity_db,
-            "peak_sensitivity_hz": self.peak_sensitivity_hz,
+            **self.margins.as_dict(),
             "stable_dsa": self.stable_dsa,
             "stable_vcm_only": self.stable_vcm_only,
-            "predicted_three_sigma_pct": self.predicted_three_sigma.as_dict(),
+            "predicted_three_sigma_pct": None if p is None else p.as_dict(),
         }
 
 
@@ -66,9 +66,11 @@ def _pct(var_nm2):
 def analyze(controller: Controller, *, cases=None, n_points: int = 20000) -> list[CaseAnalysis]:
     """Per-case margins, sensitivity peak, stability (DSA and VCM only) and predicted 3 sigma(y_d).
 
-    The H2 predictions use the exact slow-rate FRD on ``design_grid(n_points)`` with the design spectra
-    of d_p and d_f (:func:`disturbance_spectra`); the RRO term uses its exact line spectrum,
-    sum_h |T(exp(j w_h TS))|^2 (0.05 nm)^2 / 2 over the harmonics h = 1..209 of 120 Hz.
+    The margins are :func:`frdsynth.analysis.loop_margins` of the DSA loop on ``design_grid(n_points)``.
+    The H2 predictions use the exact slow-rate FRD on the same grid with the design spectra of d_p and
+    d_f (:func:`disturbance_spectra`); the RRO term uses its exact line spectrum,
+    sum_h |T(exp(j w_h TS))|^2 (0.05 nm)^2 / 2 over the harmonics h = 1..209 of 120 Hz. A case whose
+    DSA loop is unstable gets no prediction (None).
     """
     controller_ss(controller)  # validates Ts and channels
     cs = resolve_cases(cases)
@@ -84,19 +86,18 @@ def analyze(controller: Controller, *, cases=None, n_points: int = 20000) -> lis
     var_rro = np.sum(np.abs(T_h) ** 2, axis=1) * P.RRO_AMPLITUDE_NM**2 / 2
     out = []
     for i, c in enumerate(cs):
-        m = loop_margins(cl.L[i], omega)
-        out.append(CaseAnalysis(
-            case=c,
-            crossover_hz=m.crossover_hz,
-            phase_margin_deg=m.phase_margin_deg,
-            gain_margin_db=m.gain_margin_db,
-            peak_sensitivity_db=m.peak_sensitivity_db,
-            peak_sensitivity_hz=m.peak_sensitivity_hz,
-            stable_dsa=is_stable(controller, c),
-            stable_vcm_only=is_stable(controller, c, vcm_only=True),
-            predicted_three_sigma=PredictedThreeSigma(
+        stable = is_stable(controller, c)
+        prediction = None
+        if stable:
+            prediction = PredictedThreeSigma(
                 float(_pct(var_dp[i])), float(_pct(var_df[i])), float(_pct(var_rro[i])),
                 float(_pct(var_dp[i] + var_df[i] + var_rro[i])),
-            ),
+            )
+        out.append(CaseAnalysis(
+            case=c,
+            margins=loop_margins(cl.L[i], omega),
+            stable_dsa=stable,
+            stable_vcm_only=is_stable(controller, c, vcm_only=True),
+            predicted_three_sigma=prediction,
         ))
     return out

@@ -22,6 +22,15 @@ def _db(x):
     return 20 * np.log10(np.maximum(np.abs(x), 1e-300))
 
 
+def _margin_text(m) -> str:
+    """Legend text of a :class:`frdsynth.analysis.Margins`: crossover, PM and GM with their frequencies,
+    disk margin; "none" for a margin without crossing."""
+    def at(value, hz, unit):
+        return f"{value:.1f}{unit} @ {hz:.0f} Hz" if np.isfinite(hz) else "none"
+    return (f"fc {m.crossover_hz:.0f} Hz, PM {at(m.phase_margin_deg, m.phase_margin_hz, '°')}, "
+            f"GM {at(m.gain_margin_db, m.gain_margin_hz, ' dB')}, disk α {m.disk_margin:.2f}")
+
+
 def fig_plant_bode(frd, *, title: str = "Plant frequency responses") -> Figure:
     """Magnitude (dB) and phase (deg) of every plant and channel of an :class:`frdsynth.FRD`."""
     fig, (ax_m, ax_p) = _new(2, size=(9.0, 6.5))
@@ -106,13 +115,13 @@ def fig_case_bars(case_labels, three_sigma_pct, max_abs_ycp_nm, *, stroke_limit_
 def fig_open_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
                        title: str = "Open loop L") -> Figure:
     """Bode plot of open loops (label -> complex L on ``freq_hz``); ``margins``: optional mapping
-    label -> object with ``crossover_hz``, ``phase_margin_deg``, ``gain_margin_db`` (shown in legend)."""
+    label -> :class:`frdsynth.analysis.Margins` (crossover, margins and their frequencies in the legend)."""
     fig, (ax_m, ax_p) = _new(2, size=(9.0, 6.5))
     for i, (label, L) in enumerate(L_by_case.items()):
         text = label
         if margins and label in margins:
             m = margins[label]
-            text += f" (fc {m.crossover_hz:.0f} Hz, PM {m.phase_margin_deg:.1f}°, GM {m.gain_margin_db:.1f} dB)"
+            text += f" ({_margin_text(m)})"
             if np.isfinite(m.crossover_hz):
                 ax_m.axvline(m.crossover_hz, color=f"C{i % 10}", ls=":", lw=0.6)
         ax_m.semilogx(freq_hz, _db(L), color=f"C{i % 10}", lw=0.8, label=text)
@@ -278,10 +287,10 @@ def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
     multiple of 360 deg so that it lies in (-360, 0] at the crossover; a wrapped phase would jump by
     360 deg at each -180 deg passage and hide the phase crossings that define the gain margin.
 
-    ``L_by_case``: label -> complex L on ``freq_hz`` (Hz); ``margins``: optional label -> object with
-    ``crossover_hz``, ``phase_margin_deg``, ``gain_margin_db``: the crossover is marked and the margins
-    are listed in the legend. ``mag_range_db``: the magnitude axis range (the low-frequency gain of a
-    double integrator would otherwise squeeze the crossover region).
+    ``L_by_case``: label -> complex L on ``freq_hz`` (Hz); ``margins``: optional label ->
+    :class:`frdsynth.analysis.Margins`: the crossover is marked and the margins, with their
+    frequencies, are listed in the legend. ``mag_range_db``: the magnitude axis range (the
+    low-frequency gain of a double integrator would otherwise squeeze the crossover region).
     """
     fig, (ax_m, ax_p) = _new(2, size=(11.0, 6.4))
     f = np.asarray(freq_hz, dtype=float)
@@ -295,8 +304,7 @@ def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
             phase -= 360.0 * np.floor(ph_c / 360.0 + 1.0 - 1e-9)
             ax_m.axvline(m.crossover_hz, color=color, ls=":", lw=0.6)
             ax_p.plot([m.crossover_hz], [np.interp(m.crossover_hz, f, phase)], "o", color=color, ms=3)
-            text += (f": fc {m.crossover_hz:.0f} Hz, PM {m.phase_margin_deg:.1f}°, "
-                     f"GM {m.gain_margin_db:.1f} dB")
+            text += f": {_margin_text(m)}"
         ax_m.semilogx(f, _db(L), color=color, lw=0.8, label=text)
         ax_p.semilogx(f, phase, color=color, lw=0.7)
     ax_m.axhline(0, color="k", lw=0.7)

@@ -244,6 +244,12 @@ def _verification(m: dict) -> str:
     return head + (_table(["check", "status", "detail"], rows, left=3) if rows else "")
 
 
+def _smallest_magnitude(values):
+    """The value of smallest magnitude (the worst margin in python-control's sense); NaN when none
+    is a number."""
+    return _worst(values, lambda vals: min(vals, key=abs))
+
+
 def _case_table(data: ReportData) -> str:
     sims = data.sim_by_case
     rows, sig, ycp = [], [], []
@@ -252,26 +258,38 @@ def _case_table(data: ReportData) -> str:
         s, y = (r.three_sigma_pct, r.max_abs_ycp_nm) if r else (math.nan, math.nan)
         sig.append(s)
         ycp.append(y)
+        m, p = a.margins, a.predicted_three_sigma
         rows.append([str(a.case.number), a.case.temperature, _f(a.case.pzt_gain, "g"), _f(s), _f(y),
-                     _f(a.predicted_three_sigma.total if a.stable_dsa else math.nan),
-                     _f(a.crossover_hz, ".0f"),
-                     _f(a.phase_margin_deg, ".1f"), _f(a.gain_margin_db, ".1f"),
-                     f"{_f(a.peak_sensitivity_db, '.2f')} @ {_f(a.peak_sensitivity_hz, '.0f')}",
+                     _f(None if p is None else p.total),
+                     _f(m.crossover_hz, ".0f"),
+                     f"{_f(m.phase_margin_deg, '.1f')} @ {_f(m.phase_margin_hz, '.0f')}",
+                     f"{_f(m.gain_margin_db, '.1f')} @ {_f(m.gain_margin_hz, '.0f')}",
+                     f"{_f(m.disk_margin, '.3f')} (±{_f(m.disk_gain_margin_db, '.1f')} dB, "
+                     f"±{_f(m.disk_phase_margin_deg, '.1f')}°)",
+                     f"{_f(m.peak_sensitivity_db, '.2f')} @ {_f(m.peak_sensitivity_hz, '.0f')}",
                      _yes(a.stable_dsa), _yes(a.stable_vcm_only)])
+    ms = [a.margins for a in data.analysis]
     an = data.analysis
     rows.append(["worst", "", "", _f(_worst(sig)), _f(_worst(ycp)),
-                 _f(_worst([a.predicted_three_sigma.total for a in an if a.stable_dsa])),
-                 _f(_worst([a.crossover_hz for a in an], min), ".0f"),
-                 _f(_worst([a.phase_margin_deg for a in an], min), ".1f"),
-                 _f(_worst([a.gain_margin_db for a in an], min), ".1f"),
-                 _f(_worst([a.peak_sensitivity_db for a in an]), ".2f"),
+                 _f(_worst([a.predicted_three_sigma.total for a in an if a.predicted_three_sigma is not None])),
+                 _f(_worst([m.crossover_hz for m in ms], min), ".0f"),
+                 _f(_smallest_magnitude([m.phase_margin_deg for m in ms]), ".1f"),
+                 _f(_smallest_magnitude([m.gain_margin_db for m in ms]), ".1f"),
+                 _f(_worst([m.disk_margin for m in ms], min), ".3f"),
+                 _f(_worst([m.peak_sensitivity_db for m in ms]), ".2f"),
                  _yes(all(a.stable_dsa for a in an)), _yes(all(a.stable_vcm_only for a in an))])
     head = ["case", "temp.", "PZT gain", "3σ(y_c) [% Tp]", "max |y_cp| [nm]", "H2-predicted 3σ(y_d) [% Tp]",
-            "crossover [Hz]", "PM [deg]", "GM [dB]", "peak |S| [dB @ Hz]", "DSA", "VCM only"]
+            "crossover [Hz]", "PM [deg @ Hz]", "GM [dB @ Hz]", "disk margin α (gain, phase)",
+            "peak |S| [dB @ Hz]", "DSA", "VCM only"]
     note = ("<p class=meta>3σ(y_c) and max |y_cp|: exact multi-rate simulation of controller.json over the "
             "benchmark's 1.0 s scoring window (built-in RRO). Margins and the H2 prediction of the sampled "
-            "position (stable loops only) from the dual-stage loop on a 20,000-point grid. The worst row "
-            "takes the maximum of scores and |S| and the minimum of crossover and margins.</p>")
+            "position (stable loops only) from the dual-stage loop on a 20,000-point grid. GM: the phase "
+            "crossing (−180° mod 360°) whose gain margin is closest to 0 dB, negative when the loop gain "
+            "there exceeds 1; PM: the gain crossing of smallest |PM| (both as python-control's "
+            "stability_margins and MATLAB's margin); disk margin: the balanced disk margin α = "
+            "1/max|S − 1/2| with the simultaneous gain and phase variations it tolerates. The worst row "
+            "takes the maximum of scores and |S|, the minimum of crossover and disk margin and the margins "
+            "of smallest magnitude.</p>")
     return _table(head, rows, left=2, classes=[None] * (len(rows) - 1) + ["worst"]) + note
 
 
@@ -321,11 +339,12 @@ def _closed_loop_fig(data: ReportData, which: str, *, dpi: int) -> str:
 def _open_loop(data: ReportData, *, dpi: int) -> str:
     labels = [f"case {a.case.number}" for a in data.analysis]
     fig = F.fig_loop_bode(data.freq_hz, dict(zip(labels, data.dsa.L)),
-                          margins=dict(zip(labels, data.analysis)),
+                          margins={lbl: a.margins for lbl, a in zip(labels, data.analysis)},
                           title="dual-stage open loop L = G_v K_v + G_p K_p")
     return _img(fig, "open loop bode", "Magnitude and unwrapped phase of the dual-stage open loop; dotted "
-                "verticals and dots mark the crossovers; the legend lists crossover, phase margin and gain "
-                "margin per case (from the 20,000-point analysis grid).", dpi=dpi)
+                "verticals and dots mark the crossovers; the legend lists crossover, phase and gain margins "
+                "with their frequencies and the disk margin per case (from the 20,000-point analysis grid).",
+                dpi=dpi)
 
 
 def _traces(data: ReportData, *, dpi: int) -> str:
