@@ -17,11 +17,13 @@ from frdsynth.cli import main
 from frdsynth.errors import SolverError
 from frdsynth.io.frd_files import read_frd
 from frdsynth.solvers.base import SolverSettings
-from frdsynth.verify import Check, Verification, verify_design
+from frdsynth.verify import Check, CheckStatus, Verification, verify_design
 from frdsynth.workflow import design_from_files
 
 TS = 1e-3
-FREQ_HZ = np.linspace(2.0, 500.0, 80)  # the last point is the Nyquist frequency
+# log-spaced from 1 Hz, so that the lowest decade shows the plant's pole count at z = 1 (none); the last
+# point is the Nyquist frequency
+FREQ_HZ = np.geomspace(1.0, 500.0, 80)
 
 GOOD_SPEC = """
 [design]
@@ -244,10 +246,9 @@ def test_unstable_controller_fails_verification(files, spec):
     theta = md.synthesis.theta.copy()
     theta[param.x_slice(0)] *= -1
     dense = read_frd([str(f) for f in files], Ts=TS)
-    ver = verify_design(theta, md.synthesis.spec, param, dense_frd=dense,
-                        design_points=md.synthesis.design_omega.size)
-    assert not ver.passed
-    assert any("winding number" in c.name and not c.passed for c in ver.checks)
+    ver = verify_design(theta, md.synthesis.spec, param, frd=dense, design_omega=md.synthesis.design_omega)
+    assert ver.status is CheckStatus.FAILED
+    assert [c.status for c in ver.checks if "winding number" in c.name] == [CheckStatus.FAILED]
 
 
 def test_verification_failure_at_cli(files, spec, tmp_path, monkeypatch):

@@ -10,9 +10,45 @@ from frdsynth.frd import FRD
 from frdsynth.parametrization import INTEGRATOR, Parametrization
 from frdsynth.spec import HinfConstraint, Spec, Weight
 from frdsynth.synthesis import synthesize
-from frdsynth.verify import verify_design, winding_numbers
+from frdsynth.verify import CheckStatus, estimate_poles_at_one, verify_design, winding_numbers
 
-from _synth_shared import oracle_for, random_plants, small_problem
+from _synth_shared import TS, oracle_for, random_plants, small_problem
+
+
+def _model_poles(oracle):
+    """The pole count at z = 1 read from the model's response well below the design grid (the design
+    grid starts at 1 % of Nyquist, inside channel b's low-pass corner, where the data cannot tell)."""
+    frd, _ = oracle(np.geomspace(1e-5, 1e-3, 40) * np.pi / TS)
+    return estimate_poles_at_one(frd)
+
+
+def _true_radius(n_plants, controller, *, seed=0):
+    """Largest closed-loop pole radius of the plants of ``random_plants(..., rigid=True)`` (same random
+    draws) with ``controller``, from the characteristic polynomial Y D_a D_b + X_a N_a D_b + X_b N_b D_a
+    (coefficients of z^0, z^-1, ...)."""
+    rng = np.random.default_rng(seed)
+
+    def add(*polys):
+        out = np.zeros(max(p.size for p in polys))
+        for p in polys:
+            out[: p.size] += p
+        return out
+
+    out = 0.0
+    for _ in range(n_plants):
+        parts = []
+        for j in range(2):
+            k = (1.0 + 0.5 * j) * (1 + 0.1 * rng.standard_normal())
+            p = 0.6 + 0.2 * j + 0.05 * rng.random()
+            parts.append((np.array([k * (1 - p) ** 2]), np.array([1.0, -2 * p, p * p])))
+            if j == 0:  # the rigid channel: 0.05 (1 + 0.05 n) z^-1 / (1 - z^-1)^2
+                parts[0] = (np.array([0.0, 0.05 * (1 + 0.05 * rng.standard_normal())]), np.array([1.0, -2.0, 1.0]))
+        (Na, Da), (Nb, Db) = parts
+        char = add(np.convolve(controller.den, np.convolve(Da, Db)),
+                   np.convolve(controller.num[0], np.convolve(Na, Db)),
+                   np.convolve(controller.num[1], np.convolve(Nb, Da)))
+        out = max(out, float(np.max(np.abs(np.roots(np.trim_zeros(char, "b"))))))
+    return out
 
 
 @pytest.mark.parametrize("solver", ["clarabel", "ipm"])
@@ -34,9 +70,16 @@ def test_true_objective_never_increases(solver):
 
 def test_design_is_stable_by_winding_number():
     frd, spec, param, spectra = small_problem(n_plants=3, n_freq=80, order=4, rigid=True)
-    res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
-    ver = verify_design(res.theta, spec, param, dense_frd=frd, design_points=frd.omega.size)
-    assert ver.passed, ver.summary()
+    oracle = oracle_for(3, rigid=True)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2, oracle=oracle)
+    dense, _ = oracle(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], 4000), res.design_omega))
+    ver = verify_design(res.theta, spec, param, frd=dense, design_omega=res.design_omega,
+                        poles=_model_poles(oracle))
+    assert ver.status is CheckStatus.PASSED, ver.summary()
+    assert _true_radius(3, res.controller) < 1.0
+    # the same check on the design's own grid is no evidence
+    on_grid = verify_design(res.theta, spec, param, frd=frd, design_omega=frd.omega, poles=_model_poles(oracle))
+    assert all(c.status is CheckStatus.UNVERIFIED for c in on_grid.checks if c.name.startswith("Hinf"))
 
 
 def test_winding_number_detects_encirclement():
@@ -82,20 +125,29 @@ def test_integrator_design_bootstraps_and_is_stable():
     den = res.controller.den
     assert np.polyval(den[::-1], 1.0) == pytest.approx(0.0, abs=1e-10)
     dense, _ = oracle(np.linspace(frd.omega[0], frd.omega[-1], 20 * res.design_omega.size))
-    ver = verify_design(res.theta, spec, param, dense_frd=dense, design_points=res.design_omega.size)
-    assert ver.passed, ver.summary()
+    ver = verify_design(res.theta, spec, param, frd=dense, design_omega=res.design_omega, poles=_model_poles(oracle))
+    assert ver.status is CheckStatus.PASSED, ver.summary()
+    assert _true_radius(2, res.controller) < 1.0
 
 
 def test_coarse_grid_failure_is_caught_by_verification():
-    """Without a model to refine the grid, the same design's slow controller dynamics turn P~ between
-    two grid points; verification on the grid must not call that stable."""
+    """Without a model to refine the grid, the same design's slow controller dynamics may turn P~ between
+    two grid points. Verification on the design's own grid is unverified (no independent point, never a
+    pass); on a dense grid of the model, the verdict matches the truth (closed-loop poles)."""
     frd, spec, param0, spectra = small_problem(n_plants=2, n_freq=80, order=5, rigid=True)
     param = Parametrization(5, frd.channel_names, frd.Ts, fixed_den=INTEGRATOR)
     res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
-    dense, _ = oracle_for(2, rigid=True)(np.linspace(frd.omega[0], frd.omega[-1], 4000))
-    exact = verify_design(res.theta, spec, param, dense_frd=dense, design_points=frd.omega.size)
-    on_grid = verify_design(res.theta, spec, param, dense_frd=frd, design_points=frd.omega.size)
-    assert not on_grid.passed or exact.passed
+    oracle = oracle_for(2, rigid=True)
+    poles = _model_poles(oracle)
+    dense, _ = oracle(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], 4000), frd.omega))
+    exact = verify_design(res.theta, spec, param, frd=dense, design_omega=frd.omega, poles=poles)
+    on_grid = verify_design(res.theta, spec, param, frd=frd, design_omega=frd.omega, poles=poles)
+    assert on_grid.status is CheckStatus.UNVERIFIED, on_grid.summary()
+    stable = _true_radius(2, res.controller) < 1.0
+    stab = [c.status for c in exact.checks if "winding" in c.name]
+    assert stab == ([CheckStatus.PASSED] * len(stab) if stable else stab) and stab
+    if not stable:
+        assert CheckStatus.FAILED in stab, exact.summary()
 
 
 def test_high_order_conversion_is_accurate():

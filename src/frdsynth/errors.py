@@ -21,5 +21,9 @@ class VerificationError(FrdsynthError):
     """A designed controller failed an independent check (stability, H-infinity bounds)."""
 
 
+class UnverifiedError(VerificationError):
+    """No check failed, but at least one could not be decided on evidence independent of the design."""
+
+
 class UnstableError(FrdsynthError):
     """A closed loop is unstable, so a simulation or an H2 prediction is meaningless."""

@@ -18,13 +18,16 @@ from typing import Callable
 import numpy as np
 
 from .controller import Controller
-from .errors import InfeasibleError, SolverError
+from .errors import InfeasibleError, SolverError, ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
 from .problem.assemble import DesignData, Evaluator, GroupValue, Reference
 from .problem.cones import ConicProblem
 from .solvers.base import Solution, SolverSettings, get_backend
 from .spec import Spec
+from .start import Start, lead_start, theta_of
+from .verify.bounds import refine_on_model
+from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class SynthesisResult:
     design_omega: np.ndarray | None = None
     refined_points: int = 0
     dense_frd: FRD | None = None
+    poles: PoleEstimate | None = None
 
     @property
     def objective(self) -> float:
@@ -114,6 +118,9 @@ def synthesize(
     max_refine: int = 8,
     max_new: int = 60,
     center_rounds: int = 1,
+    initial: Controller | None = None,
+    poles: PoleEstimate | None = None,
+    oracle_is_model: bool = True,
 ) -> SynthesisResult:
     """Design K = X/Y for all plants of ``frd`` (see the module docstring).
 
@@ -130,207 +137,319 @@ def synthesize(
     center_rounds : phase-aligned feasibility solves that re-centre K_0 before the H2 steps.
     oracle : optional model of the plants: ``oracle(omega) -> (FRD, spectra)`` on any grid. With it,
         every solution is checked on ``dense_omega`` (default: a grid 1.5 ``refine_factor`` times
-        denser, at most ``DENSE_MAX`` points unless that is below 3x the design grid); frequencies where it breaks a bound or the Re-condition are added to the design grid
-        and the step is solved again (at most ``max_refine`` times, ``max_new`` frequencies each).
+        denser, at most ``DENSE_MAX`` points unless that is below 3x the design grid); frequencies where it
+        breaks a bound or the Re-condition are added to the design grid and the step is solved again (at
+        most ``max_refine`` times, ``max_new`` frequencies each).
+    oracle_is_model : the oracle answers at any frequency (a model); then the dense grid is also refined
+        where a narrow peak between its points could cross a bound. False for measured data (the oracle
+        knows only the measured frequencies).
+    initial : a stabilising controller to start from instead of the plain-form K_0 (order at most
+        ``param.order``, the design's fixed factors included); the constraints are tightened from its
+        levels (:func:`frdsynth.start.theta_of`).
+    poles : the plants' poles at z = 1 as read from the data (default: estimated from ``frd``); a spec
+        whose ``poles_at_one`` disagrees with a determined count is refused.
 
     Raises
     ------
-    InfeasibleError : the initial problem is infeasible (the message names the constraint group).
+    ValidationError : ``spec.poles_at_one`` contradicts the data, or ``initial`` does not fit.
+    InfeasibleError : no feasible start (the message names the constraint group and what to change), or
+        an H2 bound that cannot be met.
     SolverError : a solver failed numerically.
     """
-    say = progress or (lambda _line: None)
-    settings = settings or SolverSettings()
-    backend = get_backend(solver)
-    t_start = time.perf_counter()
-    spectra = dict(spectra or {})
-    dd = DesignData(frd, spec, param, spectra)
-    history: list[IterationRecord] = []
-    dense = None
-    if oracle is not None:
-        if dense_omega is None:
-            # 1.5x: still refine_factor x the design grid after the refinement has added points
-            # capped at DENSE_MAX points (but >= 3x the design grid): at N = 10000 the design grid is
-            # already far finer than the narrowest resonance, and 300k oracle points cost ~10 s
-            n_dense = min(int(1.5 * refine_factor * frd.omega.size), max(DENSE_MAX, 3 * frd.omega.size))
-            dense_omega = np.linspace(frd.omega[0], frd.omega[-1], n_dense)
-        omega_d = np.union1d(dense_omega, frd.omega)
-        dfrd, _ = oracle(omega_d)
-        dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
-    added = 0
+    poles = poles or estimate_poles_at_one(frd)
+    check_declared(spec.poles_at_one, poles)
+    run = _Run(frd, spec, param, spectra or {}, settings or SolverSettings(), solver, progress, oracle,
+               refine_factor, dense_omega, max_refine, max_new, poles, oracle_is_model)
+    theta = run.initial(center_rounds, initial)
+    theta = run.h2_steps(theta, iterations, rel_tol)
+    return run.result(theta)
 
-    def solve_step(kind: str, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
-                   hinf_relax=None, refine=True):
+
+class _Run:
+    """The state of one synthesis: the design grid (refined as it goes), the dense grid of the model
+    oracle, the solver and the iteration history. One method per phase."""
+
+    def __init__(self, frd, spec, param, spectra, settings, solver, progress, oracle, refine_factor, dense_omega,
+                 max_refine, max_new, poles, oracle_is_model):
+        self.t_start = time.perf_counter()
+        self.spec, self.param, self.settings, self.oracle = spec, param, settings, oracle
+        self.plant_names = frd.plant_names
+        self.say = progress or (lambda _line: None)
+        self.backend = get_backend(solver)
+        self.dd = DesignData(frd, spec, param, dict(spectra))
+        self.max_refine, self.max_new = max_refine, max_new
+        self.poles = poles
+        self.zoom = oracle_is_model
+        self.history: list[IterationRecord] = []
+        self.added = 0
+        self.dense = None
+        if oracle is not None:
+            if dense_omega is None:
+                # 1.5x: still refine_factor x the design grid after the refinement has added points, capped
+                # at DENSE_MAX points (but >= 3x the design grid): at N = 10000 the design grid is already
+                # far finer than the narrowest resonance, and 300k oracle points cost ~10 s
+                n_dense = min(int(1.5 * refine_factor * frd.omega.size), max(DENSE_MAX, 3 * frd.omega.size))
+                dense_omega = np.linspace(frd.omega[0], frd.omega[-1], n_dense)
+            dfrd, _ = oracle(np.union1d(dense_omega, frd.omega))
+            self.dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
+
+    # ------------------------------------------------------------ one convex problem
+    def solve_step(self, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
+                   hinf_relax=None, refine=True, spec: Spec | None = None):
         """Solve one convex problem; with a model oracle (and ``refine``), add the dense-grid frequencies
-        where the solution breaks a bound or the Re-condition and solve again (cutting planes)."""
-        nonlocal dd, added
+        where the solution breaks a bound or the Re-condition and solve again (cutting planes).
+        ``spec``: another specification on the same grid (diagnostic problems)."""
         ta_total = ts_total = 0.0
         its = 0
-
-        def done(sol, prob):
-            # solve time and iterations of every refinement round of this step
-            return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total, dd.param
-
-        for rnd in range(max_refine + 1):
+        for rnd in range(self.max_refine + 1):
             t0 = time.perf_counter()
+            dd = self.dd if spec is None else DesignData(self.dd.frd, spec, self.dd.param, self.dd.spectra)
             prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints,
                               hinf_relax=hinf_relax)
             ta_total += time.perf_counter() - t0
-            sol = backend.solve(prob, settings, warm_start=None)
+            sol = self.backend.solve(prob, self.settings)
             ts_total += sol.solve_time_s
             its += sol.iterations
-            if not sol.status.ok or dense is None or not refine or rnd == max_refine:
-                return done(sol, prob)
+            if not sol.status.ok or self.dense is None or not refine or rnd == self.max_refine:
+                break
             t0 = time.perf_counter()
-            bad = dense.violations(sol.theta, reference, dd.param, hinf_relax)
+            bad = self.dense.violations(sol.theta, reference, self.dd.param, hinf_relax)
+            if bad.size == 0 and self.zoom and hinf_relax is None and self.dd.param is self.param:
+                # between the dense points a narrow peak can still cross a bound: refine the dense grid on
+                # the model where the samples cannot exclude it (verify.bounds), then look again
+                zoomed = refine_on_model(sol.theta, self.dense, lambda om: self.oracle(om)[0])
+                if zoomed.frd.omega.size > self.dense.frd.omega.size:
+                    self.dense = zoomed
+                    bad = self.dense.violations(sol.theta, reference, self.dd.param, hinf_relax)
             ta_total += time.perf_counter() - t0
             if bad.size == 0:
-                return done(sol, prob)
-            new = _pick(dense.frd.omega, bad, dd.frd.omega, max_new)
-            added += new.size
-            omega = np.union1d(dd.frd.omega, new)
-            f2, s2 = oracle(omega)
-            dd = DesignData(f2, spec, dd.param, s2)
-            say(f"    refine: {bad.size} dense-grid violations, +{new.size} design frequencies "
-                f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {omega.size} points")
-        raise AssertionError("unreachable")
+                break
+            new = _pick(self.dense.frd.omega, bad, self.dd.frd.omega, self.max_new)
+            self.added += new.size
+            omega = np.union1d(self.dd.frd.omega, new)
+            f2, s2 = self.oracle(omega)
+            self.dd = DesignData(f2, self.spec, self.dd.param, s2)
+            self.say(f"    refine: {bad.size} dense-grid violations, +{new.size} design frequencies "
+                     f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {omega.size} points")
+        # solve time and iterations of every refinement round of this step
+        return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total
 
-    def record(kind: str, sol: Solution, prob: ConicProblem, ta: float, note: str = "") -> IterationRecord:
+    def record(self, kind: str, sol: Solution, prob: ConicProblem, ta: float, note: str = "") -> IterationRecord:
+        dd = self.dd
         obj = dd.objective_at(sol.theta)
         groups = tuple(dd.group_values(sol.theta))
         res_ = {k: float(sol.info[k]) for k in ("primal_residual", "dual_residual", "relative_gap")
                 if isinstance(sol.info.get(k), (int, float))}
-        rec = IterationRecord(len(history), kind, sol.status.value, sol.objective, obj, groups,
-                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note,
-                              res_)
-        history.append(rec)
+        rec = IterationRecord(len(self.history), kind, sol.status.value, sol.objective, obj, groups,
+                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_)
+        self.history.append(rec)
         worst = ", ".join(f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups)
-        resid = ""
-        if res_:
-            resid = " (residuals " + ", ".join(f"{v:.1e}" for v in res_.values()) + ")"
-        say(f"[{rec.index}] {kind:7s} objective {obj:.5g} (bound {sol.objective:.5g})  "
-            f"{sol.iterations} IPM iterations{resid}, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "
-            f"{prob.n_cones} cones  | {worst}")
+        resid = " (residuals " + ", ".join(f"{v:.1e}" for v in res_.values()) + ")" if res_ else ""
+        self.say(f"[{rec.index}] {kind:7s} objective {obj:.5g} (bound {sol.objective:.5g})  "
+                 f"{sol.iterations} IPM iterations{resid}, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "
+                 f"{prob.n_cones} cones  | {worst}")
         return rec
 
-    def fail(sol: Solution, prob: ConicProblem, what: str):
+    def fail(self, sol: Solution, prob: ConicProblem, what: str):
         if sol.status.infeasible:
             raise InfeasibleError(
-                f"{what} is infeasible: " + diagnose_infeasibility(prob, sol, dd.frd.freq_hz, frd.plant_names)
-            )
+                f"{what} is infeasible: " + diagnose_infeasibility(prob, sol, self.dd.frd.freq_hz, self.plant_names))
         raise SolverError(f"{what}: solver '{sol.solver}' stopped with status '{sol.status.value}' "
                           f"after {sol.iterations} iterations")
 
-    # 1. K_0: the plain form (Pc = 1) of the H-infinity constraints, a feasibility problem as in the
-    # paper. Fixed factors on the unit circle (an integrator) make the plain form infeasible
-    # (Re(Delta (1 - z^-1) Y') > 0 near Nyquist): then the feasibility problem is solved without them,
-    # and K_0 is a feasible controller with them, phase-aligned to it (same winding number,
-    # METHOD section 3).
-    note = ""
-    reference = None
-    unit_roots = param.fixed_den.size > 1 and bool(np.any(np.abs(np.abs(np.roots(param.fixed_den)) - 1) < 1e-9))
-    if unit_roots:
-        boot = Parametrization(param.order, param.channel_names, param.Ts, fixed_num=param.fixed_num)
-        dd = DesignData(dd.frd, spec, boot, dd.spectra)
-        sol, prob, ta, _ = solve_step("initial", None, with_objective=False, with_h2_constraints=False)
+    # ------------------------------------------------------------ 1. K_0
+    def initial(self, center_rounds: int, initial: Controller | None) -> np.ndarray:
+        """K_0: the given controller, else the plain form (the paper's nominal controller), else a lead
+        start from the data; each tightened to the H-infinity bounds and re-centred (with the H2
+        constraints) in the phase-aligned form."""
+        spec, param = self.spec, self.param
+        if initial is not None:
+            theta0 = theta_of(initial, param)
+            start = Start(theta0, self._levels(theta0), "the given initial controller")
+            self._check_start_stable(start)
+            sol, prob, ta, note = self._tighten(start)
+        else:
+            try:
+                sol, prob, ta, note = self._plain()
+            except InfeasibleError as plain_error:
+                self.say(f"note: {plain_error}; searching a stabilising lead start on the data")
+                counts = {A: self._pole_count(A) for A in self._subsets()}
+                try:
+                    start = lead_start(self.dd.frd, spec, param, counts)
+                    sol, prob, ta, note = self._tighten(start)
+                except InfeasibleError as lead_error:
+                    raise InfeasibleError(f"{plain_error}; and {lead_error}") from None
+        # Re-centre: the plain form's feasible set is a conservative inner part of the true one; the
+        # phase-aligned feasibility problem around K_0 is larger and its interior-point solution more
+        # central (lower levels, a better linearisation point for the first H2 step).
+        # It also brings in the H2 constraints: a K_0 that meets them (conservatively, so truly) makes the
+        # first H2 step feasible.
+        for _ in range(max(center_rounds, 1 if spec.h2 else 0)):
+            sol_c, prob_c, ta_c = self.solve_step(Reference(param, sol.theta), with_objective=False,
+                                                  with_h2_constraints=bool(spec.h2))
+            if not sol_c.status.ok:
+                if spec.h2:
+                    self._diagnose_h2(sol.theta)
+                self.say(f"note: re-centring K_0 with the H2 constraints: {sol_c.status.value}; keeping K_0")
+                break
+            sol, prob, ta = sol_c, prob_c, ta + ta_c
+        self.record("initial", sol, prob, ta, note)
+        return sol.theta
+
+    def _plain(self):
+        """The paper's K_0: the plain form (Pc = 1) of the H-infinity constraints, a feasibility problem.
+        Fixed factors on the unit circle (an integrator) make the plain form infeasible
+        (Re(Delta (1 - z^-1) Y') > 0 near Nyquist): then it is solved without them, and K_0 is a feasible
+        controller with them, phase-aligned to it (same winding number, METHOD section 3). When the
+        plain form of all groups is infeasible, K_0 by relaxation from the S constraints."""
+        spec, param = self.spec, self.param
+        note = ""
+        reference = None
+        unit_roots = param.fixed_den.size > 1 and bool(np.any(np.abs(np.abs(np.roots(param.fixed_den)) - 1) < 1e-9))
+        if unit_roots:
+            boot = Parametrization(param.order, param.channel_names, param.Ts, fixed_num=param.fixed_num)
+            self.dd = DesignData(self.dd.frd, spec, boot, self.dd.spectra)
+            sol, prob, _ = self.solve_step(None, with_objective=False, with_h2_constraints=False)
+            self.dd = DesignData(self.dd.frd, spec, param, self.dd.spectra)
+            if not sol.status.ok:
+                self.fail(sol, prob, "the initial (plain-form H-infinity) problem without the fixed factors")
+            note = "K_0 phase-aligned to a plain-form design without the fixed unit-circle factors"
+            self.say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, "
+                     f"{sol.solve_time_s:.2f} s")
+            reference = Reference(boot, sol.theta)
+        # K_0 from the H-infinity constraints; the H2 constraints join in the re-centring step (their plain
+        # form is so conservative that the solver mostly fails on it)
+        sol, prob, ta = self.solve_step(reference, with_objective=False, with_h2_constraints=False)
+        if not sol.status.ok and len(spec.hinf) > 1 and any(c.map == "S" for c in spec.hinf) \
+                and not all(c.map == "S" for c in spec.hinf):
+            self.say(f"note: the plain form is {sol.status.value}; starting from the S constraints alone")
+            sol, prob, ta, extra = self._relax_from_s(reference)
+            note = (note + "; " if note else "") + extra
         if not sol.status.ok:
-            fail(sol, prob, "the initial (plain-form H-infinity) problem without the fixed factors")
-        note = "K_0 phase-aligned to a plain-form design without the fixed unit-circle factors"
-        say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s")
-        dd = DesignData(dd.frd, spec, param, dd.spectra)
-        reference = Reference(boot, sol.theta)
-    # K_0 from the H-infinity constraints; the H2 constraints join in the re-centring step below, in the
-    # phase-aligned form (their plain form is so conservative that the solver mostly fails on it)
-    sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False)
-    if not sol.status.ok and len(spec.hinf) > 1:
-        sol, prob, ta, reference, extra = _initial_by_relaxation(
-            spec, lambda: dd, solve_step, reference, say, fail, first=sol)
-        note = (note + "; " if note else "") + extra
-    if not sol.status.ok:
-        fail(sol, prob, "the initial (plain-form H-infinity) problem")
-    # Re-centre: the plain form's feasible set is a conservative inner part of the true one; the
-    # phase-aligned feasibility problem around K_0 is larger and its interior-point solution more
-    # central (lower levels, a better linearisation point for the first H2 step).
-    # It also brings in the H2 constraints: a K_0 that meets them (conservatively, so truly) makes the
-    # first H2 step feasible.
-    for _ in range(max(center_rounds, 1 if spec.h2 else 0)):
-        sol_c, prob_c, ta_c, _ = solve_step("initial", Reference(param, sol.theta), with_objective=False,
-                                            with_h2_constraints=bool(spec.h2))
-        if not sol_c.status.ok:
-            say(f"note: re-centring K_0 with the H2 constraints: {sol_c.status.value}; keeping K_0")
-            break
-        sol, prob, ta = sol_c, prob_c, ta + ta_c
-    record("initial", sol, prob, ta, note)
-    theta = sol.theta
+            self.fail(sol, prob, "the initial (plain-form H-infinity) problem")
+        return sol, prob, ta, note
 
-    # 2. linearised H2 steps
-    for _ in range(iterations):
-        sol, prob, ta, _ = solve_step("h2", Reference(param, theta))
+    def _relax_from_s(self, reference, loose: float = 1e6):
+        """K_0 when the plain form of all H-infinity constraints is infeasible (it is conservative: a U
+        bound, for instance, then asks Re P~ > |W Delta X| for a phase-unaligned P~): start from the
+        constraints on S alone (plain form; the other groups relaxed by ``loose``, which leaves only their
+        Re-condition, the stability of their loop), then tighten (:meth:`_tighten`)."""
+        is_s = [c.map == "S" for c in self.spec.hinf]
+        # a starting point only (the rounds are refined): no grid refinement
+        sol, prob, _ = self.solve_step(reference, with_objective=False, with_h2_constraints=False,
+                                       hinf_relax=tuple(1.0 if s_ else loose for s_ in is_s), refine=False)
         if not sol.status.ok:
-            fail(sol, prob, f"H2 step {len(history)}")
-        prev = history[-1].objective
-        rec = record("h2", sol, prob, ta)
-        theta = sol.theta
-        # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
-        # the true objective is monotone and a small decrease means convergence
-        if rec.index >= 2 and (prev - rec.objective) < rel_tol * prev:
-            say(f"relative decrease {(prev - rec.objective) / prev:.2e} below {rel_tol:g}: stop")
-            break
-    total = time.perf_counter() - t_start
-    timing = {
-        "total": total,
-        "solve": sum(r.solve_time_s for r in history),
-        "assemble": sum(r.assemble_time_s for r in history),
-    }
-    return SynthesisResult(param.controller(theta), theta, tuple(history), spec, param, timing,
-                           design_omega=dd.frd.omega, refined_points=added,
-                           dense_frd=None if dense is None else dense.frd)
+            self.fail(sol, prob, "the initial (plain-form) problem with the S constraints alone")
+        start = Start(sol.theta, self._levels(sol.theta), "the S constraints alone")
+        return self._tighten(start, reference_param=self.dd.param, first=(sol, prob))
 
+    def _levels(self, theta: np.ndarray) -> tuple[float, ...]:
+        return tuple(g.worst for g in self.dd.group_values(theta)[: len(self.spec.hinf)])
 
-def _initial_by_relaxation(spec, current_dd, solve_step, reference, say, fail, *, first, rounds: int = 12,
-                           loose: float = 1e6):
-    """K_0 when the plain form of all H-infinity constraints is infeasible (it is conservative: a
-    U bound, for instance, then asks Re P~ > |W Delta X| for a phase-unaligned P~).
+    def _tighten(self, start: Start, *, reference_param: Parametrization | None = None, first=None,
+                 rounds: int = 40):
+        """From a stabilising start, tighten every H-infinity group to its bound: every round solves the
+        phase-aligned feasibility problem with each group relaxed to ||W M|| < gamma_g, gamma_g the group's
+        current level; the interior-point solution lies inside the relaxed set, so the levels fall round
+        by round until every gamma_g = 1. The levels are evaluated on the design grid as refined so far.
+        A group that stops falling is reported as infeasible, with what to change. ``first``: the
+        (solution, problem) that produced the start, returned as K_0 when it already meets every bound."""
+        eps = self.spec.margin
+        param = reference_param or self.param
+        theta, levels = start.theta, start.levels
+        sol, prob = first if first is not None else (None, None)
+        ta = 0.0
+        levels_prev = None
+        self.say(f"    start: {start.description}; levels " + ", ".join(f"{w:.3g}" for w in levels))
+        for rnd in range(rounds):
+            gam = tuple(max(1.0, w / (1 - 2 * eps)) for w in levels)
+            if all(g_ == 1.0 for g_ in gam) and sol is not None:
+                return sol, prob, ta, f"K_0 tightened from {start.description} ({rnd} rounds)"
+            if levels_prev is not None and all(w >= 0.999 * wp for w, wp in zip(levels, levels_prev) if wp > 1):
+                break
+            levels_prev = levels
+            sol, prob, ta_r = self.solve_step(Reference(param, theta), with_objective=False,
+                                              with_h2_constraints=False, hinf_relax=gam)
+            ta += ta_r
+            if not sol.status.ok:
+                self.fail(sol, prob, "the initial relaxation step")
+            theta, param = sol.theta, self.param
+            levels = self._levels(theta)
+            self.say(f"    relax round {rnd}: levels " + ", ".join(f"{w:.3g}" for w in levels))
+        f = self.dd.frd.freq_hz
+        bad = []
+        for c, M in zip(self.spec.hinf, self.dd.hinf_values(theta)):
+            i, k = np.unravel_index(np.argmax(M), M.shape)
+            if M[i, k] > 1:
+                bad.append(f"'{c.name}' (best ||W M|| = {M[i, k]:.3g}, at {f[k]:.4g} Hz for {self.plant_names[i]})")
+        raise InfeasibleError(
+            f"the initial problem could not meet {', '.join(bad)} from {start.description} at order "
+            f"{self.param.order}: raise the order, relax the bound near that frequency, or narrow the band where "
+            "it applies")
 
-    Start from the constraints on S alone (plain form; the other groups relaxed by ``loose``, which
-    leaves only their Re-condition, the stability of their loop), then tighten: every round solves the
-    phase-aligned feasibility problem with each group relaxed to ||W M|| < gamma_g, gamma_g the group's
-    current level; the interior-point solution lies inside the relaxed set, so the levels fall round
-    by round until every gamma_g = 1. A group that stops falling is reported as infeasible. Every solve
-    goes through ``solve_step`` (the caller's solver settings; the rounds with grid refinement), and the
-    levels are evaluated on the design grid as refined so far (``current_dd()``).
-    """
-    eps = spec.margin
-    is_s = [c.map == "S" for c in spec.hinf]
-    if not any(is_s) or all(is_s):
-        return first, None, 0.0, reference, ""
-    say(f"note: the plain form is {first.status.value}; starting from the S constraints alone")
-    # a starting point only (the rounds below are refined): no grid refinement
-    sol, prob, ta, _ = solve_step("initial", reference, with_objective=False, with_h2_constraints=False,
-                                  hinf_relax=tuple(1.0 if s_ else loose for s_ in is_s), refine=False)
-    if not sol.status.ok:
-        fail(sol, prob, "the initial (plain-form) problem with the S constraints alone")
-    theta = sol.theta
-    levels_prev = None
-    for rnd in range(rounds):
-        dd = current_dd()
-        levels = [g.worst for g in dd.group_values(theta)[: len(spec.hinf)]]
-        gam = tuple(max(1.0, w / (1 - 2 * eps)) for w in levels)
-        say(f"    relax round {rnd}: levels " + ", ".join(f"{w:.3g}" for w in levels))
-        if all(g_ == 1.0 for g_ in gam):
-            return sol, prob, ta, reference, f"K_0 by relaxation from the S constraints ({rnd} rounds)"
-        if levels_prev is not None and all(w >= 0.999 * wp for w, wp in zip(levels, levels_prev) if wp > 1):
-            break
-        levels_prev = levels
-        ref = Reference(dd.param, theta)
-        sol, prob, ta, _ = solve_step("initial", ref, with_objective=False, with_h2_constraints=False,
-                                      hinf_relax=gam)
-        if not sol.status.ok:
-            fail(sol, prob, "the initial relaxation step")
-        theta = sol.theta
-    bad = [(c.name, w) for c, w in zip(spec.hinf, levels) if w > 1]
-    raise InfeasibleError(
-        "the initial problem could not meet " + ", ".join(f"'{n}' (best ||W M|| = {w:.3g})" for n, w in bad)
-        + " by relaxation from the S constraints")
+    def _subsets(self):
+        return sorted({self.dd.subset(c.actuators) for c in self.spec.hinf})
+
+    def _pole_count(self, A) -> int:
+        """The loop's poles at z = 1 for the subset A: the data's count when determined, else the spec's."""
+        r = self.poles.count([self.dd.frd.channel_names[j] for j in A])
+        return self.spec.poles_at_one if r is None else r
+
+    def _check_start_stable(self, start: Start) -> None:
+        from .start import _Candidates
+
+        counts = {A: self._pole_count(A) for A in self._subsets()}
+        if not _Candidates(self.dd.frd, self.spec, self.param, counts).stable(start.theta):
+            raise ValidationError("the initial controller does not stabilise every plant and actuator subset of the "
+                                  "specification on the design grid (winding number of P~)")
+
+    def _diagnose_h2(self, theta: np.ndarray) -> None:
+        """Name an H2 constraint that cannot be met: minimise its own value from K_0 (two linearised
+        steps, the other H2 constraints dropped); if even that stays above its bound, raise."""
+        for hc in self.spec.h2:
+            trial = replace(self.spec, objective=tuple(hc.terms), h2=())
+            ref = theta
+            best = np.inf
+            for _ in range(2):
+                sol, _prob, _ = self.solve_step(Reference(self.param, ref), with_h2_constraints=False, spec=trial,
+                                                refine=False)
+                if not sol.status.ok:
+                    break
+                ref = sol.theta
+                dd = DesignData(self.dd.frd, trial, self.param, self.dd.spectra)
+                vals = sum(dd.term_values(ref, t) for t in hc.terms)
+                best = min(best, float(vals.mean() if hc.mode == "average" else vals.max()))
+            if best > hc.bound:
+                raise InfeasibleError(
+                    f"H2 constraint '{hc.name}' cannot be met: the smallest value the design reaches is {best:.4g} "
+                    f"(3σ = {3 * np.sqrt(best):.4g}), the bound {hc.bound:.4g} (3σ = {3 * np.sqrt(hc.bound):.4g}); "
+                    "relax the bound, or the H-infinity bounds that limit it")
+
+    # ------------------------------------------------------------ 2. linearised H2 steps
+    def h2_steps(self, theta: np.ndarray, iterations: int, rel_tol: float) -> np.ndarray:
+        for _ in range(iterations):
+            sol, prob, ta = self.solve_step(Reference(self.param, theta))
+            if not sol.status.ok:
+                if self.spec.h2:
+                    self._diagnose_h2(theta)
+                self.fail(sol, prob, f"H2 step {len(self.history)}")
+            prev = self.history[-1].objective
+            rec = self.record("h2", sol, prob, ta)
+            theta = sol.theta
+            # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
+            # the true objective is monotone and a small decrease means convergence
+            if rec.index >= 2 and (prev - rec.objective) < rel_tol * prev:
+                self.say(f"relative decrease {(prev - rec.objective) / prev:.2e} below {rel_tol:g}: stop")
+                break
+        return theta
+
+    def result(self, theta: np.ndarray) -> SynthesisResult:
+        h = self.history
+        timing = {"total": time.perf_counter() - self.t_start, "solve": sum(r.solve_time_s for r in h),
+                  "assemble": sum(r.assemble_time_s for r in h)}
+        return SynthesisResult(self.param.controller(theta), theta, tuple(h), self.spec, self.param, timing,
+                               design_omega=self.dd.frd.omega, refined_points=self.added,
+                               dense_frd=None if self.dense is None else self.dense.frd, poles=self.poles)
 
 
 def _pick(omega_dense: np.ndarray, bad: np.ndarray, omega_design: np.ndarray, max_new: int) -> np.ndarray:

@@ -1,8 +1,11 @@
 """Design from measured FRD files: files -> FRD -> spec -> synthesis -> verification -> metrics.
 
-No benchmark involved. The design may use a subset of the measured frequencies (``design_points``);
-the full measured grid then serves for the cutting-plane refinement and the verification (H-infinity
-bounds and the winding-number stability check), so nothing is ever interpolated.
+No benchmark involved. The design uses a strict subset of the measured frequencies, so that verification
+always has points of its own: by default a quarter of them (:func:`default_design_points`), spread evenly
+over the measured index range (log-spaced data stay log-spaced); ``design_points`` overrides it. The full
+measured grid serves for the cutting-plane refinement and the verification (H-infinity bounds and the
+winding-number stability check with the pole count at z = 1 read from the data), so nothing is ever
+interpolated.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from .parametrization import INTEGRATOR, Parametrization
 from .problem.assemble import Evaluator
 from .solvers.base import SolverSettings
 from .synthesis import SynthesisResult, synthesize
-from .verify import Verification, verify_design
+from .verify import Verification, check_declared, estimate_poles_at_one, verify_design
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,16 @@ class MeasuredDesign:
     @property
     def controller(self) -> Controller:
         return self.synthesis.controller
+
+
+DESIGN_FRACTION = 4
+
+
+def default_design_points(n_measured: int) -> int:
+    """The default design grid: a quarter of the measured points (at least 10, at most all), which leaves
+    3x as many independent verification points before the refinement adds any (verification asks for 2x,
+    :mod:`frdsynth.verify.bounds`)."""
+    return min(n_measured, max(10, n_measured // DESIGN_FRACTION))
 
 
 def subsample(frd: FRD, n: int) -> FRD:
@@ -59,25 +72,41 @@ def design_from_files(
     solver: str | None = None,
     progress: Callable[[str], None] | None = None,
     settings: SolverSettings | None = None,
+    initial: Controller | None = None,
 ) -> MeasuredDesign:
-    """Read FRD files and a TOML spec, design, verify on the full measured grid."""
+    """Read FRD files and a TOML spec, design, verify on the full measured grid.
+
+    ``initial``: a stabilising controller to start from (order at most the design order). Raises
+    ``ValidationError`` for bad input, including a ``poles_at_one`` that the data contradict.
+    """
     say = progress or (lambda _line: None)
     t0 = time.perf_counter()
     full = read_frd(frd_files if len(frd_files) > 1 else frd_files[0], Ts=Ts)
     sf = load_spec(spec_file)
     spec = sf.spec
-    order = order or sf.options.get("order", 8)
+    order = order if order is not None else sf.options.get("order", 8)
     iterations = sf.options.get("iterations", 2) if iterations is None else iterations
-    design_points = design_points or sf.options.get("design_points")
+    if iterations < 0:
+        raise ValidationError(f"iterations must be a non-negative integer (got {iterations})")
+    if design_points is not None and design_points < 1:
+        raise ValidationError(f"design_points must be a positive integer (got {design_points})")
+    design_points = design_points or sf.options.get("design_points") or default_design_points(full.omega.size)
     integrator = sf.options.get("integrator", False)
     solver = solver or sf.options.get("solver", "ipm")
     param = Parametrization(order, full.channel_names, full.Ts, fixed_den=INTEGRATOR if integrator else np.ones(1))
-    frd = subsample(full, design_points) if design_points else full
+    # the pole count at z = 1 from all measured points (the design subset may hold few low frequencies)
+    poles = estimate_poles_at_one(full)
+    check_declared(spec.poles_at_one, poles)
+    if poles.count() is None:
+        say(f"note: the data cannot tell the number of poles at z = 1 ({poles.reason()}); designing with the "
+            f"declared poles_at_one = {spec.poles_at_one}, and the stability check will say unverified")
+    frd = subsample(full, design_points)
     spectra = sf.spectra(frd.omega, frd.n_plants)
     spec.check_against(frd, spectra)
     say(f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
         f"{frd.omega.size} of {full.omega.size} measured frequencies, order {order}, {iterations} H2 steps, "
-        f"solver {solver}")
+        f"solver {solver}, {spec.poles_at_one} pole(s) at z = 1 (data: "
+        f"{'cannot tell' if poles.count() is None else poles.count()})")
 
     def oracle(omega):
         idx = np.flatnonzero(np.isin(full.omega, omega))
@@ -86,18 +115,15 @@ def design_from_files(
 
     res = synthesize(frd, spec, param, spectra=spectra, iterations=iterations, solver=solver, progress=say,
                      settings=settings, oracle=oracle if full.omega.size > frd.omega.size else None,
-                     dense_omega=full.omega)
-    ver = verify_design(res.theta, spec, param, dense_frd=full, design_points=res.design_omega.size)
+                     dense_omega=full.omega, initial=initial, poles=poles, oracle_is_model=False)
+    ver = verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega, poles=poles)
     ev = Evaluator(full, spec, param, sf.spectra(full.omega, full.n_plants))
     plants = []
     cl = closed_loop(full, res.controller)
     for i, name in enumerate(full.plant_names):
         m = loop_margins(cl.L[i], full.omega)
         plants.append({
-            "plant": name,
-            "crossover_hz": m.crossover_hz, "phase_margin_deg": m.phase_margin_deg,
-            "gain_margin_db": m.gain_margin_db, "peak_sensitivity_db": m.peak_sensitivity_db,
-            "peak_sensitivity_hz": m.peak_sensitivity_hz,
+            "plant": name, **m.as_dict(),
             "objective_terms": {t.label: float(ev.term_values(res.theta, t)[i]) for t in spec.objective},
         })
     metrics = {
@@ -106,7 +132,9 @@ def design_from_files(
         "timing_s": {**res.timing_s, "total": time.perf_counter() - t0},
         "settings": {"order": order, "iterations": iterations, "design_points": int(res.design_omega.size),
                      "measured_points": int(full.omega.size), "refined_points": int(res.refined_points),
-                     "solver": solver, "fixed_integrator": bool(integrator), "files": [str(f) for f in frd_files]},
+                     "solver": solver, "fixed_integrator": bool(integrator), "files": [str(f) for f in frd_files],
+                     "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived"},
+        "poles_at_one": poles.as_dict(),
         "iterations": [
             {"index": r.index, "kind": r.kind, "objective": r.objective, "bound": r.bound,
              "ipm_iterations": r.ipm_iterations, "solve_time_s": r.solve_time_s, "cones": r.cones,
@@ -114,7 +142,6 @@ def design_from_files(
              "groups": [{"name": g.name, "worst": g.worst, "limit": g.limit} for g in r.groups]}
             for r in res.history
         ],
-        "verification": {"passed": ver.passed,
-                         "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in ver.checks]},
+        "verification": ver.as_dict(),
     }
     return MeasuredDesign(res, ver, json_safe(metrics))

@@ -1,6 +1,7 @@
 """The ``frdsynth`` command line. Commands live in one module each; errors become one-line messages.
 
-Exit status: 0 success, 1 failure (infeasible, unstable, verification or solver failure), 2 bad input.
+Exit status: 0 success, 1 failure (infeasible, unstable, verification or solver failure), 2 bad input,
+3 a design that no check failed but that could not be verified on independent evidence (unverified).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import sys
 
 import click
 
-from ..errors import FrdsynthError, ValidationError
+from ..errors import FrdsynthError, UnverifiedError, ValidationError
 
 
 class _Group(click.Group):
@@ -22,6 +23,9 @@ class _Group(click.Group):
         except ValidationError as exc:
             click.echo(f"frdsynth: error: {exc}", err=True)
             sys.exit(2)
+        except UnverifiedError as exc:
+            click.echo(f"frdsynth: unverified: {exc}", err=True)
+            sys.exit(3)
         except FrdsynthError as exc:
             click.echo(f"frdsynth: error: {exc}", err=True)
             sys.exit(1)

@@ -8,7 +8,8 @@ from pathlib import Path as FsPath
 
 import click
 
-from ..errors import ValidationError, VerificationError
+from ..errors import FrdsynthError, UnverifiedError, ValidationError, VerificationError
+from ..verify import CheckStatus
 from ..io.controller_json import save_controller
 from ..io.jsonutil import write_json
 from . import hdd, main
@@ -19,19 +20,37 @@ def _echo(line: str) -> None:
     sys.stdout.flush()
 
 
+STALE = ("controller.json", "controller.unverified.json", "report.html")
+
+
+def set_aside_stale(out: FsPath, keep: str | None = None) -> None:
+    """Rename the outputs of an earlier run in ``out`` (except ``keep``) to ``NAME.stale`` and say so,
+    so that nothing left there looks like this run's result."""
+    for name in STALE:
+        p = out / name
+        if name != keep and p.exists():
+            p.replace(out / f"{name}.stale")
+            _echo(f"note: {p} is from an earlier run: renamed to {name}.stale")
+
+
 def _write_outputs(out: FsPath, controller, metrics: dict, verification) -> FsPath:
-    """Print the checks; write controller.json and metrics.json, or, when verification failed,
-    controller.unverified.json and metrics.json for inspection and raise ``VerificationError``."""
+    """Print the checks; write controller.json and metrics.json, or, when verification failed or could
+    not decide, controller.unverified.json and metrics.json for inspection, and raise
+    ``VerificationError`` (exit 1: a check failed) or ``UnverifiedError`` (exit 3: no check failed, some
+    could not be decided on independent evidence)."""
     for c in verification.checks:
-        _echo(f"check: {'pass' if c.passed else 'FAIL'}  {c.name}: {c.detail}")
+        _echo(f"check: {c.status.word:<10s} {c.name}: {c.detail}")
     out.mkdir(parents=True, exist_ok=True)
     name = "controller.json" if verification.passed else "controller.unverified.json"
     save_controller(controller, out / name)
     write_json(out / "metrics.json", metrics)
+    set_aside_stale(out, keep=name)
     if not verification.passed:
         _echo(f"wrote {out / name} and {out / 'metrics.json'} for inspection")
         bad = verification.failures()[0]
-        raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
+        if verification.status is CheckStatus.FAILED:
+            raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
+        raise UnverifiedError(f"the design could not be verified: {bad.name} ({bad.detail})")
     return out / name
 
 
@@ -65,11 +84,16 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
 
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
-    res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
-                 spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose))
+    out = FsPath(out_dir)
+    try:
+        res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
+                     spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose))
+    except FrdsynthError as exc:
+        if not isinstance(exc, ValidationError) and out.is_dir():
+            set_aside_stale(out)
+        raise
     example = simulate_example() if res.sim is not None else None
     metrics = metrics_dict(res, example=example)
-    out = FsPath(out_dir)
     path = _write_outputs(out, res.controller, metrics, res.verification)
     _echo("")
     _echo(f"{'case':>4} {'temp':>4} {'PZT gain':>8} {'3σ(y_c) %Tp':>12} {'max|y_cp| nm':>13}")
@@ -99,16 +123,28 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
 @click.option("--iterations", type=int, default=None, help="Linearised H2 steps (default: the spec's, or 2).")
 @click.option("--design-points", type=int, default=None,
               help="Design on this many of the measured frequencies; verify on all of them.")
+@click.option("--initial", "initial_file", default=None,
+              help="Start from this stabilising controller (controller JSON; order at most the design order).")
 @click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
 @_solver_opts
-def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, out_dir, solver, verbose):
+def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, solver,
+               verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
+    from ..io.controller_json import load_controller
     from ..workflow import design_from_files
 
-    res = design_from_files(list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order, iterations=iterations,
-                            design_points=design_points, solver=solver, progress=_echo,
-                            settings=_settings(verbose))
+    if order is not None and order < 1:
+        raise ValidationError(f"--order must be a positive integer (got {order})")
+    initial = load_controller(initial_file) if initial_file else None
     out = FsPath(out_dir)
+    try:
+        res = design_from_files(list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order,
+                                iterations=iterations, design_points=design_points, solver=solver, progress=_echo,
+                                settings=_settings(verbose), initial=initial)
+    except FrdsynthError as exc:
+        if not isinstance(exc, ValidationError) and out.is_dir():
+            set_aside_stale(out)
+        raise
     path = _write_outputs(out, res.controller, res.metrics, res.verification)
     _echo(f"wrote {path}")
     _echo(f"wrote {out / 'metrics.json'}")

@@ -65,7 +65,9 @@ def state_space_checks(controller: Controller) -> tuple[list[Check], list[bool],
         checks.append(Check(
             f"stability {label} (state-space eigenvalues, 9 cases)",
             all(r < 1.0 for r in radii),
-            f"largest closed-loop pole radius {radii[worst]:.6f} (case {P.CASES[worst].number})",
+            f"largest closed-loop pole radius {radii[worst]:.6f} (case {P.CASES[worst].number}) of the "
+            "benchmark's state-space models",
+            {"evidence": "state-space model", "pole_radius": radii},
         ))
     return checks, dsa, vcm
 
@@ -128,8 +130,8 @@ def design(
     if dense is None or dense.omega.size < VERIFY_FACTOR * res.design_omega.size:
         dense = benchmark_frd(np.union1d(design_grid(VERIFY_FACTOR * res.design_omega.size), res.design_omega))
     ss_checks, dsa, vcm = state_space_checks(res.controller)
-    ver = verify_design(res.theta, spec, param, dense_frd=dense, design_points=res.design_omega.size,
-                        state_space_check=lambda _k: ss_checks)
+    ver = verify_design(res.theta, spec, param, frd=dense, design_omega=res.design_omega,
+                        state_space_check=lambda _k: ss_checks, oracle=benchmark_frd)
     t_ver = time.perf_counter() - t1
     sim = None
     analysis = []
@@ -191,10 +193,7 @@ def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None) -> dic
     ]
     out["hinf_bounds"] = _bounds_json(d.synthesis.spec)
     out["analysis"] = [a.as_dict() for a in d.analysis]
-    out["verification"] = {
-        "passed": d.verification.passed,
-        "checks": [{"name": c.name, "passed": bool(c.passed), "detail": c.detail} for c in d.verification.checks],
-    }
+    out["verification"] = d.verification.as_dict()
     if example is not None:
         out["example"] = result_to_json(example)
     return out

@@ -149,6 +149,14 @@ class Evaluator:
             Pt += self.Gt_dc[:, j, None] * self.Xt_dc[j][None, :]
         return P0, Pt
 
+    def P_dc_at(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
+        """P~ at z = 1 (real) of ``theta`` (of ``param``, default this one), (l,)."""
+        den, num = (param or self.param).polynomials(theta)
+        P = np.full(self.l, self.delta_dc * den.sum())
+        for j in A:
+            P = P + self.Gt_dc[:, j] * num[j].sum()
+        return P
+
     def P_low_at(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
         """P~ at the stability-only points below the grid, (l, M)."""
         den, num = (param or self.param).polynomials(theta)
@@ -466,10 +474,15 @@ class DesignData(Evaluator):
         for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
             P0, Pt = self.P_dc_affine(A)
             # P~(1) >= dc_floor: the same absolute bound in every step, so the current controller stays
-            # feasible and the bound cannot shrink from step to step.
+            # feasible and the bound cannot shrink from step to step; a reference with a smaller (positive)
+            # P~(1), a low-gain start, sets the floor at half its own value so that it stays feasible too.
+            floor = np.full(l, self.spec.dc_floor)
+            if reference is not None:
+                pc1 = self.P_dc_at(reference.theta, A, reference.param)
+                floor = np.where((pc1 > 0) & (pc1 < 2 * floor), pc1 / 2, floor)
             names = "+".join(self.frd.channel_names[j] for j in A)
             lin_blocks.append(LinearBlock(
-                f"DC sign [{names}]", -Pt, sp.csr_matrix((l, n_gamma)), P0 - self.spec.dc_floor, "nonneg"))
+                f"DC sign [{names}]", -Pt, sp.csr_matrix((l, n_gamma)), P0 - floor, "nonneg"))
 
         for hc, rows in linear:
             idx = np.concatenate(rows)
