@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 
 from frdsynth.problem.assemble import DesignData, Evaluator, Reference, trapezoid_weights
-from frdsynth.solvers.base import SolverSettings, get_backend
+from frdsynth.solvers.base import SolverSettings, Status, get_backend
 
 from _synth_shared import small_problem
 
 cp = pytest.importorskip("cvxpy")
+
+# gap and feasibility tolerance of every solve in the equivalence test (both forms, both steps)
+TOL = 1e-8
 
 
 def lmi_optimum(frd, spec, param, spectra, reference):
@@ -94,32 +97,67 @@ def lmi_optimum(frd, spec, param, spectra, reference):
                 ul = ul / np.abs(ul)
             cons.append(cp.real(cp.multiply(ul, Pl)) >= 0)
     prob = cp.Problem(cp.Minimize(obj), cons)
-    prob.solve(solver="CLARABEL", tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9)
-    assert prob.status in ("optimal", "optimal_inaccurate"), prob.status
+    prob.solve(solver="CLARABEL", tol_gap_abs=TOL, tol_gap_rel=TOL, tol_feas=TOL)
+    assert prob.status == "optimal", prob.status
     return prob.value, np.concatenate([y.value, x.value.ravel()])
 
 
-@pytest.mark.parametrize("seed", [0])
+def objective_hessian(prob, theta):
+    """Hessian in theta of the SOC problem's objective with every objective gamma at its least value.
+
+    On the boundary of an H2 cone s = a - g gamma (a = h - G theta, g^T J g = 0 with J = diag(1, -1, ..))
+    the terms in gamma^2 cancel, so gamma = q / (2 l) with q = a^T J a and l = g^T J a (l affine in theta).
+    """
+    H = np.zeros((prob.n_theta, prob.n_theta))
+    for blk in prob.soc:
+        if blk.gamma_index is None or not prob.c_gamma[blk.gamma_index].any():
+            continue
+        J = np.r_[1.0, -np.ones(blk.dim - 1)]
+        G, g = blk.G, blk.g
+        assert np.allclose(np.sum(J * g * g, axis=1), 0.0), blk.name
+        a = blk.h - np.einsum("kdn,n->kd", G, theta)
+        q, l = np.sum(J * a * a, axis=1)[:, None, None], np.sum(J * g * a, axis=1)[:, None, None]
+        dq = -2 * np.einsum("kdn,kd->kn", G, J * a)
+        dl = -np.einsum("kdn,kd->kn", G, J * g)
+        d2q = 2 * np.einsum("kdn,d,kdm->knm", G, J, G)
+        dq_dl = dq[:, :, None] * dl[:, None, :]
+        d2 = d2q / l - (dq_dl + dq_dl.transpose(0, 2, 1)) / l**2 + 2 * q * dl[:, :, None] * dl[:, None, :] / l**3
+        H += np.einsum("k,knm->nm", prob.c_gamma[blk.gamma_index] / 2, d2)
+    return H
+
+
+@pytest.mark.parametrize("seed", [0, 1])
 def test_soc_form_equals_lmi_form(seed):
+    """Both forms have one optimum: the objectives agree to rel 1e-6, the controllers in the metric the
+    objective defines.
+
+    At these optima only the objective's own cones are active, so theta minimises a smooth convex f
+    (every gamma at its least value); its Hessian H is positive definite (theta is unique) but has a
+    condition number of about 1e7 (eigenvalues 2e-8 .. 0.3 for seeds 0..5). A solve stopped at gap and
+    feasibility TOL leaves f within eps = TOL max(1, |f|) of the optimum, so ||theta - theta*||_H <=
+    sqrt(2 eps) for each form and 0.5 ||dtheta||_H^2 <= 4 eps between them (measured: <= 3.1e-9 for
+    eps = 1e-8, seeds 0..5). A Euclidean tolerance justified the same way would be sqrt(8 eps / lambda_min)
+    ~ 2 along the weakest direction (|theta| ~ 5..10; measured |dtheta| up to 0.41): too loose to fail.
+    """
     frd, spec, param, spectra = small_problem(n_plants=3, n_freq=20, seed=seed, order=3)
     dd = DesignData(frd, spec, param, spectra)
     backend = get_backend("clarabel")
-    st = SolverSettings(tol_gap=1e-10, tol_feas=1e-10)
-    # plain form
-    sol = backend.solve(dd.problem(None), st)
-    assert sol.status.ok
-    ref_val, ref_theta = lmi_optimum(frd, spec, param, spectra, None)
-    print("plain", sol.objective, ref_val)
-    assert sol.objective == pytest.approx(ref_val, rel=1e-5)
-    # phase-aligned form around the plain solution
-    ref = Reference(param, sol.theta)
-    sol2 = backend.solve(dd.problem(ref), st)
-    assert sol2.status.ok
-    ref_val2, _ = lmi_optimum(frd, spec, param, spectra, ref)
-    print("aligned", sol2.objective, ref_val2)
-    assert sol2.objective == pytest.approx(ref_val2, rel=1e-5)
-    # the aligned step cannot be worse than the point it linearises at (METHOD section 5)
-    assert sol2.objective <= dd.objective_at(sol.theta) * (1 + 1e-6)
+    st = SolverSettings(tol_gap=TOL, tol_feas=TOL)
+    # plain form, then the phase-aligned form around the plain solution
+    reference = None
+    for step in ("plain", "aligned"):
+        prob = dd.problem(reference)
+        sol = backend.solve(prob, st)
+        assert sol.status == Status.OPTIMAL, step
+        ref_val, ref_theta = lmi_optimum(frd, spec, param, spectra, reference)
+        assert sol.objective == pytest.approx(ref_val, rel=1e-6), step
+        eps = TOL * max(1.0, abs(ref_val))
+        d = ref_theta - sol.theta
+        assert 0.5 * d @ objective_hessian(prob, sol.theta) @ d <= 4 * eps, step
+        if reference is not None:
+            # the aligned step cannot be worse than the point it linearises at (METHOD section 5)
+            assert sol.objective <= dd.objective_at(reference.theta) * (1 + 1e-6)
+        reference = Reference(param, sol.theta)
 
 
 def test_rigid_body_pieces():

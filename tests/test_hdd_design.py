@@ -1,7 +1,7 @@
 """Benchmark designs end to end: synthesis -> verification -> time-domain simulation.
 
-Reference numbers: the paper's worst 3 sigma(y_c) of 18.8 % Tp (SPEC section 10), the example
-controllers' 14.54 % (SPEC section 9), the stroke limit 50 nm (SPEC section 3).
+Reference numbers: the stroke limit 50 nm (SPEC section 3); for comparison only, the paper's worst
+3 sigma(y_c) of 18.8 % Tp (SPEC section 10) and the example controllers' 14.54 % (SPEC section 9).
 """
 
 from __future__ import annotations
@@ -11,6 +11,24 @@ import pytest
 
 from frdsynth.hdd.design import design, metrics_dict
 from frdsynth.problem.assemble import Evaluator
+
+# Worst 3 sigma(y_c) over the 9 cases in % Tp, as this code measured it (solver "ipm"). Designs and
+# simulation are deterministic, so a score outside [0.9, 1.1] x reference is a change in the design,
+# the verification or the simulation: a regression, or an improvement whose reference (and the README)
+# must be updated.
+# README "Results on the benchmark", column "paper preset", row "worst" (9.04; 9.036 unrounded):
+# `frdsynth hdd design --preset paper --out paper` (order 12, 2 H2 steps, N = 300).
+PAPER_N300_PCT = 9.036
+# README, the same table, column "best", row "worst" (6.84; 6.838 unrounded): `frdsynth hdd design --out
+# results` (order 30, 5 H2 steps, N = 300).
+BEST_N300_PCT = 6.838
+# README, the "paper preset" note under the table: worst 9.11 % at N = 10000 (`python
+# benchmarks/bench_design.py`).
+PAPER_N10000_PCT = 9.11
+# README, "How the design choices move the worst 3 sigma(y_c)": order 12 with 6 H2 steps 8.67 %
+# (`frdsynth hdd design --order 12 --iterations 6`).
+BEST_ORDER12_PCT = 8.67
+REFERENCE_BAND = (0.9, 1.1)
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +41,7 @@ def best300():
     return design(preset="best", points=300, solver="ipm")
 
 
-def _check_design(d, worst_limit):
+def _check_design(d, reference_pct):
     assert d.verification.passed, d.verification.summary()
     assert all(d.stable_dsa) and all(d.stable_vcm_only)
     assert d.sim is not None
@@ -32,21 +50,22 @@ def _check_design(d, worst_limit):
     stroke = [g for g in d.synthesis.history[-1].groups if "stroke" in g.name][0]
     assert 3 * np.sqrt(stroke.worst) <= 50.0 * (1 + 1e-6)
     assert d.sim.worst_max_abs_ycp_nm < 50.0
-    assert d.sim.worst_three_sigma_pct <= worst_limit
+    lo, hi = REFERENCE_BAND
+    assert lo * reference_pct <= d.sim.worst_three_sigma_pct <= hi * reference_pct, d.sim.worst_three_sigma_pct
     # the true objective never increases over the H2 steps
     h = [r.objective for r in d.synthesis.history if r.kind == "h2"]
     assert all(b <= a * (1 + 1e-6) for a, b in zip(h, h[1:]))
 
 
 def test_paper_preset_beats_the_paper(paper300):
-    _check_design(paper300, 18.8)
+    _check_design(paper300, PAPER_N300_PCT)
     m = metrics_dict(paper300)
     assert len(m["cases"]) == 9 and set(m["worst"]) == {"three_sigma_pct", "max_abs_ycp_nm"}
     assert m["timing_s"]["synthesis"] > 0 and len(m["objective_history"]) == 3
 
 
-def test_best_preset_reaches_8_percent(best300):
-    _check_design(best300, 8.0)
+def test_best_preset_matches_reference(best300):
+    _check_design(best300, BEST_N300_PCT)
 
 
 def test_h2_objective_predicts_sampled_position(best300):
@@ -65,16 +84,17 @@ def test_h2_objective_predicts_sampled_position(best300):
     assert res.objective == pytest.approx(var.mean(), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_paper_preset_10000_points():
-    # the paper's full grid (540k cones): about a minute with the structured IPM, so it runs in CI
+    # the paper's full grid (540k cones): about 80 s with the structured IPM, half of this file's run time
     d = design(preset="paper", points=10000, solver="ipm")
-    _check_design(d, 18.8)
+    _check_design(d, PAPER_N10000_PCT)
 
 
 @pytest.mark.slow
 def test_best_preset_order_12():
     d = design(preset="best", points=300, order=12, iterations=6, solver="ipm")
-    _check_design(d, 9.0)
+    _check_design(d, BEST_ORDER12_PCT)
 
 
 def test_cli_design_writes_controller_and_metrics(tmp_path):

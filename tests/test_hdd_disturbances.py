@@ -9,10 +9,14 @@ from frdsynth.hdd.disturbances import noise
 from _hdd_shared import shared_file
 
 
+# MATLAB `rng(1, 'twister'); rand(5, 1)` as MATLAB displays it (format short): the benchmark's streams
+MATLAB_RAND_SEED1 = [0.4170, 0.7203, 0.0001, 0.3023, 0.1468]
+
+
 def test_noise_stream():
     x = noise(1, 1000)
     assert x.shape == (1000,) and np.all(np.abs(x) <= 0.5)
-    assert np.array_equal(x, np.random.RandomState(1).random_sample(1000) - 0.5)
+    np.testing.assert_allclose(x[:5] + 0.5, MATLAB_RAND_SEED1, rtol=0, atol=5e-5)
 
 
 @pytest.mark.parametrize("source", ["builtin", "official"])

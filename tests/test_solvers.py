@@ -24,8 +24,8 @@ def _soc(name, G, h, gamma_index=None, g=None):
     return SOCBlock(name, np.asarray(G, float), np.asarray(h, float), gamma_index, g)
 
 
-def _solve(backend, problem, **kw):
-    return get_backend(backend).solve(problem, SETTINGS, **kw)
+def _solve(backend, problem):
+    return get_backend(backend).solve(problem, SETTINGS)
 
 
 # ---- small problems with closed-form optima -------------------------------------------------------
@@ -192,18 +192,6 @@ def test_structured_agrees_with_clarabel(structured_pairs):
 def test_structured_iteration_counts(structured_pairs):
     for kw, _, _, sol in structured_pairs:
         assert sol.iterations <= 40, kw
-
-
-def test_warm_start_accepted():
-    p = random_synthesis_problem(10, 600, 200, seed=5, h2_terms=2)
-    cold = _solve("ipm", p)
-    warm = _solve("ipm", p, warm_start=(cold.theta, cold.gamma))
-    assert warm.status == Status.OPTIMAL
-    assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
-    # an infeasible previous point (shifted far out) still works
-    far = _solve("ipm", p, warm_start=(cold.theta + 3.0, cold.gamma * 0))
-    assert far.status == Status.OPTIMAL
-    assert far.objective == pytest.approx(cold.objective, rel=1e-7)
 
 
 def test_log_and_info():

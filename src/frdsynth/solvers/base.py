@@ -76,7 +76,7 @@ class Solution:
 class Backend(Protocol):
     name: str
 
-    def solve(self, problem: ConicProblem, settings: SolverSettings, *, warm_start=None) -> Solution: ...
+    def solve(self, problem: ConicProblem, settings: SolverSettings) -> Solution: ...
 
 
 # name -> "module:attribute"; imported on first use so that availability costs nothing at import time.

@@ -32,7 +32,7 @@ def _status(native) -> Status:
 class ClarabelBackend:
     name = "clarabel"
 
-    def solve(self, problem: ConicProblem, settings: SolverSettings, *, warm_start=None) -> Solution:
+    def solve(self, problem: ConicProblem, settings: SolverSettings) -> Solution:
         import clarabel
 
         scaled, scaling = equilibrate(problem)

@@ -45,13 +45,13 @@ class _Iterate:
 
 
 class StructuredIPM:
-    """The structured interior-point backend (module docstring). ``warm_start`` is accepted and not
-    used (see ``_initial_point``). ``Solution.info`` has the final residuals, the setup time, the size of
-    the scaled data and the KKT workspace, and the process's peak resident memory."""
+    """The structured interior-point backend (module docstring); every solve starts cold (see
+    ``_initial_point``). ``Solution.info`` has the final residuals, the setup time, the size of the scaled
+    data and the KKT workspace, and the process's peak resident memory."""
 
     name = "ipm"
 
-    def solve(self, problem: ConicProblem, settings: SolverSettings, *, warm_start=None) -> Solution:
+    def solve(self, problem: ConicProblem, settings: SolverSettings) -> Solution:
         import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS so blas_threads finds it)
 
         t0 = time.perf_counter()
@@ -63,7 +63,7 @@ class StructuredIPM:
             # _run checks every step length and the new iterate for that and stops with the last finite
             # iterate, so the floating-point warnings on the way are expected and silenced here.
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                status, it, niter, hist = _run(data, settings, warm_start, t0)
+                status, it, niter, hist = _run(data, settings, t0)
             sol = _solution(problem, data, status, it, niter, hist, t0, t_setup, self.name)
         return sol
 
@@ -154,7 +154,7 @@ def _initial_point(data: StructuredData, kkt: KKTSystem, h: np.ndarray) -> _Iter
     A previous primal point as warm start was measured on the paper's second H2 step (N = 300): 26
     iterations cold; 24-28 from the previous step's or even this problem's own optimum, with the slacks
     lifted per cone to margins 1e-3..1 or shifted as here. Without a matching dual point the iterate is
-    badly centred and the gain is nil, so warm starts are accepted and not used."""
+    badly centred and the gain is nil, so there is no warm start."""
     w = np.zeros(data.m_soc)
     w[data.off[:-1]] = 1.0
     wl2 = np.ones(data.m_lin)
@@ -178,7 +178,7 @@ def _norm_inf(v) -> float:
     return float(np.abs(v).max(initial=0.0))
 
 
-def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
+def _run(data: StructuredData, settings: SolverSettings, t0: float):
     log = settings.log if (settings.verbose and settings.log is not None) else None
     kkt = KKTSystem(data)
     h = data.h_flat()
@@ -187,8 +187,7 @@ def _run(data: StructuredData, settings: SolverSettings, warm_start, t0: float):
     mz = data.m_zero
     ineq = slice(mz, data.m)
     it = _initial_point(data, kkt, h)
-    hist = {"warm_start": warm_start is not None, "pres": np.inf, "dres": np.inf, "gap": np.inf,
-            "pcost": np.nan, "dcost": np.nan, "step": 0.0}
+    hist = {"pres": np.inf, "dres": np.inf, "gap": np.inf, "pcost": np.nan, "dcost": np.nan, "step": 0.0}
     norm_h, norm_c = _norm_inf(h), _norm_inf(c)
     status = Status.MAX_ITERATIONS
     if log:
@@ -348,7 +347,6 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
         "cones": data.n_cones,
         "scaled_data_bytes": data.nbytes,
         "kkt_workspace_bytes": hist.get("kkt_workspace_bytes", 0),
-        "warm_start": "ignored" if hist.get("warm_start") else "none",
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
     return Solution(
