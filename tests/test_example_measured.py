@@ -67,17 +67,21 @@ def test_design_verified(design):
     assert not (out / "controller.unverified.json").exists()
     metrics = json.loads((out / "metrics.json").read_text())
     ver = metrics["verification"]
-    assert ver["passed"] is True
-    assert all(c["passed"] for c in ver["checks"])
+    assert ver["status"] == "passed" and ver["passed"] is True
+    assert [c["status"] for c in ver["checks"]] == ["passed"] * len(ver["checks"])
     stability = [c for c in ver["checks"] if "winding number" in c["name"]]
     assert [c["name"] for c in stability] == ["stability [motor] (winding number)"]  # the only subset
+    assert stability[0]["evidence"]["pole_count_used"] == 2  # the rigid body, read from the files
+    for c in ver["checks"]:
+        if "winding" not in c["name"]:
+            assert c["evidence"]["independent_points"] >= 2 * c["evidence"]["design_points"]
     assert output.count("check: pass") == len(ver["checks"])
     assert metrics["settings"]["measured_points"] == 5000
     # the initial design grid is a 1/20 subset of the measured one (240 of 5000); the refinement adds
     # the measured frequencies where a solution broke a bound, at most max_new = 60 per solve
     st = metrics["settings"]
     assert st["measured_points"] >= 20 * (st["design_points"] - st["refined_points"])
-    assert 0 <= st["refined_points"] <= 60 * 10
+    assert st["refined_points"] <= 60 * 10
     hist = metrics["objective_history"]
     assert all(b <= a * (1 + 1e-9) for a, b in zip(hist[1:], hist[2:]))  # monotone after K_0
     for p in metrics["plants"]:

@@ -130,10 +130,10 @@ def test_integrator_design_bootstraps_and_is_stable():
     assert _true_radius(2, res.controller) < 1.0
 
 
-def test_coarse_grid_failure_is_caught_by_verification():
-    """Without a model to refine the grid, the same design's slow controller dynamics may turn P~ between
-    two grid points. Verification on the design's own grid is unverified (no independent point, never a
-    pass); on a dense grid of the model, the verdict matches the truth (closed-loop poles)."""
+def test_design_grid_alone_is_no_evidence():
+    """Without a model to refine the grid, verification on the design's own grid is unverified (no
+    independent point), never a pass; on a dense grid of the model it passes, and the truth (closed-loop
+    poles, radius 0.958) agrees."""
     frd, spec, param0, spectra = small_problem(n_plants=2, n_freq=80, order=5, rigid=True)
     param = Parametrization(5, frd.channel_names, frd.Ts, fixed_den=INTEGRATOR)
     res = synthesize(frd, spec, param, spectra=spectra, iterations=2)
@@ -143,11 +143,9 @@ def test_coarse_grid_failure_is_caught_by_verification():
     exact = verify_design(res.theta, spec, param, frd=dense, design_omega=frd.omega, poles=poles)
     on_grid = verify_design(res.theta, spec, param, frd=frd, design_omega=frd.omega, poles=poles)
     assert on_grid.status is CheckStatus.UNVERIFIED, on_grid.summary()
-    stable = _true_radius(2, res.controller) < 1.0
-    stab = [c.status for c in exact.checks if "winding" in c.name]
-    assert stab == ([CheckStatus.PASSED] * len(stab) if stable else stab) and stab
-    if not stable:
-        assert CheckStatus.FAILED in stab, exact.summary()
+    assert [c.status for c in on_grid.checks if c.name.startswith("Hinf")] == [CheckStatus.UNVERIFIED] * 2
+    assert exact.status is CheckStatus.PASSED, exact.summary()
+    assert _true_radius(2, res.controller) < 1.0
 
 
 def test_high_order_conversion_is_accurate():
