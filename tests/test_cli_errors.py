@@ -92,7 +92,7 @@ def _run(args, out: Path | None, *, status: int):
 
 def _design(files, spec, out, *extra):
     return ["design", *[a for f in files for a in ("--frd", str(f))], "--spec", str(spec), "--ts", str(TS),
-            "--out", str(out), "--solver", "clarabel", *extra]
+            "--out", str(out), "--solver", "clarabel", "--no-report", *extra]
 
 
 # ---------------------------------------------------------------------------------------------- baseline
@@ -252,7 +252,7 @@ def test_unstable_controller_fails_verification(files, spec):
 
 
 def test_verification_failure_at_cli(files, spec, tmp_path, monkeypatch):
-    import frdsynth.workflow as wf
+    import frdsynth.pipeline as wf
 
     def failing(*args, **kwargs):
         return Verification((Check("stability [g] (winding number)", False, "winding numbers [1.0]"),))

@@ -43,7 +43,7 @@ def _make_data():
 def design(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(f"flexible_{request.param}")
     args = ["design", *[a for f in FILES for a in ("--frd", str(f))], "--spec", str(EXAMPLE / "spec.toml"),
-            "--ts", "1e-4", "--out", str(out), "--solver", request.param]
+            "--ts", "1e-4", "--out", str(out), "--solver", request.param, "--no-report"]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
     return out, res.output
@@ -76,11 +76,11 @@ def test_design_verified(design):
         if "winding" not in c["name"]:
             assert c["evidence"]["independent_points"] >= 2 * c["evidence"]["design_points"]
     assert output.count("check: pass") == len(ver["checks"])
-    assert metrics["settings"]["measured_points"] == 5000
+    assert metrics["settings"]["source_points"] == 5000
     # the initial design grid is a 1/20 subset of the measured one (240 of 5000); the refinement adds
     # the measured frequencies where a solution broke a bound, at most max_new = 60 per solve
     st = metrics["settings"]
-    assert st["measured_points"] >= 20 * (st["design_points"] - st["refined_points"])
+    assert st["source_points"] >= 20 * (st["design_points"] - st["refined_points"])
     assert st["refined_points"] <= 60 * 10
     hist = metrics["objective_history"]
     assert all(b <= a * (1 + 1e-9) for a, b in zip(hist[1:], hist[2:]))  # monotone after K_0

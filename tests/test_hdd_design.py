@@ -60,8 +60,13 @@ def _check_design(d, reference_pct):
 def test_paper_preset_beats_the_paper(paper300):
     _check_design(paper300, PAPER_N300_PCT)
     m = metrics_dict(paper300)
-    assert len(m["cases"]) == 9 and set(m["worst"]) == {"three_sigma_pct", "max_abs_ycp_nm"}
-    assert m["timing_s"]["synthesis"] > 0 and len(m["objective_history"]) == 3
+    b = m["extensions"]["benchmark"]
+    assert len(b["cases"]) == 9 and set(b["worst"]) == {"three_sigma_pct", "max_abs_ycp_nm"}
+    assert b["worst"]["three_sigma_pct"] == pytest.approx(paper300.sim.worst_three_sigma_pct, rel=1e-12)
+    assert len(m["objective_history"]) == 3 and m["status"] == "verified"
+    # the common record: one entry per case with its margins and its H-infinity levels below the bounds
+    assert [p["plant"] for p in m["plants"]] == [f"case{i}" for i in range(1, 10)]
+    assert all(0 < lv["level"] < 1 for p in m["plants"] for lv in p["hinf"].values())
 
 
 def test_best_preset_matches_reference(best300):
@@ -110,9 +115,9 @@ def test_cli_design_writes_controller_and_metrics(tmp_path):
                                   "--out", str(out), "--no-report"])
     assert r.exit_code == 0, r.output
     assert "worst: 3σ(y_c)" in r.output and "[1] h2" in r.output
-    m = json.loads((out / "metrics.json").read_text())
-    for key in ("cases", "worst", "stable_dsa", "stable_vcm_only", "objective_history", "timing_s"):
-        assert key in m
+    rec = json.loads((out / "metrics.json").read_text())
+    assert rec["format"] == "frdsynth.design/1" and rec["source"]["kind"] == "hdd-benchmark"
+    m = rec["extensions"]["benchmark"]
     assert len(m["stable_dsa"]) == 9 and all(m["stable_dsa"]) and all(m["stable_vcm_only"])
     K = load_controller(out / "controller.json")
     assert K.order == 12 and K.channel_names == ("vcm", "pzt")

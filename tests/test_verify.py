@@ -54,7 +54,7 @@ def _spec(tmp_path, *, poles: int, order: int = 6, extra: str = "", iterations: 
 
 def _design(files, spec, out, *more):
     args = ["design", *[a for f in files for a in ("--frd", str(f))], "--spec", spec, "--ts", str(P.TS),
-            "--out", str(out), *more]
+            "--out", str(out), "--no-report", *more]
     return CliRunner().invoke(main, args)
 
 

@@ -11,7 +11,9 @@ import click
 from ..errors import FrdsynthError, UnverifiedError, ValidationError, VerificationError
 from ..verify import CheckStatus
 from ..io.controller_json import save_controller
+from ..io.frd_files import write_npz
 from ..io.jsonutil import write_json
+from ..record import DATA_FILE
 from . import hdd, main
 
 
@@ -95,15 +97,20 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     example = simulate_example() if res.sim is not None else None
     metrics = metrics_dict(res, example=example)
     path = _write_outputs(out, res.controller, metrics, res.verification)
+    bench = metrics["extensions"]["benchmark"]
     _echo("")
     _echo(f"{'case':>4} {'temp':>4} {'PZT gain':>8} {'3σ(y_c) %Tp':>12} {'max|y_cp| nm':>13}")
-    for c in metrics["cases"]:
+    for c in bench["cases"]:
         _echo(f"{c['case']:>4} {c['temperature']:>4} {c['pzt_gain']:>8.2f} {c['three_sigma_pct']:>12.3f} "
               f"{c['max_abs_ycp_nm']:>13.2f}")
-    w = metrics["worst"]
+    w = bench["worst"]
     _echo(f"worst: 3σ(y_c) = {w['three_sigma_pct']:.3f} % Tp, max|y_cp| = {w['max_abs_ycp_nm']:.2f} nm "
           f"(example controllers: {example.worst_three_sigma_pct:.2f} % Tp); design time "
           f"{res.timing_s['synthesis']:.1f} s")
+    _finish(out, path, report)
+
+
+def _finish(out: FsPath, path: FsPath, report: bool) -> None:
     _echo(f"wrote {path}")
     _echo(f"wrote {out / 'metrics.json'}")
     if report:
@@ -126,9 +133,10 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
 @click.option("--initial", "initial_file", default=None,
               help="Start from this stabilising controller (controller JSON; order at most the design order).")
 @click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
+@click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
 @_solver_opts
-def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, solver,
-               verbose):
+def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, report,
+               solver, verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
     from ..io.controller_json import load_controller
     from ..workflow import design_from_files
@@ -145,6 +153,7 @@ def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_poi
         if not isinstance(exc, ValidationError) and out.is_dir():
             set_aside_stale(out)
         raise
-    path = _write_outputs(out, res.controller, res.metrics, res.verification)
-    _echo(f"wrote {path}")
-    _echo(f"wrote {out / 'metrics.json'}")
+    # the measured data beside the record, so that the report (and anyone) can rebuild every figure
+    write_npz(res.source.frd, out / DATA_FILE)
+    path = _write_outputs(out, res.controller, res.record.as_dict(), res.verification)
+    _finish(out, path, report)

@@ -1,0 +1,338 @@
+"""One design pipeline for every plant source:
+
+    plant source -> design grid -> synthesis -> verification -> per-plant analysis -> design record.
+
+A :class:`PlantSource` says what is known about the plants: their FRD on some grid (measured points, or a
+model evaluated on a grid), optionally an exact response on any grid (a model) and state-space
+eigenvalue checks. Measured data are designed on a strict subset of the points and verified on all of
+them (nothing interpolated); a model is designed on the given grid, refined and verified on dense model
+grids, and checked by eigenvalues when the source can. The benchmark (:mod:`frdsynth.hdd`) is one such
+source; it adds its time-domain score to the record as an extension.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import numpy as np
+
+from .analysis import closed_loop, loop_margins
+from .controller import Controller
+from .errors import ValidationError
+from .frd import FRD, Spectrum
+from .parametrization import Parametrization
+from .problem.assemble import Evaluator
+from .record import DATA_FILE, DesignRecord
+from .solvers.base import SolverSettings
+from .spec import Spec
+from .synthesis import SynthesisResult, synthesize
+from .verify import Check, Verification, check_declared, estimate_poles_at_one, verify_design
+
+VERIFY_FACTOR = 20
+DESIGN_FRACTION = 4
+BOUND_GRID_POINTS = 400
+
+Spectra = Callable[[np.ndarray], dict[str, Spectrum]]
+
+
+def _no_spectra(omega: np.ndarray) -> dict[str, Spectrum]:
+    return {}
+
+
+@dataclass(frozen=True)
+class PlantSource:
+    """What is known about the plants.
+
+    Parameters
+    ----------
+    kind : ``"measured"``, ``"hdd-benchmark"``, ``"python-control"``, ...
+    description : one line for people.
+    frd : the plants' responses on the source's own grid: the measured points, or a model's grid.
+    model : optional exact response on any grid (rad/s) -> FRD: a model. Without it the source knows only
+        the points of ``frd``.
+    state_space_check : optional; closed-loop eigenvalue checks of a controller (a model's evidence).
+    files : the files the data came from.
+    """
+
+    kind: str
+    description: str
+    frd: FRD
+    model: Callable[[np.ndarray], FRD] | None = None
+    state_space_check: Callable[[Controller], list[Check]] | None = None
+    files: tuple[str, ...] = ()
+
+    @property
+    def is_model(self) -> bool:
+        return self.model is not None
+
+    def response(self, omega: np.ndarray) -> FRD:
+        """The plants on ``omega``: the model's response, or the measured points among ``omega`` (every
+        frequency must be one of them: measured data are never interpolated)."""
+        if self.model is not None:
+            return self.model(omega)
+        idx = np.flatnonzero(np.isin(self.frd.omega, omega))
+        if idx.size != np.asarray(omega).size:
+            raise ValidationError("measured data are known at the measured frequencies only")
+        f = self.frd
+        return FRD(f.omega[idx], f.response[:, :, idx], f.Ts, f.plant_names, f.channel_names)
+
+    def as_dict(self, *, data_file: str | None) -> dict:
+        f = self.frd
+        return {"kind": self.kind, "description": self.description, "plants": list(f.plant_names),
+                "channels": list(f.channel_names), "Ts": f.Ts, "points": int(f.omega.size),
+                "f_min_hz": float(f.freq_hz[0]), "f_max_hz": float(f.freq_hz[-1]), "files": list(self.files),
+                "data_file": data_file}
+
+    @classmethod
+    def measured(cls, frd: FRD, *, files=(), description: str = "") -> "PlantSource":
+        return cls("measured", description or f"{frd.n_plants} measured plant(s), {frd.omega.size} frequencies",
+                   frd, files=tuple(str(f) for f in files))
+
+    @classmethod
+    def from_control(cls, systems, omega: np.ndarray, *, plant_names=(), channel_names=()) -> "PlantSource":
+        """Discrete-time python-control models (``StateSpace`` or ``TransferFunction``, one output, one input
+        per channel), one per plant: a model source with eigenvalue checks. ``omega`` (rad/s) is the
+        source's own grid (e.g. where the plants would be measured)."""
+        import control
+
+        systems = list(systems) if isinstance(systems, (list, tuple)) else [systems]
+        if not systems:
+            raise ValidationError("no python-control system given")
+        ss = [control.ss(s) for s in systems]
+        Ts = ss[0].dt
+        if Ts in (None, True, 0) or any(s.dt != Ts for s in ss):
+            raise ValidationError("the python-control systems must be discrete-time with one common sampling time")
+        if any(s.noutputs != 1 or s.ninputs != ss[0].ninputs for s in ss):
+            raise ValidationError("every python-control system needs one output and the same inputs")
+        names = tuple(channel_names) or tuple(f"u{j + 1}" for j in range(ss[0].ninputs))
+        pnames = tuple(plant_names) or tuple(getattr(s, "name", "") or f"plant{i + 1}" for i, s in enumerate(ss))
+
+        def model(om: np.ndarray) -> FRD:
+            z = np.exp(1j * np.asarray(om, dtype=float) * Ts)
+            resp = np.stack([np.stack([s(z)[0, j] if s.ninputs > 1 else s(z).reshape(-1)
+                                       for j in range(s.ninputs)]) for s in ss])
+            return FRD(om, resp.reshape(len(ss), len(names), -1), float(Ts), pnames, names)
+
+        def eig_check(K: Controller) -> list[Check]:
+            Ak, Bk, Ck, Dk = K.ss()
+            order = [K.channel_names.index(c) for c in names] if set(K.channel_names) == set(names) else None
+            if order is not None:
+                Ck, Dk = Ck[order], Dk[order]
+            radii = []
+            for s in ss:
+                A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
+                # u = Ck xk + Dk e, e = -y, y = C x + D u: u = (I + Dk D)^-1 (Ck xk - Dk C x)
+                M = np.linalg.inv(np.eye(Dk.shape[0]) + Dk @ D)
+                Au = np.hstack([-M @ Dk @ C, M @ Ck])
+                e_row = -(np.hstack([C, np.zeros((1, Ak.shape[0]))]) + D @ Au)
+                top = np.hstack([A, np.zeros((A.shape[0], Ak.shape[0]))]) + B @ Au
+                bottom = np.hstack([np.zeros((Ak.shape[0], A.shape[0])), Ak]) + Bk @ e_row
+                radii.append(float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom]))))))
+            worst = int(np.argmax(radii))
+            return [Check("stability (state-space eigenvalues)", all(r < 1 for r in radii),
+                          f"largest closed-loop pole radius {radii[worst]:.6f} ({pnames[worst]}) of the "
+                          "python-control models", {"evidence": "state-space model", "pole_radius": radii})]
+
+        return cls("python-control", f"{len(ss)} python-control model(s)", model(omega), model, eig_check)
+
+
+@dataclass(frozen=True)
+class Design:
+    """A design and everything known about it: the synthesis, the verification, the FRD it was
+    verified on and the record."""
+
+    source: PlantSource
+    synthesis: SynthesisResult
+    verification: Verification
+    verify_frd: FRD
+    record: DesignRecord
+
+    @property
+    def controller(self) -> Controller:
+        return self.synthesis.controller
+
+
+def default_design_points(n_measured: int) -> int:
+    """The default design grid of measured data: a quarter of the points (at least 10, at most all), which
+    leaves 3x as many independent verification points before the refinement adds any (verification asks
+    for 2x, :mod:`frdsynth.verify.bounds`)."""
+    return min(n_measured, max(10, n_measured // DESIGN_FRACTION))
+
+
+def subsample(frd: FRD, n: int) -> FRD:
+    """``n`` of the frequencies of ``frd``, uniformly spread over the index range (first and last kept):
+    log-spaced data stay log-spaced."""
+    if n >= frd.omega.size:
+        return frd
+    if n < 10:
+        raise ValidationError(f"design_points must be at least 10 (got {n})")
+    idx = np.unique(np.linspace(0, frd.omega.size - 1, n).round().astype(int))
+    return FRD(frd.omega[idx], frd.response[:, :, idx], frd.Ts, frd.plant_names, frd.channel_names)
+
+
+def design(
+    source: PlantSource,
+    spec: Spec,
+    param: Parametrization,
+    *,
+    spectra: Spectra = _no_spectra,
+    design_omega: np.ndarray | None = None,
+    design_points: int | None = None,
+    iterations: int = 2,
+    solver: str = "ipm",
+    settings: SolverSettings | None = None,
+    progress: Callable[[str], None] | None = None,
+    initial: Controller | None = None,
+    settings_extra: dict | None = None,
+) -> Design:
+    """Design, verify and record one controller for the plants of ``source``.
+
+    Parameters
+    ----------
+    spectra : disturbance spectra on any grid (rad/s) by name, in design units.
+    design_omega : (model sources) the design grid, rad/s; default the source's own grid.
+    design_points : (measured sources) design on this many of the measured points; default
+        :func:`default_design_points`. The rest are the verification's independent evidence.
+    initial : a stabilising controller to start from.
+    settings_extra : more entries for the record's ``settings`` (e.g. the preset's name).
+
+    Raises
+    ------
+    ValidationError : bad input, including a ``poles_at_one`` the data contradict.
+    InfeasibleError, SolverError : from the synthesis.
+    """
+    say = progress or (lambda _line: None)
+    t0 = time.perf_counter()
+    if iterations < 0:
+        raise ValidationError(f"iterations must be a non-negative integer (got {iterations})")
+    full = source.frd
+    poles = estimate_poles_at_one(full)
+    check_declared(spec.poles_at_one, poles)
+    if poles.count() is None:
+        say(f"note: the data cannot tell the number of poles at z = 1 ({poles.reason()}); designing with the "
+            f"declared poles_at_one = {spec.poles_at_one}, and the stability check will say unverified")
+    if source.is_model:
+        omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
+        frd = source.response(omega)
+        oracle = (lambda om: (source.response(om), spectra(om)))
+        dense_omega = None
+    else:
+        if design_points is not None and design_points < 1:
+            raise ValidationError(f"design_points must be a positive integer (got {design_points})")
+        frd = subsample(full, design_points or default_design_points(full.omega.size))
+        oracle = (lambda om: (source.response(om), spectra(om))) if full.omega.size > frd.omega.size else None
+        dense_omega = full.omega
+    design_spectra = spectra(frd.omega)
+    spec.check_against(frd, design_spectra)
+    say(f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
+        f"{frd.omega.size} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies, "
+        f"order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
+        f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
+    res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, solver=solver,
+                     progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega, initial=initial,
+                     poles=poles, oracle_is_model=source.is_model)
+    t_syn = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    if source.is_model:
+        vfrd = res.dense_frd
+        if vfrd is None or vfrd.omega.size < VERIFY_FACTOR * res.design_omega.size:
+            n = VERIFY_FACTOR * res.design_omega.size
+            vfrd = source.response(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], n), res.design_omega))
+        say("verify: H-infinity bounds on a dense model grid" +
+            (", closed-loop eigenvalues" if source.state_space_check else ", winding number"))
+        ver = verify_design(res.theta, spec, param, frd=vfrd, design_omega=res.design_omega,
+                            state_space_check=source.state_space_check, poles=poles, oracle=source.model)
+    else:
+        vfrd = full
+        say(f"verify: H-infinity bounds and winding number on all {full.omega.size} measured points")
+        ver = verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega, poles=poles)
+    t_ver = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    plants = plant_summaries(res, vfrd, spec, param, spectra)
+    t_an = time.perf_counter() - t2
+    timing = dict(res.timing_s)
+    timing.update(synthesis=t_syn, verify=t_ver, analysis=t_an, total=time.perf_counter() - t0)
+    settings_d = {
+        **(settings_extra or {}), "order": param.order, "iterations": iterations, "solver": solver,
+        "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
+        "source_points": int(full.omega.size), "verify_points": int(vfrd.omega.size),
+        "fixed_integrator": bool(param.fixed_den.size > 1), "margin": spec.margin,
+        "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
+    }
+    record = DesignRecord(
+        status={"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value],
+        source=source.as_dict(data_file=None if source.is_model else DATA_FILE),
+        settings=settings_d, spec=spec_summary(spec), hinf_bounds=bounds_json(spec, frd.freq_hz[0], frd.freq_hz[-1]),
+        poles_at_one=poles.as_dict(), plants=plants, iterations=iterations_json(res),
+        objective_history=[float(r.objective) for r in res.history], verification=ver.as_dict(), timing_s=timing,
+    )
+    return Design(source, res, ver, vfrd, record)
+
+
+def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametrization, spectra: Spectra) -> list:
+    """Per plant: margins (on the verification grid), the H-infinity levels there, the H2 terms on the
+    design grid."""
+    cl = closed_loop(vfrd, res.controller)
+    ev = Evaluator(vfrd, replace(spec, objective=(), h2=()), param, {})
+    levels = ev.hinf_values(res.theta)
+    terms = list(spec.objective) + [t for h in spec.h2 for t in h.terms]
+    values = {}
+    if terms:
+        # the H2 terms on the design grid (where the objective was minimised; its points are points of the
+        # verification grid)
+        idx = np.flatnonzero(np.isin(vfrd.omega, res.design_omega))
+        dfrd = FRD(vfrd.omega[idx], vfrd.response[:, :, idx], vfrd.Ts, vfrd.plant_names, vfrd.channel_names)
+        ev2 = Evaluator(dfrd, spec, param, spectra(dfrd.omega))
+        values = {t.label: ev2.term_values(res.theta, t) for t in terms}
+    out = []
+    f = vfrd.freq_hz
+    for i, name in enumerate(vfrd.plant_names):
+        hinf = {}
+        for c, M in zip(spec.hinf, levels):
+            k = int(np.argmax(M[i]))
+            hinf[c.name] = {"level": float(M[i, k]), "freq_hz": float(f[k])}
+        out.append({"plant": name, **loop_margins(cl.L[i], vfrd.omega).as_dict(), "hinf": hinf,
+                    "h2_terms": {k: float(v[i]) for k, v in values.items()}})
+    return out
+
+
+def spec_summary(spec: Spec) -> dict:
+    return {
+        "name": spec.name, "poles_at_one": spec.poles_at_one, "margin": spec.margin,
+        "hinf": [{"name": c.name, "map": c.map, "channel": c.channel,
+                  "actuators": list(c.actuators) if c.actuators else None,
+                  "plants": list(c.plants) if c.plants is not None else None} for c in spec.hinf],
+        "objective": [t.label for t in spec.objective],
+        "h2": [{"name": h.name, "bound": h.bound, "mode": h.mode, "terms": [t.label for t in h.terms]}
+               for h in spec.h2],
+    }
+
+
+def bounds_json(spec: Spec, f_lo_hz: float, f_hi_hz: float, n: int = BOUND_GRID_POINTS) -> list[dict]:
+    """Every H-infinity bound 1/|W| in dB on a log grid over the design band (None where unbounded)."""
+    f = np.geomspace(max(f_lo_hz, 1e-3), f_hi_hz, n)
+    out = []
+    for c in spec.hinf:
+        w = c.weight.magnitude(2 * np.pi * f) if c.weight.kind != "frd" else None
+        if w is None:
+            continue
+        with np.errstate(divide="ignore"):
+            bound_db = np.where(w > 0, -20 * np.log10(np.maximum(w, 1e-300)), np.inf)
+        out.append({"name": c.name, "map": c.map, "channel": c.channel,
+                    "actuators": list(c.actuators) if c.actuators else None,
+                    "freq_hz": [float(x) for x in f], "bound_db": [float(x) if np.isfinite(x) else None for x in bound_db]})
+    return out
+
+
+def iterations_json(res: SynthesisResult) -> list[dict]:
+    return [
+        {"index": r.index, "kind": r.kind, "status": r.status, "objective": float(r.objective),
+         "bound": float(r.bound), "ipm_iterations": int(r.ipm_iterations), "solve_time_s": float(r.solve_time_s),
+         "assemble_time_s": float(r.assemble_time_s), "cones": int(r.cones), "solver": r.solver, "note": r.note,
+         "residuals": r.residuals,
+         "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
+                    for g in r.groups]}
+        for r in res.history
+    ]
