@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from frdsynth.problem.assemble import DesignData, Evaluator, Reference, trapezoid_weights
+from frdsynth.analysis import trapezoid_weights
+from frdsynth.maps import Evaluator, Reference
+from frdsynth.problem.assemble import DesignData
 from frdsynth.solvers.base import SolverSettings, Status, get_backend
 
 from _synth_shared import small_problem

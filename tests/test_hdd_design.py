@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from frdsynth.hdd.design import design, metrics_dict
-from frdsynth.problem.assemble import Evaluator
+from frdsynth.maps import Evaluator
 
 # Worst 3 sigma(y_c) over the 9 cases in % Tp, as this code measured it (solver "ipm"). Designs and
 # simulation are deterministic, so a score outside [0.9, 1.1] x reference is a change in the design,

@@ -263,6 +263,15 @@ def margins(cl: ClosedLoop) -> list[Margins]:
     return [loop_margins(cl.L[i], cl.omega) for i in range(cl.L.shape[0])]
 
 
+def trapezoid_weights(omega: np.ndarray) -> np.ndarray:
+    """w with sum_k w_k f(omega_k) = trapezoid rule of f over the grid (rad/s)."""
+    d = np.diff(omega)
+    w = np.zeros(omega.size)
+    w[1:] += d / 2
+    w[:-1] += d / 2
+    return w
+
+
 def h2_norm_sq(H, omega, Ts: float) -> np.ndarray:
     """||H||_2^2 = (Ts/pi) * trapz(|H|^2, omega) over the grid in (0, pi/Ts] (METHOD section 5).
 
@@ -273,7 +282,7 @@ def h2_norm_sq(H, omega, Ts: float) -> np.ndarray:
     H = np.asarray(H)
     if H.shape[-1] != omega.size:
         raise ValidationError(f"H has {H.shape[-1]} frequencies, omega {omega.size}")
-    return Ts / np.pi * np.trapezoid(np.abs(H) ** 2, omega, axis=-1)
+    return Ts / np.pi * (np.abs(H) ** 2 @ trapezoid_weights(omega))
 
 
 def amplitude_spectral_density(x, dt: float, *, nperseg: int = 2**14) -> tuple[np.ndarray, np.ndarray]:

@@ -23,7 +23,7 @@ from .controller import Controller
 from .errors import ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
-from .problem.assemble import Evaluator
+from .maps import Evaluator
 from .record import DATA_FILE, DesignRecord
 from .solvers.base import SolverSettings
 from .spec import Spec

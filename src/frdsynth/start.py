@@ -28,7 +28,7 @@ from .controller import Controller
 from .errors import InfeasibleError, ValidationError
 from .frd import FRD
 from .parametrization import Parametrization
-from .problem.assemble import Evaluator
+from .maps import Evaluator
 from .spec import Spec
 from .verify.winding import winding_numbers
 

@@ -21,7 +21,8 @@ from .controller import Controller
 from .errors import InfeasibleError, SolverError, ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
-from .problem.assemble import DesignData, Evaluator, GroupValue, Reference
+from .maps import Evaluator, GroupValue, Reference
+from .problem.assemble import DesignData
 from .problem.cones import ConicProblem
 from .solvers.base import Solution, SolverSettings, get_backend
 from .spec import Spec

@@ -44,10 +44,6 @@ class CaseResult:
     y_c: np.ndarray | None = None
     y_cp: np.ndarray | None = None
 
-    @property
-    def stroke_ok(self) -> bool:
-        return self.max_abs_ycp_nm < P.PZT_STROKE_LIMIT_NM
-
 
 @dataclass(frozen=True)
 class SimResult:

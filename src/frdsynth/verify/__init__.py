@@ -22,7 +22,7 @@ import numpy as np
 
 from ..frd import FRD
 from ..parametrization import Parametrization
-from ..problem.assemble import Evaluator
+from ..maps import Evaluator
 from ..spec import Spec
 from .bounds import bound_checks, independent_points, refine_on_model
 from .checks import Check, CheckStatus, Verification

@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..frd import FRD
-from ..problem.assemble import Evaluator
+from ..maps import Evaluator
 from .checks import Check, CheckStatus
 
 MIN_INDEPENDENT = 2.0

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..frd import FRD
 from ..parametrization import Parametrization
-from ..problem.assemble import Evaluator
+from ..maps import Evaluator
 from ..spec import Spec
 from .checks import Check, CheckStatus
 from .poles import PoleEstimate
