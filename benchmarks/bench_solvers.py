@@ -35,7 +35,8 @@ def preset_problems(preset: str, points: int, order: int | None, steps: int | No
     from frdsynth.hdd.lifting import CHANNELS
     from frdsynth.hdd.presets import get_preset, preset_grid
     from frdsynth.parametrization import INTEGRATOR, Parametrization
-    from frdsynth.problem.assemble import DesignData, Reference
+    from frdsynth.maps import Reference
+    from frdsynth.problem.assemble import DesignData
 
     pre = get_preset(preset)
     frd, spectra = oracle(preset_grid(points))
@@ -94,8 +95,8 @@ def main() -> None:
             totals[b] += sol.solve_time_s
             times.append(sol.solve_time_s)
             objs.append(sol.objective)
-            # seconds per iteration without the one-off setup (scaling, copies) where the backend reports it
-            per_it = (sol.solve_time_s - sol.info.get("setup_time_s", 0.0)) / max(sol.iterations, 1)
+            # seconds per iteration without the one-off setup (the IPM's scaling and layout, Clarabel's constructor)
+            per_it = (sol.solve_time_s - (sol.info.setup_time_s or 0.0)) / max(sol.iterations, 1)
             row.append(f"{sol.solve_time_s:12.2f} {sol.iterations:4d} {per_it:7.3f}"
                        + ("" if sol.status.ok else f" [{sol.status.value}]"))
         ratio = f"{times[0] / times[-1]:6.1f}" if len(times) > 1 else "      "

@@ -8,7 +8,7 @@ import pytest
 import scipy.sparse as sp
 
 from frdsynth.problem.cones import ConicProblem, LinearBlock, SOCBlock
-from frdsynth.solvers.base import SolverSettings, Status, get_backend
+from frdsynth.solvers.base import SolverInfo, SolverSettings, Status, get_backend
 from frdsynth.solvers.ipm_synthetic import random_synthesis_problem
 
 BACKENDS = ["clarabel", "ipm"]
@@ -200,10 +200,30 @@ def test_log_and_info():
     sol = get_backend("ipm").solve(p, SolverSettings(verbose=True, log=lines.append))
     assert sol.status == Status.OPTIMAL
     assert len(lines) == sol.iterations + 2  # header, one line per iterate (iterate 0 included)
-    for key in ("iterations", "primal_residual", "dual_residual", "relative_gap", "peak_rss_bytes"):
-        assert key in sol.info
     quiet = get_backend("ipm").solve(p, SolverSettings(verbose=False, log=lines.append))
     assert len(lines) == sol.iterations + 2 and quiet.status == Status.OPTIMAL
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_info_record(backend):
+    """Every backend fills the one typed info record (SolverInfo): residuals and gap within the
+    tolerances at an optimum, the size of the standard form, setup time and memory."""
+    p = random_synthesis_problem(6, 200, 50, seed=7)
+    sol = _solve(backend, p)
+    assert sol.status == Status.OPTIMAL
+    info = sol.info
+    assert isinstance(info, SolverInfo)
+    assert set(info.residuals()) == {"primal_residual", "dual_residual", "relative_gap"}
+    assert max(info.primal_residual, info.dual_residual) <= SETTINGS.tol_feas
+    assert info.relative_gap <= SETTINGS.tol_gap
+    _, A, _, _ = p.to_standard()
+    assert (info.rows, info.cols) == A.shape
+    assert 0 < info.setup_time_s <= sol.solve_time_s
+    assert info.peak_rss_mb > 0
+    if backend == "clarabel":
+        assert info.native_status == "Solved"
+    else:
+        assert info.native_status is None and info.extra["cones"] == p.n_cones
 
 
 def test_max_iterations_status():
@@ -223,7 +243,8 @@ def _paper_problems(points: int):
     from frdsynth.hdd.lifting import CHANNELS
     from frdsynth.hdd.presets import get_preset, preset_grid
     from frdsynth.parametrization import Parametrization
-    from frdsynth.problem.assemble import DesignData, Reference
+    from frdsynth.maps import Reference
+    from frdsynth.problem.assemble import DesignData
 
     pre = get_preset("best")
     frd, spectra = oracle(preset_grid(points))

@@ -215,7 +215,7 @@ def design(
             f"declared poles_at_one = {spec.poles_at_one}, and the stability check will say unverified")
     if source.is_model:
         omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
-        frd = source.response(omega)
+        frd = full if np.array_equal(omega, full.omega) else source.response(omega)
         oracle = (lambda om: (source.response(om), spectra(om)))
         dense_omega = None
     else:

@@ -239,8 +239,7 @@ class _Run:
         dd = self.dd
         obj = dd.objective_at(sol.theta)
         groups = tuple(dd.group_values(sol.theta))
-        res_ = {k: float(sol.info[k]) for k in ("primal_residual", "dual_residual", "relative_gap")
-                if isinstance(sol.info.get(k), (int, float))}
+        res_ = sol.info.residuals()
         rec = IterationRecord(len(self.history), kind, sol.status.value, sol.objective, obj, groups,
                               sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_)
         self.history.append(rec)

@@ -53,12 +53,49 @@ class SolverSettings:
 
 
 @dataclass(frozen=True)
+class SolverInfo:
+    """What a backend reports about its solve besides the solution, the same record for every backend;
+    None where a backend has no value.
+
+    ``primal_residual``, ``dual_residual``, ``relative_gap``: the final relative residuals and duality
+    gap, in the scaled problem the tolerances apply to. ``native_status``: the solver's own status, when
+    it has one besides ``Status``. ``setup_time_s``: the part of ``Solution.solve_time_s`` before the first
+    iteration (s). ``rows``, ``cols``: the size of the constraint matrix solved. ``peak_rss_mb``: the
+    process's peak resident memory after the solve (MiB). ``extra``: backend-specific figures, by name.
+    """
+
+    primal_residual: float | None = None
+    dual_residual: float | None = None
+    relative_gap: float | None = None
+    native_status: str | None = None
+    setup_time_s: float | None = None
+    rows: int | None = None
+    cols: int | None = None
+    peak_rss_mb: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def residuals(self) -> dict[str, float]:
+        """The available ones of ``primal_residual``, ``dual_residual``, ``relative_gap``, by name."""
+        named = (("primal_residual", self.primal_residual), ("dual_residual", self.dual_residual),
+                 ("relative_gap", self.relative_gap))
+        return {k: float(v) for k, v in named if v is not None}
+
+
+def process_peak_rss_mb() -> float:
+    """The process's peak resident memory so far (MiB; Linux reports ru_maxrss in KiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+@dataclass(frozen=True)
 class Solution:
     """What a backend returns.
 
     ``theta``, ``gamma``: the primal point (NaN-free only when ``status.ok``). ``dual_soc``: per SOC block,
     the dual cone variables (K, d) when available (for a primal-infeasible status, the certificate), used
-    for diagnostics. ``iterations``, ``solve_time_s``: interior-point iterations and wall time.
+    for diagnostics. ``iterations``, ``solve_time_s``: interior-point iterations and wall time. ``info``:
+    residuals, sizes and timings (``SolverInfo``).
     """
 
     status: Status
@@ -70,7 +107,7 @@ class Solution:
     solver: str
     dual_soc: tuple[np.ndarray, ...] = ()
     dual_linear: tuple[np.ndarray, ...] = ()
-    info: dict = field(default_factory=dict)
+    info: SolverInfo = field(default_factory=SolverInfo)
 
 
 class Backend(Protocol):
@@ -84,10 +121,6 @@ _REGISTRY: dict[str, str] = {
     "clarabel": "frdsynth.solvers.clarabel_backend:ClarabelBackend",
     "ipm": "frdsynth.solvers.ipm:StructuredIPM",
 }
-
-
-def available_backends() -> list[str]:
-    return list(_REGISTRY)
 
 
 def get_backend(name: str) -> Backend:

@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from ..problem.cones import ConicProblem
 from ..problem.scaling import equilibrate
-from .base import Solution, SolverSettings, Status
+from .base import Solution, SolverInfo, SolverSettings, Status, process_peak_rss_mb
 
 
 def _status(native) -> Status:
@@ -55,6 +55,7 @@ class ClarabelBackend:
         P = sp.csc_matrix((n, n))
         t0 = time.perf_counter()
         solver = clarabel.DefaultSolver(P, q, sp.csc_matrix(A), b, native_cones, opts)
+        t_setup = time.perf_counter() - t0
         sol = solver.solve()
         elapsed = time.perf_counter() - t0
         status = _status(sol.status)
@@ -80,8 +81,15 @@ class ClarabelBackend:
             solve_time_s=elapsed,
             solver=self.name,
             dual_soc=dual_soc,
-            info={"native_status": str(sol.status), "rows": int(A.shape[0]), "cols": int(n),
-                  "primal_residual": float(sol.r_prim), "dual_residual": float(sol.r_dual),
-                  "relative_gap": float(abs(sol.obj_val - sol.obj_val_dual)
-                                        / max(1.0, abs(sol.obj_val), abs(sol.obj_val_dual)))},
+            info=SolverInfo(
+                primal_residual=float(sol.r_prim),
+                dual_residual=float(sol.r_dual),
+                relative_gap=float(abs(sol.obj_val - sol.obj_val_dual)
+                                   / max(1.0, abs(sol.obj_val), abs(sol.obj_val_dual))),
+                native_status=str(sol.status),
+                setup_time_s=t_setup,
+                rows=int(A.shape[0]),
+                cols=int(n),
+                peak_rss_mb=process_peak_rss_mb(),
+            ),
         )

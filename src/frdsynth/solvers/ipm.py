@@ -10,8 +10,9 @@ solved with Nesterov-Todd scaling and Mehrotra's predictor-corrector (sigma = (1
 0.99 of the distance to the boundary, computed in the scaled space (lambda + alpha W^{-1} ds in K). Each
 step solves two Newton systems with one factorisation (``ipm_kkt``): the tau-direction system and the
 affine system together, then the combined one. tau -> 0 with kappa > 0 yields an infeasibility
-certificate. The problem is scaled first (``ipm_data``, the same diagonal scaling as
-``problem.scaling.equilibrate``); tolerances apply to the scaled problem as in the Clarabel adapter.
+certificate. The problem is scaled first (``ipm_data``: the diagonal scaling of
+``problem.scaling.compute_scaling``, the Clarabel adapter's); tolerances apply to the scaled problem as
+in the Clarabel adapter.
 
 Zero rows are linear rows with W = 0 (s = 0, z free); they, the nonnegative rows and the gamma entries in
 no cone form a small dense border of the reduced system.
@@ -19,13 +20,12 @@ no cone form a small dense border of the reduced system.
 
 from __future__ import annotations
 
-import resource
 import time
 
 import numpy as np
 
 from ..problem.cones import ConicProblem
-from .base import Solution, SolverSettings, Status
+from .base import Solution, SolverInfo, SolverSettings, Status, process_peak_rss_mb
 from . import ipm_kernels as kr
 from .ipm_data import StructuredData, build
 from .ipm_kkt import KKTSystem
@@ -46,8 +46,10 @@ class _Iterate:
 
 class StructuredIPM:
     """The structured interior-point backend (module docstring); every solve starts cold (see
-    ``_initial_point``). ``Solution.info`` has the final residuals, the setup time, the size of the scaled
-    data and the KKT workspace, and the process's peak resident memory."""
+    ``_initial_point``). ``Solution.info`` has the final residuals, the setup time (scaling and layout),
+    the size of the scaled problem, the process's peak resident memory, and in ``extra`` the number of
+    cones, the bytes of the scaled data (``scaled_data_bytes``) and of the KKT workspace
+    (``kkt_workspace_bytes``)."""
 
     name = "ipm"
 
@@ -324,7 +326,7 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
     nt = data.n_theta
     scale = it.tau if not status.infeasible else 1.0
     xs = it.x / scale
-    theta, gamma = xs[:nt] * data.d_theta, xs[nt:] * data.d_gamma
+    theta, gamma = data.scaling.unscale_primal(xs[:nt], xs[nt:])
     z = it.z / scale
     if status == Status.PRIMAL_INFEASIBLE:
         z = z / max(-float(data.h_flat() @ it.z), 1e-300)
@@ -333,22 +335,23 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
     for i, c0, cnt in data.soc_members:
         d = problem.soc[i].dim
         a, b = data.off[c0], data.off[c0 + cnt]
-        dual_soc[i] = z[mL + a : mL + b].reshape(cnt, d) / data.sig[c0 : c0 + cnt, None]
+        dual_soc[i] = z[mL + a : mL + b].reshape(cnt, d)
     dual_linear: list[np.ndarray] = [np.zeros(b.rows) for b in problem.linear]
     for i, a, cnt in data.lin_members:
-        dual_linear[i] = z[a : a + cnt] / data.row_scale[a : a + cnt]
+        dual_linear[i] = z[a : a + cnt] / data.scaling.row_scale[i]
+    dual_soc = data.scaling.unscale_dual_soc(tuple(dual_soc))
     obj = problem.objective(theta, gamma) if status.ok else float("nan")
-    info = {
-        "iterations": niter,
-        "primal_residual": hist["pres"],
-        "dual_residual": hist["dres"],
-        "relative_gap": hist["gap"],
-        "setup_time_s": t_setup,
-        "cones": data.n_cones,
-        "scaled_data_bytes": data.nbytes,
-        "kkt_workspace_bytes": hist.get("kkt_workspace_bytes", 0),
-        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-    }
+    info = SolverInfo(
+        primal_residual=float(hist["pres"]),
+        dual_residual=float(hist["dres"]),
+        relative_gap=float(hist["gap"]),
+        setup_time_s=t_setup,
+        rows=data.m,
+        cols=data.n,
+        peak_rss_mb=process_peak_rss_mb(),
+        extra={"cones": data.n_cones, "scaled_data_bytes": data.nbytes,
+               "kkt_workspace_bytes": hist.get("kkt_workspace_bytes", 0)},
+    )
     return Solution(
         status=status,
         theta=theta,
@@ -357,7 +360,7 @@ def _solution(problem, data, status, it, niter, hist, t0, t_setup, name) -> Solu
         iterations=niter,
         solve_time_s=time.perf_counter() - t0,
         solver=name,
-        dual_soc=tuple(dual_soc),
+        dual_soc=dual_soc,
         dual_linear=tuple(dual_linear),
         info=info,
     )

@@ -13,9 +13,10 @@ work per cone does not grow with the controller order. A problem with dense SOC 
 problems, anything not from the synthesis) is put in the same form with one block per theta column and a
 single point z = 1.
 
-The diagonal scaling is the one of ``problem.scaling.equilibrate`` (same passes, same formulas), computed
-from the factored rows: with A_k,beta = sum_a |C_a,beta|^2 and B_k,beta = sum_a C_a,beta^2, the column sums
-of squares of cone k are (A_k,beta + Re(B_k,beta z_k^(2 e))) / 2 for exponent e.
+The diagonal scaling is ``problem.scaling.compute_scaling``'s, the one the Clarabel adapter applies
+(computed from the factored rows when the problem has them); here it is applied to this layout: C, h and
+g divided by the cone scales, theta and gamma columns scaled by ``d_theta`` (in ``phi`` / ``from_points``:
+d_theta does not fit the factored form) and ``d_gamma``.
 """
 
 from __future__ import annotations
@@ -26,11 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..problem.cones import ConicProblem
+from ..problem.scaling import Scaling, compute_scaling, factored_rows
 from . import ipm_kernels as kr
-
-
-def _safe(x: np.ndarray) -> np.ndarray:
-    return np.where(x > 0, x, 1.0)
 
 
 @dataclass
@@ -41,8 +39,10 @@ class StructuredData:
     scale ``sig``), ``h_soc``, ``g_soc`` (m_soc,), ``gidx`` (K,) gamma entry or -1. Points ``z`` (P,);
     theta blocks ``b_start``, ``b_len``, ``b_pow``; ``Z`` (P, E) the powers z^e for e = ``e_min`` ..
     Linear rows ``L_theta`` (m_L, n_theta) dense, ``L_gamma`` CSR, ``h_lin``, the first ``m_zero`` of
-    them equalities; ``free`` marks gamma entries in no cone. ``d_theta``, ``d_gamma``, ``sig``,
-    ``row_scale``, ``obj_scale`` map back to the original problem."""
+    them equalities; ``free`` marks gamma entries in no cone. ``scaling`` (``problem.scaling.Scaling``)
+    maps back to the original problem; ``d_theta``, ``d_gamma`` are its arrays, ``sig`` (K,) its cone
+    scales in this layout's order. ``lin_members`` / ``soc_members``: (block index in the problem, first
+    row / cone here, rows / cones) per non-empty block."""
 
     n_theta: int
     n_gamma: int
@@ -67,10 +67,9 @@ class StructuredData:
     free: np.ndarray
     d_theta: np.ndarray
     d_gamma: np.ndarray
-    row_scale: np.ndarray
     lin_members: list
     soc_members: list
-    obj_scale: float
+    scaling: Scaling
 
     def __post_init__(self) -> None:
         self.L_gammaT = sp.csr_matrix(self.L_gamma.T)
@@ -164,7 +163,7 @@ class StructuredData:
 def _factored_blocks(problem: ConicProblem):
     """(theta_blocks, [(z, point, C (K, d, nb))] per SOC block) for the solver's layout."""
     socs = [b for b in problem.soc if b.count]
-    if problem.theta_blocks is not None and all(b.poly is not None for b in socs):
+    if factored_rows(problem):
         return problem.theta_blocks, [(b.poly.z, b.poly.point, b.poly.C) for b in socs]
     nt = problem.n_theta
     one = np.ones(1, complex)
@@ -173,7 +172,8 @@ def _factored_blocks(problem: ConicProblem):
 
 
 def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
-    """Scale ``problem`` like ``equilibrate`` and lay it out for the solver (module docstring)."""
+    """Scale ``problem`` (``problem.scaling.compute_scaling``, as the Clarabel adapter does) and lay it
+    out for the solver (module docstring)."""
     nt, ng = problem.n_theta, problem.n_gamma
     blocks, parts = _factored_blocks(problem)
     socs = [(i, b) for i, b in enumerate(problem.soc) if b.count]
@@ -190,7 +190,6 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
             zs.append(np.asarray(z, complex))
             P += z.size
     zpts = np.concatenate(zs) if zs else np.ones(1, complex)
-    P = zpts.size
     pmax = int((b_pow + b_len - 1).max(initial=0))
     pmin = int(b_pow.min(initial=0))
     e_min, e_max = pmin - pmax, 2 * pmax
@@ -213,23 +212,18 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
     starts = off[:-1]
     has = np.add.reduceat((g_raw != 0).astype(np.int64), starts) > 0 if dims.size else np.zeros(0, bool)
     gidx = np.where(has, gidx, -1)
-    dim_of = dims.astype(float)
+    gsafe = np.where(gidx >= 0, gidx, 0)
 
-    # per-cone sums for the equilibration: A (K, nb) = sum_a |C|^2, B = sum_a C^2, gq = sum_a g^2
-    Kc = dims.size
-    if Kc:
-        A = np.add.reduceat(C.real**2 + C.imag**2, starts, axis=0)
-        B = np.add.reduceat(C * C, starts, axis=0)
-        gq = np.add.reduceat(g_raw**2, starts)
-    else:
-        A, B, gq = np.zeros((0, nb)), np.zeros((0, nb), complex), np.zeros(0)
-    # powers z^(2e) of every block's columns, (P, total columns) arranged by block
-    Z2 = [zpts[:, None] ** (2 * (b_pow[b] + np.arange(b_len[b])))[None, :] for b in range(nb)]
+    scaling = compute_scaling(problem, passes=passes)
+    d_theta, d_gamma = scaling.d_theta, scaling.d_gamma
+    sig = np.concatenate([scaling.cone_scale[i] for i, _ in socs]) if socs else np.ones(0)
+    c = np.concatenate([problem.c_theta * d_theta, problem.c_gamma * d_gamma]) * scaling.objective_scale
 
     lin_order = [i for i, b in enumerate(problem.linear) if b.kind == "zero" and b.rows] + [
         i for i, b in enumerate(problem.linear) if b.kind == "nonneg" and b.rows
     ]
     lin = [problem.linear[i] for i in lin_order]
+    rho = [scaling.row_scale[i] for i in lin_order]
     Lt = [np.asarray(b.G_theta, dtype=float) for b in lin]
     Lg = [sp.csr_matrix(b.G_gamma, dtype=float) for b in lin]
     Lrow = [np.repeat(np.arange(b.rows), np.diff(m.indptr)) for b, m in zip(lin, Lg)]
@@ -237,48 +231,6 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
     def lg_scaled(i):
         """data of diag(1/rho) Lg[i] diag(d_gamma) (same sparsity), without scipy's diagonal products."""
         return Lg[i].data / rho[i][Lrow[i]] * d_gamma[Lg[i].indices]
-    d_theta, d_gamma = np.ones(nt), np.ones(ng)
-    sig = np.ones(Kc)
-    rho = [np.ones(b.rows) for b in lin]
-    gsafe = np.where(gidx >= 0, gidx, 0)
-    for _ in range(passes):
-        # cone sizes: sum_i Q[k, i] d_i^2 / sig^2 / dim
-        d2 = d_theta**2
-        size2 = np.zeros(Kc)
-        for b in range(nb):
-            s, ln = b_start[b], b_len[b]
-            Sb = d2[s : s + ln].sum()
-            Eb = Z2[b] @ d2[s : s + ln]  # (P,)
-            size2 += 0.5 * (A[:, b] * Sb + np.real(B[:, b] * Eb[pt]))
-        dg_k = d_gamma[gsafe] * (gidx >= 0) if ng else np.zeros(Kc)
-        size2 = size2 / sig**2 / dim_of + gq * dg_k**2 / sig**2 / dim_of
-        sig = sig * _safe(np.sqrt(size2))
-        for i in range(len(lin)):
-            rt = Lt[i] * d_theta[None, :] / rho[i][:, None]
-            rg2 = np.bincount(Lrow[i], weights=lg_scaled(i) ** 2, minlength=lin[i].rows)
-            size = np.sqrt(np.sum(rt**2, axis=1) + rg2)
-            rho[i] = rho[i] * _safe(size)
-        col_t, cnt_t, col_g = np.zeros(nt), int(dims.sum()), np.zeros(ng)
-        is2 = 1.0 / sig**2
-        for b in range(nb):
-            s, ln = b_start[b], b_len[b]
-            Bp = np.bincount(pt, weights=B[:, b].real * is2, minlength=P) + 1j * np.bincount(
-                pt, weights=B[:, b].imag * is2, minlength=P)
-            col_t[s : s + ln] += 0.5 * (float(A[:, b] @ is2) + np.real(Bp @ Z2[b])) * d2[s : s + ln]
-        wg = gidx >= 0
-        np.add.at(col_g, gidx[wg], gq[wg] * d_gamma[gidx[wg]] ** 2 / sig[wg] ** 2)
-        for i in range(len(lin)):
-            rt = Lt[i] * d_theta[None, :] / rho[i][:, None]
-            col_t += np.sum(rt**2, axis=0)
-            cnt_t += lin[i].rows
-            col_g += np.bincount(Lg[i].indices, weights=lg_scaled(i) ** 2, minlength=ng)
-        d_theta = d_theta / _safe(np.sqrt(col_t / max(cnt_t, 1)))
-        d_gamma = d_gamma / _safe(np.sqrt(col_g))
-    del A, B
-    c = np.concatenate([problem.c_theta * d_theta, problem.c_gamma * d_gamma])
-    cmax = np.abs(c).max(initial=0.0)
-    obj_scale = 1.0 / cmax if cmax > 0 else 1.0
-    c = c * obj_scale
 
     if lin:
         L_theta = np.vstack([Lt[i] * d_theta[None, :] / rho[i][:, None] for i in range(len(lin))])
@@ -287,10 +239,9 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
              for i in range(len(lin))], format="csr"
         )
         h_lin = np.concatenate([b.h / rho[i] for i, b in enumerate(lin)])
-        row_scale = np.concatenate(rho)
     else:
         L_theta, L_gamma = np.zeros((0, nt)), sp.csr_matrix((0, ng))
-        h_lin, row_scale = np.zeros(0), np.zeros(0)
+        h_lin = np.zeros(0)
     m_zero = sum(b.rows for b in lin if b.kind == "zero")
     lin_members, o = [], 0
     for i, b in zip(lin_order, lin):
@@ -311,6 +262,6 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         n_theta=nt, n_gamma=ng, c=c, off=off, pt=pt, C=C, h_soc=h_soc, g_soc=g_soc, gidx=gidx, sig=sig,
         z=zpts, b_start=b_start, b_len=b_len, b_pow=b_pow, Z=Z, e_min=e_min,
         L_theta=L_theta, L_gamma=L_gamma, h_lin=h_lin, m_zero=m_zero, free=~in_cone,
-        d_theta=d_theta, d_gamma=d_gamma, row_scale=row_scale, lin_members=lin_members,
-        soc_members=soc_members, obj_scale=obj_scale,
+        d_theta=d_theta, d_gamma=d_gamma, lin_members=lin_members,
+        soc_members=soc_members, scaling=scaling,
     )
