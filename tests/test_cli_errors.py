@@ -287,3 +287,40 @@ def test_hdd_bad_spec(tmp_path):
     assert f"{bad}: [design]: unknown key 'solvr'" in msg
     msg = _run(["hdd", "design", "--spec", str(tmp_path / "nope.toml"), "--out", str(out)], out, status=2)
     assert "no such specification file" in msg
+
+
+# ---------------------------------------------------------------------------------------------- unreadable inputs
+def test_files_that_are_not_what_their_suffix_says(files, spec, tmp_path):
+    out = tmp_path / "out"
+    text_mat = tmp_path / "plant.mat"
+    text_mat.write_text("freq_hz,g_re,g_im\n1,2,3\n2,3,4\n")  # was: internal error: IndexError
+    msg = _run(_design([text_mat], spec, out), out, status=2)
+    assert f"{text_mat}: not a readable MAT-file: no MATLAB header, and it looks like a text file" in msg
+    text_npz = tmp_path / "plant.npz"
+    text_npz.write_text("freq_hz,g_re,g_im\n1,2,3\n")
+    msg = _run(_design([text_npz], spec, out), out, status=2)
+    assert f"{text_npz}: not a NumPy .npz archive" in msg
+    binary = tmp_path / "plant.csv"
+    binary.write_bytes(bytes(range(256)))
+    msg = _run(_design([binary], spec, out), out, status=2)
+    assert f"{binary}: not a text file" in msg or f"{binary}: not a UTF-8 text file" in msg
+    folder = tmp_path / "folder.csv"
+    folder.mkdir()
+    msg = _run(_design([files[0], folder], spec, out), out, status=2)
+    assert f"{folder}: is a directory, not a CSV file" in msg
+    assert not out.exists()
+
+
+def test_same_file_twice_at_cli(files, spec, tmp_path):
+    out = tmp_path / "out"
+    msg = _run(_design([files[0], files[1], files[0]], spec, out), out, status=2)
+    assert msg == f"frdsynth: error: {files[0]}: the same file is given twice; each plant's data once"
+
+
+def test_semicolon_csv_at_cli(spec, tmp_path):
+    rows = [r.replace(",", ";") for r in _rows(_plant(2.0, 60))]
+    bad = _write_frd(tmp_path / "eu.csv", None, header="freq_hz;g_re;g_im", rows=rows)
+    out = tmp_path / "out"
+    msg = _run(_design([bad], spec, out), out, status=2)
+    assert msg == (f"frdsynth: error: {bad}, line 2: fields are separated by commas (or tabs); this file seems to "
+                   "use ';' (a European-locale export?)")

@@ -276,3 +276,114 @@ def test_python_objects(tmp_path, frd):
     path.write_bytes(pickle.dumps([1, 2]))
     with pytest.raises(ValidationError, match=r"sys\.pkl: item 1 is a int, not a python-control"):
         read_frd(path)
+
+
+# ------------------------------------------------------------------------------------------- not what the suffix says
+def test_text_or_binary_named_mat(tmp_path):
+    # 20 to 127 bytes without a zero byte up front made scipy index past the end (an IndexError)
+    short = write(tmp_path, "short.mat", "freq_hz,g_re,g_im\n100,1,2\n200,3,4\n")
+    with pytest.raises(ValidationError) as info:
+        read_frd(short, Ts=TS)
+    assert str(info.value) == (f"{short}: not a readable MAT-file: no MATLAB header, and it looks like a text "
+                               "file (a CSV file needs the suffix .csv)")
+    long = write(tmp_path, "long.mat", csv_text(rows=[(100 * k, 1, 2) for k in range(1, 60)]))
+    with pytest.raises(ValidationError, match=r"long\.mat: not a readable MAT-file: no MATLAB header, and it looks"):
+        read_frd(long, Ts=TS)
+    binary = tmp_path / "bin.mat"
+    binary.write_bytes(bytes(range(200, 256)) * 3)
+    with pytest.raises(ValidationError, match=r"bin\.mat: not a readable MAT-file: no MATLAB header \(v5 files"):
+        read_frd(binary, Ts=TS)
+    tiny = tmp_path / "tiny.mat"
+    tiny.write_bytes(b"\x01\x02")
+    with pytest.raises(ValidationError, match=r"tiny\.mat: not a readable MAT-file: 2 bytes, too short"):
+        read_frd(tiny, Ts=TS)
+    # a v7.3 header on a file that is no HDF5 (scipy: NotImplementedError)
+    fake73 = tmp_path / "fake73.mat"
+    fake73.write_bytes(b"MATLAB 7.3 MAT-file".ljust(116, b" ") + b"\0" * 8 + b"\x00\x02IM" + b"\0" * 64)
+    with pytest.raises(ValidationError, match=r"fake73\.mat: not a readable MAT-file \("):
+        read_frd(fake73, Ts=TS)
+
+
+def test_not_an_npz_archive(tmp_path):
+    for name, data in [("text.npz", b"freq_hz,g_re\n1,2\n"), ("noise.npz", bytes(range(256)) * 4)]:
+        path = tmp_path / name
+        path.write_bytes(data)
+        with pytest.raises(ValidationError) as info:
+            read_frd(path, Ts=TS)
+        # (was: "holds object arrays; store names as string arrays")
+        assert str(info.value) == f"{path}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)"
+    npy = tmp_path / "array.npz"
+    with open(npy, "wb") as fh:
+        np.save(fh, np.ones(3))
+    with pytest.raises(ValidationError, match=r"array\.npz: not a NumPy \.npz archive"):
+        read_frd(npy, Ts=TS)
+
+
+def test_binary_named_csv(tmp_path):
+    latin = tmp_path / "latin.csv"
+    latin.write_bytes(b"freq_hz,g_re,g_im\n\xb5\xff\n")
+    with pytest.raises(ValidationError, match=r"latin\.csv: not a UTF-8 text file \(byte 18; a binary file\?\)"):
+        read_frd(latin, Ts=TS)
+    nul = tmp_path / "zeros.csv"
+    nul.write_bytes(b"freq_hz" + bytes(100))
+    with pytest.raises(ValidationError) as info:
+        read_frd(nul, Ts=TS)
+    assert str(info.value) == f"{nul}: not a text file (a NUL byte at character 8; a binary file?)"
+
+
+@pytest.mark.parametrize("name, what", [("d.csv", "CSV file"), ("d.npz", "NumPy .npz archive"),
+                                        ("d.mat", "MAT-file"), ("d.pkl", "pickle")])
+def test_directory_given_as_file(tmp_path, name, what):
+    (tmp_path / name).mkdir()
+    with pytest.raises(ValidationError) as info:
+        read_frd(tmp_path / name, Ts=TS)
+    assert str(info.value) == f"{tmp_path / name}: is a directory, not a {what}"
+
+
+def test_same_file_twice(tmp_path, monkeypatch):
+    paths = write_csv(FRD(2 * np.pi * np.array([100.0, 200.0]), np.ones((1, 1, 2)), TS, ("a",), ("vcm",)), tmp_path)
+    with pytest.raises(ValidationError) as info:
+        read_frd([paths[0], paths[0]], Ts=TS)
+    assert str(info.value) == f"{paths[0]}: the same file is given twice; each plant's data once"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "link.csv").symlink_to(paths[0])
+    for other in ("./a.csv", "link.csv"):
+        with pytest.raises(ValidationError) as info:
+            read_frd([paths[0], other], Ts=TS)
+        assert str(info.value) == (f"{other}: the same file is given twice (as {paths[0]} and {other}); "
+                                   "each plant's data once")
+
+
+def test_semicolon_csv(tmp_path):
+    path = write(tmp_path, "eu.csv", "# exported\nfreq_hz;g_re;g_im\n100;1,5;2\n200;3;4\n")
+    with pytest.raises(ValidationError) as info:
+        read_frd(path, Ts=TS)
+    assert str(info.value) == (f"{path}, line 2: fields are separated by commas (or tabs); this file seems to "
+                               "use ';' (a European-locale export?)")
+
+
+def test_pickle_keeps_the_names_people_gave(tmp_path, frd):
+    import control
+
+    named = [control.frd(frd.response[i][None], frd.omega, dt=TS, inputs=["vcm", "pzt"], name=f"unit {i + 1}")
+             for i in range(2)]
+    path = tmp_path / "named.pkl"
+    path.write_bytes(pickle.dumps(named))
+    got = read_frd(path)
+    assert got.plant_names == ("unit 1", "unit 2") and got.channel_names == ("vcm", "pzt")
+    assert_same(got, frd)
+    # python-control's defaults (sys[k], u[0]) are nobody's names: ours instead
+    path.write_bytes(pickle.dumps(frd.to_control()))
+    got = read_frd(path)
+    assert got.plant_names == ("plant1", "plant2") and got.channel_names == ("u1", "u2")
+    # a named input beside a default one, a named system beside a default one
+    mixed = [control.frd(frd.response[i][None], frd.omega, dt=TS, inputs=["vcm", "u[1]"],
+                         **({"name": "bench"} if i == 0 else {})) for i in range(2)]
+    got = read_frd(mixed)
+    assert got.channel_names == ("vcm", "u2") and got.plant_names == ("bench", "plant2")
+    clash = [control.frd(frd.response[i][None], frd.omega, dt=TS, inputs=["vcm", "pzt"], name="same")
+             for i in range(2)]
+    assert read_frd(clash).plant_names == ("plant1", "plant2")
+    other = [named[0], control.frd(frd.response[1][None], frd.omega, dt=TS, inputs=["vcm", "dms"])]
+    with pytest.raises(ValidationError, match=r"item 2's input labels \(vcm, dms\) differ from item 1's \(vcm, pzt\)"):
+        read_frd(other)

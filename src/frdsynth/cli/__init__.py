@@ -1,7 +1,11 @@
 """The ``frdsynth`` command line. Commands live in one module each; errors become one-line messages.
 
-Exit status: 0 success, 1 failure (infeasible, unstable, verification or solver failure), 2 bad input,
-3 a design that no check failed but that could not be verified on independent evidence (unverified).
+Exit status: 0 success, 1 failure (infeasible, unstable, verification or solver failure), 2 bad input
+(including usage errors: an unknown option, a value out of range), 3 a design that no check failed but
+that could not be verified on independent evidence (unverified).
+
+Every error is one line on stderr, ``frdsynth: error: <message>``; usage errors add
+``(see 'frdsynth <command> --help')``.
 """
 
 from __future__ import annotations
@@ -13,13 +17,96 @@ import click
 
 from ..errors import FrdsynthError, UnverifiedError, ValidationError
 
+_QUIET = "frdsynth.quiet"
+_RESULTS = "frdsynth.results"
+# under --quiet these lines still print (see `say`)
+RESULT_PREFIXES = ("wrote ", "worst: ", "note: ")
+
+
+def say(line: str, *, result: bool | None = None) -> None:
+    """Print one line of a command's output on stdout (flushed at once: progress shows while the work
+    goes on).
+
+    Under the global ``--quiet`` only results print: lines with ``result=True``, or, by default
+    (``result=None``), lines starting with one of ``RESULT_PREFIXES`` (``wrote ...``, ``worst: ...``,
+    ``note: ...``, e.g. an earlier run's outputs set aside) and every line from the first empty line
+    on (a command opens its closing results table with an empty line). ``result=False`` marks a progress
+    line. Outside a command (no click context) every line prints.
+    """
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.meta.get(_QUIET):
+        if result is None:
+            if line == "":
+                ctx.meta[_RESULTS] = True
+            result = ctx.meta.get(_RESULTS, False) or line.startswith(RESULT_PREFIXES)
+        if not result:
+            return
+    click.echo(line)
+    sys.stdout.flush()
+
+
+class IntAtLeast(click.IntRange):
+    """An integer option of at least ``minimum``; anything else is refused with one line such as
+    ``--order must be a positive integer (got 0)``. The range shows in ``--help`` (``x>=1``)."""
+
+    def __init__(self, minimum: int):
+        super().__init__(min=minimum)
+
+    def _wanted(self) -> str:
+        return {0: "a non-negative integer", 1: "a positive integer"}.get(self.min, f"an integer >= {self.min}")
+
+    def convert(self, value, param, ctx):
+        try:
+            return super().convert(value, param, ctx)
+        except click.BadParameter:
+            raise _OptionValueError(f"must be {self._wanted()} (got {value})", ctx=ctx, param=param) from None
+
+
+class _OptionValueError(click.BadParameter):
+    """A bad option value, formatted ``--order must be ...`` (the option's names, then the message)."""
+
+    def format_message(self) -> str:
+        if self.param is None:
+            return self.message
+        names = "/".join(getattr(self.param, "opts", ()) or [self.param.name or "value"])
+        return f"{names} {self.message}"
+
+
+def _command_path(ctx: click.Context | None) -> str:
+    """``frdsynth hdd design``, whatever name the program was started under."""
+    names = []
+    while ctx is not None:
+        names.append(ctx.info_name or "")
+        ctx = ctx.parent
+    return " ".join(["frdsynth", *[n for n in reversed(names[:-1]) if n]])
+
+
+def _usage_exit(exc: click.UsageError):
+    """One line for a usage error: ``frdsynth: error: <message> (see 'frdsynth <command> --help')``."""
+    message = " ".join(exc.format_message().split()).removesuffix(".")
+    click.echo(f"frdsynth: error: {message} (see '{_command_path(exc.ctx)} --help')", err=True)
+    sys.exit(2)
+
 
 class _Group(click.Group):
-    """Turns package errors into one line on stderr and an exit status, never a traceback."""
+    """Turns package errors into one line on stderr and an exit status, never a traceback; usage errors
+    too (click would print the usage, a hint and the message on four lines)."""
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.exceptions.NoArgsIsHelpError:
+            raise  # ``frdsynth`` alone: the help text
+        except click.UsageError as exc:
+            _usage_exit(exc)
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
+        except click.exceptions.NoArgsIsHelpError:
+            raise
+        except click.UsageError as exc:
+            _usage_exit(exc)
         except ValidationError as exc:
             click.echo(f"frdsynth: error: {exc}", err=True)
             sys.exit(2)
@@ -43,9 +130,13 @@ class _Group(click.Group):
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="frdsynth")
-def main() -> None:
+@click.version_option(package_name="frdsynth", message="frdsynth %(version)s")
+@click.option("--quiet", "-q", is_flag=True,
+              help="No progress lines: only results (tables, 'wrote ...' lines) and errors.")
+@click.pass_context
+def main(ctx: click.Context, quiet: bool) -> None:
     """Data-driven robust controller synthesis from frequency response data."""
+    ctx.meta[_QUIET] = quiet
 
 
 @main.group(cls=_Group)
@@ -55,7 +146,7 @@ def hdd() -> None:
 
 def _register() -> None:
     # each module adds its commands to `main` or `hdd`
-    from . import design_commands, export_commands, hdd_commands, report_commands  # noqa: F401
+    from . import analyze_commands, design_commands, export_commands, hdd_commands, report_commands  # noqa: F401
 
 
 _register()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path as FsPath
 
@@ -14,12 +13,11 @@ from ..io.controller_json import save_controller
 from ..io.frd_files import write_npz
 from ..io.jsonutil import write_json
 from ..record import DATA_FILE
-from . import hdd, main
+from . import IntAtLeast, hdd, main, say
 
 
 def _echo(line: str) -> None:
-    click.echo(line)
-    sys.stdout.flush()
+    say(line)
 
 
 STALE = ("controller.json", "controller.unverified.json", "report.html")
@@ -58,7 +56,7 @@ def _write_outputs(out: FsPath, controller, metrics: dict, verification) -> FsPa
 
 def _solver_opts(f):
     f = click.option("--solver", type=click.Choice(["ipm", "clarabel"]), default=None,
-                     help="Conic solver backend [default: the spec's, else ipm].")(f)
+                     help="Conic solver backend (default: ipm; 'frdsynth design': the spec's solver first).")(f)
     f = click.option("--verbose", is_flag=True, help="One line per interior-point iteration.")(f)
     return f
 
@@ -71,17 +69,28 @@ def _settings(verbose: bool):
 
 @hdd.command("design")
 @click.option("--preset", type=click.Choice(["best", "paper"]), default="best", show_default=True,
-              help="best: our design (RRO in the objective, integrator); paper: the paper's specification.")
-@click.option("--order", type=int, default=None, help="Controller order p (default: the preset's, 12).")
-@click.option("--points", type=int, default=300, show_default=True, help="Equally spaced design frequencies.")
-@click.option("--iterations", type=int, default=None, help="Linearised H2 steps (default: the preset's).")
-@click.option("--integrator/--no-integrator", default=None, help="Fixed integrator in Y (default: the preset's).")
-@click.option("--spec", "spec_file", default=None, help="A TOML specification replacing the preset's.")
-@click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
+              help="best: S bounds, RRO in the objective, order 30, 5 H2 steps, no integrator; paper: the "
+                   "paper's specification (S and U_vcm bounds), order 12, 2 H2 steps, no integrator.")
+@click.option("--order", type=IntAtLeast(1), default=None,
+              help="Controller order p (default: the spec file's, else the preset's: best 30, paper 12).")
+@click.option("--points", type=IntAtLeast(10), default=300, show_default=True,
+              help="Equally spaced design frequencies up to 25.2 kHz (plus 20 log-spaced ones below the first).")
+@click.option("--iterations", type=IntAtLeast(0), default=None,
+              help="Linearised H2 steps after the initial design (default: the spec file's, else the "
+                   "preset's: best 5, paper 2).")
+@click.option("--integrator/--no-integrator", default=None,
+              help="Fixed integrator (1 - z^-1) in Y (default: the spec file's, else the preset's: none).")
+@click.option("--spec", "spec_file", default=None,
+              help="A TOML specification replacing the preset's constraints and objective; its [design] "
+                   "table may set order, iterations and integrator.")
+@click.option("--out", "out_dir", default="results", show_default=True,
+              help="Output directory (created if missing).")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
 @_solver_opts
 def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir, report, solver, verbose):
     """Design one controller for the 9 benchmark cases, verify, simulate and write the results."""
+    from ..io.files import check_output_dir
+    check_output_dir(out_dir)
     from ..hdd.design import design, metrics_dict, simulate_example
 
     if order is not None and order < 1:
@@ -122,22 +131,29 @@ def _finish(out: FsPath, path: FsPath, report: bool) -> None:
 
 @main.command("design")
 @click.option("--frd", "frd_files", multiple=True, required=True,
-              help="FRD file(s): CSV (one per plant), .npz, .mat; --frd a.csv b.csv ... or repeated.")
+              help="FRD file(s): CSV (one per plant), .npz, .mat, .pkl (python-control); --frd a.csv b.csv ... "
+                   "or repeated.")
 @click.argument("more_frd", nargs=-1)
 @click.option("--spec", "spec_file", required=True, help="The TOML specification.")
-@click.option("--ts", "Ts", type=float, default=None, help="Sampling time in s (required for CSV).")
-@click.option("--order", type=int, default=None, help="Controller order p (default: the spec's, or 8).")
-@click.option("--iterations", type=int, default=None, help="Linearised H2 steps (default: the spec's, or 2).")
-@click.option("--design-points", type=int, default=None,
-              help="Design on this many of the measured frequencies; verify on all of them.")
+@click.option("--ts", "Ts", type=float, default=None,
+              help="Sampling time in s (required for CSV; checked against the file's own Ts otherwise).")
+@click.option("--order", type=IntAtLeast(1), default=None, help="Controller order p (default: the spec's, else 8).")
+@click.option("--iterations", type=IntAtLeast(0), default=None,
+              help="Linearised H2 steps after the initial design (default: the spec's, else 2).")
+@click.option("--design-points", type=IntAtLeast(10), default=None,
+              help="Design on this many of the measured frequencies (default: the spec's design_points, else "
+                   "a quarter of them, at least 10); verify on all of them.")
 @click.option("--initial", "initial_file", default=None,
               help="Start from this stabilising controller (controller JSON; order at most the design order).")
-@click.option("--out", "out_dir", default="results", show_default=True, help="Output directory.")
+@click.option("--out", "out_dir", default="results", show_default=True,
+              help="Output directory (created if missing).")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
 @_solver_opts
 def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, report,
                solver, verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
+    from ..io.files import check_output_dir
+    check_output_dir(out_dir)
     from ..io.controller_json import load_controller
     from ..workflow import design_from_files
 

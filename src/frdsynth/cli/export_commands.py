@@ -27,8 +27,12 @@ def export(controller: FsPath, target: str, out: FsPath | None, prefix: str) -> 
     """Export the controller file CONTROLLER (frdsynth.controller/1 JSON) for firmware or MATLAB."""
     from .. import export as ex
     from ..io.controller_json import controller_to_dict, load_controller
-    from ..io.files import atomic_write_text
+    from ..io.files import atomic_write_text, check_output_file
 
+    if out is not None:
+        check_output_file(out, "--out")
+    elif target in ("c", "mat"):
+        check_output_file(controller.with_suffix(".mat" if target == "mat" else ".h"), "default output file")
     ctrl = load_controller(controller)
     source = controller.name
     if target in ("json", "sos", "python-control"):

@@ -54,14 +54,19 @@ _controller_opt = click.option(
 
 @hdd.command("simulate")
 @_controller_opt
-@click.option("--rro-file", type=str, default=None, help="The official Data_RRO.txt (default: built-in RRO).")
+@click.option("--rro-file", type=click.Path(), default=None, help="The official Data_RRO.txt (default: built-in RRO).")
 @click.option("--cases", "cases_arg", default=None, help="Cases, e.g. 1,4,9 or 1-3 (default all 9).")
-@click.option("--json", "json_path", default=None, type=str, help="Write the results as JSON.")
-@click.option("--plots", "plots_dir", default=None, type=str, help="Write PNG figures into this directory.")
+@click.option("--json", "json_path", default=None, type=click.Path(), help="Write the results as JSON.")
+@click.option("--plots", "plots_dir", default=None, type=click.Path(), help="Write PNG figures into this directory.")
 def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir):
     """Run the benchmark's exact multi-rate simulation and print 3σ(y_c) and max |y_cp| per case."""
     from ..hdd import load_rro, result_to_json, simulate
+    from ..io.files import check_output_dir, check_output_file
 
+    if json_path:
+        check_output_file(json_path, "--json")
+    if plots_dir:
+        check_output_dir(plots_dir, "--plots")
     cases = parse_cases(cases_arg)
     ctrl = load_controller_option(controller_arg)
     rro = load_rro(rro_file) if rro_file else None
@@ -127,7 +132,7 @@ def _write_plots(out: FsPath, ctrl, sim) -> None:
 @hdd.command("analyze")
 @_controller_opt
 @click.option("--cases", "cases_arg", default=None, help="Cases, e.g. 1,4,9 or 1-3 (default all 9).")
-@click.option("--json", "json_path", default=None, type=str, help="Write the analysis as JSON.")
+@click.option("--json", "json_path", default=None, type=click.Path(), help="Write the analysis as JSON.")
 def analyze_cmd(controller_arg, cases_arg, json_path):
     """Stability (DSA, VCM only), margins, |S| peak and predicted 3σ(y_d) per disturbance, per case.
 
@@ -136,8 +141,11 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
     gain (±dB) and phase (±deg) variations it allows. No prediction for an unstable DSA loop.
     """
     from ..hdd import analyze
+    from ..io.files import check_output_file
     from ..io.jsonutil import write_json
 
+    if json_path:
+        check_output_file(json_path, "--json")
     cases = parse_cases(cases_arg)
     ctrl = load_controller_option(controller_arg)
     res = analyze(ctrl, cases=cases)

@@ -1,7 +1,9 @@
-"""File helpers: atomic writes and reads that fail with one-line messages."""
+"""File helpers: atomic writes, reads that fail with one-line messages, and checks of output paths made
+before any work (:func:`check_output_dir`, :func:`check_output_file`)."""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path as FsPath
@@ -46,3 +48,99 @@ def read_text(path, what: str) -> str:
         raise ValidationError(f"{p}: cannot read {what} ({exc.strerror})") from None
     except UnicodeDecodeError:
         raise ValidationError(f"{p}: not a text file ({what})") from None
+
+
+def _nearest_existing(path: FsPath) -> FsPath:
+    """``path`` or its closest ancestor that exists (the current directory for a relative path)."""
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe(directory: FsPath, *, make_dir: bool) -> None:
+    """Create and remove a temporary file (or, with ``make_dir``, a directory) in ``directory``: the same
+    system calls the writers will make, so that an unwritable place is refused before any work."""
+    if make_dir:
+        os.rmdir(tempfile.mkdtemp(dir=directory, prefix=".frdsynth-probe-"))
+    else:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".frdsynth-probe-")
+        os.close(fd)
+        os.unlink(tmp)
+
+
+def _check_writable_dir(path: FsPath, label: str, *, named: bool) -> FsPath:
+    """The checks of :func:`check_output_dir`; ``label`` starts the messages: it names ``path`` itself
+    (``named``) or a file to be written in it."""
+    if named and path.exists() and not path.is_dir():
+        raise ValidationError(f"{label}: is an existing file, not a directory")
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        raise ValidationError(f"{label}: {base} is a file, not a directory")
+    try:
+        _probe(base, make_dir=base != path)
+    except OSError as exc:
+        doing = "write in" if base == path else "create a directory in"
+        # ENOENT for a directory that exists: a file system that takes no new files (/proc, /sys)
+        why = "it takes no new files" if exc.errno == errno.ENOENT else (exc.strerror or str(exc))
+        raise ValidationError(f"{label}: cannot {doing} {base} ({why})") from None
+    return path
+
+
+def check_output_dir(path, what: str = "--out") -> FsPath:
+    """Refuse an output directory that could not be written, before any work is done.
+
+    ``path`` must be a directory or not exist yet; the closest existing ancestor must be a directory in
+    which a temporary file (when ``path`` exists) or directory (when it is still to be made) can be
+    created. The probe is removed at once: nothing is left behind and ``path`` itself is not created
+    (a run that fails on bad input leaves no empty directory).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    what : str
+        The option or argument it came from, e.g. ``"--out"``, ``"--plots"``: the one-line
+        ``ValidationError`` starts with ``"<what> <path>: "``.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    path = FsPath(path)
+    return _check_writable_dir(path, f"{what} {path}", named=True)
+
+
+def check_output_file(path, what: str) -> FsPath:
+    """Refuse an output file that could not be written, before any work is done: ``path`` must not be a
+    directory, and its directory must pass :func:`check_output_dir` (it may still be missing: the
+    writers create it). Creates nothing; an existing file is left as it is (the writers replace files
+    atomically, which needs a writable directory, not a writable file).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    what : str
+        The option it came from (``"--json"``, ``"--out"``), or a description of a default path
+        (``"output file"``); messages start with ``"<what> <path>: "``.
+    """
+    path = FsPath(path)
+    label = f"{what} {path}"
+    if path.is_dir():
+        raise ValidationError(f"{label}: is a directory, not a file")
+    if path.name in ("", ".", ".."):
+        raise ValidationError(f"{label}: names a directory, not a file")
+    _check_writable_dir(path.parent, label, named=False)
+    return path
+
+
+def check_input_file(path, what: str = "file") -> FsPath:
+    """``path`` as a readable regular file, else a one-line ``ValidationError`` naming it and ``what`` it
+    should have been: missing, a directory, or unreadable."""
+    p = FsPath(path)
+    if not p.exists():
+        raise ValidationError(f"{p}: no such file")
+    if p.is_dir():
+        raise ValidationError(f"{p}: is a directory, not a {what}")
+    if not os.access(p, os.R_OK):
+        raise ValidationError(f"{p}: cannot read {what} (permission denied)")
+    return p

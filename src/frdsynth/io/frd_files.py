@@ -7,7 +7,8 @@ File conventions
 ----------------
 CSV (one file per plant)
     ``#`` starts a comment line; blank lines are skipped. The first other line is the header; fields are
-    separated by commas (or by tabs when the header has no comma). The first column is ``freq_hz``
+    separated by commas (or by tabs when the header has no comma; a header separated by semicolons, as
+    European-locale spreadsheets export, is refused with a message saying so). The first column is ``freq_hz``
     (frequency in Hz, strictly increasing, positive, at most the Nyquist frequency ``1/(2 Ts)``). Every
     further column is ``<channel>_<unit>``, and each channel has exactly one pair of columns:
 
@@ -34,10 +35,14 @@ MATLAB ``.mat``, v5 (``save -v7``) or v7.3 (``save -v7.3``, HDF5)
     ``{real, imag}`` MATLAB writes; v7.3 arrays are stored transposed and read back in MATLAB's order.
 Pickle (``.pkl``, ``.pickle``)
     A python-control ``FrequencyResponseData`` or a list of them (one per plant, one output each).
-    Loading a pickle runs code from the file: read only pickles you trust.
+    Channels are named by the systems' ``input_labels`` (the same for every system), plants by their
+    ``name``; python-control's default labels and names (``u[0]``, ``sys[3]``) are replaced by ours
+    (``u1``, ``plant1``). Loading a pickle runs code from the file: read only pickles you trust.
 
 Several files are stacked as plants; they must have the same frequency grid (to 1e-9 relative) and
-the same channel set (reordered to the first file's order). They are never interpolated.
+the same channel set (reordered to the first file's order). They are never interpolated. A file given
+twice is refused (it would count one unit as two plants). A file that is not of the format its suffix
+names (a text file called ``.mat``, a binary file called ``.csv``, a directory) is a one-line error too.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ import math
 import os
 import pickle
 import re
+import zipfile
 from pathlib import Path as FsPath
 from typing import Callable, Iterable, Sequence
 
@@ -53,6 +59,7 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..frd import FRD
+from .files import check_input_file
 
 __all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write_csv", "write_npz"]
 
@@ -262,6 +269,11 @@ def read_csv(path, *, Ts: float) -> FRD:
         if not stripped or stripped.startswith("#"):
             continue
         if header is None:
+            if ";" in stripped and "," not in stripped and "\t" not in stripped:
+                raise ValidationError(
+                    f"{src}, line {n}: fields are separated by commas (or tabs); this file seems to use ';' "
+                    "(a European-locale export?)"
+                )
             delim = "," if "," in stripped or "\t" not in stripped else "\t"
             header = [h.strip() for h in stripped.split(delim)]
             header_line = n
@@ -353,6 +365,9 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
         Sampling time in s; required when the file has none, checked against the file's otherwise.
     """
     src = str(path)
+    check_input_file(path, "NumPy .npz archive")
+    if not zipfile.is_zipfile(path):
+        raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
@@ -362,7 +377,7 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
         if "pickle" in str(exc):
             raise ValidationError(f"{src}: holds object arrays; store names as string arrays") from None
         raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
-    except (OSError, EOFError) as exc:
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
         raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
@@ -421,13 +436,40 @@ def _mat_response(raw: np.ndarray, n: int, src: str) -> np.ndarray:
     )
 
 
+def _mat_header_problem(path) -> str | None:
+    """Why the file cannot be a MAT-file v4/v5 (scipy's own test indexes past the end of a file of
+    20 to 127 bytes, and of any length it takes text for a version number); None when it may be one."""
+    with open(path, "rb") as fh:
+        head = fh.read(128)
+    if len(head) < 20:
+        return f"{len(head)} bytes, too short for one"
+    if 0 in head[:4]:
+        return None  # v4: no signature, scipy decides
+    if len(head) == 128 and head[126:128] in (b"IM", b"MI"):
+        return None
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:  # binary, or a multi-byte character cut at byte 128
+        text = ""
+    if text and all(c.isprintable() or c in "\r\n\t" for c in text):
+        return "no MATLAB header, and it looks like a text file (a CSV file needs the suffix .csv)"
+    return "no MATLAB header (v5 files start with 'MATLAB 5.0 MAT-file', v7.3 files are HDF5)"
+
+
 def _read_mat_v5(path, src: str) -> dict:
+    import struct
+    import zlib
+
     from scipy import io as sio
     from scipy.io.matlab import MatReadError
 
+    problem = _mat_header_problem(path)
+    if problem:
+        raise ValidationError(f"{src}: not a readable MAT-file: {problem}")
     try:
         return {k: v for k, v in sio.loadmat(path).items() if not k.startswith("__")}
-    except (MatReadError, ValueError, TypeError, OSError) as exc:
+    except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, EOFError, NotImplementedError,
+            struct.error, zlib.error) as exc:
         raise ValidationError(f"{src}: not a readable MAT-file ({exc})") from None
 
 
@@ -478,8 +520,7 @@ def read_mat(path, *, Ts: float | None = None) -> FRD:
     import h5py
 
     src = str(path)
-    if not os.path.exists(path):
-        raise ValidationError(f"{src}: no such file")
+    check_input_file(path, "MAT-file")
     arrays = _read_mat_v73(path, src) if h5py.is_hdf5(path) else _read_mat_v5(path, src)
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
@@ -495,12 +536,12 @@ def read_pickle(path, *, Ts: float | None = None) -> FRD:
     Unpickling runs code from the file; read only files you trust.
     """
     src = str(path)
+    check_input_file(path, "pickle")
     try:
         with open(path, "rb") as fh:
             obj = pickle.load(fh)
-    except FileNotFoundError:
-        raise ValidationError(f"{src}: no such file") from None
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as exc:
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError, IndexError, KeyError,
+            TypeError) as exc:
         raise ValidationError(f"{src}: not a readable pickle ({exc})") from None
     return _from_objects(obj, Ts, src)
 
@@ -516,14 +557,38 @@ def _from_objects(obj, Ts, src: str) -> FRD:
             raise ValidationError(
                 f"{src}: item {n + 1} is a {type(s).__name__}, not a python-control FrequencyResponseData"
             )
-    labels = tuple(getattr(systems[0], "input_labels", ()))
-    # python-control's default labels are u[0], u[1], ...; keep only names a user gave
-    if any(re.fullmatch(r"u\[\d+\]", label) for label in labels):
-        labels = ()
+    labels = _channel_labels(systems[0])
+    for n, s in enumerate(systems[1:], start=2):
+        other = _channel_labels(s)
+        if other != labels:
+            raise ValidationError(
+                f"{src}: item {n}'s input labels ({', '.join(other)}) differ from item 1's ({', '.join(labels)})"
+            )
     try:
-        return FRD.from_control(systems, Ts=Ts, channel_names=labels)
+        return FRD.from_control(systems, Ts=Ts, channel_names=labels, plant_names=_plant_labels(systems))
     except ValidationError as exc:
         raise ValidationError(f"{src}: {exc}") from None
+
+
+def _channel_labels(system) -> tuple[str, ...]:
+    """The channel names of a python-control system: its ``input_labels``, with python-control's
+    default labels ``u[0]``, ``u[1]``, ... (names nobody gave) replaced by our defaults ``u1``, ``u2``."""
+    labels = [str(v) for v in getattr(system, "input_labels", ())]
+    return tuple(f"u{j + 1}" if re.fullmatch(r"u\[\d+\]", v) else v for j, v in enumerate(labels))
+
+
+def _plant_labels(systems) -> tuple[str, ...]:
+    """Plant names from the systems' ``name``: python-control's default names ``sys[3]`` (also as
+    ``sys[3]$copy`` and the like) are nobody's choice and become ``plant1``, ...; () when no system
+    was named, and when the names would repeat (each plant needs its own)."""
+    names = []
+    for s in systems:
+        name = str(getattr(s, "name", "") or "")
+        names.append(None if not name or re.match(r"sys\[\d*\]", name) else name)
+    if all(n is None for n in names):
+        return ()
+    out = tuple(n or f"plant{i + 1}" for i, n in enumerate(names))
+    return out if len(set(out)) == len(out) else ()
 
 
 # ---------------------------------------------------------------------------------------------- entry
@@ -542,14 +607,29 @@ def _format_of(path, fmt: str | None) -> str:
 
 
 def _read_text(path) -> str:
+    check_input_file(path, "CSV file")
     try:
-        return FsPath(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise ValidationError(f"{path}: no such file") from None
+        text = FsPath(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ValidationError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+        raise ValidationError(f"{path}: not a UTF-8 text file (byte {exc.start}; a binary file?)") from None
     except OSError as exc:
         raise ValidationError(f"{path}: cannot read ({exc.strerror})") from None
+    if "\0" in text:
+        raise ValidationError(f"{path}: not a text file (a NUL byte at character {text.index(chr(0)) + 1}; "
+                              "a binary file?)")
+    return text
+
+
+def _refuse_repeats(paths) -> None:
+    """The same file twice (by resolved path: also through another relative path or a symbolic link)
+    would count one unit as two plants."""
+    seen: dict[FsPath, str] = {}
+    for p in paths:
+        key = FsPath(p).resolve()
+        if key in seen:
+            again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
+            raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")
+        seen[key] = str(p)
 
 
 def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
@@ -626,6 +706,7 @@ def read_frd(
     if paths is None:
         frd, src = _from_objects(source, Ts, "python object"), "python object"
     else:
+        _refuse_repeats(paths)
         readers = {"csv": read_csv, "npz": read_npz, "mat": read_mat, "pickle": read_pickle}
         parts = [(str(p), readers[_format_of(p, fmt)](p, Ts=Ts)) for p in paths]
         frd, src = _stack(parts), ", ".join(s for s, _ in parts)

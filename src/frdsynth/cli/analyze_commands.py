@@ -1,0 +1,241 @@
+"""``frdsynth analyze``: a controller on your own measured FRD, plant by plant.
+
+Per plant, on the measured grid itself (nothing interpolated): the margins of the loop with every channel
+acting (:func:`frdsynth.analysis.loop_margins`: crossover, gain and phase margins with their frequencies,
+every crossing, the balanced disk margin, the peak of |S|), and closed-loop stability by the winding
+number of P~ with the plant's own pole count at z = 1 read from its data
+(:func:`frdsynth.verify.winding.stability_check`), for every channel acting and, when there are several,
+for each channel alone (the others failed). A stability status is passed, failed or unverified, with the
+evidence. Margins of a loop that is not known to be stable are printed, but never called stability
+margins.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path as FsPath
+
+import click
+
+from ..analysis import Margins, closed_loop, loop_margins
+from ..controller import Controller
+from ..errors import ValidationError
+from ..frd import FRD
+from ..verify import Check, CheckStatus
+from . import main
+
+FORMAT = "frdsynth.analysis/1"
+# words of the table for a loop's stability status
+_WORD = {CheckStatus.PASSED: "stable", CheckStatus.FAILED: "UNSTABLE", CheckStatus.UNVERIFIED: "unverified"}
+PLOTS = ("loop_bode", "sensitivity", "nyquist")
+# paths checked by the readers and writers (one-line messages of their own); click.Path for shell completion
+_FILE = click.Path()
+
+
+@dataclass(frozen=True)
+class PlantAnalysis:
+    """One plant with the controller: ``margins`` of the loop with every channel acting; ``stability``:
+    one winding-number check per actuator subset of ``subsets`` (every channel, then each alone)."""
+
+    plant: str
+    margins: Margins
+    subsets: tuple[tuple[str, ...], ...]
+    stability: tuple[Check, ...]
+
+    @property
+    def status(self) -> CheckStatus:
+        """Stability of the loop with every channel acting."""
+        return self.stability[0].status
+
+    def as_dict(self) -> dict:
+        """JSON-ready: ``plant``, the :meth:`Margins.as_dict` keys, ``stability`` (subset label ->
+        passed/failed/unverified) and ``margins_are_stability_margins`` (true when the loop with every
+        channel acting is stable, false when it is unstable, None when that is unverified)."""
+        stable = {CheckStatus.PASSED: True, CheckStatus.FAILED: False}.get(self.status)
+        return {
+            "plant": self.plant,
+            **self.margins.as_dict(),
+            "stability": {"+".join(s): c.status.value for s, c in zip(self.subsets, self.stability)},
+            "margins_are_stability_margins": stable,
+        }
+
+
+def match_channels(controller: Controller, frd: FRD) -> tuple[Controller, str | None]:
+    """``controller`` with the data's channel names: matched by name when the sets agree, else by order
+    (then the second value says so); a different number of channels or another Ts is a ValidationError."""
+    if abs(controller.Ts - frd.Ts) > 1e-9 * frd.Ts:
+        raise ValidationError(f"the controller's Ts {controller.Ts:g} s differs from the data's {frd.Ts:g} s")
+    if controller.n_channels != frd.n_channels:
+        raise ValidationError(f"the controller has {controller.n_channels} channel(s) "
+                              f"({', '.join(controller.channel_names)}), the data {frd.n_channels} "
+                              f"({', '.join(frd.channel_names)})")
+    if set(controller.channel_names) == set(frd.channel_names):
+        return controller, None
+    note = (f"note: controller channels ({', '.join(controller.channel_names)}) taken as the data's "
+            f"({', '.join(frd.channel_names)}) in this order")
+    return replace(controller, channel_names=frd.channel_names), note
+
+
+def _subsets(channels: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
+    return (channels,) + (tuple((c,) for c in channels) if len(channels) > 1 else ())
+
+
+def _stability(controller: Controller, frd: FRD, subsets) -> tuple[Check, ...]:
+    """The winding-number check of each subset on ``frd`` (one plant) with its own pole count at z = 1.
+
+    The check works on a parametrisation: the controller of any form (state space per path included)
+    is put into one of its order with a common denominator; the specification holds only what the
+    check reads (a bound that never binds, the pole count)."""
+    from ..parametrization import Parametrization
+    from ..spec import HinfConstraint, Spec, Weight
+    from ..start import theta_of
+    from ..verify import estimate_poles_at_one
+    from ..verify.winding import stability_check
+
+    poles = estimate_poles_at_one(frd)
+    param = Parametrization(max(int(controller.order), 1), frd.channel_names, frd.Ts)
+    theta = theta_of(controller, param)
+    spec = Spec(hinf=(HinfConstraint("S", Weight.bound(1e9)),), poles_at_one=poles.count() or 0)
+    out = []
+    for subset in subsets:
+        check = stability_check(theta, spec, param, frd, tuple(frd.channel_index(c) for c in subset), poles)
+        # nothing was declared here: the check's count is the data's own
+        declared = f" (declared {spec.poles_at_one})"
+        evidence = {k: v for k, v in check.evidence.items() if k != "declared_poles_at_one"}
+        out.append(replace(check, name=f"stability {frd.plant_names[0]} [{'+'.join(subset)}] (winding number)",
+                           detail=check.detail.replace(declared, ""), evidence=evidence))
+    return tuple(out)
+
+
+def analyze_frd(frd: FRD, controller: Controller) -> list[PlantAnalysis]:
+    """Margins and stability of ``controller`` (channels as the data's) with every plant of ``frd``."""
+    cl = closed_loop(frd, controller)
+    subsets = _subsets(frd.channel_names)
+    out = []
+    for i, name in enumerate(frd.plant_names):
+        margins = loop_margins(cl.L[i], frd.omega)
+        out.append(PlantAnalysis(name, margins, subsets, _stability(controller, frd.select(plants=[i]), subsets)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- printing
+def _at(margin: float, freq_hz: float) -> str:
+    """``"57.0 @ 2905"``; ``"∞"`` when there is no crossing."""
+    return "∞" if math.isnan(freq_hz) else f"{margin:.1f} @ {freq_hz:.0f}"
+
+
+def _table(results: list[PlantAnalysis]) -> list[str]:
+    width = max(8, *(len(r.plant) for r in results))
+    subsets = results[0].subsets
+    head = ", ".join("+".join(s) if i == 0 else f"{s[0]} alone" for i, s in enumerate(subsets))
+    header = (f"{'plant':<{width}} {'fc [Hz]':>8} {'PM [deg] @ Hz':>14} {'GM [dB] @ Hz':>14} {'disk α':>6} "
+              f"{'±dB':>5} {'±deg':>5} {'|S|max dB':>9} {'at [Hz]':>8}  closed loop ({head})")
+    lines = [header]
+    for r in results:
+        m = r.margins
+        fc = "none" if math.isnan(m.crossover_hz) else f"{m.crossover_hz:.0f}"
+        words = ", ".join(_WORD[c.status] for c in r.stability)
+        if r.status is CheckStatus.FAILED:
+            words += "; loop unstable: these are no stability margins"
+        elif r.status is CheckStatus.UNVERIFIED:
+            words += "; stability unverified: these may be no stability margins"
+        lines.append(
+            f"{r.plant:<{width}} {fc:>8} {_at(m.phase_margin_deg, m.phase_margin_hz):>14} "
+            f"{_at(m.gain_margin_db, m.gain_margin_hz):>14} {m.disk_margin:>6.3f} {m.disk_gain_margin_db:>5.2f} "
+            f"{m.disk_phase_margin_deg:>5.1f} {m.peak_sensitivity_db:>9.2f} {m.peak_sensitivity_hz:>8.0f}  {words}"
+        )
+    return lines
+
+
+def _crossings(r: PlantAnalysis) -> str:
+    gain = ", ".join(f"{c.freq_hz:.0f} Hz (PM {c.margin:.1f}°)" for c in r.margins.gain_crossings) or "none"
+    phase = ", ".join(f"{c.freq_hz:.0f} Hz (GM {c.margin:.1f} dB)" for c in r.margins.phase_crossings) or "none"
+    return f"{r.plant}: gain crossings {gain}; phase crossings {phase}"
+
+
+def _write_plots(out: FsPath, frd: FRD, controller: Controller, results: list[PlantAnalysis]) -> list[FsPath]:
+    from ..report import figures as F
+
+    cl = closed_loop(frd, controller)
+    labels = [r.plant + ("" if r.status is CheckStatus.PASSED else f" ({_WORD[r.status].lower()} loop)")
+              for r in results]
+    L = dict(zip(labels, cl.L))
+    figures = {
+        "loop_bode": F.fig_loop_bode(frd.freq_hz, L, margins={k: r.margins for k, r in zip(labels, results)},
+                                     title="Open loop L (every channel acting)"),
+        "sensitivity": F.fig_sensitivity(frd.freq_hz, dict(zip(labels, cl.S)), title="Sensitivity |S|"),
+        "nyquist": F.fig_nyquist(L, title="Nyquist plot of L (every channel acting)"),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in PLOTS:
+        for suffix in (".png", ".svg"):
+            F.save_figure(figures[name], out / f"{name}{suffix}")
+            written.append(out / f"{name}{suffix}")
+    return written
+
+
+@main.command("analyze")
+@click.option("--frd", "frd_files", multiple=True, required=True, type=_FILE,
+              help="FRD file(s): CSV (one per plant), .npz, .mat, .pkl (python-control); --frd a.csv b.csv ... "
+                   "or repeated.")
+@click.argument("more_frd", nargs=-1, type=_FILE)
+@click.option("--controller", "controller_file", required=True, type=_FILE,
+              help="The controller: a frdsynth.controller/1 JSON file (any of its forms, any order).")
+@click.option("--ts", "Ts", type=float, default=None,
+              help="Sampling time in s (default for CSV: the controller's; checked against the files' own Ts).")
+@click.option("--json", "json_path", default=None, type=_FILE,
+              help="Write the analysis as JSON (format frdsynth.analysis/1).")
+@click.option("--plots", "plots_dir", default=None, type=click.Path(),
+              help="Write loop_bode, sensitivity and nyquist figures (PNG and SVG) into this directory.")
+def analyze_cmd(frd_files, more_frd, controller_file, Ts, json_path, plots_dir):
+    """Margins, |S| peak and closed-loop stability of a controller on measured FRD, per plant.
+
+    Margins of the loop with every channel acting, on the measured grid: crossover, PM at the gain
+    crossing of smallest |PM| and GM at the phase crossing closest to 0 dB (python-control's
+    stability_margins), each with its frequency; every crossing; the balanced disk margin alpha and the
+    gain (±dB) and phase (±deg) variations it allows; the peak of |S|. Stability: the winding number of
+    P~ with the plant's own pole count at z = 1 from its data, with every channel acting and with each
+    channel alone; stable, UNSTABLE, or unverified when the data cannot decide (the reason is printed).
+    """
+    from ..io.controller_json import load_controller
+    from ..io.files import check_output_dir, check_output_file
+    from ..io.frd_files import read_frd
+    from ..io.jsonutil import write_json
+
+    if json_path:
+        check_output_file(json_path, "--json")
+    if plots_dir:
+        check_output_dir(plots_dir, "--plots")
+    files = [*frd_files, *more_frd]
+    controller = load_controller(controller_file)
+    if Ts is None and any(FsPath(f).suffix.lower() in (".csv", ".txt") for f in files):
+        Ts = controller.Ts
+    frd = read_frd(files if len(files) > 1 else files[0], Ts=Ts)
+    controller, note = match_channels(controller, frd)
+    if note:
+        click.echo(note)
+    results = analyze_frd(frd, controller)
+    for line in _table(results):
+        click.echo(line)
+    for r in results:
+        click.echo(_crossings(r))
+    for r in results:
+        for c in r.stability:
+            click.echo(f"check: {c.status.word:<10s} {c.name}: {c.detail}")
+    if json_path:
+        write_json(json_path, {
+            "format": FORMAT,
+            "controller": str(controller_file),
+            "frd": [str(f) for f in files],
+            "Ts": frd.Ts,
+            "channels": list(frd.channel_names),
+            "plants": [r.as_dict() for r in results],
+            "stability": [{"plant": r.plant, "channels": list(s), **c.as_dict()}
+                          for r in results for s, c in zip(r.subsets, r.stability)],
+        })
+        click.echo(f"wrote {json_path}")
+    if plots_dir:
+        written = _write_plots(FsPath(plots_dir), frd, controller, results)
+        click.echo(f"wrote {len(written)} figures to {plots_dir} ({', '.join(p.name for p in written)})")
