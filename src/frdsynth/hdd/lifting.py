@@ -100,8 +100,17 @@ class LiftedPath:
             N[m] = (Cp @ su).ravel()
         return cls(fm, Apf, Bpf, Cp, As, Bs, C, M, N)
 
-    def freq_response(self, omega) -> np.ndarray:
-        """C_s (zI - A_s)^-1 B_s at z = exp(j omega TS), shape (N,); ``omega`` (rad/s, > 0).
+    def filter_states(self, z: np.ndarray) -> np.ndarray:
+        """(z I - A_f)^-1 B_f of the filter part of the slow model at the points ``z``, (nf, N): it depends
+        on the filter only, so the cases that share it can share this."""
+        nf = self.n_filter
+        lam, V = np.linalg.eig(self.As[:nf, :nf])
+        vb = np.linalg.solve(V, self.Bs[:nf, 0])
+        return V @ (vb[:, None] / (z[None, :] - lam[:, None]))
+
+    def freq_response(self, omega, *, xf: np.ndarray | None = None) -> np.ndarray:
+        """C_s (zI - A_s)^-1 B_s at z = exp(j omega TS), shape (N,); ``omega`` (rad/s, > 0); ``xf``: the
+        filter states :meth:`filter_states` at these points, when already known.
 
         Exploits the structure: A_s is block lower-triangular (filter, plant), the filter part is
         diagonalisable, the plant part is block-diagonal 2x2 (so the VCM's Jordan block at z = 1 is
@@ -110,10 +119,8 @@ class LiftedPath:
         omega = np.asarray(omega, dtype=float).ravel()
         z = np.exp(1j * omega * P.TS)
         nf = self.n_filter
-        Af2 = self.As[:nf, :nf]
-        lam, V = np.linalg.eig(Af2)
-        vb = np.linalg.solve(V, self.Bs[:nf, 0])
-        xf = V @ (vb[:, None] / (z[None, :] - lam[:, None]))  # (nf, N)
+        if xf is None:
+            xf = self.filter_states(z)
         r = self.Bs[nf:, :] + self.As[nf:, :nf] @ xf  # (npl, N)
         Ap2 = self.As[nf:, nf:]
         cp = self.Cs[0, nf:]
@@ -169,7 +176,10 @@ def benchmark_frd(omega, cases=None) -> FRD:
     cs = resolve_cases(cases)
     omega = np.asarray(omega, dtype=float)
     resp = np.empty((len(cs), 2, omega.size), dtype=complex)
+    z = np.exp(1j * omega.ravel() * P.TS)
+    # every case's path j has the same multi-rate filter F_m, so the filter states are computed once
+    xf = [lifted_paths(cs[0])[j].filter_states(z) for j in range(2)] if cs else []
     for i, c in enumerate(cs):
         for j, path in enumerate(lifted_paths(c)):
-            resp[i, j] = path.freq_response(omega)
+            resp[i, j] = path.freq_response(omega, xf=xf[j])
     return FRD(omega, resp, P.TS, tuple(c.name for c in cs), CHANNELS)
