@@ -144,7 +144,10 @@ def design(
     d = pipeline_design(benchmark_source(omega), spec, param, spectra=disturbance_spectra, design_omega=omega,
                         iterations=iterations, solver=solver, settings=settings, progress=say,
                         settings_extra={"preset": pre.name, "points": points})
-    dsa, vcm = ([r < 1.0 for r in radii] for radii in pole_radii(d.controller))
+    # the eigenvalue checks of the verification hold the pole radii per case (DSA, then VCM only)
+    radii = [c.evidence["pole_radius"] for c in d.verification.checks
+             if c.evidence.get("evidence") == "state-space model"]
+    dsa, vcm = ([r < 1.0 for r in rr] for rr in radii)
     sim = None
     analysis = []
     t_sim = 0.0
