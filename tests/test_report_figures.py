@@ -1,27 +1,127 @@
+"""The report's figures: every text at least 9 pt, long legends below the axes, phases unwrapped and
+their axes scaled to the data, the Nyquist plot's reference curves."""
+
+from __future__ import annotations
+
 import numpy as np
+import pytest
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 from frdsynth.analysis import closed_loop, margins
 from frdsynth.hdd import benchmark_frd, design_grid, example_controller
 from frdsynth.report import figures as F
 
 
-def test_figures(tmp_path):
-    frd = benchmark_frd(design_grid(300), [1, 2])
+@pytest.fixture(scope="module")
+def loops():
+    frd = benchmark_frd(design_grid(300), [1, 2, 3])
     cl = closed_loop(frd, example_controller())
-    names = list(frd.plant_names)
-    figs = [
-        F.fig_plant_bode(frd),
-        F.fig_spectra(frd.freq_hz, {"a": np.abs(cl.S[0])}),
-        F.fig_time_traces(np.arange(10.0), {"y_c": np.ones(10), "y_cp": np.ones(10)}, limits={"y_cp": 50}),
-        F.fig_case_bars([1, 2], [13.0, 14.0], [14.0, 15.0], reference=([13.1, 14.1], [14.1, 15.1])),
-        F.fig_open_loop_bode(frd.freq_hz, dict(zip(names, cl.L)), margins=dict(zip(names, margins(cl)))),
-        F.fig_loop_bode(frd.freq_hz, dict(zip(names, cl.L)), margins=dict(zip(names, margins(cl)))),
-        F.fig_sensitivity(frd.freq_hz, dict(zip(names, cl.S)), inverse_weight=2 * np.ones(300)),
-    ]
-    legend = [t.get_text() for t in figs[5].axes[0].get_legend().get_texts()]
-    assert all(" Hz, GM " in t and "disk α" in t for t in legend)
-    for i, fig in enumerate(figs):
+    return frd, cl, list(frd.plant_names)
+
+
+@pytest.fixture(scope="module")
+def figures(loops):
+    frd, cl, names = loops
+    f = frd.freq_hz
+    L = dict(zip(names, cl.L))
+    m = dict(zip(names, margins(cl)))
+    t = np.linspace(0.1, 0.2, 6000)
+    bound = (f, np.full(f.size, 6.0))
+    panels = [("|S|", "|S| [dB]", dict(zip(names, cl.S)), [("S ≤ 6 dB", *bound)]),
+              ("|T|", "|T| [dB]", dict(zip(names, cl.T)), []),
+              ("|U_vcm|", "|U_vcm| [dB]", dict(zip(names, cl.U[:, 0])), [("U bound", f, np.full(f.size, 30.0))])]
+    return {
+        "plant_bode": F.fig_plant_bode(frd),
+        "spectra": F.fig_spectra(f, {f"s{i}": np.abs(cl.S[0]) * (i + 1) for i in range(5)}),
+        "time_traces": F.fig_time_traces(np.arange(10.0), {"y_c": np.ones(10), "y_cp": np.ones(10)},
+                                         limits={"y_cp": 50}),
+        "case_bars": F.fig_case_bars([1, 2], [13.0, 14.0], [14.0, 15.0], reference=([13.1, 14.1], [14.1, 15.1])),
+        "loop_bode": F.fig_loop_bode(f, L, margins=m),
+        "open_loop_bode": F.fig_open_loop_bode(f, L),
+        "controller_bode": F.fig_controller_bode(f, dict(zip(frd.channel_names, cl.U[0] / cl.S[0]))),
+        "nyquist": F.fig_nyquist(L, s_bound_db=6.0),
+        "sensitivity": F.fig_sensitivity(f, dict(zip(names, cl.S)), inverse_weight=2 * np.ones(f.size)),
+        "closed_loop_maps": F.fig_closed_loop_maps(f, panels, title="maps"),
+        "score_comparison": F.fig_score_comparison([1, 2], {"a": ([9.0, 9.1], [15.0, 14.0]),
+                                                            "b": ([13.0, 13.1], [14.0, 14.5])}),
+        "position_traces": F.fig_position_traces(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
+                                                 track_pitch_nm=52.7),
+        "iterations": F.fig_iterations([3.0, 2.0, 1.5], bounds=[np.nan, 2.1, 1.6]),
+        "case_envelopes": F.fig_case_envelopes(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
+                                               subtitles={"case 1": "case 1\n3σ 9 %"}),
+    }
+
+
+def test_figures_render(figures, tmp_path):
+    for name, fig in figures.items():
         assert isinstance(fig, Figure)
-        F.save_figure(fig, tmp_path / f"f{i}.png")
-        assert (tmp_path / f"f{i}.png").stat().st_size > 1000
+        F.save_figure(fig, tmp_path / f"{name}.png")
+        assert (tmp_path / f"{name}.png").stat().st_size > 1000, name
+
+
+def test_every_text_is_at_least_9_pt(figures):
+    for name, fig in figures.items():
+        fig.draw_without_rendering()  # creates the tick labels
+        texts = [t for t in fig.findobj(Text) if t.get_text().strip() and t.get_visible()]
+        assert texts, name
+        small = [(t.get_text(), t.get_fontsize()) for t in texts if t.get_fontsize() < F.MIN_FONT_PT]
+        assert not small, (name, small)
+        for legend in fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]:
+            assert all(t.get_fontsize() >= 9 for t in legend.get_texts()), name
+
+
+def test_long_legends_sit_below_the_axes(figures):
+    for name in ("loop_bode", "nyquist", "closed_loop_maps", "plant_bode", "sensitivity", "position_traces",
+                 "controller_bode", "score_comparison", "case_envelopes"):
+        fig = figures[name]
+        assert len(fig.legends) == 1, name
+        assert not any(ax.get_legend() for ax in fig.axes), name
+        fig.draw_without_rendering()
+        legend_top = fig.legends[0].get_window_extent().y1
+        plot_bottom = min(ax.get_window_extent().y0 for ax in fig.axes if ax.get_visible())
+        assert legend_top <= plot_bottom, name
+
+
+def test_loop_bode_phase_is_unwrapped_and_scaled_to_the_data(figures, loops):
+    _, _, names = loops
+    fig = figures["loop_bode"]
+    _, ax_p = fig.axes
+    curves = [ln for ln in ax_p.get_lines() if len(ln.get_ydata()) > 2]
+    assert len(curves) == len(names)
+    lo, hi = ax_p.get_ylim()
+    for ln in curves:
+        assert np.max(np.abs(np.diff(ln.get_ydata()))) < 180  # no wrapping spike
+    span = max(np.ptp(ln.get_ydata()) for ln in curves)
+    assert hi - lo < span + 200  # no reference line far outside the data stretches the axis
+    levels = [ln.get_ydata()[0] for ln in ax_p.get_lines() if len(ln.get_ydata()) == 2
+              and ln.get_ydata()[0] == ln.get_ydata()[1] and ln.get_xdata()[0] == 0]
+    assert levels and all(lo <= v <= hi and (v + 180) % 360 == 0 for v in levels)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()][:len(names)]
+    assert all(" Hz, GM " in t and "disk α" in t for t in legend)
+
+
+def test_phase_anchor():
+    f = np.geomspace(1, 1000, 400)
+    H = np.exp(-1j * (np.pi + 2 * np.pi * f / 200))  # -180 deg falling 360 deg per 200 Hz
+    ph = F.unwrapped_phase_deg(H, f, at_hz=130.0)
+    assert -360 < np.interp(130.0, f, ph) <= 0
+    assert np.max(np.abs(np.diff(ph))) < 180
+    assert -180 < F.unwrapped_phase_deg(H, f, lowest=-180.0)[0] <= 180
+
+
+def test_nyquist_reference_curves_and_views(figures):
+    fig = figures["nyquist"]
+    ax_z, ax_c = fig.axes
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "critical point −1" in labels and "unit circle |L| = 1" in labels
+    assert "|S| ≤ 6.0 dB: |1 + L| ≥ 0.50" in labels
+    x0, x1 = ax_z.get_xlim()
+    y0, y1 = ax_z.get_ylim()
+    assert x0 <= -2 and x1 >= 1 and y0 <= -1.5 and y1 >= 1.5 and x1 - x0 <= 5  # around the unit circle
+    # the compressed view keeps -1 and the unit circle in place and shows the whole curve
+    assert np.isclose(F.log_radius(np.array([-1.0]))[0], -1.0)
+    assert np.isclose(abs(F.log_radius(np.array([1j]))[0]), 1.0)
+    curve = next(ln for ln in ax_c.get_lines() if len(ln.get_xdata()) > 100)
+    cx0, cx1 = ax_c.get_xlim()
+    assert cx0 <= np.min(curve.get_xdata()) and np.max(curve.get_xdata()) <= cx1

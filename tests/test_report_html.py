@@ -1,186 +1,271 @@
-"""The HTML design report and ``frdsynth report DIR``, on a design directory holding the benchmark's
-example controllers and a metrics.json of the shape ``frdsynth hdd design`` writes."""
+"""The HTML design report and ``frdsynth report DIR`` on design directories made by the real commands: the
+paper preset of the benchmark (60 points, 1 H2 step) and a measured-data design of examples/flexible_stage
+(120 design points, 1 H2 step)."""
 
 from __future__ import annotations
 
-import functools
+import html as htmllib
 import json
 import re
+import shutil
 import subprocess
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from frdsynth.cli import main
-from frdsynth.hdd import analyze, example_controller, result_to_json, simulate
-from frdsynth.io.controller_json import save_controller
+from frdsynth.errors import ValidationError
 from frdsynth.report.html import render_report
 
 CHROMIUM = Path("/usr/bin/chromium")
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flexible_stage"
+GENERIC = ("summary", "verification", "margins", "open-loop", "nyquist", "closed-loop", "controller", "design")
+BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum")
 
 
-def _bound(name, map_name, actuators, freq_hz, bound_db, channel=None):
-    return {"name": name, "map": map_name, "channel": channel, "actuators": actuators,
-            "freq_hz": list(map(float, freq_hz)), "bound_db": list(map(float, bound_db))}
-
-
-def write_design_dir(d: Path, *, verification_passed: bool = True) -> Path:
-    """A design directory: controller.json (example controllers) and a realistic metrics.json; after a
-    failed verification the controller is controller.unverified.json, as ``hdd design`` writes it."""
-    name = "controller.json" if verification_passed else "controller.unverified.json"
-    save_controller(example_controller(), d / name)
-    (d / "metrics.json").write_text(_metrics_json(verification_passed))
-    return d
-
-
-@functools.lru_cache(maxsize=2)
-def _metrics_json(verification_passed: bool) -> str:
-    K = example_controller()
-    sim = result_to_json(simulate(K))
-    f = np.logspace(1, np.log10(25200), 200)
-    s = 1j * f / 1500.0
-    s_bound = 20 * np.log10(np.abs(2.0 * s / (1 + s)))  # 6 dB peak bound, +20 dB/dec below 1.5 kHz
-    u_bound = 20 * np.log10(np.abs(30.0 * (1 + 1j * f / 3000.0) / (1 + 1j * f / 8000.0)))
-    example = result_to_json(simulate(K, cases=[1, 9]))
-    metrics = {
-        **sim,
-        "stable_dsa": [True] * 9,
-        "stable_vcm_only": [False] * 9,
-        "objective_history": [3.1e-2, 1.2e-2, 1.15e-2],
-        "timing_s": {"total": 41.3, "solve": 35.2, "assemble": 4.1, "simulate": 1.4},
-        "settings": {"preset": "best", "order": 14, "points": 300, "iterations": 2, "solver": "clarabel",
-                     "fixed_integrator": False},
-        "iterations": [
-            {"index": i, "kind": "initial" if i == 0 else "h2", "objective": obj, "bound": obj * 0.98,
-             "ipm_iterations": 22 + i, "solve_time_s": 11.0 + i, "cones": 5400,
-             "groups": [{"name": "Hinf S", "worst": 0.97, "limit": 1.0}]}
-            for i, obj in enumerate([3.1e-2, 1.2e-2, 1.15e-2])
-        ],
-        "hinf_bounds": [
-            _bound("Hinf S VCM only", "S", ["vcm"], f, s_bound + 2.0),
-            _bound("Hinf S", "S", None, f, s_bound),
-            _bound("Hinf U_vcm", "U", None, f, u_bound, channel="vcm"),
-        ],
-        "analysis": [a.as_dict() for a in analyze(K, n_points=2000)],
-        "verification": {"passed": verification_passed, "checks": [
-            {"name": "stability DSA (9 cases)", "passed": True, "detail": "max pole radius 0.9991"},
-            {"name": "Hinf S on 20000 points", "passed": verification_passed,
-             "detail": "worst |S W| 0.998" if verification_passed else "worst |S W| 1.07 at 11.9 kHz"},
-        ]},
-        "example": {"cases": example["cases"], "worst": example["worst"]},
-    }
-    return json.dumps(metrics, indent=1)
+def _run(args) -> None:
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 0, res.output
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
-    d = write_design_dir(tmp_path_factory.mktemp("design"))
+def paper(tmp_path_factory):
+    d = tmp_path_factory.mktemp("paper")
+    _run(["hdd", "design", "--preset", "paper", "--points", "60", "--iterations", "1", "--no-report", "--out", str(d)])
     path = render_report(d)
-    return d, path, path.read_text(encoding="utf-8")
+    return d, path.read_text(encoding="utf-8")
 
 
-def test_report_written_atomically(rendered):
-    d, path, _ = rendered
-    assert path == d / "report.html"
-    assert sorted(p.name for p in d.iterdir()) == ["controller.json", "metrics.json", "report.html"]
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory):
+    d = tmp_path_factory.mktemp("measured")
+    _run(["design", "--frd", *map(str, sorted(EXAMPLE.glob("unit*.csv"))), "--spec", str(EXAMPLE / "spec.toml"),
+          "--ts", "1e-4", "--design-points", "120", "--iterations", "1", "--no-report", "--out", str(d)])
+    path = render_report(d)
+    return d, path.read_text(encoding="utf-8")
 
 
-def test_report_sections_and_figures(rendered):
-    _, _, html = rendered
-    for heading in ("Summary", "Verification", "Per-case results", "Scores against the references",
-                    "Closed-loop sensitivity S", "Disturbance to VCM input U_vcm", "Open loop L = G K",
-                    "Time traces", "Amplitude spectrum of y_c", "Design settings and iterations"):
-        assert f"<h2>{heading}</h2>" in html
-    assert html.count("<img") == 8
-    assert html.count('src="data:image/png;base64,') == 8
-    assert "frdsynth 0." in html and "IEEJ dual-stage HDD" in html
-    case_table = html.split('id="cases"')[1].split("</table>")[0]
-    assert case_table.count("<tr") == 1 + 9 + 1  # header, 9 cases, worst
-    assert 'class=worst' in case_table
-    assert "Verification passed" in html
-    assert "FAILED" not in html.split('id="verification"')[1].split("</section>")[0]
-    assert "reproduces metrics.json" in html
+def _record(d: Path) -> dict:
+    return json.loads((d / "metrics.json").read_text(encoding="utf-8"))
 
 
-def test_report_is_self_contained(rendered):
-    _, _, html = rendered
-    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//)""", html, re.I)
-    assert "https://" not in html and "http://" not in html
-    assert "<script" not in html and "<link" not in html
+def _section(page: str, sid: str) -> str:
+    return page.split(f'<section id="{sid}">', 1)[1].split("</section>", 1)[0]
 
 
-def test_minimal_metrics_and_an_unstable_case(tmp_path):
-    # doubling the PZT gain of the example controllers destabilises case 4 (only)
-    from frdsynth.controller import Controller
-    from frdsynth.hdd import params as P
-
-    K = Controller.from_zpk([(P.CDV_ZEROS, P.CDV_POLES, P.CDV_GAIN),
-                             (P.CDP_ZEROS, P.CDP_POLES, 2.2 * P.CDP_GAIN)], P.TS, ("vcm", "pzt"))
-    save_controller(K, tmp_path / "controller.json")
-    (tmp_path / "metrics.json").write_text("{}")
-    html = render_report(tmp_path, n_freq=300).read_text(encoding="utf-8")
-    assert "UNSTABLE dual-stage loop in case(s) 4" in html
-    assert "holds no verification" in html and "holds no design settings" in html
-    row4 = html.split('id="cases"')[1].split("<tr>")[5]
-    assert row4.startswith("<td class=l>4</td>") and "—" in row4 and "UNSTABLE" in row4
-    assert "example controllers (SPEC §9)" in html
-    assert html.count("<img") == 7  # no objective history
+def _text(cell: str) -> str:
+    return " ".join(htmllib.unescape(re.sub(r"<[^>]+>", " ", cell)).split())
 
 
-def test_malformed_metrics(tmp_path):
-    from frdsynth.errors import ValidationError
-
-    save_controller(example_controller(), tmp_path / "controller.json")
-    (tmp_path / "metrics.json").write_text("[1, 2]")
-    with pytest.raises(ValidationError, match="metrics.json: expected a JSON object"):
-        render_report(tmp_path)
-    (tmp_path / "metrics.json").write_text("{")
-    with pytest.raises(ValidationError, match="metrics.json: not valid JSON"):
-        render_report(tmp_path)
+def _rows(fragment: str) -> list[list[str]]:
+    """The body rows of the first table of ``fragment`` as lists of cell texts (tags stripped)."""
+    body = fragment.split("<tbody>", 1)[1].split("</tbody>", 1)[0]
+    return [[_text(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", row, re.DOTALL)]
+            for row in re.findall(r"<tr[^>]*>(.*?)</tr>", body, re.DOTALL)]
 
 
-@pytest.mark.skipif(not CHROMIUM.exists(),
-                    reason="headless screenshot needs /usr/bin/chromium (apt-get install -y chromium)")
-def test_report_screenshot_is_not_blank(rendered, tmp_path):
-    import matplotlib.image as mpimg
-
-    _, path, _ = rendered
-    png = tmp_path / "report.png"
-    profile = tempfile.mkdtemp(dir=tmp_path)
-    cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={profile}", f"--screenshot={png}", "--window-size=1400,5000",
-           f"file://{path}"]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
-    assert png.stat().st_size > 100_000
-    img = mpimg.imread(png)
-    assert img.shape[0] == 5000 and img.shape[1] == 1400
-    gray = img[..., :3].mean(axis=2)
-    assert gray.std() > 0.05
-    # figures fill the page: most 100-pixel bands below the title are not blank
-    bands = [gray[y:y + 100].std() > 0.02 for y in range(0, 5000, 100)]
-    assert sum(bands) > 35
+def _close(cell: str, value: float | None, decimals: int) -> bool:
+    """The number at the start of ``cell`` is ``value`` rounded to ``decimals`` (None: "—" or "∞")."""
+    if value is None:
+        return cell.startswith(("—", "∞", "none"))
+    return abs(float(cell.split()[0]) - value) <= 0.51 * 10 ** -decimals
 
 
-def test_cli_report_shows_a_failed_check(tmp_path):
-    d = write_design_dir(tmp_path, verification_passed=False)
-    res = CliRunner().invoke(main, ["report", str(d), "--points", "300"])
+# ---------------------------------------------------------------- content
+
+
+def test_benchmark_report_sections(paper):
+    d, page = paper
+    assert (d / "report.html").is_file()
+    for sid in GENERIC + BENCHMARK:
+        assert f'<section id="{sid}">' in page, sid
+    # Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, history
+    assert page.count('src="data:image/png;base64,') == 10
+    assert "IEEJ dual-stage HDD benchmark" in page
+    assert "<h3>vcm only</h3>" in page and "<h3>all actuators (vcm + pzt)</h3>" in page
+    ext = _record(d)["extensions"]["benchmark"]
+    rows = _rows(_section(page, "cases"))
+    assert len(rows) == 9 + 1 and rows[-1][0] == "worst"
+    for row, c in zip(rows, ext["cases"]):
+        assert row[0] == str(c["case"])
+        assert _close(row[3], c["three_sigma_pct"], 2) and _close(row[4], c["max_abs_ycp_nm"], 2)
+    assert "reproduces the record's per-case scores" in page
+
+
+def test_measured_report_sections(measured):
+    d, page = measured
+    for sid in GENERIC:
+        assert f'<section id="{sid}">' in page, sid
+    for sid in BENCHMARK:
+        assert f'<section id="{sid}">' not in page, sid
+    assert page.count('src="data:image/png;base64,') == 5  # Bode of L, Nyquist, closed loop, K, history
+    rec = _record(d)
+    assert f"on the {rec['source']['points']} measured points" in page
+    assert "frd.npz" in _section(page, "summary")
+    # the report's grid is the verification grid: the recomputed margins are the record's
+    assert "reproduce the record's margins" in _section(page, "margins")
+    assert "|1 + L| = 0.50 of the spec's tightest constant bound |S| ≤ 6.0 dB" in htmllib.unescape(_section(page, "nyquist"))
+
+
+@pytest.mark.parametrize("which", ["paper", "measured"])
+def test_verification_table_lists_each_check(which, request):
+    d, page = request.getfixturevalue(which)
+    rec = _record(d)
+    section = _section(page, "verification")
+    rows = _rows(section)
+    checks = rec["verification"]["checks"]
+    assert [r[0] for r in rows] == [c["name"] for c in checks]
+    for row, c in zip(rows, checks):
+        assert row[1] == {"passed": "passed", "failed": "FAILED", "unverified": "UNVERIFIED"}[c["status"]]
+        ev = c["evidence"]
+        if "points" in ev:
+            assert f"points: {ev['points']}" in row[3]
+        if "independent_points" in ev:
+            assert f"independent points: {ev['independent_points']}" in row[3]
+        if "pole_count_used" in ev:
+            assert f"pole count used: {ev['pole_count_used']}" in row[3]
+    assert section.count('<span class="passed">passed</span>') == len(checks) + 1  # and the overall status
+    assert '<div class="banner ok">VERIFIED' in page
+
+
+@pytest.mark.parametrize("which", ["paper", "measured"])
+def test_margins_table_matches_the_record(which, request):
+    d, page = request.getfixturevalue(which)
+    rec = _record(d)
+    rows = _rows(_section(page, "margins"))
+    assert [r[0] for r in rows] == [p["plant"] for p in rec["plants"]] + ["worst"]
+    for row, p in zip(rows, rec["plants"]):
+        assert _close(row[1], p["crossover_hz"], 0)
+        assert _close(row[2], p["gain_margin_db"], 2) and row[2].endswith(f"@ {p['gain_margin_hz']:.0f}")
+        assert _close(row[3], p["phase_margin_deg"], 1) and row[3].endswith(f"@ {p['phase_margin_hz']:.0f}")
+        assert _close(row[4], p["disk_margin"], 3)
+        assert f"±{p['disk_gain_margin_db']:.2f} dB" in row[4] and f"±{p['disk_phase_margin_deg']:.1f}°" in row[4]
+        assert _close(row[5], p["peak_sensitivity_db"], 2) and row[5].endswith(f"@ {p['peak_sensitivity_hz']:.0f}")
+    worst = rows[-1]
+    assert _close(worst[1], min(p["crossover_hz"] for p in rec["plants"]), 0)
+    assert _close(worst[4], min(p["disk_margin"] for p in rec["plants"]), 3)
+    assert _close(worst[5], max(p["peak_sensitivity_db"] for p in rec["plants"]), 2)
+    # every crossing is listed
+    details = _section(page, "margins").split("<details>", 1)[1]
+    n = sum(len(p["phase_crossings"]) + len(p["gain_crossings"]) for p in rec["plants"])
+    assert details.count(" Hz: PM ") + details.count(" Hz: GM ") == n
+
+
+@pytest.mark.parametrize("which", ["paper", "measured"])
+def test_summary_lists_the_worst_level_per_constraint(which, request):
+    d, page = request.getfixturevalue(which)
+    rec = _record(d)
+    rows = _rows(_section(page, "summary"))
+    assert [r[0] for r in rows] == [c["name"] for c in rec["spec"]["hinf"]]
+    for row, c in zip(rows, rec["spec"]["hinf"]):
+        worst = max(rec["plants"], key=lambda p: p["hinf"][c["name"]]["level"])  # the first on a tie
+        assert _close(row[4], worst["hinf"][c["name"]]["level"], 4)
+        assert row[6] == worst["plant"] and row[8] == "passed"
+
+
+@pytest.mark.parametrize("which", ["paper", "measured"])
+def test_report_is_self_contained(which, request):
+    _, page = request.getfixturevalue(which)
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//|file:)""", page, re.IGNORECASE)
+    assert "https://" not in page and "http://" not in page
+    assert "<script" not in page and "<link" not in page
+    assert all(h.startswith("#") for h in re.findall(r'href="([^"]*)"', page))
+
+
+# ---------------------------------------------------------------- designs that are not verified
+
+
+def _not_verified(src: Path, dst: Path, status: str) -> Path:
+    """``src`` as the design command leaves a design whose verification failed (``status`` "failed") or
+    could not decide ("unverified"): controller.unverified.json and the record's status and last check."""
+    shutil.copytree(src, dst)
+    (dst / "controller.json").rename(dst / "controller.unverified.json")
+    (dst / "report.html").unlink()
+    rec = _record(dst)
+    rec["status"] = status
+    rec["verification"].update(status="failed" if status == "failed" else "unverified", passed=False)
+    rec["verification"]["checks"][-1].update(status=status, passed=False if status == "failed" else None)
+    (dst / "metrics.json").write_text(json.dumps(rec), encoding="utf-8")
+    return dst
+
+
+@pytest.mark.parametrize("status,word", [("failed", "FAILED"), ("unverified", "UNVERIFIED")])
+def test_a_design_that_is_not_verified_has_a_red_banner(measured, tmp_path, status, word):
+    d = _not_verified(measured[0], tmp_path / "d", status)
+    res = CliRunner().invoke(main, ["report", str(d)])
     assert res.exit_code == 0, res.output
     assert res.output.strip() == str(d / "report.html")
-    html = (d / "report.html").read_text(encoding="utf-8")
-    assert "Verification FAILED" in html
-    ver = html.split('id="verification"')[1].split("</section>")[0]
-    assert '<span class="fail">FAILED</span>' in ver
-    assert "UNVERIFIED controller: this report shows controller.unverified.json" in html
+    page = (d / "report.html").read_text(encoding="utf-8")
+    banner = re.search(r'<div class="banner[^>]*>.*?</div>', _section(page, "summary")).group(0)
+    assert banner.startswith(f'<div class="banner bad">{word}: 1 of 4 checks')
+    assert "controller.unverified.json" in banner
+    row = _rows(_section(page, "verification"))[-1]
+    assert row[1] == word
+    assert f'<span class="{status}">{word}</span>' in _section(page, "verification")
+
+
+def test_missing_and_malformed_files_name_the_file(measured, tmp_path):
+    d = tmp_path / "d"
+    shutil.copytree(measured[0], d)
+    (d / "frd.npz").rename(d / "elsewhere.npz")
+    with pytest.raises(ValidationError, match=r"frd\.npz") as exc:
+        render_report(d)
+    assert "\n" not in str(exc.value)
+    (d / "elsewhere.npz").write_bytes(b"not a zip")
+    (d / "elsewhere.npz").rename(d / "frd.npz")
+    with pytest.raises(ValidationError, match=r"frd\.npz: not a NumPy \.npz archive"):
+        render_report(d)
+    d2 = _not_verified(measured[0], tmp_path / "d2", "failed")
+    (d2 / "controller.unverified.json").unlink()
+    with pytest.raises(ValidationError, match=r"controller\.unverified\.json"):
+        render_report(d2)
+    rec = _record(measured[0])
+    (d2 / "metrics.json").write_text("{", encoding="utf-8")
+    with pytest.raises(ValidationError, match=r"metrics\.json: not valid JSON"):
+        render_report(d2)
+    (d2 / "metrics.json").write_text(json.dumps({"cases": [], "verification": {"passed": True}}), encoding="utf-8")
+    with pytest.raises(ValidationError, match=r"metrics\.json: not a frdsynth design record"):
+        render_report(d2)
+    del rec["plants"]
+    (d2 / "metrics.json").write_text(json.dumps(rec), encoding="utf-8")
+    with pytest.raises(ValidationError, match=r"metrics\.json: 'plants' missing"):
+        render_report(d2)
+    assert not (d2 / "report.html").exists()
 
 
 def test_cli_report_without_metrics(tmp_path):
-    save_controller(example_controller(), tmp_path / "controller.json")
     res = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert res.exit_code == 2
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and "metrics.json" in lines[0] and lines[0].startswith("frdsynth: error:")
     assert not (tmp_path / "report.html").exists()
+
+
+# ---------------------------------------------------------------- what it looks like
+
+
+def _screenshot(path: Path, png: Path, height: int):
+    import matplotlib.image as mpimg
+
+    profile = tempfile.mkdtemp(dir=png.parent)
+    cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={profile}", f"--screenshot={png}", f"--window-size=1400,{height}", f"file://{path}"]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    img = mpimg.imread(png)
+    assert img.shape[0] == height and img.shape[1] == 1400
+    return img[..., :3].mean(axis=2)
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(),
+                    reason="headless screenshot needs /usr/bin/chromium (apt-get install -y chromium)")
+@pytest.mark.parametrize("which,height", [("paper", 12000), ("measured", 7000)])
+def test_report_screenshot_is_not_blank(which, height, request, tmp_path):
+    d, _ = request.getfixturevalue(which)
+    gray = _screenshot(d / "report.html", tmp_path / "report.png", height)
+    assert gray.std() > 0.05
+    # tables and figures fill the page: most 100-pixel bands are not blank
+    bands = [gray[y:y + 100].std() > 0.02 for y in range(0, height, 100)]
+    assert sum(bands) > 0.75 * len(bands)

@@ -1,149 +1,310 @@
-"""What the design report shows, computed once: inputs read from a design directory, closed-loop
-frequency responses on a dense grid, the benchmark analysis and the re-simulation of the controller.
+"""What the design report shows, computed once from a design directory: the record, the controller, the
+plants of the record's source and the closed loops on the plants' grid.
 
-Computing lives here, drawing in :mod:`.figures`, page assembly in :mod:`.html`.
+Any design directory: ``metrics.json`` (:mod:`frdsynth.record`), the controller (``controller.json``, or
+``controller.unverified.json`` when the record's status is not ``"verified"``) and, for measured data, the
+FRD kept beside them (the record's ``source.data_file``). Measured plants are shown on exactly their
+measured points; a model (the benchmark) is evaluated on a log grid over the record's band.
+
+Computing lives here (the benchmark's time-domain part in :mod:`.hdd_data`), drawing in :mod:`.figures`,
+page assembly in :mod:`.html`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path as FsPath
+from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
-from ..analysis import ClosedLoop, closed_loop
+from ..analysis import ClosedLoop, Crossing, Margins, closed_loop, margins
 from ..controller import Controller
 from ..errors import ValidationError
-from ..hdd import CaseAnalysis, SimResult, analyze, benchmark_frd, simulate
+from ..frd import FRD
 from ..io.controller_json import load_controller
+from ..io.frd_files import read_npz
+from ..record import METRICS_FILE, load_record
+
+if TYPE_CHECKING:
+    from .hdd_data import BenchmarkData
 
 CONTROLLER_FILE = "controller.json"
-UNVERIFIED_CONTROLLER_FILE = "controller.unverified.json"  # what a design that failed verification writes
-METRICS_FILE = "metrics.json"
-F_MIN_HZ = 10.0
-F_MAX_HZ = 25200.0
+UNVERIFIED_CONTROLLER_FILE = "controller.unverified.json"  # what a design that is not verified writes
+BENCHMARK = "hdd-benchmark"
+STATUSES = ("verified", "failed", "unverified")
+# margins that are +inf when their crossing does not exist (the record writes null for inf and NaN)
+_INF_WHEN_NULL = ("gain_margin_db", "phase_margin_deg", "disk_gain_margin_db")
+_MARGIN_FLOATS = ("crossover_hz", "gain_margin_db", "gain_margin_hz", "phase_margin_deg", "phase_margin_hz",
+                  "disk_margin", "disk_margin_hz", "disk_gain_margin_db", "disk_phase_margin_deg",
+                  "peak_sensitivity_db", "peak_sensitivity_hz", "modulus_margin")
 
 
 @dataclass(frozen=True)
 class ReportInputs:
-    """The controller and the metrics dictionary (metrics.json, keys optional) of one design;
+    """The record (``metrics.json`` as a dictionary) and the controller of one design directory;
     ``controller_file``: the file the controller was read from."""
 
     source_dir: FsPath
+    record: dict
     controller: Controller
-    metrics: dict
-    controller_file: str = CONTROLLER_FILE
+    controller_file: str
 
     @property
-    def unverified(self) -> bool:
-        return self.controller_file == UNVERIFIED_CONTROLLER_FILE
+    def status(self) -> str:
+        """``"verified"``, ``"failed"`` or ``"unverified"``."""
+        return self.record["status"]
+
+    @property
+    def kind(self) -> str:
+        """The plant source: ``"measured"``, ``"hdd-benchmark"``, ``"python-control"``, ..."""
+        return self.record["source"]["kind"]
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One H-infinity bound 1/|W| of the record: ``bound_db`` (dB, NaN where unbounded) on ``freq_hz``
+    (Hz); ``actuators``: the active channels of its loop (None: all); ``plants``: the plants it applies
+    to (None: all)."""
+
+    name: str
+    map: str
+    channel: str | None
+    actuators: tuple[str, ...] | None
+    plants: tuple[str, ...] | None
+    freq_hz: np.ndarray
+    bound_db: np.ndarray
+
+    @property
+    def constant_db(self) -> float | None:
+        """The level in dB when the bound is one constant over its whole band, else None."""
+        b = self.bound_db
+        if b.size and np.all(np.isfinite(b)) and np.ptp(b) < 1e-6:
+            return float(b[0])
+        return None
+
+
+@dataclass(frozen=True)
+class Loop:
+    """The closed loops of all plants with the channels ``actuators`` active (the others failed,
+    G_j = 0); ``full``: every channel is active."""
+
+    actuators: tuple[str, ...]
+    full: bool
+    cl: ClosedLoop
+
+    @property
+    def label(self) -> str:
+        names = " + ".join(self.actuators)
+        return f"all actuators ({names})" if self.full else f"{names} only"
+
+    def response(self, map_name: str, channel: str | None = None) -> np.ndarray:
+        """The map ``"S"``, ``"T"``, ``"U"`` or ``"Y"`` (the last two of ``channel``), (plants, N)."""
+        if map_name in ("S", "T"):
+            return getattr(self.cl, map_name)
+        return getattr(self.cl, map_name)[:, self.cl.channel_names.index(channel)]
 
 
 @dataclass(frozen=True)
 class ReportData:
-    """Everything the report draws and tabulates.
+    """Everything the generic report draws and tabulates.
 
-    ``freq_hz`` (N,) log grid; ``dsa``/``vcm_only``: closed loops of all 9 cases with both actuators
-    resp. the VCM alone; ``analysis``: :class:`frdsynth.hdd.CaseAnalysis` per case; ``sim``: the
-    re-simulation of the cases whose DSA loop is stable (None when there is none), with traces.
+    ``frd``: the plants on the report grid (the measured points, or the model on a log grid);
+    ``loops``: the full loop first, then one per actuator subset the spec names; ``K``: (channels, N) the
+    controller on ``frd.omega`` in the FRD's channel order; ``margins``: per plant, the record's margins
+    (on the verification grid); ``recomputed``: per plant, the margins on the report grid; ``bounds``: the
+    record's H-infinity bounds; ``benchmark``: the benchmark's time-domain data (None for other sources).
     """
 
     inputs: ReportInputs
-    freq_hz: np.ndarray
-    dsa: ClosedLoop
-    vcm_only: ClosedLoop
-    analysis: tuple[CaseAnalysis, ...]
-    sim: SimResult | None
+    frd: FRD
+    measured: bool
+    loops: tuple[Loop, ...]
+    K: np.ndarray
+    margins: tuple[Margins, ...]
+    recomputed: tuple[Margins, ...]
+    bounds: tuple[Bound, ...]
+    benchmark: BenchmarkData | None = None
 
     @property
-    def sim_by_case(self) -> dict:
-        return {} if self.sim is None else {r.case.number: r for r in self.sim.cases}
+    def record(self) -> dict:
+        return self.inputs.record
+
+    def bounds_on(self, loop: Loop, map_name: str, channel: str | None = None) -> list[Bound]:
+        """The bounds on ``map_name`` (of ``channel``) of ``loop``."""
+        return [b for b in self.bounds if b.map == map_name and b.channel == channel
+                and _subset(b.actuators, self.frd.channel_names) == loop.actuators]
+
+    def s_bound_db(self) -> float | None:
+        """The tightest constant |S| bound (dB) of the full loop, or None when the spec has none."""
+        levels = [b.constant_db for b in self.bounds if b.map == "S" and b.constant_db is not None
+                  and _subset(b.actuators, self.frd.channel_names) == self.frd.channel_names]
+        return min(levels) if levels else None
+
+
+def _subset(actuators, channels: tuple[str, ...]) -> tuple[str, ...]:
+    """The active channels of a constraint's ``actuators`` (None: all), in the FRD's order."""
+    return channels if actuators is None else tuple(c for c in channels if c in actuators)
+
+
+def _fail(path: FsPath, what: str) -> NoReturn:
+    raise ValidationError(f"{path}: {what}")
+
+
+def _check_record(record: dict, path: FsPath) -> None:
+    """The keys the report reads, with their types (one-line ``ValidationError`` naming ``path``)."""
+    if record.get("status") not in STATUSES:
+        _fail(path, f"'status' must be one of {', '.join(STATUSES)} (got {record.get('status')!r})")
+    for key, kind in (("source", dict), ("spec", dict), ("plants", list), ("verification", dict)):
+        if not isinstance(record.get(key), kind):
+            _fail(path, f"'{key}' missing or not a JSON {'object' if kind is dict else 'array'}")
+    if not isinstance(record["source"].get("kind"), str):
+        _fail(path, "'source.kind' missing or not a string")
+    for key, kind in (("settings", dict), ("timing_s", dict), ("extensions", dict), ("iterations", list),
+                      ("objective_history", list), ("hinf_bounds", list)):
+        if record.get(key) is not None and not isinstance(record[key], kind):
+            _fail(path, f"'{key}' is not a JSON {'object' if kind is dict else 'array'}")
+    if not isinstance(record["verification"].get("checks", []), list):
+        _fail(path, "'verification.checks' is not a JSON array")
+    for i, p in enumerate(record["plants"]):
+        if not isinstance(p, dict) or not isinstance(p.get("plant"), str):
+            _fail(path, f"plants[{i}] is not an object with a 'plant' name")
 
 
 def load_inputs(directory) -> ReportInputs:
-    """Read ``controller.json`` and ``metrics.json`` of ``directory``; a missing or malformed file is a
-    one-line :class:`ValidationError` naming it.
+    """Read the record and the controller of ``directory``; a missing or malformed file is a one-line
+    :class:`ValidationError` naming it.
 
-    A design that failed verification leaves ``controller.unverified.json`` instead: it is read when
-    there is no ``controller.json``, or when metrics.json records the failure (a ``controller.json``
-    beside it is then left over from an earlier run).
+    The controller is ``controller.json`` of a verified design and ``controller.unverified.json``
+    otherwise (a design that failed or could not be verified writes that file instead).
     """
     d = FsPath(directory)
     if not d.is_dir():
         raise ValidationError(f"{d}: no such design directory")
-    mpath = d / METRICS_FILE
-    try:
-        metrics = json.loads(mpath.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValidationError(f"{mpath}: no such metrics file (written by 'frdsynth hdd design')") from None
-    except OSError as exc:
-        raise ValidationError(f"{mpath}: cannot read ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ValidationError(f"{mpath}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    if not isinstance(metrics, dict):
-        raise ValidationError(f"{mpath}: expected a JSON object")
-    ver = metrics.get("verification")
-    failed = isinstance(ver, dict) and ver.get("passed") is False
-    name = CONTROLLER_FILE
-    if (d / UNVERIFIED_CONTROLLER_FILE).exists() and (failed or not (d / CONTROLLER_FILE).exists()):
-        name = UNVERIFIED_CONTROLLER_FILE
-    return ReportInputs(d, load_controller(d / name), metrics, name)
+    record = load_record(d)
+    _check_record(record, d / METRICS_FILE)
+    name = CONTROLLER_FILE if record["status"] == "verified" else UNVERIFIED_CONTROLLER_FILE
+    return ReportInputs(d, record, load_controller(d / name), name)
+
+
+def load_plants(inputs: ReportInputs, *, n_freq: int = 2000) -> tuple[FRD, bool]:
+    """The plants of the record's source and whether they are measured points.
+
+    The FRD file of the design directory (``source.data_file``) when the record names one; else the
+    benchmark model on ``n_freq`` log-spaced frequencies over the record's band (``source.f_min_hz`` ..
+    ``f_max_hz``). Any other model source keeps no data the report could rebuild: a ``ValidationError``.
+    """
+    src = inputs.record["source"]
+    metrics = inputs.source_dir / METRICS_FILE
+    data_file = src.get("data_file")
+    if data_file:
+        path = inputs.source_dir / str(data_file)
+        frd = read_npz(path)
+        where, measured = path, True
+    elif src["kind"] == BENCHMARK:
+        from ..hdd import benchmark_frd
+
+        f_lo, f_hi = _band(src, metrics)
+        frd = benchmark_frd(2 * np.pi * np.geomspace(f_lo, f_hi, int(n_freq)))
+        where, measured = metrics, False
+    else:
+        raise ValidationError(f"{metrics}: the {src['kind']!r} source keeps no data file (source.data_file is "
+                              "null): the report cannot rebuild its plants")
+    names = src.get("plants")
+    if isinstance(names, list) and list(frd.plant_names) != names:
+        raise ValidationError(f"{where}: plants {', '.join(frd.plant_names)}; the record has {', '.join(map(str, names))}")
+    K = inputs.controller
+    if abs(K.Ts - frd.Ts) > 1e-9 * frd.Ts:
+        raise ValidationError(f"{inputs.source_dir / inputs.controller_file}: Ts {K.Ts:g} s; the plants' "
+                              f"({where.name}) {frd.Ts:g} s")
+    if K.n_channels != frd.n_channels:
+        raise ValidationError(f"{inputs.source_dir / inputs.controller_file}: {K.n_channels} channel(s); the "
+                              f"plants ({where.name}) have {frd.n_channels}")
+    return frd, measured
+
+
+def _band(src: dict, path: FsPath) -> tuple[float, float]:
+    lo, hi = src.get("f_min_hz"), src.get("f_max_hz")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in (lo, hi)) or lo >= hi:
+        _fail(path, "'source.f_min_hz' and 'source.f_max_hz' must be two increasing positive frequencies")
+    return float(lo), float(hi)
+
+
+def record_margins(entry: dict, *, where: str) -> Margins:
+    """A record's per-plant margins (:meth:`frdsynth.analysis.Margins.as_dict`) as :class:`Margins`:
+    null is +inf for a margin whose crossing does not exist, NaN otherwise."""
+    values = {}
+    for key in _MARGIN_FLOATS:
+        v = entry.get(key)
+        if v is None:
+            values[key] = math.inf if key in _INF_WHEN_NULL else math.nan
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            values[key] = float(v)
+        else:
+            raise ValidationError(f"{where}: '{key}' is not a number")
+    for key in ("phase_crossings", "gain_crossings"):
+        try:
+            values[key] = tuple(Crossing(math.nan if c["freq_hz"] is None else float(c["freq_hz"]),
+                                         math.nan if c["margin"] is None else float(c["margin"]))
+                                for c in entry.get(key) or [])
+        except (TypeError, KeyError, ValueError):
+            raise ValidationError(f"{where}: '{key}' is not a list of {{freq_hz, margin}}") from None
+    return Margins(**values)
+
+
+def record_bounds(record: dict, path: FsPath) -> tuple[Bound, ...]:
+    """The record's ``hinf_bounds`` as :class:`Bound` (the plants a constraint applies to from its
+    ``spec.hinf`` entry)."""
+    plants_of = {c.get("name"): c.get("plants") for c in record["spec"].get("hinf") or [] if isinstance(c, dict)}
+    out = []
+    for i, b in enumerate(record.get("hinf_bounds") or []):
+        try:
+            f = np.asarray(b["freq_hz"], dtype=float)
+            db = np.asarray([math.nan if v is None else v for v in b["bound_db"]], dtype=float)
+            name, map_name = str(b["name"]), str(b["map"])
+        except (TypeError, KeyError, ValueError):
+            raise ValidationError(f"{path}: hinf_bounds[{i}] needs name, map, freq_hz and bound_db") from None
+        if f.ndim != 1 or f.shape != db.shape:
+            _fail(path, f"hinf_bounds[{i}]: freq_hz and bound_db differ in length")
+        acts, plants = b.get("actuators"), plants_of.get(name)
+        out.append(Bound(name, map_name, b.get("channel"), tuple(acts) if acts else None,
+                         tuple(plants) if plants is not None else None, f, db))
+    return tuple(out)
+
+
+def loop_subsets(record: dict, channels: tuple[str, ...]) -> list[tuple[str, ...]]:
+    """All channels first, then every other actuator subset the spec's H-infinity constraints name."""
+    out = [channels]
+    for c in record["spec"].get("hinf") or []:
+        acts = c.get("actuators") if isinstance(c, dict) else None
+        sub = _subset(acts, channels)
+        if sub and sub not in out:
+            out.append(sub)
+    return out
 
 
 def compute(inputs: ReportInputs, *, n_freq: int = 2000) -> ReportData:
-    """Closed loops on ``n_freq`` log-spaced frequencies (10 Hz .. 25.2 kHz), the per-case analysis and
-    the benchmark re-simulation (stable cases only) of ``inputs.controller``."""
-    freq_hz = np.logspace(math.log10(F_MIN_HZ), math.log10(F_MAX_HZ), int(n_freq))
-    frd = benchmark_frd(2 * np.pi * freq_hz)
+    """The plants of the record's source (:func:`load_plants`), the closed loops of every actuator subset,
+    the controller's response and the margins; the benchmark's simulation for a benchmark design."""
+    frd, measured = load_plants(inputs, n_freq=n_freq)
     K = inputs.controller
-    analysis = tuple(analyze(K))
-    stable = [a.case.number for a in analysis if a.stable_dsa]
-    sim = simulate(K, cases=stable, keep_traces=True) if stable else None
-    return ReportData(
-        inputs=inputs,
-        freq_hz=freq_hz,
-        dsa=closed_loop(frd, K),
-        vcm_only=closed_loop(frd, K, channels=["vcm"]),
-        analysis=analysis,
-        sim=sim,
-    )
+    channels = frd.channel_names
+    loops = tuple(Loop(sub, sub == channels, closed_loop(frd, K, channels=None if sub == channels else list(sub)))
+                  for sub in loop_subsets(inputs.record, channels))
+    Kw = K.freq_response(frd.omega)
+    if set(K.channel_names) == set(channels):
+        Kw = Kw[[K.channel_names.index(c) for c in channels]]
+    path = inputs.source_dir / METRICS_FILE
+    by_name = {p["plant"]: p for p in inputs.record["plants"]}
+    missing = [n for n in frd.plant_names if n not in by_name]
+    if missing:
+        _fail(path, f"'plants' has no entry for {', '.join(missing)}")
+    recorded = tuple(record_margins(by_name[n], where=f"{path}: plant {n}") for n in frd.plant_names)
+    bench = None
+    if inputs.kind == BENCHMARK:
+        from .hdd_data import compute_benchmark
 
-
-def hinf_bounds(metrics: dict, map_name: str, *, vcm_only: bool):
-    """``(label, freq_hz, bound_db)`` of the H-infinity bounds in ``metrics["hinf_bounds"]`` on map
-    ``map_name`` ("S", "U", ...) for the VCM-only loop (``actuators == ["vcm"]``) or the dual-stage loop
-    (``actuators`` null or both); U bounds only on the VCM channel (``channel`` null or "vcm")."""
-    out = []
-    for b in metrics.get("hinf_bounds") or []:
-        if not isinstance(b, dict) or b.get("map") != map_name:
-            continue
-        acts = b.get("actuators")
-        is_vcm_only = acts is not None and list(acts) == ["vcm"]
-        if is_vcm_only != vcm_only:
-            continue
-        if map_name == "U" and b.get("channel") not in (None, "vcm"):
-            continue
-        try:
-            f = np.asarray(b["freq_hz"], dtype=float)
-            db = np.asarray(b["bound_db"], dtype=float)
-        except (KeyError, TypeError, ValueError):
-            continue
-        if f.shape == db.shape and f.size:
-            out.append((str(b.get("name", map_name)), f, db))
-    return out
-
-
-def case_scores(block) -> dict:
-    """``{case: (three_sigma_pct, max_abs_ycp_nm)}`` of a metrics ``cases`` list (entries without a
-    case number are ignored)."""
-    out = {}
-    for c in block or []:
-        if isinstance(c, dict) and isinstance(c.get("case"), int):
-            out[c["case"]] = (_num(c.get("three_sigma_pct")), _num(c.get("max_abs_ycp_nm")))
-    return out
-
-
-def _num(v) -> float:
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+        bench = compute_benchmark(inputs)
+    return ReportData(inputs, frd, measured, loops, Kw, recorded, tuple(margins(loops[0].cl)),
+                      record_bounds(inputs.record, path), bench)

@@ -1,15 +1,28 @@
-"""Matplotlib figures of frequency responses, spectra, traces and per-case scores.
+"""Matplotlib figures of frequency responses, Nyquist plots, spectra, traces and per-case scores.
 
 Each function takes plain arrays or result objects and returns a ``matplotlib.figure.Figure`` (Agg
-backend, no pyplot state), so that callers can save it or embed it in an HTML report.
+backend, no pyplot state), so that callers can save it or embed it in an HTML report. No text is
+smaller than :data:`MIN_FONT_PT`; legends with more than a few entries sit below the axes, where they
+hide no curve. Phases are unwrapped and their axes scaled to the data.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import MultipleLocator
+
+MIN_FONT_PT = 9.0  # the smallest text of every figure: legible at the report's width
+# below this loop gain (dB) the phase decides no margin worth knowing (a gain margin above 40 dB) and
+# measured phase is often noise: the phase axis of a loop is scaled to the frequencies above it
+RELEVANT_LOOP_GAIN_DB = -40.0
+# dashed styles of bounds (1/|W|), distinct from the solid plant curves and from each other
+_BOUND_STYLES = (("k", (0, (6, 2))), ("navy", (0, (3, 1.5))), ("darkred", (0, (8, 2, 1.5, 2))),
+                 ("darkgreen", (0, (2, 1.5))), ("purple", (0, (8, 3))))
 
 
 def _new(nrows: int = 1, *, sharex: bool = True, size=(8.0, 5.0)):
@@ -22,33 +35,87 @@ def _db(x):
     return 20 * np.log10(np.maximum(np.abs(x), 1e-300))
 
 
+def _color(i: int) -> str:
+    return f"C{i % 10}"
+
+
+def _legend_below(fig: Figure, handles, labels, *, ncol: int | None = None) -> None:
+    """One legend for the whole figure, below the axes (constrained layout makes room for it)."""
+    labels = list(labels)
+    if labels:
+        fig.legend(list(handles), labels, loc="outside lower center", ncol=ncol or min(len(labels), 4),
+                   fontsize=MIN_FONT_PT, frameon=False)
+
+
 def _margin_text(m) -> str:
     """Legend text of a :class:`frdsynth.analysis.Margins`: crossover, PM and GM with their frequencies,
     disk margin; "none" for a margin without crossing."""
     def at(value, hz, unit):
         return f"{value:.1f}{unit} @ {hz:.0f} Hz" if np.isfinite(hz) else "none"
-    return (f"fc {m.crossover_hz:.0f} Hz, PM {at(m.phase_margin_deg, m.phase_margin_hz, '°')}, "
+    fc = f"{m.crossover_hz:.0f} Hz" if np.isfinite(m.crossover_hz) else "none"
+    return (f"fc {fc}, PM {at(m.phase_margin_deg, m.phase_margin_hz, '°')}, "
             f"GM {at(m.gain_margin_db, m.gain_margin_hz, ' dB')}, disk α {m.disk_margin:.2f}")
 
 
+def unwrapped_phase_deg(H, freq_hz, *, at_hz: float | None = None, lowest: float = -360.0) -> np.ndarray:
+    """The continuous phase of ``H`` (N,) in deg, shifted by a multiple of 360 deg so that at ``at_hz``
+    (default: the first frequency of ``freq_hz``, Hz) it lies in (``lowest``, ``lowest`` + 360]. A
+    wrapped phase would jump by 360 deg at each -180 deg passage and hide the phase crossings."""
+    phase = np.degrees(np.unwrap(np.angle(H)))
+    f = np.asarray(freq_hz, dtype=float)
+    ref = phase[0] if at_hz is None or not np.isfinite(at_hz) else np.interp(np.log(at_hz), np.log(f), phase)
+    return phase - 360.0 * math.ceil((ref - lowest - 360.0) / 360.0)
+
+
+def _phase_axis(ax, phases, *, critical: bool, relevant=None) -> None:
+    """Scale a phase axis (deg) to the curves ``phases`` (where the boolean arrays ``relevant`` are True,
+    when given), ticks at a multiple of 15 deg; ``critical``: draw the -180 deg + k 360 deg lines that
+    lie within that range."""
+    masks = relevant if relevant is not None else [np.ones(np.shape(p), bool) for p in phases]
+    vals = np.concatenate([np.asarray(p)[np.isfinite(p) & m] for p, m in zip(phases, masks)])
+    if not vals.size:
+        vals = np.concatenate([np.asarray(p)[np.isfinite(p)] for p in phases])
+    lo, hi = float(vals.min()), float(vals.max())
+    pad = max(0.04 * (hi - lo), 10.0)
+    ax.set_ylim(lo - pad, hi + pad)
+    span = hi - lo + 2 * pad
+    ax.yaxis.set_major_locator(MultipleLocator(next((s for s in (15, 30, 45, 90, 180, 360, 720) if span / s <= 9),
+                                                    1440)))
+    if critical:
+        for k in range(math.ceil((lo + 180) / 360), math.floor((hi + 180) / 360) + 1):
+            ax.axhline(-180.0 + 360.0 * k, color="k", lw=0.8)
+
+
+def _mag_axis(ax, curves_db, *, include=(), span_db: float = 140.0) -> None:
+    """Scale a dB axis to the curves (and the levels ``include``), at most ``span_db`` below the top:
+    the low-frequency gain of an integrator would otherwise squeeze the interesting region."""
+    vals = np.concatenate([np.asarray(c)[np.isfinite(c)] for c in curves_db] + [np.asarray(include, float)])
+    hi = float(vals.max())
+    lo = max(float(vals.min()), hi - span_db)
+    pad = max(0.04 * (hi - lo), 2.0)
+    ax.set_ylim(lo - pad, hi + pad)
+
+
 def fig_plant_bode(frd, *, title: str = "Plant frequency responses") -> Figure:
-    """Magnitude (dB) and phase (deg) of every plant and channel of an :class:`frdsynth.FRD`."""
-    fig, (ax_m, ax_p) = _new(2, size=(9.0, 6.5))
+    """Magnitude (dB) and unwrapped phase (deg, in (-360, 0] at the first frequency: a double integrator
+    starts at -180 deg) of every plant and channel of an :class:`frdsynth.FRD`."""
+    fig, (ax_m, ax_p) = _new(2, size=(9.0, 7.0))
     styles = ["-", "--", ":", "-."]
+    phases = []
     for j, ch in enumerate(frd.channel_names):
         for i, name in enumerate(frd.plant_names):
             h = frd.response[i, j]
-            color = f"C{i % 10}"
-            label = f"{name} {ch}"
-            ax_m.semilogx(frd.freq_hz, _db(h), styles[j % 4], color=color, lw=0.8, label=label)
-            ax_p.semilogx(frd.freq_hz, np.degrees(np.unwrap(np.angle(h))), styles[j % 4], color=color, lw=0.8)
+            phases.append(unwrapped_phase_deg(h, frd.freq_hz))
+            ax_m.semilogx(frd.freq_hz, _db(h), styles[j % 4], color=_color(i), lw=0.8, label=f"{name} {ch}")
+            ax_p.semilogx(frd.freq_hz, phases[-1], styles[j % 4], color=_color(i), lw=0.8)
+    _phase_axis(ax_p, phases, critical=False)
     ax_m.set_ylabel("magnitude [dB]")
-    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_ylabel("phase [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
     ax_m.set_title(title)
-    ax_m.legend(fontsize=6, ncol=3)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
+    _legend_below(fig, *ax_m.get_legend_handles_labels(), ncol=min(frd.n_plants * frd.n_channels, 6))
     return fig
 
 
@@ -56,7 +123,7 @@ def fig_spectra(freq_hz, spectra: Mapping[str, np.ndarray], *, title: str = "Amp
                 ylabel: str = "amplitude [nm/sqrt(Hz)]") -> Figure:
     """Log-log amplitude spectra: ``spectra`` maps a label to magnitudes on ``freq_hz`` (or to its own
     ``(freq_hz, magnitude)`` pair)."""
-    fig, (ax,) = _new(1)
+    fig, (ax,) = _new(1, size=(9.0, 5.0))
     for label, data in spectra.items():
         f, a = data if isinstance(data, tuple) else (freq_hz, data)
         f = np.asarray(f)
@@ -67,7 +134,11 @@ def fig_spectra(freq_hz, spectra: Mapping[str, np.ndarray], *, title: str = "Amp
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    if len(spectra) <= 3:
+        ax.legend(fontsize=MIN_FONT_PT)
+    else:
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=MIN_FONT_PT,
+                   frameon=False)
     return fig
 
 
@@ -100,8 +171,8 @@ def fig_case_bars(case_labels, three_sigma_pct, max_abs_ycp_nm, *, stroke_limit_
     if reference is not None:
         ax1.plot(x, reference[0], "kx", label="reference")
         ax2.plot(x, reference[1], "kx", label="reference")
-        ax1.legend(fontsize=7)
-    ax2.legend(fontsize=7)
+        ax1.legend(fontsize=MIN_FONT_PT)
+    ax2.legend(fontsize=MIN_FONT_PT)
     ax1.set_ylabel("3σ(y_c) [% Tp]")
     ax2.set_ylabel("max |y_cp| [nm]")
     ax2.set_xticks(x, [str(c) for c in case_labels])
@@ -112,29 +183,170 @@ def fig_case_bars(case_labels, three_sigma_pct, max_abs_ycp_nm, *, stroke_limit_
     return fig
 
 
-def fig_open_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
-                       title: str = "Open loop L") -> Figure:
-    """Bode plot of open loops (label -> complex L on ``freq_hz``); ``margins``: optional mapping
-    label -> :class:`frdsynth.analysis.Margins` (crossover, margins and their frequencies in the legend)."""
-    fig, (ax_m, ax_p) = _new(2, size=(9.0, 6.5))
+def _mark_margins(ax_m, ax_p, f, phase, m, color) -> None:
+    """Crossover (circle at 0 dB), gain margin (bar from 0 dB down to |L| at the phase crossing) and
+    phase margin (bar from -180 deg + k 360 deg to the phase at the gain crossing) of one loop."""
+    if np.isfinite(m.crossover_hz):
+        ax_m.plot([m.crossover_hz], [0.0], "o", color=color, ms=6, mfc="none", mew=1.3)
+    if np.isfinite(m.gain_margin_hz) and np.isfinite(m.gain_margin_db):
+        ax_m.plot([m.gain_margin_hz] * 2, [0.0, -m.gain_margin_db], color=color, lw=2.2,
+                  solid_capstyle="butt")
+    if np.isfinite(m.phase_margin_hz) and np.isfinite(m.phase_margin_deg):
+        ph = float(np.interp(np.log(m.phase_margin_hz), np.log(f), phase))
+        ax_p.plot([m.phase_margin_hz] * 2, [ph - m.phase_margin_deg, ph], color=color, lw=2.2,
+                  solid_capstyle="butt")
+
+
+def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
+                  title: str = "Open loop L") -> Figure:
+    """Bode plot of open loops (label -> complex L on ``freq_hz``, Hz), the phase unwrapped.
+
+    ``margins``: optional label -> :class:`frdsynth.analysis.Margins`: the phase is shifted by a multiple
+    of 360 deg to lie in (-360, 0] at the crossover; crossover, gain and phase margin are marked and
+    listed, with their frequencies and the disk margin, in the legend (below the axes). The phase axis is
+    scaled to the frequencies where |L| is above :data:`RELEVANT_LOOP_GAIN_DB` (measured phase far below
+    unit gain is noise and decides no margin), the -180 deg lines are drawn where the phase reaches them.
+    """
+    fig, (ax_m, ax_p) = _new(2, size=(11.0, 7.6))
+    f = np.asarray(freq_hz, dtype=float)
+    handles, labels, mags, phases = [], [], [], []
     for i, (label, L) in enumerate(L_by_case.items()):
-        text = label
-        if margins and label in margins:
-            m = margins[label]
-            text += f" ({_margin_text(m)})"
-            if np.isfinite(m.crossover_hz):
-                ax_m.axvline(m.crossover_hz, color=f"C{i % 10}", ls=":", lw=0.6)
-        ax_m.semilogx(freq_hz, _db(L), color=f"C{i % 10}", lw=0.8, label=text)
-        ax_p.semilogx(freq_hz, np.degrees(np.angle(L)), color=f"C{i % 10}", lw=0.6)
-    ax_m.axhline(0, color="k", lw=0.6)
-    ax_p.axhline(-180, color="k", lw=0.6)
+        m = margins.get(label) if margins else None
+        phases.append(unwrapped_phase_deg(L, f, at_hz=m.crossover_hz if m is not None else None))
+        mags.append(_db(L))
+        (line,) = ax_m.semilogx(f, mags[-1], color=_color(i), lw=0.9)
+        ax_p.semilogx(f, phases[-1], color=_color(i), lw=0.9)
+        handles.append(line)
+        labels.append(label if m is None else f"{label}: {_margin_text(m)}")
+        if m is not None:
+            _mark_margins(ax_m, ax_p, f, phases[-1], m, _color(i))
+    ax_m.axhline(0, color="k", lw=0.8)
+    _mag_axis(ax_m, mags, include=(0.0,))
+    _phase_axis(ax_p, phases, critical=True, relevant=[m >= RELEVANT_LOOP_GAIN_DB for m in mags])
+    if margins:
+        handles += [Line2D([], [], marker="o", ls="none", mfc="none", color="k", mew=1.3),
+                    Line2D([], [], color="k", lw=2.2)]
+        labels += ["crossover (|L| = 1)", "margins: GM from 0 dB to |L|, PM from −180° to ∠L"]
     ax_m.set_ylabel("|L| [dB]")
-    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_ylabel("∠L [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
-    ax_m.set_title(title)
-    ax_m.legend(fontsize=6)
+    ax_m.set_title(title, fontsize=11)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
+        ax.set_xlim(f[0], f[-1])
+    _legend_below(fig, handles, labels, ncol=1 if len(L_by_case) <= 2 else 2)
+    return fig
+
+
+fig_open_loop_bode = fig_loop_bode  # the name ``frdsynth hdd simulate --plots`` calls
+
+
+def fig_controller_bode(freq_hz, K_by_channel: Mapping[str, np.ndarray], *,
+                        title: str = "Controller K") -> Figure:
+    """Magnitude (dB) and unwrapped phase (deg, in (-180, 180] at the first frequency) of each controller
+    channel (label -> complex K on ``freq_hz``, Hz)."""
+    fig, (ax_m, ax_p) = _new(2, size=(11.0, 6.0))
+    f = np.asarray(freq_hz, dtype=float)
+    mags, phases = [], []
+    for i, (label, K) in enumerate(K_by_channel.items()):
+        mags.append(_db(K))
+        phases.append(unwrapped_phase_deg(K, f, lowest=-180.0))
+        ax_m.semilogx(f, mags[-1], color=_color(i), lw=1.0, label=label)
+        ax_p.semilogx(f, phases[-1], color=_color(i), lw=1.0)
+    _mag_axis(ax_m, mags)
+    _phase_axis(ax_p, phases, critical=False)
+    ax_m.set_ylabel("|K| [dB]")
+    ax_p.set_ylabel("∠K [deg] (unwrapped)")
+    ax_p.set_xlabel("frequency [Hz]")
+    ax_m.set_title(title, fontsize=11)
+    for ax in (ax_m, ax_p):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.set_xlim(f[0], f[-1])
+    _legend_below(fig, *ax_m.get_legend_handles_labels(), ncol=min(len(K_by_channel), 6))
+    return fig
+
+
+def log_radius(z) -> np.ndarray:
+    """``z`` with its modulus r mapped to log2(1 + r), the angle kept: the unit circle and -1 stay
+    where they are, |z| = 10, 100, 1000 land at radius 3.5, 6.7, 10."""
+    z = np.asarray(z, dtype=complex)
+    r = np.abs(z)
+    return np.where(r > 0, z / np.where(r > 0, r, 1.0) * np.log2(1.0 + r), 0.0)
+
+
+def fig_nyquist(L_by_plant: Mapping[str, np.ndarray], *, s_bound_db: float | None = None,
+                title: str = "Nyquist plot of L (positive frequencies)") -> Figure:
+    """Nyquist curves of open loops (label -> complex L on the positive frequencies of a grid).
+
+    Left: the region around the unit circle, linear, curves clipped at its border. Right: the whole curve
+    with the radius compressed to log2(1 + |L|) (:func:`log_radius`; rings at |L| = 10^k), which keeps the
+    unit circle and the critical point -1 in place. Both show -1, the unit circle, the point of each curve
+    closest to -1 (the peak of |S|) and, when ``s_bound_db`` (a constant bound on |S|, dB) is given, the
+    circle |1 + L| = 10^(-s_bound_db/20) the curves must stay outside of.
+    """
+    # "compressed": constrained layout that knows the axes keep an equal aspect
+    fig = Figure(figsize=(11.0, 6.4), layout="compressed")
+    ax_z, ax_c = fig.subplots(1, 2)
+    circle = np.exp(1j * np.linspace(0.0, 2 * np.pi, 721))
+    r_s = 10 ** (-s_bound_db / 20) if s_bound_db is not None else None
+    handles, labels = [], []
+    for i, (label, L) in enumerate(L_by_plant.items()):
+        L = np.asarray(L)
+        k = int(np.argmin(np.abs(1.0 + L)))
+        for ax, z in ((ax_z, L), (ax_c, log_radius(L))):
+            (line,) = ax.plot(z.real, z.imag, color=_color(i), lw=0.9)
+            ax.plot([z[k].real], [z[k].imag], "x", color=_color(i), ms=7, mew=1.6)
+        handles.append(line)
+        labels.append(label)
+    for ax, warp in ((ax_z, np.asarray), (ax_c, log_radius)):
+        ax.plot(circle.real, circle.imag, color="0.45", lw=0.9)
+        if r_s is not None:
+            ring = warp(-1.0 + r_s * circle)
+            ax.plot(ring.real, ring.imag, color="r", ls="--", lw=1.4)
+        ax.plot([-1.0], [0.0], "+", color="r", ms=14, mew=2.2)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.axvline(0, color="0.6", lw=0.6)
+        ax.set_aspect("equal", adjustable="box")
+        ax.grid(True, alpha=0.3)
+    half = max(2.0, 1.2 * (1.0 + (r_s or 0.0)))
+    ax_z.set_xlim(-0.5 - half, -0.5 + half)
+    ax_z.set_ylim(-half, half)
+    ax_z.set_xlabel("Re L")
+    ax_z.set_ylabel("Im L")
+    ax_z.set_title("around the unit circle (linear)", fontsize=10)
+    # the view: the curves' extent (with the unit circle), at least 0.8 times as high as wide; rings at
+    # |L| = 10^k within the curves' reach
+    warped = [log_radius(L) for L in L_by_plant.values()]
+    lo = min([-1.5] + [float(np.min(z.real)) for z in warped])
+    hi = max([1.5] + [float(np.max(z.real)) for z in warped])
+    top = max([1.5, 0.4 * (hi - lo)] + [float(np.max(np.abs(z.imag))) for z in warped])
+    r_max = max(float(np.max(np.abs(z))) for z in warped)
+    pad = 0.06 * (hi - lo)
+    for decade in range(1, 8):
+        rho = math.log2(1 + 10.0 ** decade)
+        if rho > r_max:
+            break
+        ax_c.plot(rho * circle.real, rho * circle.imag, color="0.6", lw=0.7, ls=":")
+        # the label where the ring is in view, as near the top as possible
+        for deg in (90, 60, 120, 30, 150, 0, 180):
+            x, y = rho * math.cos(math.radians(deg)), rho * math.sin(math.radians(deg))
+            if lo <= x <= hi and y <= top:
+                ax_c.text(x, y, f"|L| = $10^{decade}$", fontsize=MIN_FONT_PT, color="0.35", ha="left",
+                          va="bottom")
+                break
+    ax_c.set_xlim(lo - pad, hi + pad)
+    ax_c.set_ylim(-top - pad, top + pad)
+    ax_c.set_xlabel("Re, radius log₂(1 + |L|)")
+    ax_c.set_ylabel("Im, radius log₂(1 + |L|)")
+    ax_c.set_title("whole curve, radius log₂(1 + |L|)", fontsize=10)
+    handles += [Line2D([], [], marker="+", ls="none", color="r", ms=12, mew=2.2), Line2D([], [], color="0.45"),
+                Line2D([], [], marker="x", ls="none", color="k", ms=7, mew=1.6)]
+    labels += ["critical point −1", "unit circle |L| = 1", "closest to −1 (peak |S|)"]
+    if r_s is not None:
+        handles.append(Line2D([], [], color="r", ls="--", lw=1.4))
+        labels.append(f"|S| ≤ {s_bound_db:.1f} dB: |1 + L| ≥ {r_s:.2f}")
+    _legend_below(fig, handles, labels, ncol=min(len(labels), 5))
+    fig.suptitle(title, fontsize=11)
     return fig
 
 
@@ -142,16 +354,16 @@ def fig_sensitivity(freq_hz, S_by_case: Mapping[str, np.ndarray], *, inverse_wei
                     title: str = "Sensitivity |S|") -> Figure:
     """|S| in dB per case (label -> complex or magnitude on ``freq_hz``); ``inverse_weight``: optional
     bound |1/W_S| on the same grid, dashed."""
-    fig, (ax,) = _new(1)
+    fig, (ax,) = _new(1, size=(8.0, 5.5))
     for i, (label, S) in enumerate(S_by_case.items()):
-        ax.semilogx(freq_hz, _db(S), color=f"C{i % 10}", lw=0.8, label=label)
+        ax.semilogx(freq_hz, _db(S), color=_color(i), lw=0.8, label=label)
     if inverse_weight is not None:
         ax.semilogx(freq_hz, _db(inverse_weight), "k--", lw=1.0, label="|1/W|")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("|S| [dB]")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    _legend_below(fig, *ax.get_legend_handles_labels(), ncol=5)
     return fig
 
 
@@ -163,32 +375,41 @@ def save_figure(fig: Figure, path, *, dpi: int = 110) -> None:
 # ---------------------------------------------------------------- figures of the HTML design report
 
 
-def fig_closed_loop_pair(freq_hz, panels, *, ylabel: str, title: str, ylim=None,
-                         size=(11.0, 4.2)) -> Figure:
-    """Side-by-side magnitude plots of one closed-loop map for several loop configurations.
+def fig_closed_loop_maps(freq_hz, panels, *, title: str, ncols: int = 2, span_db: float = 140.0) -> Figure:
+    """Magnitude plots of closed-loop maps, one panel per map, with their bounds.
 
-    ``panels``: sequence of ``(panel_title, responses, bounds)``; ``responses`` maps a label to a
-    complex response on ``freq_hz`` (Hz); ``bounds`` is a sequence of ``(label, freq_hz, bound_db)``
-    (inverse weights, dB) drawn dashed. The y-axis (``ylim`` in dB, optional) is shared; the cases are
-    named in the last panel's legend, every panel names its own bounds.
+    ``panels``: sequence of ``(panel_title, ylabel, responses, bounds)``; ``responses`` maps a label (a
+    plant) to a complex response on ``freq_hz`` (Hz); ``bounds`` is a sequence of ``(label, freq_hz,
+    bound_db)`` (inverse weights 1/|W| in dB, NaN where unbounded) drawn dashed, one style per label
+    across the panels. Each y-axis spans at most ``span_db`` below its top; one legend below names the
+    plants and the bounds.
     """
-    fig = Figure(figsize=size, layout="constrained")
-    axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
-    for p, (ax, (panel_title, responses, bounds)) in enumerate(zip(axes, panels)):
-        last = p == len(panels) - 1
+    f = np.asarray(freq_hz, dtype=float)
+    nrows = -(-len(panels) // ncols)
+    fig = Figure(figsize=(11.0, 3.4 * nrows + 0.9), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    legend: dict[str, object] = {}
+    styles: dict[str, tuple] = {}
+    for ax, (panel_title, ylabel, responses, bounds) in zip(axes, panels):
+        curves = []
         for i, (label, H) in enumerate(responses.items()):
-            ax.semilogx(freq_hz, _db(H), color=f"C{i % 10}", lw=0.8, label=label if last else None)
-        for k, (label, f_b, b_db) in enumerate(bounds):
-            ax.semilogx(f_b, b_db, ls="--", color="navy" if k == 0 else "k", lw=1.3, label=label)
+            curves.append(_db(H))
+            (line,) = ax.semilogx(f, curves[-1], color=_color(i), lw=0.9)
+            legend.setdefault(label, line)
+        for label, f_b, b_db in bounds:
+            color, dashes = styles.setdefault(label, _BOUND_STYLES[len(styles) % len(_BOUND_STYLES)])
+            (line,) = ax.semilogx(f_b, b_db, color=color, ls=dashes, lw=1.6)
+            legend.setdefault(label, line)
+            curves.append(np.asarray(b_db, dtype=float))
+        _mag_axis(ax, curves, span_db=span_db)
         ax.set_title(panel_title, fontsize=10)
+        ax.set_ylabel(ylabel)
         ax.set_xlabel("frequency [Hz]")
-        ax.set_xlim(freq_hz[0], freq_hz[-1])
+        ax.set_xlim(f[0], f[-1])
         ax.grid(True, which="both", alpha=0.3)
-        if ax.get_legend_handles_labels()[1]:
-            ax.legend(fontsize=6, ncol=2 if last else 1, loc="lower right")
-    if ylim is not None:
-        axes[0].set_ylim(*ylim)
-    axes[0].set_ylabel(ylabel)
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
+    _legend_below(fig, legend.values(), legend.keys(), ncol=min(len(legend), 5))
     fig.suptitle(title, fontsize=11)
     return fig
 
@@ -200,14 +421,14 @@ def fig_score_comparison(case_numbers, series, *, stroke_limit_nm: float = 50.0,
     ``series`` maps a label to ``(three_sigma_pct, max_abs_ycp_nm)`` sequences aligned with
     ``case_numbers`` (NaN where a value is missing); the PZT stroke limit is drawn as a red line.
     """
-    fig = Figure(figsize=(11.0, 4.0), layout="constrained")
+    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
     ax_p, ax_c = fig.subplots(1, 2)
     x = np.asarray(case_numbers)
     markers = ["o", "s", "^", "D", "v"]
     n = max(len(series), 1)
     for i, (label, (sigma, ycp)) in enumerate(series.items()):
         dx = (i - (n - 1) / 2) * 0.12
-        style = dict(marker=markers[i % 5], ls="none", color=f"C{i % 10}", ms=6, label=label)
+        style = {"marker": markers[i % 5], "ls": "none", "color": _color(i), "ms": 6, "label": label}
         ax_p.plot(x + dx, ycp, **style)
         ax_c.plot(x + dx, sigma, **style)
     ax_p.axhline(stroke_limit_nm, color="r", ls="--", lw=1.0, label=f"stroke limit {stroke_limit_nm:g} nm")
@@ -223,7 +444,7 @@ def fig_score_comparison(case_numbers, series, *, stroke_limit_nm: float = 50.0,
         ax.set_xticks(x)
         ax.set_xlabel("case")
         ax.grid(True, alpha=0.3)
-    fig.legend(*ax_p.get_legend_handles_labels(), loc="outside lower center", ncol=4, fontsize=8)
+    _legend_below(fig, *ax_p.get_legend_handles_labels())
     fig.suptitle(title, fontsize=11)
     return fig
 
@@ -233,13 +454,13 @@ def fig_position_traces(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float 
     """Overlaid traces of y_cp (top) and y_c (bottom), label -> values in nm on ``t`` (s).
 
     The stroke limit (+-``stroke_limit_nm``) is drawn dashed on the y_cp panel; when ``track_pitch_nm``
-    is given, a right axis shows y_c in % of the track pitch.
+    is given, a right axis shows y_c in % of the track pitch. The cases are named below the axes.
     """
-    fig, (ax_p, ax_c) = _new(2, size=(11.0, 5.6))
+    fig, (ax_p, ax_c) = _new(2, size=(11.0, 6.0))
     for i, (label, y) in enumerate(y_cp_by_case.items()):
-        ax_p.plot(t, y, color=f"C{i % 10}", lw=0.4, label=label)
+        ax_p.plot(t, y, color=_color(i), lw=0.5, label=label)
     for i, (label, y) in enumerate(y_c_by_case.items()):
-        ax_c.plot(t, y, color=f"C{i % 10}", lw=0.4, label=label)
+        ax_c.plot(t, y, color=_color(i), lw=0.5)
     for sgn in (-1, 1):
         ax_p.axhline(sgn * stroke_limit_nm, color="r", ls="--", lw=1.0)
     ax_p.set_ylabel("y_cp [nm]")
@@ -250,17 +471,17 @@ def fig_position_traces(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float 
         sec.set_ylabel("[% Tp]")
     ax_c.set_xlabel("time [s]")
     ax_p.set_title(title, fontsize=11)
-    ax_p.legend(fontsize=6, ncol=9, loc="upper center")
     for ax in (ax_p, ax_c):
         ax.grid(True, alpha=0.3)
         ax.set_xlim(t[0], t[-1])
+    _legend_below(fig, *ax_p.get_legend_handles_labels(), ncol=min(len(y_cp_by_case), 9))
     return fig
 
 
 def fig_iterations(objective, *, bounds=None, title: str = "Objective history") -> Figure:
     """The objective (and optional bounds, NaN where absent) per iteration; log scale when all
     values are positive."""
-    fig, (ax,) = _new(1, size=(6.0, 3.2))
+    fig, (ax,) = _new(1, size=(7.0, 3.6))
     y = np.asarray(objective, dtype=float)
     k = np.arange(y.size)
     ax.plot(k, y, "o-", color="C0", label="objective")
@@ -268,7 +489,7 @@ def fig_iterations(objective, *, bounds=None, title: str = "Objective history") 
         b = np.asarray(bounds, dtype=float)
         ok = np.isfinite(b)
         if ok.any():
-            ax.plot(k[ok], b[ok], "s--", color="C1", label="bound")
+            ax.plot(k[ok], b[ok], "s--", color="C1", label="solver's bound")
             y = np.concatenate([y, b[ok]])
     if np.all(y[np.isfinite(y)] > 0):
         ax.set_yscale("log")
@@ -277,48 +498,7 @@ def fig_iterations(objective, *, bounds=None, title: str = "Objective history") 
     ax.set_ylabel("objective")
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    return fig
-
-
-def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
-                  title: str = "Open loop L", mag_range_db=(-40.0, 80.0)) -> Figure:
-    """Open-loop Bode plot with the phase unwrapped (continuous through -180 deg) and shifted by a
-    multiple of 360 deg so that it lies in (-360, 0] at the crossover; a wrapped phase would jump by
-    360 deg at each -180 deg passage and hide the phase crossings that define the gain margin.
-
-    ``L_by_case``: label -> complex L on ``freq_hz`` (Hz); ``margins``: optional label ->
-    :class:`frdsynth.analysis.Margins`: the crossover is marked and the margins, with their
-    frequencies, are listed in the legend. ``mag_range_db``: the magnitude axis range (the
-    low-frequency gain of a double integrator would otherwise squeeze the crossover region).
-    """
-    fig, (ax_m, ax_p) = _new(2, size=(11.0, 6.4))
-    f = np.asarray(freq_hz, dtype=float)
-    for i, (label, L) in enumerate(L_by_case.items()):
-        color = f"C{i % 10}"
-        phase = np.degrees(np.unwrap(np.angle(L)))
-        text = label
-        m = margins.get(label) if margins else None
-        if m is not None and np.isfinite(m.crossover_hz):
-            ph_c = np.interp(m.crossover_hz, f, phase)
-            phase -= 360.0 * np.floor(ph_c / 360.0 + 1.0 - 1e-9)
-            ax_m.axvline(m.crossover_hz, color=color, ls=":", lw=0.6)
-            ax_p.plot([m.crossover_hz], [np.interp(m.crossover_hz, f, phase)], "o", color=color, ms=3)
-            text += f": {_margin_text(m)}"
-        ax_m.semilogx(f, _db(L), color=color, lw=0.8, label=text)
-        ax_p.semilogx(f, phase, color=color, lw=0.7)
-    ax_m.axhline(0, color="k", lw=0.7)
-    for level in (-180.0, -540.0):
-        ax_p.axhline(level, color="k", lw=0.7)
-    ax_m.set_ylim(*mag_range_db)
-    ax_m.set_ylabel("|L| [dB]")
-    ax_p.set_ylabel("phase [deg] (unwrapped)")
-    ax_p.set_xlabel("frequency [Hz]")
-    ax_m.set_title(title, fontsize=11)
-    ax_m.legend(fontsize=6.5, loc="upper right")
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
-        ax.set_xlim(f[0], f[-1])
+    ax.legend(fontsize=MIN_FONT_PT)
     return fig
 
 
@@ -337,7 +517,7 @@ def fig_case_envelopes(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float =
     ``t`` (s), the +-stroke limit dashed red; ``subtitles``: optional label -> panel title."""
     labels = list(y_cp_by_case)
     nrows = -(-len(labels) // ncols)
-    fig = Figure(figsize=(11.0, 2.3 * nrows + 0.5), layout="constrained")
+    fig = Figure(figsize=(11.0, 2.6 * nrows + 0.8), layout="constrained")
     axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
     t = np.asarray(t)
     for ax, label in zip(axes, labels):
@@ -347,17 +527,20 @@ def fig_case_envelopes(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float =
             ax.fill_between(tb, lo, hi, color=color, alpha=0.7, lw=0, label=name)
         for sgn in (-1, 1):
             ax.axhline(sgn * stroke_limit_nm, color="r", ls="--", lw=0.8)
-        ax.set_title(subtitles.get(label, label) if subtitles else label, fontsize=8)
+        ax.set_title(subtitles.get(label, label) if subtitles else label, fontsize=MIN_FONT_PT)
         ax.grid(True, alpha=0.3)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(labelsize=MIN_FONT_PT)
     for ax in axes[len(labels):]:
         ax.set_visible(False)
     axes[0].set_ylim(-1.2 * stroke_limit_nm, 1.2 * stroke_limit_nm)
     axes[0].set_xlim(t[0], t[-1])
-    axes[0].legend(fontsize=7, loc="lower right", ncol=2)
     for ax in axes[(nrows - 1) * ncols:]:
-        ax.set_xlabel("time [s]", fontsize=8)
+        ax.set_xlabel("time [s]", fontsize=MIN_FONT_PT)
     for ax in axes[::ncols]:
-        ax.set_ylabel("[nm]", fontsize=8)
+        ax.set_ylabel("[nm]", fontsize=MIN_FONT_PT)
+    handles, names = axes[0].get_legend_handles_labels()
+    handles.append(Line2D([], [], color="r", ls="--", lw=0.8))
+    names.append(f"±{stroke_limit_nm:g} nm stroke limit")
+    _legend_below(fig, handles, names, ncol=3)
     fig.suptitle(title, fontsize=11)
     return fig

@@ -1,54 +1,37 @@
-"""The self-contained HTML design report of a benchmark design directory.
+"""The self-contained HTML report of any design directory.
 
-``render_report(dir)`` reads ``dir/controller.json`` and ``dir/metrics.json`` (written by
-``frdsynth hdd design``), recomputes the closed loops and the benchmark simulation of the controller
-(:mod:`.data`), draws the figures (:mod:`.figures`, embedded as base64 PNG) and writes
+``render_report(dir)`` reads the design record ``dir/metrics.json`` and the controller, gets the plants
+from the record's source (the measured FRD kept in the directory, or the benchmark model), recomputes
+the closed loops (:mod:`.data`), draws the figures (:mod:`.figures`, embedded as base64 PNG) and writes
 ``dir/report.html`` atomically. The page loads nothing from outside: inline CSS, no scripts.
+
+Every design gets the generic sections (summary, verification, margins, open loop, Nyquist, closed-loop
+maps with their bounds, controller, settings and iterations); a benchmark design adds its time-domain
+sections (:mod:`.hdd_sections`).
 """
 
 from __future__ import annotations
 
-import base64
-import io
 import math
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from html import escape
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from .. import __version__
-from ..analysis import amplitude_spectral_density
-from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
 from ..io.files import atomic_write_text
 from . import figures as F
-from . import reference as R
-from .data import ReportData, case_scores, compute, hinf_bounds, load_inputs
+from .data import ReportData, compute, load_inputs
+from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
 REPORT_FILE = "report.html"
-TRACE_SECONDS = 2 / 120  # two revolutions of the disk
-TRACE_STEP = 4  # plot every 4th fast sample: 1 us resolution is invisible at this width
-
-_CSS = """
-body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;margin:0 auto;max-width:1180px;
-padding:0 24px 48px;color:#1d232a;line-height:1.4}
-h1{font-size:1.6em;margin:24px 0 4px}h2{font-size:1.25em;border-bottom:2px solid #d7dde3;
-padding-bottom:3px;margin-top:34px}h3{font-size:1.05em;margin:18px 0 6px}
-.meta{color:#56616d;font-size:.9em;margin:0 0 12px}
-table{border-collapse:collapse;font-size:.86em;margin:8px 0 12px}
-th,td{border:1px solid #ccd3da;padding:3px 8px;text-align:right}
-th{background:#eef2f5}td.l,th.l{text-align:left}
-tr.worst td{font-weight:bold;background:#f6f7f9}
-.pass{color:#1a7f37;font-weight:bold}.fail{color:#fff;background:#cf222e;font-weight:bold;padding:0 6px;
-border-radius:3px}
-.banner{padding:10px 14px;border-radius:6px;font-weight:bold;font-size:1.05em;margin:10px 0}
-.banner.ok{background:#dafbe1;border:1px solid #1a7f37;color:#116329}
-.banner.bad{background:#ffebe9;border:2px solid #cf222e;color:#a40e26}
-.banner.warn{background:#fff8c5;border:1px solid #bf8700;color:#6c4b00;font-weight:normal;font-size:.95em}
-figure{margin:14px 0}figure img{max-width:100%;border:1px solid #e4e8ec}
-figcaption{font-size:.85em;color:#56616d;margin-top:4px}
-nav{font-size:.9em}nav a{margin-right:12px}
-"""
+# margins compared between the record and the loops recomputed on the same measured points
+_COMPARED = ("crossover_hz", "gain_margin_db", "phase_margin_deg", "disk_margin", "peak_sensitivity_db")
+# evidence of a check shown first, in these words
+_EVIDENCE = {"points": "points", "independent_points": "independent points", "design_points": "design points",
+             "pole_count_used": "pole count used", "declared_poles_at_one": "declared poles at z = 1",
+             "grid": "grid", "evidence": "evidence"}
 
 
 def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime | None = None) -> FsPath:
@@ -57,9 +40,11 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     Parameters
     ----------
     out_dir : path
-        Holds ``controller.json`` and ``metrics.json``; the report is written next to them.
+        A design directory: ``metrics.json``, ``controller.json`` (``controller.unverified.json`` when the
+        record's status is not "verified") and, for measured data, the FRD file the record names.
     n_freq : int
-        Points of the log frequency grid, 10 Hz .. 25.2 kHz, of the Bode plots.
+        Points of the log frequency grid on which a model source (the benchmark) is evaluated, over the
+        record's band. Measured data are shown on exactly their measured points.
     dpi : int
         Resolution of the embedded PNG figures.
     now : datetime, optional
@@ -71,359 +56,443 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
         When a file is missing or malformed (the message names it).
     """
     data = compute(load_inputs(out_dir), n_freq=n_freq)
-    page = _page(data, dpi=dpi, now=now or datetime.now(timezone.utc))
+    page = _page(data, dpi=dpi, now=now or datetime.now(UTC))
     path = FsPath(out_dir) / REPORT_FILE
     atomic_write_text(path, page)
     return path
 
 
-# ---------------------------------------------------------------- formatting
-
-
-def _f(x, spec: str = ".2f") -> str:
-    if x is None or isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
-        return "—" if x is None else escape(str(x))
-    if math.isnan(x):
-        return "—"
-    if math.isinf(x):
-        return "∞" if x > 0 else "−∞"
-    try:
-        return format(x, spec)
-    except ValueError:  # e.g. a float where an integer format was asked for
-        return format(x, "g")
-
-
-def _status(ok) -> str:
-    if ok is None:
-        return "—"
-    return '<span class="pass">passed</span>' if ok else '<span class="fail">FAILED</span>'
-
-
-def _yes(ok: bool) -> str:
-    return '<span class="pass">stable</span>' if ok else '<span class="fail">UNSTABLE</span>'
-
-
-def _table(head, rows, *, left=1, classes=None) -> str:
-    """``head``: header cells; ``rows``: lists of HTML cells (already escaped); the first ``left``
-    columns are left-aligned."""
-    def cells(tag, values):
-        return "".join(f'<{tag}{" class=l" if j < left else ""}>{v}</{tag}>' for j, v in enumerate(values))
-    body = "".join(
-        f'<tr{f" class={classes[i]}" if classes and classes[i] else ""}>{cells("td", r)}</tr>'
-        for i, r in enumerate(rows)
-    )
-    return f"<table><thead><tr>{cells('th', head)}</tr></thead><tbody>{body}</tbody></table>"
-
-
-def _img(fig, alt: str, caption: str, *, dpi: int) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
-    b64 = base64.b64encode(buf.getvalue()).decode("ascii")
-    return (f'<figure><img alt="{escape(alt)}" src="data:image/png;base64,{b64}">'
-            f"<figcaption>{caption}</figcaption></figure>")
-
-
-# ---------------------------------------------------------------- sections
-
-
 def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
-    m = data.inputs.metrics
     sections = [
         ("summary", "Summary", _summary(data)),
-        ("verification", "Verification", _verification(m)),
-        ("cases", "Per-case results", _case_table(data)),
-        ("scores", "Scores against the references", _scores(data, dpi=dpi)),
-        ("sensitivity", "Closed-loop sensitivity S", _closed_loop_fig(data, "S", dpi=dpi)),
-        ("vcm-input", "Disturbance to VCM input U_vcm", _closed_loop_fig(data, "U", dpi=dpi)),
-        ("open-loop", "Open loop L = G K", _open_loop(data, dpi=dpi)),
-        ("time", "Time traces", _traces(data, dpi=dpi)),
-        ("spectrum", "Amplitude spectrum of y_c", _spectrum(data, dpi=dpi)),
-        ("design", "Design settings and iterations", _design(m, dpi=dpi)),
+        ("verification", "Verification", _verification(data)),
+        ("margins", "Loop margins", _margins(data)),
+        ("open-loop", "Open loop L = Σ G_j K_j", _open_loop(data, dpi=dpi)),
+        ("nyquist", "Nyquist plot of L", _nyquist(data, dpi=dpi)),
+        ("closed-loop", "Closed-loop maps |S|, |T|, |U| and the bounds", _closed_loop(data, dpi=dpi)),
+        ("controller", "Controller K", _controller(data, dpi=dpi)),
     ]
+    if data.benchmark is not None:
+        from . import hdd_sections
+
+        sections[1:1] = [("benchmark-summary", "Benchmark scores", hdd_sections.summary(data))]
+        sections += hdd_sections.sections(data, dpi=dpi)
+    sections.append(("design", "Design settings and iterations", _design(data, dpi=dpi)))
     nav = "".join(f'<a href="#{sid}">{escape(title)}</a>' for sid, title, _ in sections)
     body = "".join(f'<section id="{sid}"><h2>{escape(title)}</h2>{html}</section>'
                    for sid, title, html in sections)
     K = data.inputs.controller
+    src = data.record["source"]
+    name = escape(str(src.get("description") or src["kind"]))
     meta = (f"generated {now.strftime('%Y-%m-%d %H:%M UTC')} by frdsynth {escape(__version__)} · "
-            f"design directory <code>{escape(str(data.inputs.source_dir))}</code> · controller order "
-            f"{K.order}, channels {escape(', '.join(K.channel_names))}, Ts {K.Ts * 1e6:.3f} µs")
+            f"design directory <code>{escape(str(data.inputs.source_dir))}</code> · "
+            f"<code>{escape(data.inputs.controller_file)}</code>: order {K.order}, channels "
+            f"{escape(', '.join(K.channel_names))}, Ts {_ts(K.Ts)}")
     return ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
-            "<title>frdsynth design report: IEEJ dual-stage HDD benchmark</title>"
-            f"<style>{_CSS}</style></head><body>"
-            "<h1>frdsynth design report: IEEJ dual-stage HDD benchmark</h1>"
+            f"<title>frdsynth design report: {name}</title>"
+            f"<style>{CSS}</style></head><body>"
+            f"<h1>frdsynth design report: {name}</h1>"
             f'<p class=meta>{meta}</p><nav>{nav}</nav>{body}</body></html>\n')
 
 
-def _worst(values, pick=max):
-    """``pick`` (max or min) of the values that are not NaN; NaN when none is."""
-    vals = [v for v in values if not math.isnan(v)]
-    return pick(vals) if vals else math.nan
+def _ts(Ts: float) -> str:
+    return f"{Ts * 1e6:.3f} µs" if Ts < 1e-3 else f"{Ts * 1e3:.4g} ms"
 
 
-def _reference_scores(data: ReportData) -> dict:
-    """label -> {case: (three_sigma_pct, max_abs_ycp_nm)} for the design, the example and the paper."""
-    design = {n: (r.three_sigma_pct, r.max_abs_ycp_nm) for n, r in data.sim_by_case.items()}
-    example = case_scores((data.inputs.metrics.get("example") or {}).get("cases"))
-    example_src = "metrics.json"
-    if not example:
-        example = {i + 1: v for i, v in enumerate(zip(R.EXAMPLE_THREE_SIGMA_PCT, R.EXAMPLE_MAX_ABS_YCP_NM))}
-        example_src = "SPEC §9"
-    paper = {i + 1: v for i, v in enumerate(zip(R.PAPER_THREE_SIGMA_PCT, R.PAPER_MAX_ABS_YCP_NM))}
-    return {"this design": design, f"example controllers ({example_src})": example,
-            "paper (12th order, MOSEK)": paper}
+def _grid_words(data: ReportData) -> str:
+    f = data.frd.freq_hz
+    if data.measured:
+        return (f"on the {f.size} measured points ({fmt(f[0], 'g')} Hz .. {fmt(f[-1], 'g')} Hz, lines through "
+                "the points, nothing interpolated)")
+    return f"on {f.size} log-spaced frequencies of the model ({fmt(f[0], 'g')} Hz .. {fmt(f[-1], 'g')} Hz)"
+
+
+# ---------------------------------------------------------------- summary
+
+
+def _checks(data: ReportData) -> list[dict]:
+    return [c for c in data.record["verification"].get("checks") or [] if isinstance(c, dict)]
+
+
+def _banner(data: ReportData) -> str:
+    checks = _checks(data)
+    st = data.inputs.status
+    if st == "verified":
+        return (f'<div class="banner ok">VERIFIED: all {len(checks)} checks passed; this report shows '
+                f"{escape(data.inputs.controller_file)}.</div>")
+    parts = []
+    for word, what in (("failed", "failed"), ("unverified", "could not be decided")):
+        names = [escape(str(c.get("name", ""))) for c in checks if c.get("status") == word]
+        if names:
+            parts.append(f"{len(names)} of {len(checks)} checks {what} ({'; '.join(names)})")
+    return (f'<div class="banner bad">{st.upper()}: {"; ".join(parts) or "see Verification"}. This report '
+            f"shows {escape(data.inputs.controller_file)}, a controller that is not verified.</div>")
 
 
 def _summary(data: ReportData) -> str:
-    m = data.inputs.metrics
-    refs = _reference_scores(data)
+    return "".join([_banner(data), "<h3>H∞ constraints: worst level over the plants</h3>", _hinf_table(data),
+                    "<h3>Worst loop margins over the plants</h3>", _worst_margins(data),
+                    "<h3>Plant source and settings</h3>", _source(data)])
+
+
+def _loop_words(actuators) -> str:
+    return "all actuators" if not actuators else " + ".join(actuators) + " only"
+
+
+def _hinf_table(data: ReportData) -> str:
+    """Per spec constraint: the largest max |W M| over the plants (record, verification grid)."""
+    status_of = {c.get("name"): c.get("status") for c in _checks(data)}
     rows = []
-    for label, scores in refs.items():
-        sig = _worst([v[0] for v in scores.values()])
-        ycp = _worst([v[1] for v in scores.values()])
-        rows.append([escape(label), _f(sig), _f(ycp), str(len(scores))])
-    out = []
-    unstable = [a.case.number for a in data.analysis if not a.stable_dsa]
-    design = refs["this design"]
-    if unstable:
-        out.append(f'<div class="banner bad">UNSTABLE dual-stage loop in case(s) '
-                   f'{", ".join(map(str, unstable))}: not simulated.</div>')
-    over = [n for n, v in design.items() if v[1] >= PZT_STROKE_LIMIT_NM]
-    if over:
-        out.append(f'<div class="banner bad">PZT stroke limit {PZT_STROKE_LIMIT_NM:g} nm exceeded in '
-                   f'case(s) {", ".join(map(str, over))}.</div>')
-    if data.inputs.unverified:
-        out.append(f'<div class="banner bad">UNVERIFIED controller: this report shows '
-                   f'{escape(data.inputs.controller_file)}, a design that failed verification.</div>')
-    ver = m.get("verification")
-    if isinstance(ver, dict) and "passed" in ver:
-        out.append('<div class="banner ok">Verification passed.</div>' if ver["passed"] else
-                   '<div class="banner bad">Verification FAILED (see below).</div>')
-    out.append(_table(["controller", "worst 3σ(y_c) [% Tp]", "worst max |y_cp| [nm]", "cases"], rows))
-    out.append(_consistency(m, design))
-    settings = m.get("settings") if isinstance(m.get("settings"), dict) else {}
-    facts = [f"{k} {escape(str(settings[k]))}" for k in ("preset", "order", "points", "iterations", "solver")
-             if k in settings]
-    timing = m.get("timing_s") if isinstance(m.get("timing_s"), dict) else {}
-    for key, what in (("synthesis", "synthesis"), ("total", "total")):
-        if isinstance(timing.get(key), (int, float)):
-            facts.append(f"{what} time {_f(timing[key], '.1f')} s")
-    if facts:
-        out.append(f"<p>Design: {', '.join(facts)}.</p>")
+    for c in data.record["spec"].get("hinf") or []:
+        if not isinstance(c, dict):
+            continue
+        name = c.get("name")
+        levels = [(p["hinf"][name], p["plant"]) for p in data.record["plants"]
+                  if isinstance(p.get("hinf"), dict) and isinstance(p["hinf"].get(name), dict)]
+        lvl, plant = max(levels, key=lambda v: v[0].get("level") or -math.inf, default=({}, "—"))
+        level = lvl.get("level")
+        db = -20 * math.log10(level) if isinstance(level, (int, float)) and level > 0 else None
+        mp = escape(str(c.get("map", ""))) + (f"<sub>{escape(str(c['channel']))}</sub>" if c.get("channel") else "")
+        rows.append([escape(str(name)), mp, escape(_loop_words(c.get("actuators"))),
+                     escape(", ".join(c["plants"])) if c.get("plants") else "all", fmt(level, ".4f"),
+                     fmt(db, ".2f"), escape(str(plant)), fmt(lvl.get("freq_hz"), ".0f"),
+                     status(status_of.get(name, ""))])
+    if not rows:
+        return "<p>The specification has no H∞ constraint.</p>"
+    return table(["constraint", "map", "loop", "plants", "worst max |W M|", "margin to the bound [dB]", "plant",
+                  "at [Hz]", "check"], rows, left=4) + (
+        "<p class=meta>max over frequency of |W M| (the map over its bound; ≤ 1 meets the constraint) on the "
+        "verification grid, for the worst plant, and how far below the bound that is; check: the "
+        "verification's status of the constraint.</p>")
+
+
+def _worst_margins(data: ReportData) -> str:
+    names = data.frd.plant_names
+    ms = data.margins
+
+    def pick(values, chooser):
+        v = chooser(values)
+        return v, (names[values.index(v)] if not math.isnan(v) else "—")
+
+    rows = []
+    for label, values, chooser, spec, hz in (
+        ("crossover [Hz]", [m.crossover_hz for m in ms], lambda v: worst(v, min), ".0f", None),
+        ("gain margin [dB]", [m.gain_margin_db for m in ms], smallest_magnitude, ".2f", "gain_margin_hz"),
+        ("phase margin [deg]", [m.phase_margin_deg for m in ms], smallest_magnitude, ".1f", "phase_margin_hz"),
+        ("disk margin α", [m.disk_margin for m in ms], lambda v: worst(v, min), ".3f", "disk_margin_hz"),
+        ("peak |S| [dB]", [m.peak_sensitivity_db for m in ms], worst, ".2f", "peak_sensitivity_hz"),
+    ):
+        v, plant = pick(values, chooser)
+        f_hz = getattr(ms[names.index(plant)], hz) if hz and plant != "—" else None
+        extra = ""
+        if label.startswith("disk") and plant != "—":
+            m = ms[names.index(plant)]
+            extra = f" (±{fmt(m.disk_gain_margin_db, '.2f')} dB, ±{fmt(m.disk_phase_margin_deg, '.1f')}°)"
+        rows.append([label, fmt(v, spec) + extra, escape(plant), fmt(f_hz, ".0f") if hz else "—"])
+    return table(["margin", "worst", "plant", "at [Hz]"], rows, left=1) + (
+        "<p class=meta>The smallest crossover and disk margin, the gain and phase margins of smallest "
+        "magnitude and the largest |S| over the plants (the record's margins, on the verification grid).</p>")
+
+
+def _source(data: ReportData) -> str:
+    src, s = data.record["source"], data.record.get("settings") or {}
+    f = data.frd.freq_hz
+    rows = [["plant source", escape(f"{src['kind']}: {src.get('description', '')}")],
+            ["plants", escape(", ".join(data.frd.plant_names))],
+            ["channels", escape(", ".join(data.frd.channel_names))],
+            ["Ts", _ts(data.frd.Ts)],
+            ["shown on", escape(_grid_words(data))]]
+    if src.get("files"):
+        rows.append(["measured files", "<br>".join(f"<code>{escape(str(p))}</code>" for p in src["files"])])
+    if src.get("data_file"):
+        rows.append(["FRD kept with the design",
+                     f"<code>{escape(str(src['data_file']))}</code> ({src.get('points', f.size)} points)"])
+    for key, label in (("order", "controller order"), ("iterations", "H2 iterations"), ("solver", "solver"),
+                       ("design_points", "design points"), ("verify_points", "verification points"),
+                       ("poles_at_one", "poles at z = 1"), ("fixed_integrator", "fixed integrator"),
+                       ("preset", "preset"), ("spec_file", "specification file")):
+        if key in s:
+            rows.append([label, escape(str(s[key]))])
+    return table(None, rows, left=2)
+
+
+# ---------------------------------------------------------------- verification and margins
+
+
+def _evidence_text(key: str, v) -> str | None:
+    """One evidence value in words; None for nested structures."""
+    if isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
+        if "radius" in key:
+            return f"max {max(v):.6f} of {len(v)}"
+        return ", ".join(f"{x:.3g}" for x in v[:9]) + (" …" if len(v) > 9 else "")
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (dict, list)):
+        return None
+    return str(v)
+
+
+def _evidence(ev) -> str:
+    """The key evidence of a check (points, independent points, the pole count used, ...) and the rest
+    behind a disclosure."""
+    if not isinstance(ev, dict):
+        return ""
+    parts = {True: [], False: []}
+    for k in [k for k in _EVIDENCE if k in ev] + [k for k in ev if k not in _EVIDENCE]:
+        text = _evidence_text(k, ev[k])
+        if text is not None:
+            key = k in _EVIDENCE or "radius" in k or "winding" in k
+            parts[key].append(f"{escape(_EVIDENCE.get(k, k.replace('_', ' ')))}: {escape(text)}")
+    out = "<br>".join(parts[True])
+    if parts[False]:
+        out += "<details><summary>more</summary>" + "<br>".join(parts[False]) + "</details>"
+    return out
+
+
+def _verification(data: ReportData) -> str:
+    ver = data.record["verification"]
+    rows = [[escape(str(c.get("name", ""))), status(c.get("status", "")), escape(str(c.get("detail", ""))),
+             _evidence(c.get("evidence"))] for c in _checks(data)]
+    head = f"<p>Overall: {status(ver.get('status', ''))} ({len(rows)} checks)</p>"
+    if not rows:
+        return head + "<p>The record holds no checks.</p>"
+    return head + table(["check", "status", "detail", "key evidence"], rows, left=4, nowrap={3}) + (
+        "<p class=meta>passed: shown on independent evidence; FAILED: violated; UNVERIFIED: the evidence "
+        "cannot decide. Independent points are verification points the design did not use.</p>")
+
+
+def _margin_row(name: str, m) -> list[str]:
+    return [escape(name), fmt(m.crossover_hz, ".0f"), at(m.gain_margin_db, m.gain_margin_hz, ".2f"),
+            at(m.phase_margin_deg, m.phase_margin_hz, ".1f"),
+            (f"{fmt(m.disk_margin, '.3f')} (±{fmt(m.disk_gain_margin_db, '.2f')} dB, "
+             f"±{fmt(m.disk_phase_margin_deg, '.1f')}°) @ {fmt(m.disk_margin_hz, '.0f')}"),
+            at(m.peak_sensitivity_db, m.peak_sensitivity_hz, ".2f"), fmt(m.modulus_margin, ".3f")]
+
+
+def _margins(data: ReportData) -> str:
+    ms = data.margins
+    rows = [_margin_row(n, m) for n, m in zip(data.frd.plant_names, ms)]
+    rows.append(["worst", fmt(worst([m.crossover_hz for m in ms], min), ".0f"),
+                 fmt(smallest_magnitude([m.gain_margin_db for m in ms]), ".2f"),
+                 fmt(smallest_magnitude([m.phase_margin_deg for m in ms]), ".1f"),
+                 fmt(worst([m.disk_margin for m in ms], min), ".3f"),
+                 fmt(worst([m.peak_sensitivity_db for m in ms]), ".2f"),
+                 fmt(worst([m.modulus_margin for m in ms], min), ".3f")])
+    out = [table(["plant", "crossover [Hz]", "GM [dB @ Hz]", "PM [deg @ Hz]", "disk margin α (gain, phase) @ Hz",
+                  "peak |S| [dB @ Hz]", "1/max|S|"], rows, left=1, classes=[None] * len(ms) + ["worst"]),
+           ("<p class=meta>The record's margins of the loop with every actuator, on the verification grid "
+            f"({fmt((data.record.get('settings') or {}).get('verify_points'), 'd')} points). GM: the phase crossing "
+            "(−180° mod 360°) whose gain margin is closest to 0 dB, negative when |L| > 1 there; PM: the gain "
+            "crossing of smallest |PM| (python-control's stability_margins, MATLAB's margin); disk margin: the "
+            "balanced α = 1/max|S − 1/2| with the simultaneous gain and phase variations it tolerates. "
+            "Margins are stability margins only for a stable closed loop (see Verification).</p>")]
+    crossings = [[escape(n), _crossing_list(m.gain_crossings, "PM", "°"), _crossing_list(m.phase_crossings, "GM", " dB")]
+                 for n, m in zip(data.frd.plant_names, ms)]
+    out.append("<details><summary>All gain and phase crossings per plant</summary>"
+               + table(["plant", "gain crossings |L| = 1 (PM)", "phase crossings ∠L = −180° mod 360° (GM)"],
+                       crossings, left=3) + "</details>")
+    out.append(_consistency(data))
     return "".join(out)
 
 
-def _consistency(m: dict, design: dict) -> str:
-    """A warning when metrics.json's simulated scores differ from the re-simulation here."""
-    stored = case_scores(m.get("cases"))
-    if not stored:
-        return "<p class=meta>metrics.json holds no per-case scores to compare with.</p>"
+def _crossing_list(crossings, what: str, unit: str) -> str:
+    if not crossings:
+        return "none"
+    return "; ".join(f"{fmt(c.freq_hz, '.0f')} Hz: {what} {fmt(c.margin, '.1f')}{unit}" for c in crossings)
+
+
+def _consistency(data: ReportData) -> str:
+    """On measured data the report's grid is the verification grid: the recomputed margins must be the
+    record's."""
+    if not (data.measured and data.frd.omega.size == (data.record.get("settings") or {}).get("verify_points")):
+        return ""
     bad = []
-    for n, (sig, ycp) in stored.items():
-        if n not in design:
-            continue
-        ds, dy = design[n]
-        if not (math.isclose(sig, ds, rel_tol=1e-3, abs_tol=1e-3)
-                and math.isclose(ycp, dy, rel_tol=1e-3, abs_tol=1e-3)):
-            bad.append(f"case {n}: metrics.json {_f(sig, '.3f')} % / {_f(ycp, '.3f')} nm, "
-                       f"re-simulated {_f(ds, '.3f')} % / {_f(dy, '.3f')} nm")
+    for name, rec, new in zip(data.frd.plant_names, data.margins, data.recomputed):
+        for key in _COMPARED:
+            a, b = getattr(rec, key), getattr(new, key)
+            if not (a == b or math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-9)):
+                bad.append(f"{name} {key}: record {a:.6g}, recomputed {b:.6g}")
     if bad:
-        more = f"; and {len(bad) - 3} more case(s)" if len(bad) > 3 else ""
-        return ('<div class="banner warn">metrics.json disagrees with the re-simulation of '
-                f'controller.json: {escape("; ".join(bad[:3]) + more)}</div>')
-    return "<p class=meta>The re-simulation of controller.json reproduces metrics.json's per-case scores.</p>"
+        more = f"; and {len(bad) - 4} more" if len(bad) > 4 else ""
+        return ('<div class="banner warn">The closed loops recomputed from the controller and the kept FRD '
+                f'disagree with the record: {escape("; ".join(bad[:4]) + more)}</div>')
+    return (f"<p class=meta>The closed loops recomputed here from the controller and the {data.frd.omega.size} "
+            "kept measured points reproduce the record's margins.</p>")
 
 
-def _verification(m: dict) -> str:
-    ver = m.get("verification")
-    if not isinstance(ver, dict):
-        return "<p>metrics.json holds no verification.</p>"
-    passed = ver.get("passed")
-    head = (f'<p>Overall: {_status(passed)}</p>' if passed is not None else "")
-    rows = [[escape(str(c.get("name", ""))), _status(c.get("passed")), escape(str(c.get("detail", "")))]
-            for c in ver.get("checks") or [] if isinstance(c, dict)]
-    return head + (_table(["check", "status", "detail"], rows, left=3) if rows else "")
-
-
-def _smallest_magnitude(values):
-    """The value of smallest magnitude (the worst margin in python-control's sense); NaN when none
-    is a number."""
-    return _worst(values, lambda vals: min(vals, key=abs))
-
-
-def _case_table(data: ReportData) -> str:
-    sims = data.sim_by_case
-    rows, sig, ycp = [], [], []
-    for a in data.analysis:
-        r = sims.get(a.case.number)
-        s, y = (r.three_sigma_pct, r.max_abs_ycp_nm) if r else (math.nan, math.nan)
-        sig.append(s)
-        ycp.append(y)
-        m, p = a.margins, a.predicted_three_sigma
-        rows.append([str(a.case.number), a.case.temperature, _f(a.case.pzt_gain, "g"), _f(s), _f(y),
-                     _f(None if p is None else p.total),
-                     _f(m.crossover_hz, ".0f"),
-                     f"{_f(m.phase_margin_deg, '.1f')} @ {_f(m.phase_margin_hz, '.0f')}",
-                     f"{_f(m.gain_margin_db, '.1f')} @ {_f(m.gain_margin_hz, '.0f')}",
-                     f"{_f(m.disk_margin, '.3f')} (±{_f(m.disk_gain_margin_db, '.1f')} dB, "
-                     f"±{_f(m.disk_phase_margin_deg, '.1f')}°)",
-                     f"{_f(m.peak_sensitivity_db, '.2f')} @ {_f(m.peak_sensitivity_hz, '.0f')}",
-                     _yes(a.stable_dsa), _yes(a.stable_vcm_only)])
-    ms = [a.margins for a in data.analysis]
-    an = data.analysis
-    rows.append(["worst", "", "", _f(_worst(sig)), _f(_worst(ycp)),
-                 _f(_worst([a.predicted_three_sigma.total for a in an if a.predicted_three_sigma is not None])),
-                 _f(_worst([m.crossover_hz for m in ms], min), ".0f"),
-                 _f(_smallest_magnitude([m.phase_margin_deg for m in ms]), ".1f"),
-                 _f(_smallest_magnitude([m.gain_margin_db for m in ms]), ".1f"),
-                 _f(_worst([m.disk_margin for m in ms], min), ".3f"),
-                 _f(_worst([m.peak_sensitivity_db for m in ms]), ".2f"),
-                 _yes(all(a.stable_dsa for a in an)), _yes(all(a.stable_vcm_only for a in an))])
-    head = ["case", "temp.", "PZT gain", "3σ(y_c) [% Tp]", "max |y_cp| [nm]", "H2-predicted 3σ(y_d) [% Tp]",
-            "crossover [Hz]", "PM [deg @ Hz]", "GM [dB @ Hz]", "disk margin α (gain, phase)",
-            "peak |S| [dB @ Hz]", "DSA", "VCM only"]
-    note = ("<p class=meta>3σ(y_c) and max |y_cp|: exact multi-rate simulation of controller.json over the "
-            "benchmark's 1.0 s scoring window (built-in RRO). Margins and the H2 prediction of the sampled "
-            "position (stable loops only) from the dual-stage loop on a 20,000-point grid. GM: the phase "
-            "crossing (−180° mod 360°) whose gain margin is closest to 0 dB, negative when the loop gain "
-            "there exceeds 1; PM: the gain crossing of smallest |PM| (both as python-control's "
-            "stability_margins and MATLAB's margin); disk margin: the balanced disk margin α = "
-            "1/max|S − 1/2| with the simultaneous gain and phase variations it tolerates. The worst row "
-            "takes the maximum of scores and |S|, the minimum of crossover and disk margin and the margins "
-            "of smallest magnitude.</p>")
-    return _table(head, rows, left=2, classes=[None] * (len(rows) - 1) + ["worst"]) + note
-
-
-def _scores(data: ReportData, *, dpi: int) -> str:
-    refs = _reference_scores(data)
-    cases = [a.case.number for a in data.analysis]
-    missing = (math.nan, math.nan)
-    series = {label: tuple([s.get(n, missing)[q] for n in cases] for q in (0, 1))
-              for label, s in refs.items()}
-    fig = F.fig_score_comparison(cases, series, stroke_limit_nm=PZT_STROKE_LIMIT_NM,
-                                 title="max |y_cp| and 3σ(y_c) per case")
-    head = ["case"] + [f"{escape(lbl)} {q}" for lbl in refs for q in ("3σ [%]", "|y_cp| [nm]")]
-    rows = [[str(n)] + [_f(v) for lbl in refs for v in refs[lbl].get(n, missing)] for n in cases]
-    return (_img(fig, "per-case scores", "Per-case max |y_cp| (left, PZT stroke limit dashed red) and "
-                 "3σ(y_c) (right) for this design, the benchmark's example controllers and the seed paper "
-                 f"(its last figure; its text quotes a worst 3σ of {R.PAPER_WORST_THREE_SIGMA_PCT_TEXT:g} %).",
-                 dpi=dpi) + _table(head, rows))
-
-
-def _closed_loop_fig(data: ReportData, which: str, *, dpi: int) -> str:
-    m = data.inputs.metrics
-    labels = [f"case {a.case.number}" for a in data.analysis]
-    if which == "S":
-        single, dual = data.vcm_only.S, data.dsa.S
-        ylabel, what, ylim = "|S| [dB]", "disturbance to error sensitivity S (d → e)", (-80.0, 15.0)
-    else:
-        j = data.dsa.channel_names.index("vcm")
-        single, dual = data.vcm_only.U[:, j], data.dsa.U[:, j]
-        ylabel, what, ylim = "|U_vcm| [dB]", "disturbance to VCM input U_vcm (d → u_v)", None
-    panels = [
-        ("single stage (VCM only)", dict(zip(labels, single)), hinf_bounds(m, which, vcm_only=True)),
-        ("dual stage (VCM + PZT)", dict(zip(labels, dual)), hinf_bounds(m, which, vcm_only=False)),
-    ]
-    fig = F.fig_closed_loop_pair(data.freq_hz, panels, ylabel=ylabel, ylim=ylim,
-                                 title=f"{what}, all 9 cases")
-    n_bounds = sum(len(p[2]) for p in panels)
-    note = ("dashed: the H∞ inverse weights 1/|W| of the design" if n_bounds
-            else "metrics.json holds no H∞ bounds on this map")
-    unstable = [a.case.number for a in data.analysis if not a.stable_vcm_only]
-    if unstable:
-        note += (f". The VCM-only loop is unstable in case(s) {', '.join(map(str, unstable))}: there the "
-                 "left curves are not disturbance gains")
-    return _img(fig, f"{which} single and dual stage", f"|{which}| of the single-stage (left) and "
-                f"dual-stage (right) loops for all 9 cases; {escape(note)}.", dpi=dpi)
+# ---------------------------------------------------------------- frequency-response figures
 
 
 def _open_loop(data: ReportData, *, dpi: int) -> str:
-    labels = [f"case {a.case.number}" for a in data.analysis]
-    fig = F.fig_loop_bode(data.freq_hz, dict(zip(labels, data.dsa.L)),
-                          margins={lbl: a.margins for lbl, a in zip(labels, data.analysis)},
-                          title="dual-stage open loop L = G_v K_v + G_p K_p")
-    return _img(fig, "open loop bode", "Magnitude and unwrapped phase of the dual-stage open loop; dotted "
-                "verticals and dots mark the crossovers; the legend lists crossover, phase and gain margins "
-                "with their frequencies and the disk margin per case (from the 20,000-point analysis grid).",
-                dpi=dpi)
+    names = data.frd.plant_names
+    L = dict(zip(names, data.loops[0].cl.L))
+    fig = F.fig_loop_bode(data.frd.freq_hz, L, margins=dict(zip(names, data.margins)),
+                          title=f"open loop L with {data.loops[0].label}, per plant")
+    return img(fig, "open loop bode", f"Magnitude and unwrapped phase of L per plant {escape(_grid_words(data))}. "
+               "Circles: crossovers; bars: the gain margin (from 0 dB down to |L| at the phase crossing) and the "
+               "phase margin (from −180° to ∠L at the gain crossing), at the record's frequencies. The phase is "
+               "shifted by a multiple of 360° to lie in (−360°, 0] at the crossover; its axis spans the "
+               f"frequencies where |L| ≥ {F.RELEVANT_LOOP_GAIN_DB:g} dB and the −180° lines are drawn where the "
+               "phase reaches them.", dpi=dpi)
 
 
-def _traces(data: ReportData, *, dpi: int) -> str:
-    if data.sim is None:
-        return "<p>No stable case to simulate.</p>"
-    n = int(round(TRACE_SECONDS / TS_FAST))
-    t = data.sim.time_window[:n:TRACE_STEP]
-    ycp = {f"case {r.case.number}": r.y_cp[:n:TRACE_STEP] * 1e9 for r in data.sim.cases}
-    yc = {f"case {r.case.number}": r.y_c[:n:TRACE_STEP] * 1e9 for r in data.sim.cases}
-    fig = F.fig_position_traces(t, ycp, yc, stroke_limit_nm=PZT_STROKE_LIMIT_NM,
-                                track_pitch_nm=TRACK_PITCH * 1e9,
-                                title="PZT output y_cp (top) and head position y_c (bottom)")
-    raw = _img(fig, "time traces", f"Raw y_cp and y_c of all simulated cases over the first "
-               f"{TRACE_SECONDS * 1e3:.1f} ms (two revolutions) of the scoring window; dashed red: the "
-               f"±{PZT_STROKE_LIMIT_NM:g} nm PZT stroke.", dpi=dpi)
-    t_all = data.sim.time_window
-    labels = {f"case {r.case.number}": r for r in data.sim.cases}
-    fig = F.fig_case_envelopes(
-        t_all, {k: r.y_cp * 1e9 for k, r in labels.items()}, {k: r.y_c * 1e9 for k, r in labels.items()},
-        stroke_limit_nm=PZT_STROKE_LIMIT_NM,
-        subtitles={k: (f"{k} ({r.case.temperature}, PZT ×{r.case.pzt_gain:g}): "
-                       f"3σ {r.three_sigma_pct:.2f} %, max |y_cp| {r.max_abs_ycp_nm:.1f} nm")
-                   for k, r in labels.items()},
-        title="y_c and y_cp over the whole scoring window, per case")
-    env = _img(fig, "per-case envelopes", "Per case, the band between the minimum and the maximum of y_c "
-               "(blue) and y_cp (orange) over bins of 1/600 of the 1.0 s scoring window: the whole trace at "
-               "screen resolution.", dpi=dpi)
-    return raw + env
+def _nyquist(data: ReportData, *, dpi: int) -> str:
+    L = dict(zip(data.frd.plant_names, data.loops[0].cl.L))
+    s_db = data.s_bound_db()
+    fig = F.fig_nyquist(L, s_bound_db=s_db, title=f"Nyquist plot of L with {data.loops[0].label} (ω > 0)")
+    bound = (f"dashed red: the circle |1 + L| = {10 ** (-s_db / 20):.2f} of the spec's tightest constant bound "
+             f"|S| ≤ {s_db:.1f} dB, which the curves must not enter" if s_db is not None
+             else "the spec has no constant |S| bound on this loop, so no |S| circle is drawn")
+    return img(fig, "nyquist", "L per plant for positive frequencies " + escape(_grid_words(data))
+               + ". Left: the linear view around the unit circle, curves clipped at its border. Right: the whole "
+               "curve with its radius compressed to log₂(1 + |L|), which keeps the unit circle and −1 in place "
+               "(dotted rings at |L| = 10, 100, ...). Crosses: the point of each curve closest to −1 (the peak "
+               f"of |S|); {escape(bound)}.", dpi=dpi)
 
 
-def _spectrum(data: ReportData, *, dpi: int) -> str:
-    if data.sim is None:
-        return "<p>No stable case to simulate.</p>"
-    spectra = {}
-    for r in data.sim.cases:
-        f, a = amplitude_spectral_density(r.y_c * 1e9, TS_FAST, nperseg=2**16)
-        keep = f <= 1e5
-        spectra[f"case {r.case.number}"] = (f[keep], a[keep])
-    fig = F.fig_spectra(None, spectra, title="amplitude spectral density of y_c")
-    fig.axes[0].set_xlim(10, 1e5)
-    return _img(fig, "y_c spectrum", "Welch estimate (2^16-sample segments, 15 Hz resolution) of y_c over "
-                "the scoring window, per case; the RRO shows as lines at multiples of 120 Hz.", dpi=dpi)
+def _map_panels(data: ReportData, loop) -> tuple[list, list[str]]:
+    """The panels (S, T, U and Y of the active channels where constrained, ...) of one loop and the names
+    of its constraints without a bound curve in the record."""
+    names = data.frd.plant_names
+    maps = [("S", None), ("T", None)] + [("U", ch) for ch in loop.actuators]
+    for c in data.record["spec"].get("hinf") or []:
+        if not isinstance(c, dict):
+            continue
+        key = (c.get("map"), c.get("channel"))
+        acts = tuple(ch for ch in data.frd.channel_names if c.get("actuators") is None or ch in c["actuators"])
+        if acts == loop.actuators and key not in maps and key[0] in ("S", "T", "U", "Y"):
+            maps.append(key)
+    panels = []
+    for map_name, ch in maps:
+        label = f"|{map_name}{'_' + ch if ch else ''}|"
+        bounds = [(b.name + (f" (plants {', '.join(b.plants)})" if b.plants else ""), b.freq_hz, b.bound_db)
+                  for b in data.bounds_on(loop, map_name, ch)]
+        panels.append((f"{label}: {_MAP_WORDS[map_name].format(ch=ch)}", f"{label} [dB]",
+                       dict(zip(names, loop.response(map_name, ch))), bounds))
+    drawn = {b.name for b in data.bounds}
+    missing = [c.get("name") for c in data.record["spec"].get("hinf") or [] if isinstance(c, dict)
+               and c.get("name") not in drawn and _subset_of(c, data) == loop.actuators]
+    return panels, missing
 
 
-def _design(m: dict, *, dpi: int) -> str:
+def _subset_of(c: dict, data: ReportData) -> tuple[str, ...]:
+    return tuple(ch for ch in data.frd.channel_names if c.get("actuators") is None or ch in c["actuators"])
+
+
+_MAP_WORDS = {"S": "d → e", "T": "d → y", "U": "K_{ch} S, d → u_{ch}", "Y": "G_{ch} K_{ch} S, d → output of {ch}"}
+
+
+def _closed_loop(data: ReportData, *, dpi: int) -> str:
     out = []
-    settings = m.get("settings")
-    if isinstance(settings, dict) and settings:
-        rows = [[escape(str(k)), escape(str(v))] for k, v in settings.items()]
-        out.append("<h3>Settings</h3>" + _table(["setting", "value"], rows, left=2))
-    timing = m.get("timing_s")
-    if isinstance(timing, dict) and timing:
-        rows = [[escape(str(k)), _f(v, ".2f")] for k, v in timing.items()]
-        out.append("<h3>Timing</h3>" + _table(["phase", "time [s]"], rows))
-    iters = [it for it in m.get("iterations") or [] if isinstance(it, dict)]
+    for loop in data.loops:
+        panels, missing = _map_panels(data, loop)
+        fig = F.fig_closed_loop_maps(data.frd.freq_hz, panels, title=f"closed loop with {loop.label}, all plants")
+        n_bounds = sum(len(p[3]) for p in panels)
+        note = ("dashed: the H∞ bounds 1/|W| of the record on this loop" if n_bounds
+                else "the spec bounds no map of this loop")
+        if missing:
+            note += f"; no bound curve in the record for {', '.join(map(str, missing))}"
+        out.append(f"<h3>{escape(loop.label)}</h3>" + img(
+            fig, f"closed-loop maps {loop.label}", f"Sensitivity S (d → e), complementary sensitivity T and the "
+            f"controller outputs U_j = K_j S of the loop with {escape(loop.label)}, every plant, "
+            f"{escape(_grid_words(data))}; {escape(note)}.", dpi=dpi))
+    return "".join(out)
+
+
+def _controller(data: ReportData, *, dpi: int) -> str:
+    K = data.inputs.controller
+    fig = F.fig_controller_bode(data.frd.freq_hz, dict(zip(data.frd.channel_names, data.K)),
+                                title=f"controller K per channel (order {K.order})")
+    poles = K.poles()
+    radius = float(np.max(np.abs(poles))) if np.size(poles) else math.nan
+    return img(fig, "controller bode", f"Frequency response of each channel of "
+               f"{escape(data.inputs.controller_file)} {escape(_grid_words(data))}; the phase is unwrapped. "
+               f"Largest controller pole radius {fmt(radius, '.6f')}.", dpi=dpi)
+
+
+# ---------------------------------------------------------------- design settings
+
+
+def _design(data: ReportData, *, dpi: int) -> str:
+    r = data.record
+    out = []
+    settings = r.get("settings") or {}
+    if settings:
+        out.append("<h3>Settings</h3>" + table(["setting", "value"],
+                                                [[escape(str(k)), escape(str(v))] for k, v in settings.items()],
+                                                left=2))
+    out.append(_spec_tables(r["spec"]))
+    out.append(_poles_table(r.get("poles_at_one")))
+    out.append(_h2_table(data))
+    iters = [it for it in r.get("iterations") or [] if isinstance(it, dict)]
     if iters:
         rows = []
         for it in iters:
-            groups = "; ".join(
-                f"{escape(str(g.get('name', '')))}: {_f(g.get('worst'), '.3g')} / {_f(g.get('limit'), '.3g')}"
-                for g in it.get("groups") or [] if isinstance(g, dict))
-            rows.append([_f(it.get("index"), "d"), escape(str(it.get("kind", ""))),
-                         escape(str(it.get("status", "—"))),
-                         _f(it.get("objective"), ".6g"), _f(it.get("bound"), ".6g"),
-                         _f(it.get("ipm_iterations"), "d"), _f(it.get("assemble_time_s"), ".2f"),
-                         _f(it.get("solve_time_s"), ".2f"), _f(it.get("cones"), "d"), groups,
-                         escape(str(it.get("note") or ""))])
-        out.append("<h3>Iterations</h3>" + _table(
+            groups = "; ".join(f"{escape(str(g.get('name', '')))}: {fmt(g.get('worst'), '.3g')} / "
+                               f"{fmt(g.get('limit'), '.3g')}" for g in it.get("groups") or [] if isinstance(g, dict))
+            rows.append([fmt(it.get("index"), "d"), escape(str(it.get("kind", ""))),
+                         escape(str(it.get("status", "—"))), fmt(it.get("objective"), ".6g"),
+                         fmt(it.get("bound"), ".6g"), fmt(it.get("ipm_iterations"), "d"),
+                         fmt(it.get("assemble_time_s"), ".2f"), fmt(it.get("solve_time_s"), ".2f"),
+                         fmt(it.get("cones"), "d"), groups, escape(str(it.get("note") or ""))])
+        out.append("<h3>Iterations</h3>" + table(
             ["#", "kind", "status", "objective", "bound", "IPM iterations", "assemble [s]", "solve [s]",
-             "cones", "groups: worst / limit", "note"],
-            rows, left=3))
-    history = m.get("objective_history") or [it.get("objective") for it in iters]
-    history = [v for v in history if isinstance(v, (int, float)) and not isinstance(v, bool)]
+             "cones", "groups: worst / limit", "note"], rows, left={1, 2, 9, 10}))
+    history = [v for v in r.get("objective_history") or [] if isinstance(v, (int, float)) and not isinstance(v, bool)]
     if history:
         bounds = None
-        if iters and len(iters) == len(history):
-            bounds = [it.get("bound") if isinstance(it.get("bound"), (int, float)) else math.nan
-                      for it in iters]
-        fig = F.fig_iterations(history, bounds=bounds)
-        out.append(_img(fig, "objective history", "Objective per iteration (and the solver's bound).",
-                        dpi=dpi))
-    return "".join(out) or "<p>metrics.json holds no design settings or iteration log.</p>"
+        if len(iters) == len(history):
+            # the initial controller's solve is a feasibility problem: its "bound" is no bound of the objective
+            bounds = [it.get("bound") if it.get("kind") != "initial" and isinstance(it.get("bound"), (int, float))
+                      else math.nan for it in iters]
+        out.append(img(F.fig_iterations(history, bounds=bounds), "objective history",
+                       "The true objective after each solve (iteration 0: the initial controller) and the "
+                       "solver's bound of the linearised problem.", dpi=dpi))
+    timing = r.get("timing_s") or {}
+    if timing:
+        out.append("<h3>Timing</h3>" + table(["phase", "time [s]"],
+                                              [[escape(str(k)), fmt(v, ".2f")] for k, v in timing.items()]))
+    return "".join(out)
+
+
+def _spec_tables(spec: dict) -> str:
+    out = [f"<h3>Specification {escape(str(spec.get('name', '')))}</h3>"]
+    rows = [[escape(str(c.get("name", ""))), escape(str(c.get("map", ""))), escape(str(c.get("channel") or "—")),
+             escape(_loop_words(c.get("actuators"))), escape(", ".join(c["plants"]) if c.get("plants") else "all")]
+            for c in spec.get("hinf") or [] if isinstance(c, dict)]
+    if rows:
+        out.append(table(["H∞ constraint", "map", "channel", "loop", "plants"], rows, left=5))
+    if spec.get("objective"):
+        out.append(f"<p>Objective: the H2 terms {escape(', '.join(map(str, spec['objective'])))}.</p>")
+    rows = [[escape(str(h.get("name", ""))), fmt(h.get("bound"), ".6g"), escape(str(h.get("mode", ""))),
+             escape(", ".join(map(str, h.get("terms") or [])))] for h in spec.get("h2") or [] if isinstance(h, dict)]
+    if rows:
+        out.append(table(["H2 constraint", "bound", "mode", "terms"], rows, left=1))
+    return "".join(out)
+
+
+def _poles_table(poles) -> str:
+    if not isinstance(poles, dict):
+        return ""
+    rows = []
+    for ch in poles.get("channels") or []:
+        if not isinstance(ch, dict):
+            continue
+        slopes = [s for s in ch.get("slope_db_per_decade") or [] if isinstance(s, (int, float))]
+        rows.append([escape(str(ch.get("channel", ""))), fmt(ch.get("count"), "d"),
+                     f"{fmt(min(slopes), '.1f')} .. {fmt(max(slopes), '.1f')}" if slopes else "—",
+                     fmt(ch.get("points"), "d"), escape(str(ch.get("reason") or ""))])
+    if not rows:
+        return ""
+    return (f"<h3>Poles at z = 1 read from the data (below {fmt(poles.get('f_low_hz'), 'g')} Hz)</h3>"
+            + table(["channel", "count", "slope [dB/decade] over the plants", "points", "reason"], rows, left=1))
+
+
+def _h2_table(data: ReportData) -> str:
+    plants = [p for p in data.record["plants"] if isinstance(p.get("h2_terms"), dict) and p["h2_terms"]]
+    if not plants:
+        return ""
+    terms = list(plants[0]["h2_terms"])
+    rows = [[escape(p["plant"])] + [fmt(p["h2_terms"].get(t), ".5g") for t in terms] for p in plants]
+    return ("<h3>H2 terms per plant (design grid, design units)</h3>"
+            + table(["plant"] + [escape(t) for t in terms], rows))
