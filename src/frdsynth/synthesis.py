@@ -183,6 +183,9 @@ class _Run:
         self.zoom = oracle_is_model
         self.history: list[IterationRecord] = []
         self.added = 0
+        self.solver_time = 0.0  # every solve: the recorded steps, and the starts and refinement rounds
+        self.solves = 0
+        self.assemble_time = 0.0  # problem assembly and refinement checks of every solve
         self.dense = None
         if oracle is not None:
             if dense_omega is None:
@@ -210,6 +213,8 @@ class _Run:
             ta_total += time.perf_counter() - t0
             sol = self.backend.solve(prob, self.settings)
             ts_total += sol.solve_time_s
+            self.solver_time += sol.solve_time_s
+            self.solves += 1
             its += sol.iterations
             if not sol.status.ok or self.dense is None or not refine or rnd == self.max_refine:
                 break
@@ -232,6 +237,7 @@ class _Run:
             self.dd = DesignData(f2, self.spec, self.dd.param, s2)
             self.say(f"    refine: {bad.size} dense-grid violations, +{new.size} design frequencies "
                      f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {omega.size} points")
+        self.assemble_time += ta_total
         # solve time and iterations of every refinement round of this step
         return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total
 
@@ -445,8 +451,8 @@ class _Run:
 
     def result(self, theta: np.ndarray) -> SynthesisResult:
         h = self.history
-        timing = {"total": time.perf_counter() - self.t_start, "solve": sum(r.solve_time_s for r in h),
-                  "assemble": sum(r.assemble_time_s for r in h)}
+        timing = {"total": time.perf_counter() - self.t_start, "solve": self.solver_time, "solves": self.solves,
+                  "assemble": self.assemble_time}
         return SynthesisResult(self.param.controller(theta), theta, tuple(h), self.spec, self.param, timing,
                                design_omega=self.dd.frd.omega, refined_points=self.added,
                                dense_frd=None if self.dense is None else self.dense.frd, poles=self.poles)
