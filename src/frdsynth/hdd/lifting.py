@@ -121,7 +121,8 @@ class LiftedPath:
         nf = self.n_filter
         if xf is None:
             xf = self.filter_states(z)
-        r = self.Bs[nf:, :] + self.As[nf:, :nf] @ xf  # (npl, N)
+        M = self.As[nf:, :nf]
+        r = (M @ xf.real + self.Bs[nf:, :]) + 1j * (M @ xf.imag)  # (npl, N): two real products, not complex
         Ap2 = self.As[nf:, nf:]
         cp = self.Cs[0, nf:]
         r1, r2 = r[0::2], r[1::2]
