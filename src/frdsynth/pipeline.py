@@ -236,8 +236,10 @@ def design(
     t_syn = time.perf_counter() - t0
     t1 = time.perf_counter()
     if source.is_model:
+        # the refinement's dense grid (at least 3x the design grid, refined on the model where it could not
+        # resolve a bound); the verification refines it further on the model where it must
         vfrd = res.dense_frd
-        if vfrd is None or vfrd.omega.size < VERIFY_FACTOR * res.design_omega.size:
+        if vfrd is None:
             n = VERIFY_FACTOR * res.design_omega.size
             vfrd = source.response(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], n), res.design_omega))
         say("verify: H-infinity bounds on a dense model grid" +
