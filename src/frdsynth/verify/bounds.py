@@ -88,6 +88,11 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
     return ev
 
 
+def _level(x: float) -> str:
+    """A level with enough digits to tell it from 1 (0.99996 is not "1.0000")."""
+    return f"{x:.4f}" if abs(x - 1.0) >= 1e-4 else f"{x:.6f}"
+
+
 def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | None, *,
                  model: bool = False) -> list[Check]:
     """One check per H-infinity constraint of ``ev.spec`` on the grid of ``ev`` (module docstring).
@@ -106,7 +111,7 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
         evidence = {"points": int(omega.size), "independent_points": n_ind, "design_points": n_design,
                     "grid": source, "max_level": worst, "max_level_hz": float(f[k]),
                     "max_level_between_points_estimate": est, "phase_step_deg_there": step}
-        detail = (f"max |W M| = {worst:.4f} at {f[k]:.0f} Hz ({frd.plant_names[i]}) on {omega.size} {source} points, "
+        detail = (f"max |W M| = {_level(worst)} at {f[k]:.0f} Hz ({frd.plant_names[i]}) on {omega.size} {source} points, "
                   f"{n_ind} of them not design points ({n_design} design points)")
         if worst >= 1.0:
             status = CheckStatus.FAILED
@@ -120,6 +125,6 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
                        f"between neighbouring points, a peak there may reach {est:.3g}")
         else:
             status = CheckStatus.PASSED
-            detail += f"; between points at most {est:.4f} (estimated from the phase steps)"
+            detail += f"; between points at most {_level(est)} (estimated from the phase steps)"
         out.append(Check(c.name, status, detail, evidence))
     return out
