@@ -113,8 +113,9 @@ def _shape(r_eff: int, wc: float, a: float, b: float | None, Ts: float, max_orde
     return den / den[0], num / den[0]
 
 
-class _Candidates:
-    """Evaluates candidate controllers on the design grid: levels and stability of every subset."""
+class StartCheck:
+    """Levels and stability (winding number of P~ on the grid, with the given pole counts per actuator
+    subset) of candidate starting controllers on a design grid."""
 
     def __init__(self, frd: FRD, spec: Spec, param: Parametrization, poles_count: dict):
         self.frd, self.param = frd, param
@@ -150,7 +151,7 @@ def lead_start(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict) 
     ``poles_count``: the loop's poles at z = 1 per actuator subset (tuple of channel indices) of the spec.
     Raises ``InfeasibleError`` when no candidate stabilises every plant and subset.
     """
-    cand = _Candidates(frd, spec, param, poles_count)
+    cand = StartCheck(frd, spec, param, poles_count)
     common = set(range(frd.n_channels))
     for A in cand.subsets:
         common &= set(A)

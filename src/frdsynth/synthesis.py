@@ -26,7 +26,7 @@ from .problem.assemble import DesignData
 from .problem.cones import ConicProblem
 from .solvers.base import Solution, SolverSettings, get_backend
 from .spec import Spec
-from .start import Start, lead_start, theta_of
+from .start import Start, StartCheck, lead_start, theta_of
 from .verify.bounds import refine_on_model
 from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
 
@@ -402,10 +402,8 @@ class _Run:
         return self.spec.poles_at_one if r is None else r
 
     def _check_start_stable(self, start: Start) -> None:
-        from .start import _Candidates
-
         counts = {A: self._pole_count(A) for A in self._subsets()}
-        if not _Candidates(self.dd.frd, self.spec, self.param, counts).stable(start.theta):
+        if not StartCheck(self.dd.frd, self.spec, self.param, counts).stable(start.theta):
             raise ValidationError("the initial controller does not stabilise every plant and actuator subset of the "
                                   "specification on the design grid (winding number of P~)")
 
