@@ -4,6 +4,13 @@ Each function takes plain arrays or result objects and returns a ``matplotlib.fi
 backend, no pyplot state), so that callers can save it or embed it in an HTML report. No text is
 smaller than :data:`MIN_FONT_PT`; legends with more than a few entries sit below the axes, where they
 hide no curve. Phases are unwrapped and their axes scaled to the data.
+
+The axes sit on grids whose margins and gaps are fixed in inches (:class:`_Grid`), sized for the
+labels each figure has; only a legend's size is measured. No layout engine runs: saving draws a figure
+once, without the text-measuring passes of constrained layout, which cost more than the drawing. Minor
+ticks of log axes need no matplotlib tick object each (:class:`_LogMinorLocator`), all tick marks and grid
+lines of an axis are drawn as one line (:class:`_TickMarks`); long curves are reduced to what the figure's
+width resolves (:func:`decimate`).
 """
 
 from __future__ import annotations
@@ -12,9 +19,12 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+from matplotlib.artist import Artist
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MultipleLocator
+from matplotlib.axis import Ticker
+from matplotlib.ticker import Locator, LogLocator, MultipleLocator, NullFormatter, NullLocator
 
 MIN_FONT_PT = 9.0  # the smallest text of every figure: legible at the report's width
 # below this loop gain (dB) the phase decides no margin worth knowing (a gain margin above 40 dB) and
@@ -24,11 +34,248 @@ RELEVANT_LOOP_GAIN_DB = -40.0
 _BOUND_STYLES = (("k", (0, (6, 2))), ("navy", (0, (3, 1.5))), ("darkred", (0, (8, 2, 1.5, 2))),
                  ("darkgreen", (0, (2, 1.5))), ("purple", (0, (8, 3))))
 
+# ---------------------------------------------------------------- layout (inches)
+# below the lowest axes: tick labels (10 pt, with superscripts on log axes) and an x label
+X_LABELS_IN = 0.56
+EDGE_IN = 0.06  # between a legend or a title and the figure's edge
+LEFT_IN = 0.85  # y tick labels of up to five characters and a y label
+TITLE_IN = {12: 0.36, 11: 0.34}  # one axes title of that size (pt) above the axes
+SUPTITLE_IN = 0.58  # a figure title (11 pt) above axes titles (10 pt)
+ROW_GAP_IN = 0.84  # between rows of axes that each have x tick labels, an x label and a title
+TRACE_BINS = 1000  # bins of a time trace's extremes (fig_position_traces): its axes are ~940 pixels wide
 
-def _new(nrows: int = 1, *, sharex: bool = True, size=(8.0, 5.0)):
-    fig = Figure(figsize=size, layout="constrained")
-    axes = fig.subplots(nrows, 1, sharex=sharex, squeeze=False)[:, 0]
-    return fig, axes
+
+class _Grid:
+    """Axes on an ``nrows`` x ``ncols`` grid whose margins and gaps are given in inches.
+
+    Nothing is measured except a legend (:meth:`legend_below`, :meth:`legend_right`), which moves the
+    grid's edge to make room for it; the figure has no layout engine, so that saving it draws it once.
+    """
+
+    def __init__(self, fig: Figure, nrows: int = 1, ncols: int = 1, *, left: float = LEFT_IN,
+                 right: float = 0.3, top: float = TITLE_IN[12], bottom: float = X_LABELS_IN + EDGE_IN,
+                 hspace: float = 0.18, wspace: float = 0.9, **gridspec_kw):
+        self.fig = fig
+        self.nrows, self.ncols = nrows, ncols
+        self.left, self.right, self.top, self.bottom = left, right, top, bottom
+        self.hspace, self.wspace = hspace, wspace
+        self.gs = fig.add_gridspec(nrows, ncols, **gridspec_kw)
+        self.axes: list = []
+        self._apply()
+
+    def subplots(self, n: int | None = None, *, sharex: bool = False, sharey: bool = False) -> list:
+        """The first ``n`` cells (row by row, default all) as axes; shared axes label only the outer
+        ones: x tick labels where no axes lies below, y tick labels in the first column."""
+        n = self.nrows * self.ncols if n is None else n
+        for i in range(n):
+            r, c = divmod(i, self.ncols)
+            first = self.axes[0] if self.axes else None
+            ax = self.fig.add_subplot(self.gs[r, c], sharex=first if sharex else None,
+                                      sharey=first if sharey else None)
+            if sharex and i + self.ncols < n:
+                ax.tick_params(axis="x", labelbottom=False)
+            if sharey and c > 0:
+                ax.tick_params(axis="y", labelleft=False)
+            self.axes.append(ax)
+        return self.axes
+
+    def set_width_ratios(self, ratios) -> None:
+        self.gs.set_width_ratios(ratios)
+        self._apply()
+
+    def _apply(self) -> None:
+        w, h = self.fig.get_size_inches()
+        ax_h = (h - self.top - self.bottom - (self.nrows - 1) * self.hspace) / self.nrows
+        ax_w = (w - self.left - self.right - (self.ncols - 1) * self.wspace) / self.ncols
+        if ax_h <= 0 or ax_w <= 0:
+            raise ValueError(f"figure of {w:g} x {h:g} in too small for its margins")
+        self.gs.update(left=self.left / w, right=1 - self.right / w, bottom=self.bottom / h, top=1 - self.top / h,
+                       hspace=self.hspace / ax_h, wspace=self.wspace / ax_w)
+        for ax in self.axes:  # GridSpec.update moves only the axes of pyplot figures
+            ax.set_position(ax.get_subplotspec().get_position(self.fig))
+
+    def _size_in(self, artist) -> tuple[float, float]:
+        bb = artist.get_window_extent(self.fig.canvas.get_renderer())
+        return bb.width / self.fig.dpi, bb.height / self.fig.dpi
+
+    def legend_below(self, handles, labels, *, ncol: int | None = None, x_labels: float = X_LABELS_IN):
+        """One legend for the whole figure at its bottom edge; the grid's bottom moves up to the legend
+        plus ``x_labels`` (the height of the lowest axes' tick labels and x label)."""
+        labels = list(labels)
+        if not labels:
+            return None
+        h = self.fig.get_size_inches()[1]
+        leg = self.fig.legend(list(handles), labels, loc="lower center", bbox_to_anchor=(0.5, EDGE_IN / h),
+                              borderaxespad=0.0, ncol=ncol or min(len(labels), 4), fontsize=MIN_FONT_PT,
+                              frameon=False)
+        self.bottom = EDGE_IN + self._size_in(leg)[1] + 0.04 + x_labels
+        self._apply()
+        return leg
+
+    def legend_right(self, handles, labels):
+        """One legend for the whole figure at its right edge, level with the top of the axes."""
+        w, h = self.fig.get_size_inches()
+        leg = self.fig.legend(list(handles), list(labels), loc="upper right",
+                              bbox_to_anchor=(1 - EDGE_IN / w, 1 - self.top / h), borderaxespad=0.0,
+                              fontsize=MIN_FONT_PT, frameon=False)
+        self.right = EDGE_IN + self._size_in(leg)[0] + 0.15
+        self._apply()
+        return leg
+
+
+def _figure(size) -> Figure:
+    fig = Figure(figsize=size, layout="none")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _new(nrows: int = 1, *, sharex: bool = True, size=(8.0, 5.0), **grid_kw):
+    """A figure with ``nrows`` stacked axes (shared x: the gaps hold no tick labels)."""
+    fig = _figure(size)
+    grid = _Grid(fig, nrows, 1, **({"hspace": 0.18 if sharex else ROW_GAP_IN} | grid_kw))
+    return fig, grid.subplots(sharex=sharex), grid
+
+
+class _LogMinorLocator(LogLocator):
+    """matplotlib's minor ticks of a log axis (2..9 x 10^k), except on an axis that spans more than a
+    decade with a tick per decade, where they carry no label and :class:`_TickMarks` draws them:
+    a tick object per minor tick costs as much as the rest of the axes."""
+
+    def __init__(self):
+        super().__init__(base=10.0, subs="auto")
+
+    def marks(self):
+        """The minor positions :class:`_TickMarks` draws in the current view, or None where this
+        locator gives matplotlib's ticks (their labels, or the sparser ticks of many decades)."""
+        lo, hi = sorted(self.axis.get_view_interval())
+        if not (lo > 0 and np.isfinite(hi)):
+            return None
+        e_lo, e_hi = math.log10(lo), math.log10(hi)
+        n_avail = math.floor(e_hi) - math.ceil(e_lo) + 1
+        n_request = int(np.clip(self.axis.get_tick_space(), 2, 9))
+        # what LogFormatter and LogLocator do: minor labels below one decade, stride > 1, none at >= 10
+        if e_hi - e_lo <= 1.0 or n_avail >= 10 or n_avail // (n_request + 1) + 1 != 1:
+            return None
+        v = np.outer(10.0 ** np.arange(math.floor(e_lo), math.ceil(e_hi) + 1), np.arange(2.0, 10.0)).ravel()
+        return v[(v >= lo) & (v <= hi)]
+
+    def __call__(self):
+        if self.marks() is not None:
+            return []
+        locs = np.asarray(super().__call__(), dtype=float)
+        lo, hi = sorted(self.axis.get_view_interval())
+        return locs[(locs >= lo * (1 - 1e-9)) & (locs <= hi * (1 + 1e-9))]  # as _InView: drawn ones only
+
+
+class _TickMarks(Artist):
+    """All tick marks and grid lines of one axis (``which``: "major" or "minor") as one line each, styled
+    as matplotlib's ticks, which are left to draw their labels only: matplotlib draws every mark and grid
+    line as a line of its own, at a tenth of a millisecond apiece (a report has several hundred)."""
+
+    def __init__(self, axis, which: str):
+        super().__init__()
+        self._axis, self._which = axis, which
+        self._locator = axis.get_major_locator() if which == "major" else None
+        ax = axis.axes
+        self.set_zorder(axis.get_zorder())
+        tick = (axis.majorTicks if which == "major" else axis.minorTicks)[0]
+        self._lines = {}
+        for kind, src in (("tick1", tick.tick1line), ("tick2", tick.tick2line), ("grid", tick.gridline)):
+            if src.get_visible():
+                line = Line2D([], [])
+                line.update_from(src)  # style, transform and clipping of matplotlib's own line
+                line.set_figure(ax.get_figure(root=False))
+                line.axes = ax
+                self._lines[kind] = line
+        axis.set_tick_params(which=which, tick1On=False, tick2On=False, gridOn=False)
+
+    def _locs(self) -> np.ndarray:
+        axis = self._axis
+        if self._which == "major":
+            return np.asarray(self._locator(), dtype=float)  # within the view: _InView
+        locator = axis.get_minor_locator()
+        marks = locator.marks() if isinstance(locator, _LogMinorLocator) else None
+        if marks is not None:
+            return marks
+        return np.asarray(axis.get_minorticklocs(), dtype=float)  # in the view, without the major ones
+
+    def draw(self, renderer):
+        if not self.get_visible() or not self._lines:
+            return
+        locs = self._locs()
+        if not locs.size:
+            return
+        n = locs.size
+        across = (np.repeat(locs, 3), np.tile([0.0, 1.0, np.nan], n))
+        at = {"tick1": (locs, np.zeros(n)), "tick2": (locs, np.ones(n)), "grid": across}
+        for kind, line in self._lines.items():
+            x, y = at[kind]
+            line.set_data(*((x, y) if self._axis.axis_name == "x" else (y, x)))
+            line.draw(renderer)
+        self.stale = False
+
+
+class _InView(Locator):
+    """The ticks of ``base`` within the view. matplotlib makes a tick object (two texts, three lines) for
+    every location a locator returns, and most return one or two beyond each end, never drawn."""
+
+    def __init__(self, base: Locator):
+        self.base = base
+
+    def set_axis(self, axis):
+        super().set_axis(axis)
+        self.base.set_axis(axis)
+
+    def __call__(self):
+        locs = np.asarray(self.base(), dtype=float)
+        if not locs.size:
+            return locs
+        tr = self.axis.get_transform()
+        lo, hi = sorted(tr.transform(np.asarray(self.axis.get_view_interval(), dtype=float)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = tr.transform(locs)
+        tol = 1e-9 * (hi - lo)  # matplotlib draws the ticks within 1e-10 of the view's span
+        return locs[(v >= lo - tol) & (v <= hi + tol)]
+
+    def tick_values(self, vmin, vmax):
+        return self.base.tick_values(vmin, vmax)
+
+    def view_limits(self, vmin, vmax):
+        return self.base.view_limits(vmin, vmax)
+
+
+def _finish(fig: Figure) -> Figure:
+    """Once the axes' scales, limits and grids are set (``semilogx`` resets the locators): major ticks only
+    within the view (:class:`_InView`), the cheap minor ticks of log axes (:class:`_LogMinorLocator`) and
+    all tick marks and grid lines drawn by :class:`_TickMarks`."""
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if not isinstance(axis.get_major_locator(), _InView):  # shared axes share their locators
+                axis.set_major_locator(_InView(axis.get_major_locator()))
+            if axis.get_scale() == "log" and not isinstance(axis.get_minor_locator(), _LogMinorLocator):
+                axis.set_minor_locator(_LogMinorLocator())
+        done = {(a._axis, a._which) for a in ax.artists if isinstance(a, _TickMarks)}
+        for axis in (ax.xaxis, ax.yaxis):
+            for which in ("major", "minor") if axis.get_scale() == "log" else ("major",):
+                if (axis, which) not in done:
+                    ax.add_artist(_TickMarks(axis, which))
+    # an axis that shows no tick label (the inner axes of a shared grid) needs no tick objects at all: its
+    # marks know their locator; it gets a ticker of its own (shared axes share one) that locates nothing
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            tick = axis.majorTicks[0]
+            if not (tick.label1.get_visible() or tick.label2.get_visible()) and \
+                    not isinstance(axis.get_major_locator(), NullLocator):
+                axis.major = Ticker()
+                axis.set_major_locator(NullLocator())
+                axis.set_major_formatter(NullFormatter())
+    return fig
+
+
+def _title(ax, text: str, **kw) -> None:
+    """An axes title at the top of the axes (no tick labels above any axes here): with its position
+    given, matplotlib measures no tick labels to place it."""
+    ax.set_title(text, y=1.0, **kw)
 
 
 def _db(x):
@@ -39,12 +286,33 @@ def _color(i: int) -> str:
     return f"C{i % 10}"
 
 
-def _legend_below(fig: Figure, handles, labels, *, ncol: int | None = None) -> None:
-    """One legend for the whole figure, below the axes (constrained layout makes room for it)."""
-    labels = list(labels)
-    if labels:
-        fig.legend(list(handles), labels, loc="outside lower center", ncol=ncol or min(len(labels), 4),
-                   fontsize=MIN_FONT_PT, frameon=False)
+def decimate(x, y, n_bins: int, *, log: bool = False):
+    """``(x, y)`` reduced to the smallest and the largest ``y`` (in their order) of each of ``n_bins``
+    equal bins over ``x`` (increasing; log-spaced bins when ``log``, x > 0): at one or two bins per pixel
+    of the figure, a line through them fills the same band as one through all points, peaks and notches
+    kept. Curves of at most 2 ``n_bins`` points are returned as they are."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.size <= 2 * n_bins:
+        return x, y
+    u = np.log(x) if log else x
+    k = np.minimum(((u - u[0]) / (u[-1] - u[0]) * n_bins).astype(int), n_bins - 1)
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    bins = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, x.size]))
+    idx = np.arange(x.size)
+    keep = [idx[:0]]
+    for reduce, void in ((np.minimum, np.inf), (np.maximum, -np.inf)):  # NaN: neither minimum nor maximum
+        yy = np.where(np.isfinite(y), y, void)
+        best = reduce.reduceat(yy, starts)
+        keep.append(np.minimum.reduceat(np.where(yy == best[bins], idx, x.size), starts))
+    keep = np.unique(np.concatenate(keep))
+    keep = keep[keep < x.size]
+    return x[keep], y[keep]
+
+
+def decimate_log(f, y, n_bins: int = 1500):
+    """:func:`decimate` on log-spaced bins: spectra of many points on a log frequency axis."""
+    return decimate(f, y, n_bins, log=True)
 
 
 def _margin_text(m) -> str:
@@ -99,7 +367,7 @@ def _mag_axis(ax, curves_db, *, include=(), span_db: float = 140.0) -> None:
 def fig_plant_bode(frd, *, title: str = "Plant frequency responses") -> Figure:
     """Magnitude (dB) and unwrapped phase (deg, in (-360, 0] at the first frequency: a double integrator
     starts at -180 deg) of every plant and channel of an :class:`frdsynth.FRD`."""
-    fig, (ax_m, ax_p) = _new(2, size=(9.0, 7.0))
+    fig, (ax_m, ax_p), grid = _new(2, size=(9.0, 7.0))
     styles = ["-", "--", ":", "-."]
     phases = []
     for j, ch in enumerate(frd.channel_names):
@@ -112,41 +380,49 @@ def fig_plant_bode(frd, *, title: str = "Plant frequency responses") -> Figure:
     ax_m.set_ylabel("magnitude [dB]")
     ax_p.set_ylabel("phase [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
-    ax_m.set_title(title)
+    _title(ax_m, title)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
-    _legend_below(fig, *ax_m.get_legend_handles_labels(), ncol=min(frd.n_plants * frd.n_channels, 6))
-    return fig
+    grid.legend_below(*ax_m.get_legend_handles_labels(), ncol=min(frd.n_plants * frd.n_channels, 6))
+    return _finish(fig)
 
 
 def fig_spectra(freq_hz, spectra: Mapping[str, np.ndarray], *, title: str = "Amplitude spectra",
-                ylabel: str = "amplitude [nm/sqrt(Hz)]") -> Figure:
+                ylabel: str = "amplitude [nm/sqrt(Hz)]", xlim=None) -> Figure:
     """Log-log amplitude spectra: ``spectra`` maps a label to magnitudes on ``freq_hz`` (or to its own
-    ``(freq_hz, magnitude)`` pair)."""
-    fig, (ax,) = _new(1, size=(9.0, 5.0))
+    ``(freq_hz, magnitude)`` pair); ``xlim``: optional frequency range (Hz) shown. Each curve is
+    reduced to the minimum and the maximum of 1500 log-spaced bins over the range (:func:`decimate_log`)."""
+    fig = _figure((9.0, 5.0))
+    grid = _Grid(fig, left=0.95)
+    (ax,) = grid.subplots()
     for label, data in spectra.items():
         f, a = data if isinstance(data, tuple) else (freq_hz, data)
         f = np.asarray(f)
         a = np.asarray(a)
         keep = f > 0
-        ax.loglog(f[keep], a[keep], lw=0.8, label=label)
+        if xlim is not None:  # the points of the range and the neighbours that take its lines to the edges
+            inside = np.flatnonzero(keep & (f >= xlim[0]) & (f <= xlim[1]))
+            if inside.size:
+                keep &= (np.arange(f.size) >= max(inside[0] - 1, 0)) & (np.arange(f.size) <= inside[-1] + 1)
+        ax.loglog(*decimate_log(f[keep], a[keep]), lw=0.8, label=label)
+    if xlim is not None:
+        ax.set_xlim(*xlim)
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    _title(ax, title)
     ax.grid(True, which="both", alpha=0.3)
     if len(spectra) <= 3:
         ax.legend(fontsize=MIN_FONT_PT)
     else:
-        fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=MIN_FONT_PT,
-                   frameon=False)
-    return fig
+        grid.legend_right(*ax.get_legend_handles_labels())
+    return _finish(fig)
 
 
 def fig_time_traces(t, traces: Mapping[str, np.ndarray], *, title: str = "Time traces",
                     ylabel: str = "position [nm]", limits=None) -> Figure:
     """One panel per trace (``traces``: label -> values on ``t`` in s); ``limits``: optional +-bounds
     per label drawn as dashed lines."""
-    fig, axes = _new(len(traces), size=(9.0, 2.4 * len(traces) + 0.6))
+    fig, axes, _ = _new(len(traces), size=(9.0, 2.4 * len(traces) + 0.6), left=1.0)
     for ax, (label, y) in zip(axes, traces.items()):
         ax.plot(t, y, lw=0.5)
         if limits and label in limits:
@@ -154,16 +430,16 @@ def fig_time_traces(t, traces: Mapping[str, np.ndarray], *, title: str = "Time t
                 ax.axhline(sgn * limits[label], color="r", ls="--", lw=0.8)
         ax.set_ylabel(f"{label}\n{ylabel}")
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
+    _title(axes[0], title)
     axes[-1].set_xlabel("time [s]")
-    return fig
+    return _finish(fig)
 
 
 def fig_case_bars(case_labels, three_sigma_pct, max_abs_ycp_nm, *, stroke_limit_nm: float = 50.0,
                   reference=None, title: str = "Per-case scores") -> Figure:
     """Bars of 3 sigma(y_c) [% Tp] and max |y_cp| [nm] per case; ``reference``: optional
     (three_sigma_pct, max_abs_ycp_nm) sequences drawn as markers."""
-    fig, (ax1, ax2) = _new(2, size=(8.0, 5.5))
+    fig, (ax1, ax2), _ = _new(2, size=(8.0, 5.5))
     x = np.arange(len(case_labels))
     ax1.bar(x, three_sigma_pct, color="C0")
     ax2.bar(x, max_abs_ycp_nm, color="C1")
@@ -177,10 +453,10 @@ def fig_case_bars(case_labels, three_sigma_pct, max_abs_ycp_nm, *, stroke_limit_
     ax2.set_ylabel("max |y_cp| [nm]")
     ax2.set_xticks(x, [str(c) for c in case_labels])
     ax2.set_xlabel("case")
-    ax1.set_title(title)
+    _title(ax1, title)
     for ax in (ax1, ax2):
         ax.grid(True, axis="y", alpha=0.3)
-    return fig
+    return _finish(fig)
 
 
 def _mark_margins(ax_m, ax_p, f, phase, m, color) -> None:
@@ -207,7 +483,7 @@ def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
     scaled to the frequencies where |L| is above :data:`RELEVANT_LOOP_GAIN_DB` (measured phase far below
     unit gain is noise and decides no margin), the -180 deg lines are drawn where the phase reaches them.
     """
-    fig, (ax_m, ax_p) = _new(2, size=(11.0, 7.6))
+    fig, (ax_m, ax_p), grid = _new(2, size=(11.0, 7.6), top=TITLE_IN[11])
     f = np.asarray(freq_hz, dtype=float)
     handles, labels, mags, phases = [], [], [], []
     for i, (label, L) in enumerate(L_by_case.items()):
@@ -230,12 +506,12 @@ def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
     ax_m.set_ylabel("|L| [dB]")
     ax_p.set_ylabel("∠L [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
-    ax_m.set_title(title, fontsize=11)
+    _title(ax_m, title, fontsize=11)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
         ax.set_xlim(f[0], f[-1])
-    _legend_below(fig, handles, labels, ncol=1 if len(L_by_case) <= 2 else 2)
-    return fig
+    grid.legend_below(handles, labels, ncol=1 if len(L_by_case) <= 2 else 2)
+    return _finish(fig)
 
 
 fig_open_loop_bode = fig_loop_bode  # the name ``frdsynth hdd simulate --plots`` calls
@@ -245,7 +521,7 @@ def fig_controller_bode(freq_hz, K_by_channel: Mapping[str, np.ndarray], *,
                         title: str = "Controller K") -> Figure:
     """Magnitude (dB) and unwrapped phase (deg, in (-180, 180] at the first frequency) of each controller
     channel (label -> complex K on ``freq_hz``, Hz)."""
-    fig, (ax_m, ax_p) = _new(2, size=(11.0, 6.0))
+    fig, (ax_m, ax_p), grid = _new(2, size=(11.0, 6.0), top=TITLE_IN[11])
     f = np.asarray(freq_hz, dtype=float)
     mags, phases = [], []
     for i, (label, K) in enumerate(K_by_channel.items()):
@@ -258,12 +534,12 @@ def fig_controller_bode(freq_hz, K_by_channel: Mapping[str, np.ndarray], *,
     ax_m.set_ylabel("|K| [dB]")
     ax_p.set_ylabel("∠K [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
-    ax_m.set_title(title, fontsize=11)
+    _title(ax_m, title, fontsize=11)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
         ax.set_xlim(f[0], f[-1])
-    _legend_below(fig, *ax_m.get_legend_handles_labels(), ncol=min(len(K_by_channel), 6))
-    return fig
+    grid.legend_below(*ax_m.get_legend_handles_labels(), ncol=min(len(K_by_channel), 6))
+    return _finish(fig)
 
 
 def log_radius(z) -> np.ndarray:
@@ -284,9 +560,9 @@ def fig_nyquist(L_by_plant: Mapping[str, np.ndarray], *, s_bound_db: float | Non
     closest to -1 (the peak of |S|) and, when ``s_bound_db`` (a constant bound on |S|, dB) is given, the
     circle |1 + L| = 10^(-s_bound_db/20) the curves must stay outside of.
     """
-    # "compressed": constrained layout that knows the axes keep an equal aspect
-    fig = Figure(figsize=(11.0, 6.4), layout="compressed")
-    ax_z, ax_c = fig.subplots(1, 2)
+    fig = _figure((11.0, 6.4))
+    grid = _Grid(fig, 1, 2, left=0.75, right=0.2, top=SUPTITLE_IN, wspace=0.95)
+    ax_z, ax_c = grid.subplots()
     circle = np.exp(1j * np.linspace(0.0, 2 * np.pi, 721))
     r_s = 10 ** (-s_bound_db / 20) if s_bound_db is not None else None
     handles, labels = [], []
@@ -313,7 +589,7 @@ def fig_nyquist(L_by_plant: Mapping[str, np.ndarray], *, s_bound_db: float | Non
     ax_z.set_ylim(-half, half)
     ax_z.set_xlabel("Re L")
     ax_z.set_ylabel("Im L")
-    ax_z.set_title("around the unit circle (linear)", fontsize=10)
+    _title(ax_z, "around the unit circle (linear)", fontsize=10)
     # the view: the curves' extent (with the unit circle), at least 0.8 times as high as wide; rings at
     # |L| = 10^k within the curves' reach
     warped = [log_radius(L) for L in L_by_plant.values()]
@@ -338,33 +614,38 @@ def fig_nyquist(L_by_plant: Mapping[str, np.ndarray], *, s_bound_db: float | Non
     ax_c.set_ylim(-top - pad, top + pad)
     ax_c.set_xlabel("Re, radius log₂(1 + |L|)")
     ax_c.set_ylabel("Im, radius log₂(1 + |L|)")
-    ax_c.set_title("whole curve, radius log₂(1 + |L|)", fontsize=10)
+    _title(ax_c, "whole curve, radius log₂(1 + |L|)", fontsize=10)
     handles += [Line2D([], [], marker="+", ls="none", color="r", ms=12, mew=2.2), Line2D([], [], color="0.45"),
                 Line2D([], [], marker="x", ls="none", color="k", ms=7, mew=1.6)]
     labels += ["critical point −1", "unit circle |L| = 1", "closest to −1 (peak |S|)"]
     if r_s is not None:
         handles.append(Line2D([], [], color="r", ls="--", lw=1.4))
         labels.append(f"|S| ≤ {s_bound_db:.1f} dB: |1 + L| ≥ {r_s:.2f}")
-    _legend_below(fig, handles, labels, ncol=min(len(labels), 5))
+    grid.legend_below(handles, labels, ncol=min(len(labels), 5))
+    # the left cell square, the right one the rest: the equal-aspect boxes then fill their cells
+    width = fig.get_size_inches()[0] - grid.left - grid.right - grid.wspace
+    height = fig.get_size_inches()[1] - grid.top - grid.bottom
+    side = min(height, 0.5 * width)
+    grid.set_width_ratios([side, width - side])
     fig.suptitle(title, fontsize=11)
-    return fig
+    return _finish(fig)
 
 
 def fig_sensitivity(freq_hz, S_by_case: Mapping[str, np.ndarray], *, inverse_weight=None,
                     title: str = "Sensitivity |S|") -> Figure:
     """|S| in dB per case (label -> complex or magnitude on ``freq_hz``); ``inverse_weight``: optional
     bound |1/W_S| on the same grid, dashed."""
-    fig, (ax,) = _new(1, size=(8.0, 5.5))
+    fig, (ax,), grid = _new(1, size=(8.0, 5.5))
     for i, (label, S) in enumerate(S_by_case.items()):
         ax.semilogx(freq_hz, _db(S), color=_color(i), lw=0.8, label=label)
     if inverse_weight is not None:
         ax.semilogx(freq_hz, _db(inverse_weight), "k--", lw=1.0, label="|1/W|")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("|S| [dB]")
-    ax.set_title(title)
+    _title(ax, title)
     ax.grid(True, which="both", alpha=0.3)
-    _legend_below(fig, *ax.get_legend_handles_labels(), ncol=5)
-    return fig
+    grid.legend_below(*ax.get_legend_handles_labels(), ncol=5)
+    return _finish(fig)
 
 
 def save_figure(fig: Figure, path, *, dpi: int = 110) -> None:
@@ -386,8 +667,9 @@ def fig_closed_loop_maps(freq_hz, panels, *, title: str, ncols: int = 2, span_db
     """
     f = np.asarray(freq_hz, dtype=float)
     nrows = -(-len(panels) // ncols)
-    fig = Figure(figsize=(11.0, 3.4 * nrows + 0.9), layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    fig = _figure((11.0, 3.4 * nrows + 0.9))
+    grid = _Grid(fig, nrows, ncols, top=SUPTITLE_IN, hspace=ROW_GAP_IN)
+    axes = grid.subplots(len(panels))
     legend: dict[str, object] = {}
     styles: dict[str, tuple] = {}
     for ax, (panel_title, ylabel, responses, bounds) in zip(axes, panels):
@@ -402,16 +684,14 @@ def fig_closed_loop_maps(freq_hz, panels, *, title: str, ncols: int = 2, span_db
             legend.setdefault(label, line)
             curves.append(np.asarray(b_db, dtype=float))
         _mag_axis(ax, curves, span_db=span_db)
-        ax.set_title(panel_title, fontsize=10)
+        _title(ax, panel_title, fontsize=10)
         ax.set_ylabel(ylabel)
         ax.set_xlabel("frequency [Hz]")
         ax.set_xlim(f[0], f[-1])
         ax.grid(True, which="both", alpha=0.3)
-    for ax in axes[len(panels):]:
-        ax.set_visible(False)
-    _legend_below(fig, legend.values(), legend.keys(), ncol=min(len(legend), 5))
+    grid.legend_below(legend.values(), legend.keys(), ncol=min(len(legend), 5))
     fig.suptitle(title, fontsize=11)
-    return fig
+    return _finish(fig)
 
 
 def fig_score_comparison(case_numbers, series, *, stroke_limit_nm: float = 50.0,
@@ -421,8 +701,9 @@ def fig_score_comparison(case_numbers, series, *, stroke_limit_nm: float = 50.0,
     ``series`` maps a label to ``(three_sigma_pct, max_abs_ycp_nm)`` sequences aligned with
     ``case_numbers`` (NaN where a value is missing); the PZT stroke limit is drawn as a red line.
     """
-    fig = Figure(figsize=(11.0, 4.2), layout="constrained")
-    ax_p, ax_c = fig.subplots(1, 2)
+    fig = _figure((11.0, 4.2))
+    grid = _Grid(fig, 1, 2, left=0.75, top=SUPTITLE_IN)
+    ax_p, ax_c = grid.subplots()
     x = np.asarray(case_numbers)
     markers = ["o", "s", "^", "D", "v"]
     n = max(len(series), 1)
@@ -436,17 +717,17 @@ def fig_score_comparison(case_numbers, series, *, stroke_limit_nm: float = 50.0,
     top = max((np.nanmax(np.asarray(s, dtype=float)) for s, _ in series.values()
                if np.isfinite(np.asarray(s, dtype=float)).any()), default=1.0)
     ax_c.set_ylim(0, top * 1.15)
-    ax_p.set_title("max |y_cp|", fontsize=10)
-    ax_c.set_title("3σ(y_c)", fontsize=10)
+    _title(ax_p, "max |y_cp|", fontsize=10)
+    _title(ax_c, "3σ(y_c)", fontsize=10)
     ax_p.set_ylabel("[nm]")
     ax_c.set_ylabel("[% track pitch]")
     for ax in (ax_p, ax_c):
         ax.set_xticks(x)
         ax.set_xlabel("case")
         ax.grid(True, alpha=0.3)
-    _legend_below(fig, *ax_p.get_legend_handles_labels())
+    grid.legend_below(*ax_p.get_legend_handles_labels())
     fig.suptitle(title, fontsize=11)
-    return fig
+    return _finish(fig)
 
 
 def fig_position_traces(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float = 50.0,
@@ -456,11 +737,12 @@ def fig_position_traces(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float 
     The stroke limit (+-``stroke_limit_nm``) is drawn dashed on the y_cp panel; when ``track_pitch_nm``
     is given, a right axis shows y_c in % of the track pitch. The cases are named below the axes.
     """
-    fig, (ax_p, ax_c) = _new(2, size=(11.0, 6.0))
+    fig, (ax_p, ax_c), grid = _new(2, size=(11.0, 6.0), top=TITLE_IN[11], right=0.75 if track_pitch_nm else 0.3)
+    # about a point per pixel column: the extremes of 1000 bins over the ~940 pixels of the axes
     for i, (label, y) in enumerate(y_cp_by_case.items()):
-        ax_p.plot(t, y, color=_color(i), lw=0.5, label=label)
+        ax_p.plot(*decimate(t, y, TRACE_BINS), color=_color(i), lw=0.5, label=label)
     for i, (label, y) in enumerate(y_c_by_case.items()):
-        ax_c.plot(t, y, color=_color(i), lw=0.5)
+        ax_c.plot(*decimate(t, y, TRACE_BINS), color=_color(i), lw=0.5)
     for sgn in (-1, 1):
         ax_p.axhline(sgn * stroke_limit_nm, color="r", ls="--", lw=1.0)
     ax_p.set_ylabel("y_cp [nm]")
@@ -470,18 +752,18 @@ def fig_position_traces(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float 
                                                         lambda p: p * track_pitch_nm / 100))
         sec.set_ylabel("[% Tp]")
     ax_c.set_xlabel("time [s]")
-    ax_p.set_title(title, fontsize=11)
+    _title(ax_p, title, fontsize=11)
     for ax in (ax_p, ax_c):
         ax.grid(True, alpha=0.3)
         ax.set_xlim(t[0], t[-1])
-    _legend_below(fig, *ax_p.get_legend_handles_labels(), ncol=min(len(y_cp_by_case), 9))
-    return fig
+    grid.legend_below(*ax_p.get_legend_handles_labels(), ncol=min(len(y_cp_by_case), 9))
+    return _finish(fig)
 
 
 def fig_iterations(objective, *, bounds=None, title: str = "Objective history") -> Figure:
     """The objective (and optional bounds, NaN where absent) per iteration; log scale when all
     values are positive."""
-    fig, (ax,) = _new(1, size=(7.0, 3.6))
+    fig, (ax,), _ = _new(1, size=(7.0, 3.6), left=1.0, right=0.2, top=TITLE_IN[11])
     y = np.asarray(objective, dtype=float)
     k = np.arange(y.size)
     ax.plot(k, y, "o-", color="C0", label="objective")
@@ -496,10 +778,10 @@ def fig_iterations(objective, *, bounds=None, title: str = "Objective history") 
     ax.set_xticks(k)
     ax.set_xlabel("iteration")
     ax.set_ylabel("objective")
-    ax.set_title(title, fontsize=10)
+    _title(ax, title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=MIN_FONT_PT)
-    return fig
+    return _finish(fig)
 
 
 def _envelope(t, y, n_bins: int):
@@ -511,36 +793,37 @@ def _envelope(t, y, n_bins: int):
 
 
 def fig_case_envelopes(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float = 50.0,
-                       subtitles=None, n_bins: int = 600, ncols: int = 3,
+                       subtitles=None, n_bins: int = 600, ncols: int = 3, scale: float = 1.0,
                        title: str = "Traces over the scoring window") -> Figure:
     """Small multiples, one panel per case: the min/max band of y_cp (orange) and y_c (blue) in nm over
-    ``t`` (s), the +-stroke limit dashed red; ``subtitles``: optional label -> panel title."""
+    ``t`` (s), the +-stroke limit dashed red; ``subtitles``: optional label -> panel title; ``scale``
+    (> 0): the factor from the traces' unit to nm (1e9 for m), applied to the bands, not the traces."""
     labels = list(y_cp_by_case)
     nrows = -(-len(labels) // ncols)
-    fig = Figure(figsize=(11.0, 2.6 * nrows + 0.8), layout="constrained")
-    axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
+    fig = _figure((11.0, 2.6 * nrows + 0.8))
+    # titles of two 9 pt lines above each row, no tick labels between the axes (shared)
+    grid = _Grid(fig, nrows, ncols, left=0.75, top=0.78, hspace=0.48, wspace=0.12)
+    axes = grid.subplots(len(labels), sharex=True, sharey=True)
     t = np.asarray(t)
     for ax, label in zip(axes, labels):
         # y_c on top: it is usually the narrower band
         for y, color, name in ((y_cp_by_case[label], "C1", "y_cp"), (y_c_by_case[label], "C0", "y_c")):
             tb, lo, hi = _envelope(t, np.asarray(y), n_bins)
-            ax.fill_between(tb, lo, hi, color=color, alpha=0.7, lw=0, label=name)
+            ax.fill_between(tb, scale * lo, scale * hi, color=color, alpha=0.7, lw=0, label=name)
         for sgn in (-1, 1):
             ax.axhline(sgn * stroke_limit_nm, color="r", ls="--", lw=0.8)
-        ax.set_title(subtitles.get(label, label) if subtitles else label, fontsize=MIN_FONT_PT)
+        _title(ax, subtitles.get(label, label) if subtitles else label, fontsize=MIN_FONT_PT)
         ax.grid(True, alpha=0.3)
         ax.tick_params(labelsize=MIN_FONT_PT)
-    for ax in axes[len(labels):]:
-        ax.set_visible(False)
     axes[0].set_ylim(-1.2 * stroke_limit_nm, 1.2 * stroke_limit_nm)
     axes[0].set_xlim(t[0], t[-1])
-    for ax in axes[(nrows - 1) * ncols:]:
+    for ax in axes[max(len(labels) - ncols, 0):]:  # the lowest axes of each column
         ax.set_xlabel("time [s]", fontsize=MIN_FONT_PT)
     for ax in axes[::ncols]:
         ax.set_ylabel("[nm]", fontsize=MIN_FONT_PT)
     handles, names = axes[0].get_legend_handles_labels()
     handles.append(Line2D([], [], color="r", ls="--", lw=0.8))
     names.append(f"±{stroke_limit_nm:g} nm stroke limit")
-    _legend_below(fig, handles, names, ncol=3)
+    grid.legend_below(handles, names, ncol=3, x_labels=0.5)
     fig.suptitle(title, fontsize=11)
-    return fig
+    return _finish(fig)

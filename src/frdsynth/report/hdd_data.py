@@ -6,13 +6,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import ValidationError
 from ..hdd import CASES, Case, SimResult, is_stable, simulate
+from ..hdd.params import TS_FAST
 from ..record import METRICS_FILE
 from . import reference as R
 from .data import ReportInputs
 
 Scores = dict[int, tuple[float, float]]  # case -> (3 sigma(y_c) in % Tp, max |y_cp| in nm)
+SPECTRUM_SEGMENT = 2**16  # Welch segments of y_c: 15 Hz resolution at the fast rate
+SPECTRUM_MAX_HZ = 1e5
 
 
 @dataclass(frozen=True)
@@ -34,13 +39,16 @@ class BenchmarkData:
     state-space models when the record has none); ``scored``: the record holds the time-domain scores
     (a design that failed verification is not scored); ``example``: the example controllers' scores and
     where they come from; ``sim``: the re-simulation of the DSA-stable cases with traces (None when none
-    is stable)."""
+    is stable); ``spectra``: per simulated case, the Welch amplitude spectral density of y_c
+    (nm/sqrt(Hz), :data:`SPECTRUM_SEGMENT`-sample segments) up to :data:`SPECTRUM_MAX_HZ`, as
+    (freq_hz, asd)."""
 
     rows: tuple[CaseRow, ...]
     scored: bool
     example: Scores
     example_source: str
     sim: SimResult | None
+    spectra: dict[int, tuple[np.ndarray, np.ndarray]] | None = None
 
     @property
     def sim_scores(self) -> Scores:
@@ -96,4 +104,32 @@ def compute_benchmark(inputs: ReportInputs) -> BenchmarkData:
         source = "SPEC §9"
     stable = [c.number for c, ok in zip(CASES, dsa) if ok]
     sim = simulate(K, cases=stable, keep_traces=True) if stable else None
-    return BenchmarkData(rows, bool(scores), example, source, sim)
+    return BenchmarkData(rows, bool(scores), example, source, sim, _spectra(sim) if sim is not None else {})
+
+
+def welch_asd(x, dt: float, *, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
+    """The estimate of :func:`frdsynth.analysis.amplitude_spectral_density` (scipy's Welch defaults: periodic
+    Hann window, half-overlapping segments, constant detrend, density scaling, mean), equal to rounding, in
+    half the time: one FFT of all segments at once, on every core, instead of scipy's loop over them. The
+    constant detrend is applied after the FFT: FFT(w (x - m)) = FFT(w x) - m FFT(w)."""
+    from scipy import fft, signal
+
+    x = np.asarray(x, dtype=float)
+    n = min(int(nperseg), x.size)
+    step = n - n // 2
+    segments = np.lib.stride_tricks.sliding_window_view(x, n)[::step][:(x.size - n) // step + 1]
+    w = signal.get_window("hann", n)
+    X = fft.rfft(segments * w, axis=-1, workers=-1)
+    X -= segments.mean(axis=1)[:, None] * fft.rfft(w)
+    pxx = (X.real**2 + X.imag**2).mean(axis=0) / ((w @ w) / dt)
+    pxx[1:-1 if n % 2 == 0 else None] *= 2  # one-sided: all but DC (and Nyquist) twice
+    return np.fft.rfftfreq(n, dt), np.sqrt(pxx)
+
+
+def _spectra(sim: SimResult) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    out = {}
+    for r in sim.cases:
+        f, a = welch_asd(r.y_c, TS_FAST, nperseg=SPECTRUM_SEGMENT)  # in m: scaled after
+        keep = f <= SPECTRUM_MAX_HZ
+        out[r.case.number] = (f[keep], a[keep] * 1e9)
+    return out

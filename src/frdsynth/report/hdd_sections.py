@@ -7,16 +7,14 @@ from __future__ import annotations
 import math
 from html import escape
 
-from ..analysis import amplitude_spectral_density
 from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
 from . import figures as F
 from . import reference as R
 from .data import ReportData
-from .hdd_data import BenchmarkData, Scores
+from .hdd_data import SPECTRUM_MAX_HZ, BenchmarkData, Scores
 from .markup import fmt, img, table, worst
 
 TRACE_SECONDS = 2 / 120  # two revolutions of the disk
-TRACE_STEP = 4  # plot every 4th fast sample: 1 us resolution is invisible at this width
 
 
 def _stable(ok: bool) -> str:
@@ -119,18 +117,20 @@ def _traces(b: BenchmarkData, *, dpi: int) -> str:
     if b.sim is None:
         return "<p>No stable case to simulate.</p>"
     n = round(TRACE_SECONDS / TS_FAST)
-    t = b.sim.time_window[:n:TRACE_STEP]
-    ycp = {f"case {r.case.number}": r.y_cp[:n:TRACE_STEP] * 1e9 for r in b.sim.cases}
-    yc = {f"case {r.case.number}": r.y_c[:n:TRACE_STEP] * 1e9 for r in b.sim.cases}
+    t_window = b.sim.time_window  # 10^6 times: made once
+    t = t_window[:n]  # every fast sample: the figure draws the extremes of each pixel column
+    ycp = {f"case {r.case.number}": r.y_cp[:n] * 1e9 for r in b.sim.cases}
+    yc = {f"case {r.case.number}": r.y_c[:n] * 1e9 for r in b.sim.cases}
     fig = F.fig_position_traces(t, ycp, yc, stroke_limit_nm=PZT_STROKE_LIMIT_NM, track_pitch_nm=TRACK_PITCH * 1e9,
                                 title="PZT output y_cp (top) and head position y_c (bottom)")
     raw = img(fig, "time traces", f"Raw y_cp and y_c of all simulated cases over the first {TRACE_SECONDS * 1e3:.1f} "
-              f"ms (two revolutions) of the scoring window; dashed red: the ±{PZT_STROKE_LIMIT_NM:g} nm PZT stroke.",
-              dpi=dpi)
+              f"ms (two revolutions) of the scoring window, each line through the smallest and largest of its 1 µs "
+              f"samples in each of {F.TRACE_BINS} time bins (about one per pixel: what a line through all of them "
+              f"shows); dashed red: the ±{PZT_STROKE_LIMIT_NM:g} nm PZT stroke.", dpi=dpi)
     by_label = {f"case {r.case.number}": r for r in b.sim.cases}
     fig = F.fig_case_envelopes(
-        b.sim.time_window, {k: r.y_cp * 1e9 for k, r in by_label.items()}, {k: r.y_c * 1e9 for k, r in by_label.items()},
-        stroke_limit_nm=PZT_STROKE_LIMIT_NM,
+        t_window, {k: r.y_cp for k, r in by_label.items()}, {k: r.y_c for k, r in by_label.items()},
+        scale=1e9, stroke_limit_nm=PZT_STROKE_LIMIT_NM,
         subtitles={k: (f"{k} ({r.case.temperature}, PZT ×{r.case.pzt_gain:g})\n"
                        f"3σ {r.three_sigma_pct:.2f} %, max |y_cp| {r.max_abs_ycp_nm:.1f} nm")
                    for k, r in by_label.items()},
@@ -144,12 +144,7 @@ def _traces(b: BenchmarkData, *, dpi: int) -> str:
 def _spectrum(b: BenchmarkData, *, dpi: int) -> str:
     if b.sim is None:
         return "<p>No stable case to simulate.</p>"
-    spectra = {}
-    for r in b.sim.cases:
-        f, a = amplitude_spectral_density(r.y_c * 1e9, TS_FAST, nperseg=2**16)
-        keep = f <= 1e5
-        spectra[f"case {r.case.number}"] = (f[keep], a[keep])
-    fig = F.fig_spectra(None, spectra, title="amplitude spectral density of y_c")
-    fig.axes[0].set_xlim(10, 1e5)
+    spectra = {f"case {n}": fa for n, fa in b.spectra.items()}
+    fig = F.fig_spectra(None, spectra, title="amplitude spectral density of y_c", xlim=(10, SPECTRUM_MAX_HZ))
     return img(fig, "y_c spectrum", "Welch estimate (2^16-sample segments, 15 Hz resolution) of y_c over the scoring "
                "window, per case; the RRO shows as lines at multiples of 120 Hz.", dpi=dpi)

@@ -12,6 +12,7 @@ sections (:mod:`.hdd_sections`).
 
 from __future__ import annotations
 
+import gc
 import math
 from datetime import UTC, datetime
 from html import escape
@@ -55,8 +56,16 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     ValidationError
         When a file is missing or malformed (the message names it).
     """
-    data = compute(load_inputs(out_dir), n_freq=n_freq)
-    page = _page(data, dpi=dpi, now=now or datetime.now(UTC))
+    # matplotlib's artists are ~10^5 objects in reference cycles: with the cyclic garbage collector on, its
+    # collections, each walking every live object, take a fifth of the time; the figures are freed after
+    gc_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        data = compute(load_inputs(out_dir), n_freq=n_freq)
+        page = _page(data, dpi=dpi, now=now or datetime.now(UTC))
+    finally:
+        if gc_enabled:
+            gc.enable()
     path = FsPath(out_dir) / REPORT_FILE
     atomic_write_text(path, page)
     return path

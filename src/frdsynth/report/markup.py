@@ -87,11 +87,46 @@ def table(head, rows, *, left=1, classes=None, nowrap=()) -> str:
     return f"<table>{thead}<tbody>{''.join(body)}</tbody></table>"
 
 
+PNG_COMPRESS_LEVEL = 3  # zlib level: a third faster than the default 6, files within a few per cent
+
+
+_MATHTEXT_PARSER = []  # the first Agg renderer's math-text parser, shared by all later ones
+
+
+def figure_pixels(fig, *, dpi: int):
+    """``fig`` drawn at ``dpi`` as a PIL RGB image (the figure is opaque: the alpha channel of
+    matplotlib's buffer is 255 everywhere and dropped)."""
+    from PIL import Image
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    old = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        # one math-text parser for all figures: each renderer has its own, whose cache dies with it, and
+        # parsing the "10^3" of a log axis anew takes 3 ms
+        renderer = canvas.get_renderer()
+        if not _MATHTEXT_PARSER:
+            _MATHTEXT_PARSER.append(renderer.mathtext_parser)
+        renderer.mathtext_parser = _MATHTEXT_PARSER[0]
+        canvas.draw()
+        width, height = canvas.get_width_height(physical=True)
+        return Image.frombytes("RGB", (width, height), canvas.buffer_rgba(), "raw", "RGBX")
+    finally:
+        fig.set_dpi(old)
+
+
+def png_base64(image, *, dpi: int) -> str:
+    """A PIL image as a base64 PNG (with its resolution, no other metadata)."""
+    buf = io.BytesIO()
+    image.save(buf, format="png", compress_level=PNG_COMPRESS_LEVEL, dpi=(dpi, dpi))
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
 def img(fig, alt: str, caption: str, *, dpi: int) -> str:
     """``fig`` as an embedded PNG with its caption (HTML, already escaped)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
-    b64 = base64.b64encode(buf.getvalue()).decode("ascii")
+    b64 = png_base64(figure_pixels(fig, dpi=dpi), dpi=dpi)
     return (f'<figure><img alt="{escape(alt)}" src="data:image/png;base64,{b64}">'
             f"<figcaption>{caption}</figcaption></figure>")
 
