@@ -1,16 +1,21 @@
-"""The report's figures: every text at least 9 pt, long legends below the axes, phases unwrapped and
-their axes scaled to the data, the Nyquist plot's reference curves."""
+"""The report's figures: every text at least 9 pt, none cut off or overlapping another, long legends below
+the axes, phases unwrapped and their axes scaled to the data, the Nyquist plot's reference curves; the
+cheap ticks draw exactly matplotlib's, decimated curves keep their extremes."""
 
 from __future__ import annotations
+
+import io
 
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 from matplotlib.text import Text
+from PIL import Image
 
 from frdsynth.analysis import closed_loop, margins
 from frdsynth.hdd import benchmark_frd, design_grid, example_controller
 from frdsynth.report import figures as F
+from frdsynth.report import markup as M
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +25,7 @@ def loops():
     return frd, cl, list(frd.plant_names)
 
 
-@pytest.fixture(scope="module")
-def figures(loops):
+def _all_figures(loops) -> dict[str, Figure]:
     frd, cl, names = loops
     f = frd.freq_hz
     L = dict(zip(names, cl.L))
@@ -50,7 +54,47 @@ def figures(loops):
         "iterations": F.fig_iterations([3.0, 2.0, 1.5], bounds=[np.nan, 2.1, 1.6]),
         "case_envelopes": F.fig_case_envelopes(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
                                                subtitles={"case 1": "case 1\n3σ 9 %"}),
+        "case_envelopes_7": F.fig_case_envelopes(  # a partly filled last row
+            t, {f"case {i}": np.sin(t * 900 + i) for i in range(7)}, {f"case {i}": np.cos(t * 900) for i in range(7)},
+            scale=1.0, subtitles={f"case {i}": f"case {i}\n3σ 9 %" for i in range(7)}),
     }
+
+
+@pytest.fixture(scope="module")
+def figures(loops):
+    return _all_figures(loops)
+
+
+def drawn_texts(fig: Figure):
+    """(text, window extent in pixels) of every text ``fig`` draws (after drawing it): of the tick labels
+    only those of the ticks in the view."""
+    renderer = fig.canvas.get_renderer()
+    tick_labels, drawn = set(), []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            tol = 1e-9 * abs(hi - lo)
+            for ticks, locs in ((axis.majorTicks, axis.get_majorticklocs()), (axis.minorTicks, axis.get_minorticklocs())):
+                for i, tick in enumerate(ticks):
+                    tick_labels.update((tick.label1, tick.label2))
+                    if i < len(locs) and lo - tol <= locs[i] <= hi + tol:
+                        drawn += [t for t in (tick.label1, tick.label2) if t.get_visible() and t.get_text().strip()]
+    drawn += [t for t in fig.findobj(Text) if t not in tick_labels and t.get_visible() and t.get_text().strip()]
+    return [(t.get_text(), t.get_window_extent(renderer)) for t in drawn]
+
+
+def layout_faults(fig: Figure, dpi: int = 100) -> list:
+    """Texts of ``fig`` drawn at ``dpi`` that stick out of the figure or overlap another text."""
+    M.figure_pixels(fig, dpi=dpi)
+    width, height = fig.bbox.width, fig.bbox.height
+    texts = drawn_texts(fig)
+    faults = [("cut off", s, b.bounds) for s, b in texts
+              if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > width + 0.5 or b.y1 > height + 0.5]
+    for i, (s, a) in enumerate(texts):
+        for t, b in texts[i + 1:]:
+            if min(a.x1, b.x1) - max(a.x0, b.x0) > 0.5 and min(a.y1, b.y1) - max(a.y0, b.y0) > 0.5:
+                faults.append(("overlap", s, t))
+    return faults
 
 
 def test_figures_render(figures, tmp_path):
@@ -125,3 +169,65 @@ def test_nyquist_reference_curves_and_views(figures):
     curve = next(ln for ln in ax_c.get_lines() if len(ln.get_xdata()) > 100)
     cx0, cx1 = ax_c.get_xlim()
     assert cx0 <= np.min(curve.get_xdata()) and np.max(curve.get_xdata()) <= cx1
+
+
+def test_no_text_is_cut_off_or_overlaps_another(figures):
+    # the margins are fixed in inches (no layout engine): every text must still fit
+    for name, fig in figures.items():
+        assert not layout_faults(fig), (name, layout_faults(fig))
+
+
+def test_partly_filled_grid_labels_the_lowest_axes_of_each_column(figures):
+    fig = figures["case_envelopes_7"]
+    assert len(fig.axes) == 7  # no hidden placeholder axes
+    fig.draw_without_rendering()
+    labelled = [ax for ax in fig.axes if ax.get_xlabel()]
+    assert labelled == fig.axes[4:]  # case 4, 5 (row 2 has only case 6 in the first column)
+    for ax in fig.axes:
+        shown = any(t.get_visible() for t in ax.get_xticklabels())
+        assert shown == (ax in labelled)
+
+
+def test_cheap_ticks_draw_what_matplotlib_draws(loops, monkeypatch):
+    """The tick marks and grid lines drawn as one line per axis (and the log axes' minor ticks without
+    tick objects) give the pixels of matplotlib's own ticks."""
+    ours = _all_figures(loops)
+    monkeypatch.setattr(F, "_finish", lambda fig: fig)
+    native = _all_figures(loops)
+    for name, fig in ours.items():
+        a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
+        b = np.asarray(M.figure_pixels(native[name], dpi=100), dtype=int)
+        assert a.shape == b.shape, name
+        assert (np.abs(a - b) > 8).mean() < 1e-4, name
+
+
+def test_figure_pixels_are_those_of_savefig(figures):
+    fig = figures["nyquist"]
+    for dpi in (100, 130):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        ref = np.asarray(Image.open(buf))
+        assert (ref[..., 3] == 255).all()  # opaque: the RGB image loses nothing
+        assert np.array_equal(np.asarray(M.figure_pixels(fig, dpi=dpi)), ref[..., :3])
+    png = Image.open(io.BytesIO(__import__("base64").b64decode(M.png_base64(M.figure_pixels(fig, dpi=100), dpi=100))))
+    assert png.mode == "RGB" and png.size == (1100, 640)
+
+
+def test_decimate_keeps_the_extremes_in_order():
+    rng = np.random.default_rng(0)
+    x = np.geomspace(10.0, 1e5, 20_000)
+    y = rng.standard_normal(x.size).cumsum()
+    y[1234] = 1e3  # a spike and a notch survive
+    y[15_000] = -1e3
+    y[777] = np.nan
+    for log in (False, True):
+        xd, yd = F.decimate(x, y, 500, log=log)
+        assert xd.size <= 1000 and np.all(np.diff(xd) > 0)
+        edges = np.geomspace(x[0], x[-1], 501) if log else np.linspace(x[0], x[-1], 501)
+        k = np.minimum(np.searchsorted(edges, x, side="right") - 1, 499)
+        kd = np.minimum(np.searchsorted(edges, xd, side="right") - 1, 499)
+        for b in (0, 17, 250, 499):
+            assert np.nanmax(y[k == b]) == np.max(yd[kd == b]) and np.nanmin(y[k == b]) == np.min(yd[kd == b])
+        assert 1e3 in yd and -1e3 in yd and not np.isnan(yd).any()
+    short = np.arange(10.0)
+    assert F.decimate(short, short, 500)[0] is not None and F.decimate(short, short, 500)[0].size == 10

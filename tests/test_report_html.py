@@ -12,11 +12,19 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
+from matplotlib.text import Text
+from test_report_figures import layout_faults
 
+from frdsynth.analysis import amplitude_spectral_density
 from frdsynth.cli import main
 from frdsynth.errors import ValidationError
+from frdsynth.report import figures as F
+from frdsynth.report import hdd_sections
+from frdsynth.report import html as report_html
+from frdsynth.report.hdd_data import welch_asd
 from frdsynth.report.html import render_report
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -244,6 +252,44 @@ def test_cli_report_without_metrics(tmp_path):
 
 
 # ---------------------------------------------------------------- what it looks like
+
+
+@pytest.mark.parametrize("which,n_figures", [("paper", 10), ("measured", 5)])
+def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
+    """Every figure of the page: no text cut off or overlapping another, none below 9 pt, the figure
+    legends beside the axes (below, or right of the spectra), hiding no curve (the layout is fixed in
+    inches, not computed from the texts)."""
+    d, _ = request.getfixturevalue(which)
+    figs = []
+    real = report_html.img
+
+    def capture(fig, alt, caption, *, dpi):
+        figs.append((alt, fig))
+        return real(fig, alt, caption, dpi=dpi)
+
+    monkeypatch.setattr(report_html, "img", capture)
+    monkeypatch.setattr(hdd_sections, "img", capture)
+    render_report(d)
+    assert len(figs) == n_figures
+    for alt, fig in figs:
+        assert not layout_faults(fig), (alt, layout_faults(fig))
+        small = [t.get_text() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()
+                 and t.get_fontsize() < F.MIN_FONT_PT]
+        assert not small, (alt, small)
+        for legend in fig.legends:
+            box = legend.get_window_extent()
+            assert not any(box.overlaps(ax.get_window_extent()) for ax in fig.axes), alt
+
+
+def test_welch_asd_is_the_analysis_estimate():
+    rng = np.random.default_rng(3)
+    for n, seg in ((200_000, 2**14), (5000, 512), (5001, 511), (300, 2**16)):
+        x = rng.standard_normal(n).cumsum() + 3.0
+        f0, a0 = amplitude_spectral_density(x, 1e-6, nperseg=seg)
+        f1, a1 = welch_asd(x, 1e-6, nperseg=seg)
+        assert np.array_equal(f0, f1)
+        assert np.allclose(a1, a0, rtol=1e-9, atol=0)
+
 
 
 def _screenshot(path: Path, png: Path, height: int):

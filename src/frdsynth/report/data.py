@@ -286,14 +286,8 @@ def loop_subsets(record: dict, channels: tuple[str, ...]) -> list[tuple[str, ...
 
 def compute(inputs: ReportInputs, *, n_freq: int = 2000) -> ReportData:
     """The plants of the record's source (:func:`load_plants`), the closed loops of every actuator subset,
-    the controller's response and the margins; the benchmark's simulation for a benchmark design (its
-    spectra are computed in the background, :class:`.hdd_data.BenchmarkData`)."""
+    the controller's response and the margins; the benchmark's simulation for a benchmark design."""
     frd, measured = load_plants(inputs, n_freq=n_freq)
-    path = inputs.source_dir / METRICS_FILE
-    by_name = {p["plant"]: p for p in inputs.record["plants"]}
-    missing = [n for n in frd.plant_names if n not in by_name]
-    if missing:
-        _fail(path, f"'plants' has no entry for {', '.join(missing)}")
     K = inputs.controller
     channels = frd.channel_names
     loops = tuple(Loop(sub, sub == channels, closed_loop(frd, K, channels=None if sub == channels else list(sub)))
@@ -301,6 +295,11 @@ def compute(inputs: ReportInputs, *, n_freq: int = 2000) -> ReportData:
     Kw = K.freq_response(frd.omega)
     if set(K.channel_names) == set(channels):
         Kw = Kw[[K.channel_names.index(c) for c in channels]]
+    path = inputs.source_dir / METRICS_FILE
+    by_name = {p["plant"]: p for p in inputs.record["plants"]}
+    missing = [n for n in frd.plant_names if n not in by_name]
+    if missing:
+        _fail(path, f"'plants' has no entry for {', '.join(missing)}")
     recorded = tuple(record_margins(by_name[n], where=f"{path}: plant {n}") for n in frd.plant_names)
     bench = None
     if inputs.kind == BENCHMARK:

@@ -20,11 +20,17 @@ from collections.abc import Mapping
 
 import numpy as np
 from matplotlib.artist import Artist
+from matplotlib.axis import Ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.axis import Ticker
-from matplotlib.ticker import Locator, LogLocator, MultipleLocator, NullFormatter, NullLocator
+from matplotlib.ticker import (
+    Locator,
+    LogLocator,
+    MultipleLocator,
+    NullFormatter,
+    NullLocator,
+)
 
 MIN_FONT_PT = 9.0  # the smallest text of every figure: legible at the report's width
 # below this loop gain (dB) the phase decides no margin worth knowing (a gain margin above 40 dB) and
@@ -801,8 +807,9 @@ def fig_case_envelopes(t, y_cp_by_case, y_c_by_case, *, stroke_limit_nm: float =
     labels = list(y_cp_by_case)
     nrows = -(-len(labels) // ncols)
     fig = _figure((11.0, 2.6 * nrows + 0.8))
-    # titles of two 9 pt lines above each row, no tick labels between the axes (shared)
-    grid = _Grid(fig, nrows, ncols, left=0.75, top=0.78, hspace=0.48, wspace=0.12)
+    # titles of two 9 pt lines above each row; between the columns no y tick labels (shared), but the x
+    # tick labels at the ends of two neighbouring axes
+    grid = _Grid(fig, nrows, ncols, left=0.75, top=0.78, hspace=0.48, wspace=0.32)
     axes = grid.subplots(len(labels), sharex=True, sharey=True)
     t = np.asarray(t)
     for ax, label in zip(axes, labels):

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class BenchmarkData:
     example: Scores
     example_source: str
     sim: SimResult | None
-    spectra: dict[int, tuple[np.ndarray, np.ndarray]] | None = None
+    spectra: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     @property
     def sim_scores(self) -> Scores:
@@ -110,8 +110,8 @@ def compute_benchmark(inputs: ReportInputs) -> BenchmarkData:
 def welch_asd(x, dt: float, *, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
     """The estimate of :func:`frdsynth.analysis.amplitude_spectral_density` (scipy's Welch defaults: periodic
     Hann window, half-overlapping segments, constant detrend, density scaling, mean), equal to rounding, in
-    half the time: one FFT of all segments at once, on every core, instead of scipy's loop over them. The
-    constant detrend is applied after the FFT: FFT(w (x - m)) = FFT(w x) - m FFT(w)."""
+    about two thirds of the time: one FFT of all segments at once (on every core) instead of scipy's loop over
+    them. The constant detrend is applied after the FFT: FFT(w (x - m)) = FFT(w x) - m FFT(w)."""
     from scipy import fft, signal
 
     x = np.asarray(x, dtype=float)

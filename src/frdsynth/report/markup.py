@@ -87,7 +87,7 @@ def table(head, rows, *, left=1, classes=None, nowrap=()) -> str:
     return f"<table>{thead}<tbody>{''.join(body)}</tbody></table>"
 
 
-PNG_COMPRESS_LEVEL = 3  # zlib level: a third faster than the default 6, files within a few per cent
+PNG_COMPRESS_LEVEL = 3  # zlib level: a third faster than PIL's default 6, files a few per cent larger
 
 
 _MATHTEXT_PARSER = []  # the first Agg renderer's math-text parser, shared by all later ones
@@ -96,9 +96,8 @@ _MATHTEXT_PARSER = []  # the first Agg renderer's math-text parser, shared by al
 def figure_pixels(fig, *, dpi: int):
     """``fig`` drawn at ``dpi`` as a PIL RGB image (the figure is opaque: the alpha channel of
     matplotlib's buffer is 255 everywhere and dropped)."""
-    from PIL import Image
-
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
 
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     old = fig.dpi
