@@ -52,6 +52,8 @@ def _all_figures(loops) -> dict[str, Figure]:
         "position_traces": F.fig_position_traces(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
                                                  track_pitch_nm=52.7),
         "iterations": F.fig_iterations([3.0, 2.0, 1.5], bounds=[np.nan, 2.1, 1.6]),
+        # one decade tick in view over about a decade: matplotlib labels some minor ticks
+        "iterations_decade": F.fig_iterations([21.6, 3.35, 2.47], bounds=[np.nan, 3.7, 2.55]),
         "case_envelopes": F.fig_case_envelopes(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
                                                subtitles={"case 1": "case 1\n3σ 9 %"}),
         "case_envelopes_7": F.fig_case_envelopes(  # a partly filled last row

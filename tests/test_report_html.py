@@ -24,6 +24,7 @@ from frdsynth.errors import ValidationError
 from frdsynth.report import figures as F
 from frdsynth.report import hdd_sections
 from frdsynth.report import html as report_html
+from frdsynth.report import markup as M
 from frdsynth.report.hdd_data import welch_asd
 from frdsynth.report.html import render_report
 
@@ -258,7 +259,7 @@ def test_cli_report_without_metrics(tmp_path):
 def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     """Every figure of the page: no text cut off or overlapping another, none below 9 pt, the figure
     legends beside the axes (below, or right of the spectra), hiding no curve (the layout is fixed in
-    inches, not computed from the texts)."""
+    inches, not computed from the texts); the cheap ticks give the pixels of matplotlib's own."""
     d, _ = request.getfixturevalue(which)
     figs = []
     real = report_html.img
@@ -271,7 +272,15 @@ def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     monkeypatch.setattr(hdd_sections, "img", capture)
     render_report(d)
     assert len(figs) == n_figures
-    for alt, fig in figs:
+    ours = figs[:]
+    figs.clear()
+    monkeypatch.setattr(F, "_finish", lambda fig: fig)  # matplotlib's tick objects draw every tick
+    render_report(d)
+    for (alt, fig), (_, native) in zip(ours, figs, strict=True):
+        a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
+        b = np.asarray(M.figure_pixels(native, dpi=100), dtype=int)
+        assert a.shape == b.shape and (np.abs(a - b) > 8).mean() < 1e-4, alt
+    for alt, fig in ours:
         assert not layout_faults(fig), (alt, layout_faults(fig))
         small = [t.get_text() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()
                  and t.get_fontsize() < F.MIN_FONT_PT]

@@ -143,34 +143,33 @@ def _new(nrows: int = 1, *, sharex: bool = True, size=(8.0, 5.0), **grid_kw):
 
 
 class _LogMinorLocator(LogLocator):
-    """matplotlib's minor ticks of a log axis (2..9 x 10^k), except on an axis that spans more than a
-    decade with a tick per decade, where they carry no label and :class:`_TickMarks` draws them:
-    a tick object per minor tick costs as much as the rest of the axes."""
+    """matplotlib's minor ticks of a log axis, except where they carry no label (an axis with more than
+    one decade in view): there :class:`_TickMarks` draws them and matplotlib makes no tick object for
+    them, which would cost as much as the rest of the axes."""
 
     def __init__(self):
         super().__init__(base=10.0, subs="auto")
 
+    def _in_view(self) -> np.ndarray:
+        lo, hi = sorted(self.axis.get_view_interval())
+        locs = np.asarray(super().__call__(), dtype=float)
+        return locs[(locs >= lo * (1 - 1e-9)) & (locs <= hi * (1 + 1e-9))]
+
     def marks(self):
-        """The minor positions :class:`_TickMarks` draws in the current view, or None where this
-        locator gives matplotlib's ticks (their labels, or the sparser ticks of many decades)."""
+        """The minor positions in the view that :class:`_TickMarks` draws, or None where matplotlib's
+        minor ticks are labelled (the axis' minor formatter decides, as it does when drawing)."""
         lo, hi = sorted(self.axis.get_view_interval())
         if not (lo > 0 and np.isfinite(hi)):
             return None
-        e_lo, e_hi = math.log10(lo), math.log10(hi)
-        n_avail = math.floor(e_hi) - math.ceil(e_lo) + 1
-        n_request = int(np.clip(self.axis.get_tick_space(), 2, 9))
-        # what LogFormatter and LogLocator do: minor labels below one decade, stride > 1, none at >= 10
-        if e_hi - e_lo <= 1.0 or n_avail >= 10 or n_avail // (n_request + 1) + 1 != 1:
+        locs = self._in_view()
+        formatter = self.axis.get_minor_formatter()
+        formatter.set_locs(locs)
+        if any(formatter(v, i) for i, v in enumerate(locs)):
             return None
-        v = np.outer(10.0 ** np.arange(math.floor(e_lo), math.ceil(e_hi) + 1), np.arange(2.0, 10.0)).ravel()
-        return v[(v >= lo) & (v <= hi)]
+        return locs
 
     def __call__(self):
-        if self.marks() is not None:
-            return []
-        locs = np.asarray(super().__call__(), dtype=float)
-        lo, hi = sorted(self.axis.get_view_interval())
-        return locs[(locs >= lo * (1 - 1e-9)) & (locs <= hi * (1 + 1e-9))]  # as _InView: drawn ones only
+        return [] if self.marks() is not None else self._in_view()
 
 
 class _TickMarks(Artist):
@@ -181,7 +180,7 @@ class _TickMarks(Artist):
     def __init__(self, axis, which: str):
         super().__init__()
         self._axis, self._which = axis, which
-        self._locator = axis.get_major_locator() if which == "major" else None
+        self._major = axis.get_major_locator()  # kept: an axis without labels is given none (_finish)
         ax = axis.axes
         self.set_zorder(axis.get_zorder())
         tick = (axis.majorTicks if which == "major" else axis.minorTicks)[0]
@@ -196,14 +195,14 @@ class _TickMarks(Artist):
         axis.set_tick_params(which=which, tick1On=False, tick2On=False, gridOn=False)
 
     def _locs(self) -> np.ndarray:
-        axis = self._axis
+        major = np.asarray(self._major(), dtype=float)  # within the view: _InView
         if self._which == "major":
-            return np.asarray(self._locator(), dtype=float)  # within the view: _InView
-        locator = axis.get_minor_locator()
+            return major
+        locator = self._axis.get_minor_locator()
         marks = locator.marks() if isinstance(locator, _LogMinorLocator) else None
-        if marks is not None:
-            return marks
-        return np.asarray(axis.get_minorticklocs(), dtype=float)  # in the view, without the major ones
+        locs = np.asarray(locator() if marks is None else marks, dtype=float)
+        # as matplotlib: no minor tick where a major one is
+        return locs[~np.isclose(locs[:, None], major[None, :], rtol=1e-10, atol=0).any(axis=1)] if major.size else locs
 
     def draw(self, renderer):
         if not self.get_visible() or not self._lines:

@@ -110,17 +110,17 @@ def compute_benchmark(inputs: ReportInputs) -> BenchmarkData:
 def welch_asd(x, dt: float, *, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
     """The estimate of :func:`frdsynth.analysis.amplitude_spectral_density` (scipy's Welch defaults: periodic
     Hann window, half-overlapping segments, constant detrend, density scaling, mean), equal to rounding, in
-    about two thirds of the time: one FFT of all segments at once (on every core) instead of scipy's loop over
-    them. The constant detrend is applied after the FFT: FFT(w (x - m)) = FFT(w x) - m FFT(w)."""
-    from scipy import fft, signal
+    a little more than half the time: one FFT of all segments at once instead of scipy's loop over them. The
+    constant detrend is applied after the FFT: FFT(w (x - m)) = FFT(w x) - m FFT(w)."""
+    from scipy import signal
 
     x = np.asarray(x, dtype=float)
     n = min(int(nperseg), x.size)
     step = n - n // 2
     segments = np.lib.stride_tricks.sliding_window_view(x, n)[::step][:(x.size - n) // step + 1]
     w = signal.get_window("hann", n)
-    X = fft.rfft(segments * w, axis=-1, workers=-1)
-    X -= segments.mean(axis=1)[:, None] * fft.rfft(w)
+    X = np.fft.rfft(segments * w, axis=-1)
+    X -= segments.mean(axis=1)[:, None] * np.fft.rfft(w)
     pxx = (X.real**2 + X.imag**2).mean(axis=0) / ((w @ w) / dt)
     pxx[1:-1 if n % 2 == 0 else None] *= 2  # one-sided: all but DC (and Nyquist) twice
     return np.fft.rfftfreq(n, dt), np.sqrt(pxx)
