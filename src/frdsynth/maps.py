@@ -117,6 +117,10 @@ class Evaluator:
             return tuple(range(self.n))
         return tuple(self.frd.channel_index(c) for c in actuators)
 
+    def hinf_subsets(self) -> list[tuple[int, ...]]:
+        """The actuator subsets (channel indices) the H-infinity constraints name, sorted: one loop each."""
+        return sorted({self.subset(c.actuators) for c in self.spec.hinf})
+
     def P_dc_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """P~ at z = 1 (real): P0 (l,), Pt (l, nt)."""
         P0 = np.full(self.l, self.delta_dc * self.Y0_dc)
@@ -238,7 +242,7 @@ class Evaluator:
         bad = np.zeros(self.N, bool)
         for M, gam in zip(self.hinf_values(theta, param), hinf_relax or (1.0,) * len(self.spec.hinf)):
             bad |= np.any(M >= gam, axis=0)
-        for A in sorted({self.subset(c.actuators) for c in self.spec.hinf}):
+        for A in self.hinf_subsets():
             P = self.P_at(theta, A, param)
             bad |= np.any(np.real(P * np.conj(self.reference_P(reference, A))) <= 0, axis=0)
         return np.flatnonzero(bad)

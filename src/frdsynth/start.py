@@ -120,7 +120,7 @@ class StartCheck:
     def __init__(self, frd: FRD, spec: Spec, param: Parametrization, poles_count: dict):
         self.frd, self.param = frd, param
         self.ev = Evaluator(frd, replace(spec, objective=(), h2=()), param, {})
-        self.subsets = sorted({self.ev.subset(c.actuators) for c in spec.hinf})
+        self.subsets = self.ev.hinf_subsets()
         self.evs = {}
         for A in self.subsets:
             self.evs[A] = Evaluator(frd, replace(spec, objective=(), h2=(), poles_at_one=poles_count[A]), param, {})

@@ -279,7 +279,7 @@ class _Run:
                 sol, prob, ta, note = self._plain()
             except InfeasibleError as plain_error:
                 self.say(f"note: {plain_error}; searching a stabilising lead start on the data")
-                counts = {A: self._pole_count(A) for A in self._subsets()}
+                counts = {A: self._pole_count(A) for A in self.dd.hinf_subsets()}
                 try:
                     start = lead_start(self.dd.frd, spec, param, counts)
                     sol, prob, ta, note = self._tighten(start)
@@ -393,16 +393,13 @@ class _Run:
             f"{self.param.order}: raise the order, relax the bound near that frequency, or narrow the band where "
             "it applies")
 
-    def _subsets(self):
-        return sorted({self.dd.subset(c.actuators) for c in self.spec.hinf})
-
     def _pole_count(self, A) -> int:
         """The loop's poles at z = 1 for the subset A: the data's count when determined, else the spec's."""
         r = self.poles.count([self.dd.frd.channel_names[j] for j in A])
         return self.spec.poles_at_one if r is None else r
 
     def _check_start_stable(self, start: Start) -> None:
-        counts = {A: self._pole_count(A) for A in self._subsets()}
+        counts = {A: self._pole_count(A) for A in self.dd.hinf_subsets()}
         if not StartCheck(self.dd.frd, self.spec, self.param, counts).stable(start.theta):
             raise ValidationError("the initial controller does not stabilise every plant and actuator subset of the "
                                   "specification on the design grid (winding number of P~)")

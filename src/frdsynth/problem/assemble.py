@@ -113,7 +113,7 @@ class DesignData(Evaluator):
 
         relax = hinf_relax or (1.0,) * len(self.spec.hinf)
         soc = [self._hinf_block(c, gam, Pc(self.subset(c.actuators))) for c, gam in zip(self.spec.hinf, relax)]
-        soc += [self._low_block(A, reference) for A in self._subsets()]
+        soc += [self._low_block(A, reference) for A in self.hinf_subsets()]
         base = np.tile(self.h2_factor * self.trap, self.l)  # trapezoid weights per cone of an H2 block
         n_gamma = 0
         c_gamma_parts = []
@@ -135,13 +135,10 @@ class DesignData(Evaluator):
         c_gamma = np.zeros(n_gamma)
         for idx, coef in c_gamma_parts:
             c_gamma[idx] = coef
-        lin_blocks = [self._dc_block(A, reference, n_gamma) for A in self._subsets()]
+        lin_blocks = [self._dc_block(A, reference, n_gamma) for A in self.hinf_subsets()]
         lin_blocks += [self._h2_constraint_block(hc, rows, base, n_gamma) for hc, rows in h2_rows]
         return ConicProblem(np.zeros(self.nt), c_gamma, tuple(soc), tuple(lin_blocks), self.param.theta_names,
                             self.blocks)
-
-    def _subsets(self) -> list[tuple[int, ...]]:
-        return sorted({self.subset(c.actuators) for c in self.spec.hinf})
 
     def _by_actuators(self, terms) -> list[list[H2Term]]:
         groups: dict = {}

@@ -60,6 +60,7 @@ def verify_design(
         for a bound are refined on it (:func:`.bounds.refine_on_model`).
     """
     ev = Evaluator(frd, replace(spec, objective=(), h2=()), param, {})
+    subsets = ev.hinf_subsets()
     if oracle is not None:
         ev = refine_on_model(theta, ev, oracle)
     checks = bound_checks(theta, ev, design_omega, model=model or oracle is not None)
@@ -67,7 +68,6 @@ def verify_design(
         checks.extend(state_space_check(param.controller(theta)))
     else:
         poles = poles or estimate_poles_at_one(frd)
-        ev = Evaluator(frd, replace(spec, objective=(), h2=()), param, {})
-        for A in sorted({ev.subset(c.actuators) for c in spec.hinf}):
+        for A in subsets:
             checks.append(stability_check(theta, spec, param, frd, A, poles))
     return Verification(tuple(checks))
