@@ -132,6 +132,9 @@ class Controller:
     den, num : ndarray or None
         The common-denominator form K = X/Y when known (synthesis results): ``den`` (q+1,) monic in
         z^-1, ``num`` (channels, q+1).
+    rro_learning : frdsynth.periodic.LearningLaw or None
+        A periodic-disturbance learning table run in front of the controller (e' = e - c[k mod period]);
+        kept through the controller file's ``rro_learning`` block.
     """
 
     Ts: float
@@ -139,6 +142,7 @@ class Controller:
     channel_names: tuple[str, ...] = field(default=())
     den: np.ndarray | None = None
     num: np.ndarray | None = None
+    rro_learning: object | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.Ts) and self.Ts > 0):

@@ -18,7 +18,7 @@ from .parametrization import INTEGRATOR, Parametrization
 from .pipeline import Design, PlantSource, default_design_points, design, subsample
 from .solvers.base import SolverSettings
 
-__all__ = ["design_from_files", "default_design_points", "subsample"]
+__all__ = ["design_from_files", "default_design_points", "subsample", "with_periodic_learning"]
 
 
 def design_from_files(
@@ -53,3 +53,24 @@ def design_from_files(
                   design_points=design_points or sf.options.get("design_points"), iterations=iterations,
                   solver=solver or sf.options.get("solver", "ipm"), settings=settings, progress=progress,
                   initial=initial, settings_extra={"spec_file": str(spec_file)})
+
+
+def with_periodic_learning(d: Design, period: int, *, harmonics=None, rho: float = 0.7,
+                           rho_max: float = 0.95) -> Design:
+    """The verified design ``d`` with learning gains for a periodic disturbance of ``period`` samples
+    (:mod:`frdsynth.periodic.measured`): the controller carries the law, the verification its convergence
+    check, the record the ``periodic`` extension."""
+    from dataclasses import replace
+
+    from .periodic.measured import design_periodic
+    from .verify import Verification
+
+    pl = design_periodic(d.source.frd, d.controller, d.synthesis.spec, period, harmonics=harmonics, rho=rho,
+                         rho_max=rho_max)
+    ver = Verification(d.verification.checks + (pl.check,))
+    status = {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
+    ext = dict(d.record.extensions or {})
+    ext["periodic"] = pl.extension
+    record = replace(d.record, status=status, verification=ver.as_dict(), extensions=ext)
+    ctrl = replace(d.controller, rro_learning=pl.law)
+    return replace(d, synthesis=replace(d.synthesis, controller=ctrl), verification=ver, record=record)

@@ -68,9 +68,11 @@ def _settings(verbose: bool):
 
 
 @hdd.command("design")
-@click.option("--preset", type=click.Choice(["best", "paper"]), default="best", show_default=True,
-              help="best: S bounds, RRO in the objective, order 30, 5 H2 steps, no integrator; paper: the "
-                   "paper's specification (S and U_vcm bounds), order 12, 2 H2 steps, no integrator.")
+@click.option("--preset", type=click.Choice(["best", "paper", "learning"]), default=None,
+              help="best (the default): S bounds, RRO in the objective, order 30, 5 H2 steps, no integrator; "
+                   "paper: the paper's specification (S and U_vcm bounds), order 12, 2 H2 steps, no integrator; "
+                   "learning (the default with --rro-learning): best at order 44 with the PZT stroke bound "
+                   "3σ ≤ 35 nm on each case.")
 @click.option("--order", type=IntAtLeast(1), default=None,
               help="Controller order p (default: the spec file's, else the preset's: best 30, paper 12).")
 @click.option("--points", type=IntAtLeast(10), default=300, show_default=True,
@@ -86,19 +88,33 @@ def _settings(verbose: bool):
 @click.option("--out", "out_dir", default="results", show_default=True,
               help="Output directory (created if missing).")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
+@click.option("--rro-learning", is_flag=True,
+              help="Also design an RRO-learning table (per-revolution update from the error, gains per harmonic "
+                   "from the FRD), verify its convergence on every case with both actuators and with the PZT "
+                   "failed, and simulate with it running; the controller file carries it (rro_learning).")
+@click.option("--rho-max", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=None,
+              help="With --rro-learning: the largest convergence factor per revolution accepted on any case "
+                   "and mode (default 0.995).")
 @_solver_opts
-def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir, report, solver, verbose):
+def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir, report, rro_learning, rho_max,
+               solver, verbose):
     """Design one controller for the 9 benchmark cases, verify, simulate and write the results."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
     from ..hdd.design import design, metrics_dict, simulate_example
+    from ..hdd.rro_learning import DEFAULT_RHO_MAX
+
+    if rho_max is not None and not rro_learning:
+        raise ValidationError("--rho-max needs --rro-learning")
+    preset = preset or ("learning" if rro_learning else "best")
 
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
     out = FsPath(out_dir)
     try:
         res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
-                     spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose))
+                     spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose),
+                     rro_learning=rro_learning, rho_max=rho_max or DEFAULT_RHO_MAX)
     except FrdsynthError as exc:
         if not isinstance(exc, ValidationError) and out.is_dir():
             set_aside_stale(out)
@@ -108,10 +124,13 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     path = _write_outputs(out, res.controller, metrics, res.verification)
     bench = metrics["extensions"]["benchmark"]
     _echo("")
-    _echo(f"{'case':>4} {'temp':>4} {'PZT gain':>8} {'3σ(y_c) %Tp':>12} {'max|y_cp| nm':>13}")
-    for c in bench["cases"]:
+    learn = bench.get("rro_learning")
+    without = [c["three_sigma_pct"] for c in learn["without_learning"]["cases"]] if learn else None
+    _echo(f"{'case':>4} {'temp':>4} {'PZT gain':>8} {'3σ(y_c) %Tp':>12} {'max|y_cp| nm':>13}"
+          + (f" {'without learning':>17}" if without else ""))
+    for i, c in enumerate(bench["cases"]):
         _echo(f"{c['case']:>4} {c['temperature']:>4} {c['pzt_gain']:>8.2f} {c['three_sigma_pct']:>12.3f} "
-              f"{c['max_abs_ycp_nm']:>13.2f}")
+              f"{c['max_abs_ycp_nm']:>13.2f}" + (f" {without[i]:>17.3f}" if without else ""))
     w = bench["worst"]
     _echo(f"worst: 3σ(y_c) = {w['three_sigma_pct']:.3f} % Tp, max|y_cp| = {w['max_abs_ycp_nm']:.2f} nm "
           f"(example controllers: {example.worst_three_sigma_pct:.2f} % Tp); design time "
@@ -148,15 +167,27 @@ def _finish(out: FsPath, path: FsPath, report: bool) -> None:
 @click.option("--out", "out_dir", default="results", show_default=True,
               help="Output directory (created if missing).")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
+@click.option("--periodic", type=IntAtLeast(3), default=None,
+              help="Also design a learning table for a periodic disturbance of this period (samples), e.g. a "
+                   "spindle or cogging disturbance: per-period update from the error, gains per harmonic from the "
+                   "data, convergence checked on every plant and actuator subset.")
+@click.option("--harmonics", default=None,
+              help="With --periodic: the harmonics to learn, e.g. 1-20,25 (default: all in the measured band).")
+@click.option("--rho", type=click.FloatRange(0, 0.95, min_open=True, max_open=True), default=0.7, show_default=True,
+              help="With --periodic: the convergence factor per period asked for on every plant and subset.")
 @_solver_opts
 def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, report,
-               solver, verbose):
+               periodic, harmonics, rho, solver, verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
     from ..io.controller_json import load_controller
-    from ..workflow import design_from_files
+    from ..periodic.measured import parse_harmonics
+    from ..workflow import design_from_files, with_periodic_learning
 
+    if periodic is None and harmonics is not None:
+        raise ValidationError("--harmonics needs --periodic")
+    wanted = parse_harmonics(harmonics)
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
     initial = load_controller(initial_file) if initial_file else None
@@ -169,6 +200,11 @@ def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_poi
         if not isinstance(exc, ValidationError) and out.is_dir():
             set_aside_stale(out)
         raise
+    if periodic is not None and res.verification.passed:
+        res = with_periodic_learning(res, periodic, harmonics=wanted, rho=rho)
+        law = res.controller.rro_learning
+        _echo(f"periodic learning: {law.harmonics.size} harmonic(s) of {1 / (periodic * res.controller.Ts):.5g} Hz "
+              f"learned (period {periodic} samples)")
     # the measured data beside the record, so that the report (and anyone) can rebuild every figure
     write_npz(res.source.frd, out / DATA_FILE)
     path = _write_outputs(out, res.controller, res.record.as_dict(), res.verification)

@@ -35,6 +35,10 @@ def export(controller: FsPath, target: str, out: FsPath | None, prefix: str) -> 
         check_output_file(controller.with_suffix(".mat" if target == "mat" else ".h"), "default output file")
     ctrl = load_controller(controller)
     source = controller.name
+    if ctrl.rro_learning is not None and target in ("sos", "mat", "python-control"):
+        # stderr, so that a printed export stays a clean file
+        click.echo(f"note: the controller's rro_learning table ({ctrl.rro_learning.harmonics.size} harmonics) is not "
+                   f"part of the {target} export: only the feedback paths are (--to c or json keep it)", err=True)
     if target in ("json", "sos", "python-control"):
         if target == "json":
             text = json.dumps(controller_to_dict(ctrl), indent=2) + "\n"

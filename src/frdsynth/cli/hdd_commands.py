@@ -58,8 +58,13 @@ _controller_opt = click.option(
 @click.option("--cases", "cases_arg", default=None, help="Cases, e.g. 1,4,9 or 1-3 (default all 9).")
 @click.option("--json", "json_path", default=None, type=click.Path(), help="Write the results as JSON.")
 @click.option("--plots", "plots_dir", default=None, type=click.Path(), help="Write PNG figures into this directory.")
-def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir):
-    """Run the benchmark's exact multi-rate simulation and print 3σ(y_c) and max |y_cp| per case."""
+@click.option("--no-learning", is_flag=True,
+              help="Ignore the controller's rro_learning block: simulate the feedback alone.")
+def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir, no_learning):
+    """Run the benchmark's exact multi-rate simulation and print 3σ(y_c) and max |y_cp| per case.
+
+    A controller file with an ``rro_learning`` block runs its learning table from t = 0 (the table sees
+    the error only, never the RRO)."""
     from ..hdd import load_rro, result_to_json, simulate
     from ..io.files import check_output_dir, check_output_file
 
@@ -70,7 +75,11 @@ def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir):
     cases = parse_cases(cases_arg)
     ctrl = load_controller_option(controller_arg)
     rro = load_rro(rro_file) if rro_file else None
-    sim = simulate(ctrl, cases=cases, rro=rro, keep_traces=plots_dir is not None)
+    sim = simulate(ctrl, cases=cases, rro=rro, keep_traces=plots_dir is not None, learning=not no_learning)
+    law = ctrl.rro_learning
+    if law is not None:
+        click.echo(f"RRO learning: {'off (--no-learning)' if no_learning else 'on'}, {law.harmonics.size} harmonics "
+                   f"of {1 / (law.period * ctrl.Ts):.0f} Hz")
     click.echo(f"{'case':>4}  {'temp':>4}  {'PZT gain':>8}  {'3σ(y_c) [% Tp]':>15}  {'max|y_cp| [nm]':>14}")
     for r in sim.cases:
         click.echo(f"{r.case.number:>4}  {r.case.temperature:>4}  {r.case.pzt_gain:>8.2f}  "
@@ -149,6 +158,11 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
     cases = parse_cases(cases_arg)
     ctrl = load_controller_option(controller_arg)
     res = analyze(ctrl, cases=cases)
+    learning = []
+    if ctrl.rro_learning is not None:
+        from ..hdd.rro_learning import learning_checks
+
+        learning = learning_checks(ctrl)
     click.echo(f"{'case':>4} {'DSA':>8} {'VCMonly':>8} {'fc [Hz]':>8} {'PM [deg] @ Hz':>14} "
                f"{'GM [dB] @ Hz':>14} {'disk α':>6} {'±dB':>5} {'±deg':>5} {'|S|max dB':>9} {'at [Hz]':>8} "
                f"| predicted 3σ(y_d) [% Tp]: d_p, d_f, RRO, total")
@@ -161,8 +175,13 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
             f"{m.disk_margin:>6.3f} {m.disk_gain_margin_db:>5.2f} {m.disk_phase_margin_deg:>5.1f} "
             f"{m.peak_sensitivity_db:>9.2f} {m.peak_sensitivity_hz:>8.0f} | {pred}"
         )
+    for c in learning:
+        click.echo(f"check: {c.status.word:<10s} {c.name}: {c.detail}")
     if json_path:
-        write_json(json_path, {"cases": [a.as_dict() for a in res]})
+        out = {"cases": [a.as_dict() for a in res]}
+        if ctrl.rro_learning is not None:
+            out["rro_learning"] = {"law": ctrl.rro_learning.to_dict(), "checks": [c.as_dict() for c in learning]}
+        write_json(json_path, out)
 
 
 def _at(margin: float, freq_hz: float) -> str:

@@ -11,7 +11,18 @@ Two files, ``<name>.h`` and ``<name>.c``, with every public name prefixed (defau
     void frdsynth_ctrl_step(frdsynth_ctrl_state *s, double e, double u_out[FRDSYNTH_CTRL_N_OUTPUTS]);
 
 ``step`` takes the error sample ``e`` and writes ``u_j[k] = K_j e`` for every actuator path; it does no
-allocation and no I/O. The sections are those of :mod:`frdsynth.export.sos`; each computes
+allocation and no I/O.
+
+A controller with an RRO-learning law (:mod:`frdsynth.periodic.law`) also gets its table::
+
+    typedef struct { double table[N]; double acc_re[H]; double acc_im[H]; int k; } frdsynth_ctrl_rro_state;
+    void frdsynth_ctrl_rro_init(frdsynth_ctrl_rro_state *r);      /* zero table, at t = 0 */
+    double frdsynth_ctrl_rro_step(frdsynth_ctrl_rro_state *r, double e);   /* returns e' = e - c[k mod N] */
+
+called before ``step`` with the raw error: ``step(&s, rro_step(&r, e), u)``. It accumulates the learned
+harmonics' coefficients E_h = sum_k e'(k) exp(-j 2 pi h k / N) over the period and, after the period's
+last sample, adds (2/N) Re(g_h E_h exp(j 2 pi h m / N)) to every entry m: the same update as
+c <- c + Re IFFT(L FFT(e'_rev)), in O(H) per sample and O(H N) once per period. The sections are those of :mod:`frdsynth.export.sos`; each computes
 ``y = b0 x + w1; w1 = b1 x - a1 y + w2; w2 = b2 x - a2 y`` (as ``scipy.signal.sosfilt``).
 Coefficients are printed with 17 significant digits, so the C filter is the Python one to rounding.
 """
@@ -91,7 +102,7 @@ void {prefix}_reset({prefix}_state *s);
 
 /* One sample: from the error e, write the {ctrl.n_channels} actuator outputs u_out[{P}_OUT_*]. */
 void {prefix}_step({prefix}_state *s, double e, double u_out[{P}_N_OUTPUTS]);
-
+{_rro_header(ctrl, prefix, P)}
 #endif /* {guard} */
 """
     rows = []
@@ -142,8 +153,93 @@ void {prefix}_step({prefix}_state *s, double e, double u_out[{P}_N_OUTPUTS])
         u_out[j] = x;
     }}
 }}
-"""
+{_rro_source(ctrl, prefix, P)}"""
     return header, src
+
+
+def _rro_header(ctrl: Controller, prefix: str, P: str) -> str:
+    law = ctrl.rro_learning
+    if law is None:
+        return ""
+    return f"""
+/* RRO learning: a table of {law.period} samples subtracted from the error, updated once per period from
+ * the {law.harmonics.size} learned harmonics. Call rro_step before step: step(&s, rro_step(&r, e), u). */
+#define {P}_RRO_PERIOD {law.period}
+#define {P}_RRO_N_HARMONICS {max(law.harmonics.size, 1)}
+
+typedef struct {{
+    double table[{P}_RRO_PERIOD];          /* c[k mod period], m */
+    double acc_re[{P}_RRO_N_HARMONICS];    /* this period's sum of e' cos(2 pi h k / N) */
+    double acc_im[{P}_RRO_N_HARMONICS];    /* and of -e' sin(2 pi h k / N) */
+    int k;                                 /* index within the period */
+}} {prefix}_rro_state;
+
+/* Zero the table (as at t = 0) and start a period. */
+void {prefix}_rro_init({prefix}_rro_state *r);
+
+/* One sample: returns e' = e - c[k mod period], the controller's input; after the period's last sample
+ * the table is updated. */
+double {prefix}_rro_step({prefix}_rro_state *r, double e);
+"""
+
+
+def _rro_source(ctrl: Controller, prefix: str, P: str) -> str:
+    law = ctrl.rro_learning
+    if law is None:
+        return ""
+    import numpy as np
+
+    n = law.period
+    m = np.arange(n)
+    cos_t = ", ".join(repr(float(v)) for v in np.cos(2 * np.pi * m / n))
+    sin_t = ", ".join(repr(float(v)) for v in np.sin(2 * np.pi * m / n))
+    harm = ", ".join(str(int(h)) for h in law.harmonics) or "0"
+    gre = ", ".join(repr(float(v)) for v in law.gain.real) or "0.0"
+    gim = ", ".join(repr(float(v)) for v in law.gain.imag) or "0.0"
+    H = law.harmonics.size
+    return f"""
+/* ---- RRO learning: cos and sin of 2 pi m / N, the learned harmonics and their gains ---- */
+static const double {prefix}_rro_cos[{P}_RRO_PERIOD] = {{{cos_t}}};
+static const double {prefix}_rro_sin[{P}_RRO_PERIOD] = {{{sin_t}}};
+static const int {prefix}_rro_h[{P}_RRO_N_HARMONICS] = {{{harm}}};
+static const double {prefix}_rro_gre[{P}_RRO_N_HARMONICS] = {{{gre}}};
+static const double {prefix}_rro_gim[{P}_RRO_N_HARMONICS] = {{{gim}}};
+
+void {prefix}_rro_init({prefix}_rro_state *r)
+{{
+    memset(r, 0, sizeof *r);
+}}
+
+double {prefix}_rro_step({prefix}_rro_state *r, double e)
+{{
+    const int n_h = {H};
+    const int k = r->k;
+    const double ep = e - r->table[k];
+    int i, m;
+    for (i = 0; i < n_h; ++i) {{
+        const int idx = ({prefix}_rro_h[i] * k) % {P}_RRO_PERIOD;
+        r->acc_re[i] += ep * {prefix}_rro_cos[idx];
+        r->acc_im[i] -= ep * {prefix}_rro_sin[idx];
+    }}
+    if (k == {P}_RRO_PERIOD - 1) {{
+        for (i = 0; i < n_h; ++i) {{
+            /* (2/N) Re(g E exp(j theta)) = pr cos(theta) - pim sin(theta) */
+            const double pr = 2.0 / {P}_RRO_PERIOD * ({prefix}_rro_gre[i] * r->acc_re[i] - {prefix}_rro_gim[i] * r->acc_im[i]);
+            const double pim = 2.0 / {P}_RRO_PERIOD * ({prefix}_rro_gre[i] * r->acc_im[i] + {prefix}_rro_gim[i] * r->acc_re[i]);
+            for (m = 0; m < {P}_RRO_PERIOD; ++m) {{
+                const int idx = ({prefix}_rro_h[i] * m) % {P}_RRO_PERIOD;
+                r->table[m] += pr * {prefix}_rro_cos[idx] - pim * {prefix}_rro_sin[idx];
+            }}
+            r->acc_re[i] = 0.0;
+            r->acc_im[i] = 0.0;
+        }}
+        r->k = 0;
+    }} else {{
+        r->k = k + 1;
+    }}
+    return ep;
+}}
+"""
 
 
 def write_c(ctrl: Controller, out, *, prefix: str = "frdsynth_ctrl", source: str = "controller") -> tuple[FsPath, FsPath]:

@@ -13,6 +13,7 @@ from . import params as P
 from .disturbances import disturbance_spectra
 from .lifting import benchmark_frd, design_grid
 from .params import Case, resolve_cases
+from .rro_learning import rro_variance
 from .stability import controller_ss, is_stable
 
 
@@ -69,8 +70,10 @@ def analyze(controller: Controller, *, cases=None, n_points: int = 20000) -> lis
     The margins are :func:`frdsynth.analysis.loop_margins` of the DSA loop on ``design_grid(n_points)``.
     The H2 predictions use the exact slow-rate FRD on the same grid with the design spectra of d_p and
     d_f (:func:`disturbance_spectra`); the RRO term uses its exact line spectrum,
-    sum_h |T(exp(j w_h TS))|^2 (0.05 nm)^2 / 2 over the harmonics h = 1..209 of 120 Hz. A case whose
-    DSA loop is unstable gets no prediction (None).
+    sum_h |T(exp(j w_h TS))|^2 (0.05 nm)^2 / 2 over the harmonics h = 1..209 of 120 Hz, and for a
+    controller with RRO learning the learned harmonics' predicted residual and re-injected noise
+    (:func:`frdsynth.hdd.rro_learning.rro_variance`). A case whose DSA loop is unstable gets no
+    prediction (None).
     """
     controller_ss(controller)  # validates Ts and channels
     cs = resolve_cases(cases)
@@ -79,11 +82,9 @@ def analyze(controller: Controller, *, cases=None, n_points: int = 20000) -> lis
     spectra = disturbance_spectra(omega, cs)
     dp = spectra["d_p"].for_plants(len(cs))
     df = spectra["d_f"].for_plants(len(cs))
-    omega_h = 2 * np.pi * P.RPM_HZ * np.arange(1, P.RRO_HARMONICS + 1)
-    T_h = closed_loop(benchmark_frd(omega_h, cs), controller).T
     var_dp = h2_norm_sq(cl.S * dp, omega, P.TS)
     var_df = h2_norm_sq(cl.S * df, omega, P.TS)
-    var_rro = np.sum(np.abs(T_h) ** 2, axis=1) * P.RRO_AMPLITUDE_NM**2 / 2
+    var_rro = rro_variance(controller, cs)
     out = []
     for i, c in enumerate(cs):
         stable = is_stable(controller, c)

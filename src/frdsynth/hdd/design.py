@@ -28,6 +28,7 @@ from .disturbances import disturbance_spectra
 from .examples import example_controller
 from .lifting import CHANNELS, benchmark_frd
 from .presets import Preset, get_preset, preset_grid
+from .rro_learning import DEFAULT_RHO_MAX, LearningDesign, design_learning, learning_checks
 from .simulate import SimResult, result_to_json, simulate
 from .stability import closed_loop_poles
 
@@ -35,7 +36,9 @@ from .stability import closed_loop_poles
 @dataclass(frozen=True)
 class BenchmarkDesign:
     """Everything a benchmark design produced: the pipeline's :class:`frdsynth.pipeline.Design` and the
-    benchmark's extension (eigenvalue stability per case, the time-domain simulation, the analysis)."""
+    benchmark's extension (eigenvalue stability per case, the time-domain simulation, the analysis); with
+    RRO learning, its design (the controller then carries the law, and the verification its convergence
+    checks) and the simulation of the feedback alone."""
 
     preset: Preset
     design: Design
@@ -44,6 +47,8 @@ class BenchmarkDesign:
     sim: SimResult | None
     analysis: list
     timing_s: dict
+    learning: LearningDesign | None = None
+    sim_without_learning: SimResult | None = None
 
     @property
     def controller(self) -> Controller:
@@ -107,6 +112,8 @@ def design(
     simulate_result: bool = True,
     progress: Callable[[str], None] | None = None,
     settings: SolverSettings | None = None,
+    rro_learning: bool = False,
+    rho_max: float = DEFAULT_RHO_MAX,
 ) -> BenchmarkDesign:
     """Design a controller for the 9 benchmark cases, verify it and score it.
 
@@ -119,6 +126,9 @@ def design(
     spec_file : a TOML specification replacing the preset's constraints and objective (channels
         ``vcm``, ``pzt``; spectra ``d_p``, ``d_f``, ``rro``).
     solver : ``"clarabel"`` or ``"ipm"``.
+    rro_learning : design RRO-learning gains for the verified feedback (:mod:`frdsynth.hdd.rro_learning`),
+        verify their convergence on every case and mode, and simulate with the learning running.
+    rho_max : the largest per-revolution convergence factor accepted for the learning.
     """
     say = progress or (lambda _line: None)
     t0 = time.perf_counter()
@@ -147,13 +157,24 @@ def design(
     # the eigenvalue checks of the verification hold the pole radii per case (DSA, then VCM only)
     radii = [c.evidence["pole_radius"] for c in d.verification.checks
              if c.evidence.get("evidence") == "state-space model"]
+    learning = None
+    if rro_learning and d.verification.passed:
+        t1 = time.perf_counter()
+        learning = design_learning(d.controller, rho_max=rho_max)
+        d = _with_learning(d, learning)
+        say(f"RRO learning: {learning.law.harmonics.size} of {len(learning.choices)} harmonics learned, largest "
+            f"factor per revolution {max(learning.factors_dsa.max(initial=0), learning.factors_vcm.max(initial=0)):.3f} "
+            f"({time.perf_counter() - t1:.1f} s)")
     dsa, vcm = ([r < 1.0 for r in rr] for rr in radii)
     sim = None
     analysis = []
     t_sim = 0.0
+    sim_without = None
     if d.verification.passed and simulate_result:
         t2 = time.perf_counter()
         sim = simulate(d.controller)
+        if learning is not None:
+            sim_without = simulate(d.controller, learning=False)
         for c in sim.cases:
             say(f"simulate: case {c.case.number} ({c.case.temperature}, PZT gain {c.case.pzt_gain:g}): "
                 f"3σ(y_c) {c.three_sigma_pct:.2f} % Tp, max|y_cp| {c.max_abs_ycp_nm:.2f} nm")
@@ -161,7 +182,49 @@ def design(
         analysis = analyze(d.controller)
     timing = dict(d.record.timing_s)
     timing.update(simulate=t_sim, total=time.perf_counter() - t0)
-    return BenchmarkDesign(pre, d, dsa, vcm, sim, analysis, timing)
+    return BenchmarkDesign(pre, d, dsa, vcm, sim, analysis, timing, learning, sim_without)
+
+
+def _with_learning(d: Design, learning: LearningDesign) -> Design:
+    """The design with the learning law in its controller and the convergence checks in its verification."""
+    ctrl = learning.controller(d.controller)
+    ver = Verification(d.verification.checks + tuple(learning_checks(ctrl)))
+    status = {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
+    record = replace(d.record, status=status, verification=ver.as_dict())
+    return replace(d, synthesis=replace(d.synthesis, controller=ctrl), verification=ver, record=record)
+
+
+def _predicted(controller: Controller) -> list:
+    """Predicted 3 sigma(y_d) per case (% Tp) of :func:`frdsynth.hdd.analyze.analyze`."""
+    return [a.predicted_three_sigma.total if a.predicted_three_sigma is not None else None
+            for a in analyze(controller)]
+
+
+def learning_extension(d: BenchmarkDesign) -> dict:
+    """The record's ``extensions.benchmark.rro_learning``: the law, per-case convergence factors (per
+    harmonic on the FRD: the largest; lifted map: the spectral radius), the per-harmonic decisions, and the
+    predicted and simulated 3 sigma with and without learning."""
+    ld = d.learning
+    ctrl = d.controller
+    radii = {c.name: c.evidence.get("radius") for c in d.verification.checks if "RRO learning" in c.name}
+    out = {
+        "law": ld.law.to_dict(),
+        "rho_max": ld.rho_max,
+        "harmonics_learned": int(ld.law.harmonics.size),
+        "harmonics_candidates": len(ld.choices),
+        "max_factor_per_case": {"dsa": ld.factors_dsa.max(axis=1, initial=0).tolist(),
+                                "vcm_only": ld.factors_vcm.max(axis=1, initial=0).tolist()},
+        "lifted_radius_per_case": {"dsa": next((v for k, v in radii.items() if "DSA (lifted" in k), None),
+                                   "vcm_only": next((v for k, v in radii.items() if "VCM only (lifted" in k), None)},
+        "predicted_three_sigma_pct": {"without": _predicted(replace(ctrl, rro_learning=None)),
+                                      "with": _predicted(ctrl)},
+        "choices": [c.as_dict() for c in ld.choices],
+    }
+    if d.sim is not None and d.sim_without_learning is not None:
+        out["simulated_three_sigma_pct"] = {"without": [c.three_sigma_pct for c in d.sim_without_learning.cases],
+                                            "with": [c.three_sigma_pct for c in d.sim.cases]}
+        out["without_learning"] = result_to_json(d.sim_without_learning)
+    return out
 
 
 def benchmark_extension(d: BenchmarkDesign, *, example: SimResult | None = None) -> dict:
@@ -171,6 +234,8 @@ def benchmark_extension(d: BenchmarkDesign, *, example: SimResult | None = None)
     if d.sim is not None:
         out.update(result_to_json(d.sim))
     out["analysis"] = [a.as_dict() for a in d.analysis]
+    if d.learning is not None:
+        out["rro_learning"] = learning_extension(d)
     if example is not None:
         out["example"] = result_to_json(example)
     return out

@@ -17,7 +17,6 @@ from ..io.files import read_text
 from ..frd import Spectrum
 from . import params as P
 from .params import resolve_cases
-from .plants import vcm_plant
 
 
 def noise(seed: int, n: int = P.N_FAST) -> np.ndarray:
@@ -133,7 +132,8 @@ def disturbance_spectra(omega, cases=None) -> dict[str, Spectrum]:
     """Amplitude spectra in nm such that each disturbance is unit-variance white noise at TS through them.
 
     ``"d_p"`` (1, N): sqrt(sum_i |g_i/(s^2+2 zeta_i w_i s+w_i^2)|^2 / 240) * 1e9 (independent sources);
-    ``"d_f"`` (cases, N): sqrt(|P_cv(j w) D_f(j w)|^2 / 240) * 1e9 with each case's continuous P_cv;
+    ``"d_f"`` (cases, N): sqrt(|P_cv(j w) D_f(j w)|^2 / 240) * 1e9 with each case's (or drive's) own
+    continuous P_cv;
     ``"rro"`` (1, N): flat sqrt(RRO_VARIANCE_NM2). ``omega`` in rad/s.
     """
     omega = np.asarray(omega, dtype=float)
@@ -146,7 +146,7 @@ def disturbance_spectra(omega, cases=None) -> dict[str, Spectrum]:
     dp = np.sqrt(power / scale) * 1e9
     num, den = df_filter_tf()
     Df = np.polyval(num, s) / np.polyval(den, s)
-    df = np.stack([np.abs(vcm_plant(c).freq_response(omega) * Df) / np.sqrt(scale) * 1e9
+    df = np.stack([np.abs(c.vcm_plant().freq_response(omega) * Df) / np.sqrt(scale) * 1e9
                    for c in resolve_cases(cases)])
     rro = np.full((1, omega.size), np.sqrt(P.RRO_VARIANCE_NM2))
     return {

@@ -16,8 +16,8 @@ import numpy as np
 from ..frd import FRD
 from . import params as P
 from .filters import DiscreteSS, fm_pzt, fm_vcm
-from .params import Case, resolve_cases
-from .plants import ModalPlant, pzt_plant, vcm_plant
+from .params import Case, PlantUnit, resolve_cases
+from .plants import ModalPlant
 
 CHANNELS = ("vcm", "pzt")
 
@@ -141,11 +141,21 @@ def _fms() -> tuple[DiscreteSS, DiscreteSS]:
     return fm_vcm(), fm_pzt()
 
 
-@lru_cache(maxsize=None)
-def lifted_paths(case: Case) -> tuple[LiftedPath, LiftedPath]:
-    """(VCM, PZT) slow-rate paths of ``case`` (cached)."""
+def lifted_paths(case: PlantUnit) -> tuple[LiftedPath, LiftedPath]:
+    """(VCM, PZT) slow-rate paths of ``case``: a :class:`Case` or another plant unit (a fleet drive).
+
+    Cached: the 9 benchmark cases for good, other units in a bounded LRU cache (a fleet has thousands).
+    """
+    return (_case_paths if isinstance(case, Case) else _unit_paths)(case)
+
+
+def _build_paths(unit: PlantUnit) -> tuple[LiftedPath, LiftedPath]:
     fv, fp = _fms()
-    return LiftedPath.build(fv, vcm_plant(case)), LiftedPath.build(fp, pzt_plant(case))
+    return LiftedPath.build(fv, unit.vcm_plant()), LiftedPath.build(fp, unit.pzt_plant())
+
+
+_case_paths = lru_cache(maxsize=None)(_build_paths)
+_unit_paths = lru_cache(maxsize=64)(_build_paths)
 
 
 def design_grid(n_points: int) -> np.ndarray:
@@ -165,14 +175,14 @@ def benchmark_frd(omega, cases=None) -> FRD:
     ----------
     omega : (N,) float
         rad/s, strictly increasing in (0, pi/TS].
-    cases : iterable of int or Case, optional
+    cases : iterable of int, Case or other plant units (e.g. fleet drives), optional
         Default all 9.
 
     Returns
     -------
     FRD
         ``response`` (cases, 2, N) in m per unit controller output; channels ("vcm", "pzt"),
-        plants "case1".."case9"; Ts = TS.
+        plants named by the units' ``name`` ("case1".."case9", drive ids); Ts = TS.
     """
     cs = resolve_cases(cases)
     omega = np.asarray(omega, dtype=float)

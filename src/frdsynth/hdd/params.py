@@ -6,6 +6,7 @@ Units: seconds, hertz, metres unless a name says otherwise (``_NM``: nanometres)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -76,6 +77,32 @@ class Case:
     def scaling(self) -> Temperature:
         return TEMPERATURES[self.temperature]
 
+    # plants.py builds on this module, hence the imports at call time
+    def vcm_plant(self):
+        """P_cv of this case (:func:`.plants.vcm_plant`)."""
+        from .plants import vcm_plant
+
+        return vcm_plant(self)
+
+    def pzt_plant(self):
+        """P_cp of this case (:func:`.plants.pzt_plant`)."""
+        from .plants import pzt_plant
+
+        return pzt_plant(self)
+
+
+@runtime_checkable
+class PlantUnit(Protocol):
+    """What the benchmark's models need of a plant case: a ``name`` and the continuous VCM and PZT plants
+    (:class:`.plants.ModalPlant`). A :class:`Case` is one; so is a fleet drive (:mod:`frdsynth.fleet`)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def vcm_plant(self): ...
+
+    def pzt_plant(self): ...
+
 
 CASES: tuple[Case, ...] = tuple(
     Case(n + 1, t, g)
@@ -85,15 +112,16 @@ CASES: tuple[Case, ...] = tuple(
 )
 
 
-def resolve_cases(cases=None) -> tuple[Case, ...]:
-    """``None`` -> all 9 cases; otherwise case numbers (1..9) or :class:`Case` objects, in order given."""
+def resolve_cases(cases=None) -> tuple[PlantUnit, ...]:
+    """``None`` -> all 9 cases; otherwise case numbers (1..9), :class:`Case` objects or other
+    :class:`PlantUnit` objects (e.g. fleet drives, passed through), in order given."""
     if cases is None:
         return CASES
-    if isinstance(cases, (int, np.integer, Case)):
+    if isinstance(cases, (int, np.integer, PlantUnit)):
         cases = [cases]
     out = []
     for c in cases:
-        if isinstance(c, Case):
+        if isinstance(c, PlantUnit):
             out.append(c)
             continue
         try:

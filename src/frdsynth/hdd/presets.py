@@ -9,6 +9,9 @@ in nm. The weights below are our choices where the paper gives only plots:
 * ``best``: the same loop-shaping bounds without the U bound, RRO added to the objective (through T),
   order 30 and 5 H2 steps (order and steps both help: at N = 300 the worst 3 sigma(y_c) is 8.7 % Tp at
   p = 12 with 6 steps, 8.2 % at p = 20, 6.9 % at p = 30 with 8 steps).
+* ``learning`` (the default of ``--rro-learning``): ``best`` at order 44 with the stroke bound
+  3 sigma(y_cp) <= 35 nm on each case (with the 50 nm bound on the average, order 40 reaches max |y_cp|
+  = 59 nm in the simulation; with 40 nm on the average, order 44 reaches 64 nm in case 4).
 
 Both add 20 log-spaced points from 5 Hz up to the first equally spaced point: the equally spaced grid's
 first point is 84 Hz at N = 300, and below it the rigid body and d_f (large at low frequency) are
@@ -26,6 +29,8 @@ from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 from .lifting import design_grid
 
 STROKE_3SIGMA_NM = 50.0
+LEARNING_STROKE_3SIGMA_NM = 35.0
+LEARNING_ORDER = 44
 LOW_POINTS = 20
 LOW_START_HZ = 5.0
 
@@ -52,11 +57,12 @@ def preset_grid(n_points: int) -> np.ndarray:
     return np.union1d(low[low < om[0]], om)
 
 
-def _stroke() -> H2Constraint:
+def _stroke(bound_nm: float = STROKE_3SIGMA_NM, mode: str = "average") -> H2Constraint:
     return H2Constraint(
         (H2Term("Y", "d_p", channel="pzt"), H2Term("Y", "d_f", channel="pzt")),
-        (STROKE_3SIGMA_NM / 3) ** 2,
-        name="H2 PZT stroke 3σ(y_cp) ≤ 50 nm",
+        (bound_nm / 3) ** 2,
+        mode=mode,
+        name=f"H2 PZT stroke 3σ(y_cp) ≤ {bound_nm:g} nm" + (" (each case)" if mode == "each" else ""),
     )
 
 
@@ -92,6 +98,15 @@ def best_spec() -> Spec:
     )
 
 
+def learning_spec() -> Spec:
+    """``best``'s constraints and objective with the stroke bound on each case: the higher order that RRO
+    learning pays off with moves more of the control to the PZT, and max |y_cp| must stay below 50 nm in
+    every case (the average bound let case 4 reach 64 nm at order 44)."""
+    spec = best_spec()
+    return Spec(hinf=spec.hinf, objective=spec.objective, h2=(_stroke(LEARNING_STROKE_3SIGMA_NM, "each"),),
+                poles_at_one=2, name="learning")
+
+
 def get_preset(name: str) -> Preset:
     if name == "paper":
         return Preset("paper", paper_spec(), 12, 2, False,
@@ -99,4 +114,8 @@ def get_preset(name: str) -> Preset:
     if name == "best":
         return Preset("best", best_spec(), 30, 5, False,
                       "S bounds, objective d_p + d_f + RRO, stroke, order 30, 5 H2 steps")
-    raise ValidationError(f"unknown preset {name!r}; choose 'paper' or 'best'")
+    if name == "learning":
+        return Preset("learning", learning_spec(), LEARNING_ORDER, 5, False,
+                      f"best's S bounds and objective, stroke 3σ ≤ {LEARNING_STROKE_3SIGMA_NM:g} nm, order "
+                      f"{LEARNING_ORDER}, 5 H2 steps: the feedback for RRO learning (--rro-learning)")
+    raise ValidationError(f"unknown preset {name!r}; choose 'paper', 'best' or 'learning'")

@@ -1,7 +1,7 @@
 """Exact multi-rate closed-loop simulation of the benchmark (SPEC sections 1, 7, 8) and its score.
 
 By superposition, y_c = y_c^u + y^{df} + d_p: the open-loop fast-rate responses to d_f (through the VCM,
-one per temperature) and d_p are computed once; the closed loop at TS is driven by
+one per VCM plant) and d_p are computed once; the closed loop at TS is driven by
 r[k] = d_RRO[k mod 420] - y^{df}(k TS) - d_p(k TS) and yields y_c^u and y_cp at all 20 fast instants of
 each period directly (:mod:`.stability`, :mod:`.lti`). Conventions (checked against SPEC section 9):
 zero initial state, fast samples n = 0 .. N_FAST-1, RRO index k mod 420 at slow step k, the scoring
@@ -16,12 +16,13 @@ from functools import lru_cache
 import numpy as np
 
 from ..controller import Controller
-from ..errors import UnstableError
+from ..errors import UnstableError, ValidationError
+from ..periodic.law import LiftedLoop, run_table
 from . import params as P
 from .disturbances import builtin_rro, check_rro, df_filter_ss, df_noise, dp_signal
 from .lti import simulate_blocked
-from .params import Case, resolve_cases
-from .plants import vcm_plant
+from .params import TEMPERATURES, Case, PlantUnit, resolve_cases
+from .plants import ModalPlant
 from .stability import slow_closed_loop
 
 WINDOW = slice(P.N_SKIP_FAST, P.N_SKIP_FAST + P.N_WINDOW_FAST)
@@ -35,6 +36,8 @@ class CaseResult:
     ``three_sigma_pct``: 3 std(y_c) / Tp * 100 over the window (fast rate); ``max_abs_ycp_nm``: max |y_cp|
     in nm over the window; ``three_sigma_yd_nm``: 3 std of the sampled y_d = y_c(k TS) in the window, nm.
     ``y_c``, ``y_cp`` (1,008,000,) in m when traces were kept, else None; the window starts at 0.1 s.
+    ``table`` (revolutions, 420) in m: the RRO-learning table in use during each revolution (learning
+    running and traces kept), else None.
     """
 
     case: Case
@@ -43,6 +46,7 @@ class CaseResult:
     three_sigma_yd_nm: float
     y_c: np.ndarray | None = None
     y_cp: np.ndarray | None = None
+    table: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -66,12 +70,26 @@ class SimResult:
         return (np.arange(P.N_WINDOW_FAST) + P.N_SKIP_FAST) * P.TS_FAST
 
 
-@lru_cache(maxsize=3)
-def vcm_df_response(temperature: str) -> np.ndarray:
-    """Open-loop VCM output (m) to d_f at the fast rate, n = 0..N_FAST-1 (depends on temperature only)."""
+def vcm_df_response(case: PlantUnit | str) -> np.ndarray:
+    """Open-loop VCM output (m) to d_f at the fast rate, n = 0..N_FAST-1, through the VCM plant of
+    ``case`` (a Case, a fleet drive, or a temperature "LT"|"RT"|"HT": the benchmark's VCM there).
+
+    Cached per VCM plant (the 9 cases have 3), a few at a time: each is 8.9 MB.
+    """
+    if isinstance(case, str):
+        if case not in TEMPERATURES:
+            raise ValidationError(f"unknown temperature {case!r} (LT, RT or HT)")
+        case = next(c for c in P.CASES if c.temperature == case)
+    p = case.vcm_plant()
+    return _vcm_df_response(p.w.tobytes(), p.zeta.tobytes(), p.b.tobytes())
+
+
+@lru_cache(maxsize=6)
+def _vcm_df_response(w: bytes, zeta: bytes, b: bytes) -> np.ndarray:
+    """:func:`vcm_df_response` of the VCM plant with these modes (float64 bytes: a hashable key)."""
     Af, Bf, Cf = df_filter_ss()
-    case = next(c for c in P.CASES if c.temperature == temperature)
-    Av, Bv, Cv = vcm_plant(case).c2d(P.TS_FAST)
+    plant = ModalPlant(np.frombuffer(w), np.frombuffer(zeta), np.frombuffer(b))
+    Av, Bv, Cv = plant.c2d(P.TS_FAST)
     nf, nv = Af.shape[0], Av.shape[0]
     A = np.zeros((nf + nv, nf + nv))
     A[:nf, :nf] = Af
@@ -84,19 +102,23 @@ def vcm_df_response(temperature: str) -> np.ndarray:
     return y
 
 
-def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool = False) -> SimResult:
+def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool = False,
+             learning: bool = True) -> SimResult:
     """Simulate the benchmark's 1.1 s closed loop for each case and score it.
 
     Parameters
     ----------
     controller : Controller
         Two channels (vcm, pzt) at Ts = TS.
-    cases : iterable of int or Case, optional
+    cases : iterable of int, Case or fleet drives, optional
         Default all 9.
     rro : (420,) array in m, optional
         One revolution of RRO (e.g. :func:`load_rro`); default :func:`builtin_rro`.
     keep_traces : bool
-        Keep y_c, y_cp over the window in the results.
+        Keep y_c, y_cp over the window (and the learning table per revolution) in the results.
+    learning : bool
+        Run the controller's RRO learning law (``controller.rro_learning``, :mod:`frdsynth.periodic.law`)
+        when it has one; ``False`` simulates the feedback alone.
 
     Raises
     ------
@@ -112,14 +134,21 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
         rad = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
         if not rad < 1.0:
             raise UnstableError(
-                f"the closed loop of case {c.number} is unstable (largest pole radius {rad:.6g})"
+                f"the closed loop of {c.name} is unstable (largest pole radius {rad:.6g})"
             )
         loops.append(loop)
     dp = dp_signal()
     out = []
     for c, loop in zip(cs, loops):
-        ydf = vcm_df_response(c.temperature)
-        yc, ycp = closed_loop_traces(loop, rro, ydf, dp)
+        ydf = vcm_df_response(c)
+        law = getattr(controller, "rro_learning", None) if learning else None
+        table = None
+        if law is not None:
+            if law.period != P.SECTORS:
+                raise ValidationError(
+                    f"the controller's rro_learning period is {law.period}; the benchmark's is {P.SECTORS}")
+            table = learning_table(loop, law, rro, ydf, dp)
+        yc, ycp = closed_loop_traces(loop, rro, ydf, dp, table=table)
         yc, ycp = yc[WINDOW], ycp[WINDOW]
         yd = yc[:: P.MR_P]
         out.append(CaseResult(
@@ -129,18 +158,36 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
             three_sigma_yd_nm=float(3 * np.std(yd, ddof=DDOF) * 1e9),
             y_c=yc if keep_traces else None,
             y_cp=ycp if keep_traces else None,
+            table=table[: table.size // P.SECTORS * P.SECTORS].reshape(-1, P.SECTORS)
+            if keep_traces and table is not None else None,
         ))
     return SimResult(tuple(out), source)
 
 
-def closed_loop_traces(loop, rro, ydf, dp) -> tuple[np.ndarray, np.ndarray]:
+def _slow_input(rro, ydf, dp) -> np.ndarray:
+    """r[k] = d_RRO[k mod 420] - y^{df}(k TS) - d_p(k TS): the loop's input at the sampling instants."""
+    n_slow = (dp.size - 1) // P.MR_P + 1
+    k = np.arange(n_slow)
+    return rro[k % P.SECTORS] - ydf[k * P.MR_P] - dp[k * P.MR_P]
+
+
+def learning_table(loop, law, rro, ydf, dp) -> np.ndarray:
+    """The RRO-learning table c[k mod 420] in use at every slow step k (m), the law of
+    :mod:`frdsynth.periodic.law` running in the closed loop ``loop`` from t = 0: the controller's input is
+    e'(k) = r(k) - c[k mod 420] - y_c^u(k TS), and the table sees nothing else."""
+    lifted = LiftedLoop.build(loop.A, loop.B, loop.C_yc[0], loop.D_yc[0], law.period)
+    return run_table(lifted, law, _slow_input(rro, ydf, dp))
+
+
+def closed_loop_traces(loop, rro, ydf, dp, *, table=None) -> tuple[np.ndarray, np.ndarray]:
     """y_c and y_cp (m) at every fast step n = 0..len(dp)-1 of the closed loop ``loop``
     (:class:`SlowClosedLoop`), given the open-loop VCM response to d_f ``ydf`` and d_p ``dp`` (m, same
-    length) and one revolution of RRO ``rro`` (m)."""
+    length), one revolution of RRO ``rro`` (m) and, with RRO learning, the table subtracted from the
+    error at every slow step (:func:`learning_table`)."""
     n_fast = dp.size
-    n_slow = (n_fast - 1) // P.MR_P + 1
-    k = np.arange(n_slow)
-    r = rro[k % P.SECTORS] - ydf[k * P.MR_P] - dp[k * P.MR_P]
+    r = _slow_input(rro, ydf, dp)
+    if table is not None:
+        r = r - table
     C = np.vstack([loop.C_yc, loop.C_ycp])
     D = np.vstack([loop.D_yc, loop.D_ycp])
     Y = simulate_blocked(loop.A, loop.B, C, D, r[:, None], block=48)
@@ -154,7 +201,7 @@ def result_to_json(sim: SimResult) -> dict:
     return {
         "cases": [
             {
-                "case": r.case.number,
+                "case": r.case.number if isinstance(r.case, Case) else r.case.name,
                 "temperature": r.case.temperature,
                 "pzt_gain": r.case.pzt_gain,
                 "three_sigma_pct": r.three_sigma_pct,

@@ -14,7 +14,7 @@ from ..controller import Controller
 from ..errors import ValidationError
 from . import params as P
 from .lifting import lifted_paths
-from .params import Case, resolve_cases
+from .params import PlantUnit, resolve_cases
 
 
 @dataclass(frozen=True)
@@ -52,9 +52,9 @@ def controller_ss(controller: Controller):
     return A, B, C, D
 
 
-def slow_closed_loop(controller: Controller, case: Case, *, vcm_only: bool = False) -> SlowClosedLoop:
-    """The closed loop of ``controller`` and ``case`` at TS; ``vcm_only`` removes the PZT path
-    (its plant output is zero), keeping all controller states."""
+def slow_closed_loop(controller: Controller, case: PlantUnit, *, vcm_only: bool = False) -> SlowClosedLoop:
+    """The closed loop of ``controller`` and ``case`` (a Case or a fleet drive) at TS; ``vcm_only``
+    removes the PZT path (its plant output is zero), keeping all controller states."""
     Ac, Bc, Cc, Dc = controller_ss(controller)
     vcm, pzt = lifted_paths(case)
     paths = [vcm] if vcm_only else [vcm, pzt]
@@ -94,7 +94,8 @@ def slow_closed_loop(controller: Controller, case: Case, *, vcm_only: bool = Fal
 
 
 def closed_loop_poles(controller: Controller, case, *, vcm_only: bool = False) -> np.ndarray:
-    """Eigenvalues (z-plane) of the slow-rate closed loop of ``controller`` with ``case`` (number or Case)."""
+    """Eigenvalues (z-plane) of the slow-rate closed loop of ``controller`` with ``case`` (number, Case
+    or fleet drive)."""
     (c,) = resolve_cases([case])
     return np.linalg.eigvals(slow_closed_loop(controller, c, vcm_only=vcm_only).A)
 

@@ -6,6 +6,9 @@ Two forms, both in powers of z^-1 for polynomials:
   "num": [[x_10, ..., x_1p], [x_20, ..., x_2p]], "channels": ["vcm", "pzt"]}`` (``channels`` optional);
 * state space per path: ``{"format": ..., "Ts": ..., "vcm": {"A", "B", "C", "D"}, "pzt": {...}}``.
 
+Either form may carry an ``"rro_learning": {"period", "harmonics", "gain_re", "gain_im"}`` block: the
+periodic-disturbance learning table run in front of the controller (:mod:`frdsynth.periodic.law`).
+
 Files are written atomically (temporary file + rename).
 """
 
@@ -13,11 +16,13 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from ..controller import FORMAT, Controller
+from ..periodic.law import LearningLaw
 from ..errors import ValidationError
 from .files import atomic_write_text, read_text
 
@@ -25,7 +30,15 @@ DEFAULT_CHANNELS = ("vcm", "pzt")
 
 
 def controller_to_dict(ctrl: Controller) -> dict:
-    """The JSON-ready dictionary of ``ctrl`` (common-denominator form when it has one)."""
+    """The JSON-ready dictionary of ``ctrl`` (common-denominator form when it has one), with its
+    ``rro_learning`` block when it has a learning law."""
+    out = _paths_to_dict(ctrl)
+    if ctrl.rro_learning is not None:
+        out["rro_learning"] = ctrl.rro_learning.to_dict()
+    return out
+
+
+def _paths_to_dict(ctrl: Controller) -> dict:
     if ctrl.den is not None and ctrl.num is not None:
         return {
             "format": FORMAT,
@@ -50,6 +63,13 @@ def controller_from_dict(d, *, src: str = "controller") -> Controller:
     """Parse the dictionary form; every malformation is a one-line ``ValidationError`` naming the field."""
     if not isinstance(d, dict):
         raise ValidationError(f"{src}: expected a JSON object")
+    ctrl = _paths_from_dict(d, src)
+    if "rro_learning" in d:
+        ctrl = replace(ctrl, rro_learning=LearningLaw.from_dict(d["rro_learning"], src=src))
+    return ctrl
+
+
+def _paths_from_dict(d: dict, src: str) -> Controller:
     fmt = d.get("format")
     if fmt != FORMAT:
         raise ValidationError(f"{src}: field 'format' must be {FORMAT!r} (got {fmt!r})")
@@ -76,7 +96,7 @@ def controller_from_dict(d, *, src: str = "controller") -> Controller:
         if len(channels) != num_a.shape[0]:
             channels = [f"u{j + 1}" for j in range(num_a.shape[0])]
         return Controller.from_polynomials(den_a, num_a, float(Ts), tuple(channels))
-    names = [k for k in d if isinstance(d[k], dict)]
+    names = [k for k in d if isinstance(d[k], dict) and k != "rro_learning"]
     if not names:
         raise ValidationError(f"{src}: needs either 'den' and 'num' or per-channel state space ('vcm', 'pzt')")
     systems = []

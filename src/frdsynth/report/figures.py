@@ -789,6 +789,33 @@ def fig_iterations(objective, *, bounds=None, title: str = "Objective history") 
     return _finish(fig)
 
 
+def fig_learning(revolutions, update_rms: Mapping[str, np.ndarray], table_nm, reference_nm=None, *,
+                 title: str = "RRO-learning table") -> Figure:
+    """Left: the RMS of the table's update per revolution (log scale), one line per case; right: the
+    table after the last revolution and, dashed, the reference it should approach (when known)."""
+    fig, axes, _ = _new(2, sharex=False, size=(9.0, 6.2), left=1.0, right=0.2, top=TITLE_IN[11])
+    ax, bx = axes
+    for i, (label, v) in enumerate(update_rms.items()):
+        v = np.asarray(v, dtype=float)
+        ok = v > 0
+        ax.semilogy(np.asarray(revolutions)[ok], v[ok], lw=0.9, color=_color(i), label=label)
+    ax.set_xlabel("revolution")
+    ax.set_ylabel("RMS update [nm]")
+    _title(ax, title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    if len(update_rms) <= 3:
+        ax.legend(fontsize=MIN_FONT_PT)
+    sector = np.arange(np.asarray(table_nm).size)
+    bx.plot(sector, table_nm, lw=0.9, color="C0", label="table after the last revolution")
+    if reference_nm is not None:
+        bx.plot(sector, reference_nm, "--", lw=0.9, color="C3", label="RRO at the learned harmonics")
+    bx.set_xlabel("sector (sample within the revolution)")
+    bx.set_ylabel("table [nm]")
+    bx.grid(True, alpha=0.3)
+    bx.legend(fontsize=MIN_FONT_PT)
+    return _finish(fig)
+
+
 def _envelope(t, y, n_bins: int):
     """Per-bin minimum and maximum of ``y`` (on ``t``) in ``n_bins`` equal bins: the band a raw trace of
     10^6 samples fills at screen resolution, at 2 n_bins points."""

@@ -34,6 +34,19 @@ class CaseRow:
 
 
 @dataclass(frozen=True)
+class LearningData:
+    """RRO learning in the report: the record's block (``extensions.benchmark.rro_learning``, or None),
+    the worst case of the re-simulation, its y_c spectrum without learning (the feedback alone), and the
+    learned part of the built-in RRO (what the table should approach; the table never sees it)."""
+
+    record: dict | None
+    worst_case: int
+    spectrum_without: tuple[np.ndarray, np.ndarray]
+    three_sigma_without_pct: float
+    reference: np.ndarray
+
+
+@dataclass(frozen=True)
 class BenchmarkData:
     """The benchmark's numbers: ``rows`` per case from the record (stability computed from the
     state-space models when the record has none); ``scored``: the record holds the time-domain scores
@@ -49,6 +62,8 @@ class BenchmarkData:
     example_source: str
     sim: SimResult | None
     spectra: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    learning: LearningData | None = None
+
 
     @property
     def sim_scores(self) -> Scores:
@@ -104,7 +119,27 @@ def compute_benchmark(inputs: ReportInputs) -> BenchmarkData:
         source = "SPEC §9"
     stable = [c.number for c, ok in zip(CASES, dsa) if ok]
     sim = simulate(K, cases=stable, keep_traces=True) if stable else None
-    return BenchmarkData(rows, bool(scores), example, source, sim, _spectra(sim) if sim is not None else {})
+    learning = None
+    if sim is not None and K.rro_learning is not None:
+        learning = _learning(ext.get("rro_learning"), K, sim)
+    return BenchmarkData(rows, bool(scores), example, source, sim, _spectra(sim) if sim is not None else {},
+                         learning)
+
+
+def _learning(block, K, sim: SimResult) -> LearningData:
+    from ..hdd.disturbances import builtin_rro
+
+    worst = max(sim.cases, key=lambda r: r.three_sigma_pct)
+    alone = simulate(K, cases=[worst.case], keep_traces=True, learning=False).cases[0]
+    f, a = welch_asd(alone.y_c, TS_FAST, nperseg=SPECTRUM_SEGMENT)
+    keep = f <= SPECTRUM_MAX_HZ
+    law = K.rro_learning
+    X = np.fft.fft(builtin_rro())
+    mask = np.zeros(X.size, dtype=bool)
+    mask[law.harmonics] = mask[X.size - law.harmonics] = True
+    reference = np.fft.ifft(np.where(mask, X, 0)).real
+    return LearningData(block if isinstance(block, dict) else None, worst.case.number,
+                        (f[keep], a[keep] * 1e9), alone.three_sigma_pct, reference)
 
 
 def welch_asd(x, dt: float, *, nperseg: int) -> tuple[np.ndarray, np.ndarray]:

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from html import escape
 
+import numpy as np
+
 from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
 from . import figures as F
 from . import reference as R
@@ -73,10 +75,63 @@ def _consistency(b: BenchmarkData) -> str:
 def sections(data: ReportData, *, dpi: int) -> list[tuple[str, str, str]]:
     """(id, title, html) of the benchmark's sections."""
     b = data.benchmark
-    return [("cases", "Per-case results (benchmark)", _case_table(b)),
-            ("scores", "Scores against the references", _scores(b, dpi=dpi)),
-            ("time", "Time traces", _traces(b, dpi=dpi)),
-            ("spectrum", "Amplitude spectrum of y_c", _spectrum(b, dpi=dpi))]
+    out = [("cases", "Per-case results (benchmark)", _case_table(b)),
+           ("scores", "Scores against the references", _scores(b, dpi=dpi)),
+           ("time", "Time traces", _traces(b, dpi=dpi)),
+           ("spectrum", "Amplitude spectrum of y_c", _spectrum(b, dpi=dpi))]
+    if b.learning is not None:
+        out.append(("rro-learning", "RRO learning", _learning(b, dpi=dpi)))
+    return out
+
+
+def _learning(b: BenchmarkData, *, dpi: int) -> str:
+    """The law's figures from the record, the table converging and y_c's spectrum with and without it."""
+    ld = b.learning
+    out = []
+    rec = ld.record or {}
+    if rec:
+        pred = rec.get("predicted_three_sigma_pct") or {}
+        simd = rec.get("simulated_three_sigma_pct") or {}
+        fac = rec.get("max_factor_per_case") or {}
+        rad = rec.get("lifted_radius_per_case") or {}
+
+        def col(d, key, i):
+            v = d.get(key)
+            return fmt(v[i], ".4g") if isinstance(v, list) and i < len(v) and v[i] is not None else "–"
+
+        rows = [[str(i + 1), col(fac, "dsa", i), col(rad, "dsa", i), col(fac, "vcm_only", i), col(rad, "vcm_only", i),
+                 col(pred, "without", i), col(pred, "with", i), col(simd, "without", i), col(simd, "with", i)]
+                for i in range(len(b.rows))]
+        out.append(f"<p>{rec.get('harmonics_learned', '?')} of {rec.get('harmonics_candidates', '?')} harmonics of "
+                   f"120 Hz learned; convergence required on every case with both actuators and with the PZT failed "
+                   f"(factor per revolution at most {fmt(rec.get('rho_max'), 'g')}).</p>")
+        out.append(table(["case", "factor DSA", "lifted radius DSA", "factor VCM only", "lifted radius VCM only",
+                          "predicted 3σ(y_d) without", "with", "simulated 3σ(y_c) without", "with"], rows))
+        out.append("<p class=meta>Factor: the largest |1 − g S(ω_h)| over the learned harmonics on the model's "
+                   "exact FRD; lifted radius: the spectral radius of the exact per-revolution map of loop state and "
+                   "table (below 1: the table converges). Predictions in % Tp from the design spectra.</p>")
+    upd = {}
+    for r in b.sim.cases:
+        if r.table is not None:
+            d = np.diff(np.vstack([np.zeros(r.table.shape[1]), r.table]), axis=0)
+            upd[f"case {r.case.number}"] = np.sqrt((d ** 2).mean(axis=1)) * 1e9
+    worst_r = next(r for r in b.sim.cases if r.case.number == ld.worst_case)
+    if worst_r.table is not None:
+        revs = np.arange(worst_r.table.shape[0])
+        fig = F.fig_learning(revs, upd, worst_r.table[-1] * 1e9, ld.reference * 1e9,
+                             title="RMS of the table's update per revolution")
+        out.append(img(fig, "learning table", "Top: how much the table changes in each revolution (all simulated "
+                       "cases; it falls as the table converges, down to the random error it keeps absorbing). "
+                       f"Bottom: case {ld.worst_case}'s table after the last revolution against the built-in RRO at "
+                       "the learned harmonics (the table never sees the RRO: it learns from the error).", dpi=dpi))
+    spectra = {f"case {ld.worst_case} without learning ({fmt(ld.three_sigma_without_pct, '.2f')} %)": ld.spectrum_without,
+               f"case {ld.worst_case} with learning ({fmt(worst_r.three_sigma_pct, '.2f')} %)": b.spectra[ld.worst_case]}
+    fig = F.fig_spectra(None, spectra, title=f"y_c of case {ld.worst_case} with and without RRO learning",
+                        xlim=(10, SPECTRUM_MAX_HZ))
+    out.append(img(fig, "learning spectrum", "Welch estimate of y_c over the scoring window of the worst case, the "
+                   "feedback alone and with the learning table running: the lines at multiples of 120 Hz fall where "
+                   "harmonics are learned.", dpi=dpi))
+    return "".join(out)
 
 
 def _case_table(b: BenchmarkData) -> str:

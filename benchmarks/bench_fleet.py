@@ -1,0 +1,204 @@
+"""The benchmark fleet at scale, measured on this machine, and a paper estimate for larger fleets.
+
+    python benchmarks/bench_fleet.py [--drives 200] [--seed 1] [--clusters 1,2,4,8] [--scale-drives 24]
+                                     [--out /tmp/bench_fleet] [--skip-fleet] [--paper bench_fleet.json]
+
+1. Per-task cost and memory: one per-drive design (fleet preset), one 9-member cluster design, one score,
+   each in a fresh process (wall time, peak resident memory; the import alone for reference), and the
+   scheduler's cost per task (memory and time for 20,000 trivial tasks held at once).
+2. Throughput with 1 and 2 workers: the per-drive strategy on ``--scale-drives`` drives, a fresh local
+   cluster each (the task phase, worker start-up included), drives per minute and the ratio.
+3. The fleet: ``--drives`` drives, strategies ``clusters-K`` for each K and per-drive, a local cluster of
+   2 workers: wall time, drives per minute, and per strategy mean / p95 / worst 3 sigma(y_c) (the README's
+   population table).
+4. On paper, from the measured costs: 10,000 and 1,000,000 drives.
+
+Nothing here is a test; the numbers depend on the machine and on what else runs on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ONE_TASK = r"""
+import json, resource, sys, tempfile, time
+t0 = time.perf_counter()
+from frdsynth.fleet.population import generate
+from frdsynth.fleet.tasks import FLEET_PRESET, hdd_design, hdd_score
+kind = sys.argv[1]
+t_import = time.perf_counter() - t0
+rss_import = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+pop = generate(9, 12345)
+n = 9 if kind == "cluster" else 1
+inp = {"strategy": "bench", "cluster": 0, "out": "d", "design_members": [d.to_dict() for d in pop[:n]],
+       "members": [d.to_dict() for d in pop[:n]], "settings": FLEET_PRESET.as_dict()}
+root = tempfile.mkdtemp()
+t1 = time.perf_counter()
+design = hdd_design(root, inp)
+t_design = time.perf_counter() - t1
+t2 = time.perf_counter()
+hdd_score(root, {"unit": pop[0].id, "drive": pop[0].to_dict(), "strategy": "bench", "clusters": 1, "cluster": 0}, design)
+t_score = time.perf_counter() - t2
+t3 = time.perf_counter()
+hdd_score(root, {"unit": pop[1].id, "drive": pop[1].to_dict(), "strategy": "bench", "clusters": 1, "cluster": 0}, design)
+t_score2 = time.perf_counter() - t3
+print(json.dumps({"import_s": t_import, "import_rss_mb": rss_import, "design_s": t_design, "first_score_s": t_score,
+                  "score_s": t_score2, "status": design["status"],
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def task_costs() -> dict:
+    out = {}
+    for kind in ("drive", "cluster"):
+        res = subprocess.run([sys.executable, "-c", ONE_TASK, kind], capture_output=True, text=True, check=True)
+        out[kind] = json.loads(res.stdout.strip().splitlines()[-1])
+    return out
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+def scheduler_cost(n: int = 20000) -> dict:
+    """Scheduler memory and time per task: ``n`` trivial tasks submitted and held at once."""
+    from distributed import Client, LocalCluster, wait
+
+    def rss() -> float:
+        import psutil
+
+        return psutil.Process().memory_info().rss / 2**20
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=50) as cluster, Client(cluster) as client:
+        before = client.run_on_scheduler(rss)
+        t0 = time.perf_counter()
+        futs = client.map(_noop, range(n), pure=False)
+        wait(futs)
+        wall = time.perf_counter() - t0
+        after = client.run_on_scheduler(rss)
+        del futs
+    return {"tasks": n, "wall_s": wall, "ms_per_task": 1e3 * wall / n, "rss_mb_before": before,
+            "rss_mb_after": after, "kb_per_task": 1024 * (after - before) / n}
+
+
+def throughput(n: int, workers: int, out: Path, seed: int) -> dict:
+    from frdsynth.fleet.hdd_fleet import hdd_fleet
+
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    run = hdd_fleet(out, drives=n, seed=seed, clusters=(), per_drive=True, workers=workers, quiet=True, report=False)
+    wall = time.perf_counter() - t0
+    return {"workers": workers, "drives": n, "tasks": run.stats.ran, "task_phase_s": run.stats.elapsed_s,
+            "wall_s": wall, "drives_per_min": 60 * n / run.stats.elapsed_s}
+
+
+def fleet(n: int, clusters: tuple[int, ...], out: Path, seed: int) -> dict:
+    from frdsynth.fleet.hdd_fleet import hdd_fleet
+
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    run = hdd_fleet(out, drives=n, seed=seed, clusters=clusters, per_drive=True, workers=2, quiet=False,
+                    say=print)
+    wall = time.perf_counter() - t0
+    return {"drives": n, "wall_s": wall, "task_phase_s": run.stats.elapsed_s, "tasks": run.stats.ran,
+            "drives_per_min": 60 * n / wall, "summary": run.summary}
+
+
+def paper(costs: dict, sched: dict, one_worker: dict, n_strategies: int) -> list[str]:
+    """10,000 and 1,000,000 drives from the measured costs (one worker = one core): a drive of the per-drive
+    strategy costs what one worker took per drive in part 2 (a design and a score, warm process); each
+    clustered strategy adds a score per drive (part 1, warm); cluster designs are few and left out."""
+    d, c = costs["drive"], costs["cluster"]
+    per_drive_cpu = one_worker["task_phase_s"] / one_worker["drives"]
+    cluster_score_cpu = d["score_s"] * (n_strategies - 1)
+    mem = max(d["peak_rss_mb"], c["peak_rss_mb"])
+    lines = [f"measured: a per-drive design + score {per_drive_cpu:.2f} s on one worker (fresh process: design "
+             f"{d['design_s']:.2f} s, score {d['score_s']:.2f} s), 9-member cluster design {c['design_s']:.2f} s; "
+             f"worker peak RSS {mem:.0f} MB ({d['import_rss_mb']:.0f} MB of it the imports); scheduler "
+             f"{sched['kb_per_task']:.1f} KB and {sched['ms_per_task']:.2f} ms per task"]
+    for n in (10_000, 1_000_000):
+        cpu_h = n * (per_drive_cpu + cluster_score_cpu) / 3600
+        tasks = n * (1 + n_strategies)
+        lines.append(
+            f"{n:>9,} drives, {n_strategies} strategies (one per-drive): {cpu_h:,.0f} core-hours -> "
+            f"{cpu_h:,.0f} single-thread workers for one hour ({cpu_h * mem / 1024:,.0f} GB of worker memory); "
+            f"{tasks:,} tasks: the scheduler would hold {tasks * sched['kb_per_task'] / 2**20:,.1f} GB and spend "
+            f"{tasks * sched['ms_per_task'] / 3.6e6:,.2f} h of its one thread if submitted at once; results "
+            f"{tasks:,} task files (~0.5 KB each), the distance matrix {8 * n * n / 2**30:,.1f} GiB")
+    lines += [
+        "10,000: one machine of ~80 cores, or a small Dask cluster, finishes in the hour; the scheduler holds the "
+        "whole graph easily; the store stays a shared file system (NFS); the distance matrix (0.75 GiB) and "
+        "k-medoids still fit one client.",
+        "1,000,000: ~8,000 cores for the hour, so batches (e.g. 1,000 drives per task, with the per-drive results "
+        "written as one Parquet part) to keep the scheduler at thousands, not millions, of tasks, submitted as a "
+        "moving window (distributed.as_completed with a bounded queue); the result store must move to object "
+        "storage (S3/GCS: one Parquet part per batch, tasks/ as prefixes, atomic by object PUT); the full "
+        "distance matrix (7 TiB) is out: cluster a sample (e.g. 20,000 drives, CLARA-style) and assign every "
+        "drive to its nearest medoid with fleet.distance.cross_distance in the batches.",
+    ]
+    return lines
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drives", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--clusters", default="1,2,4,8")
+    ap.add_argument("--scale-drives", type=int, default=24)
+    ap.add_argument("--out", default="/tmp/bench_fleet")
+    ap.add_argument("--skip-fleet", action="store_true", help="Parts 1, 2 and 4 only.")
+    ap.add_argument("--paper", metavar="JSON", help="Only part 4, from an earlier run's bench_fleet.json.")
+    a = ap.parse_args()
+    clusters = tuple(int(k) for k in a.clusters.split(","))
+    if a.paper:
+        r = json.loads(Path(a.paper).read_text())
+        for line in paper(r["tasks"], r["scheduler"], r["throughput"][0], len(clusters) + 1):
+            print(line)
+        return
+    root = Path(a.out)
+    results: dict = {}
+    print("1. per-task cost and memory (fresh processes)", flush=True)
+    results["tasks"] = task_costs()
+    for k, v in results["tasks"].items():
+        print(f"  {k:>7}: design {v['design_s']:.2f} s ({v['status']}), first score {v['first_score_s']:.2f} s, "
+              f"next score {v['score_s']:.2f} s, import {v['import_s']:.1f} s / {v['import_rss_mb']:.0f} MB, "
+              f"peak RSS {v['peak_rss_mb']:.0f} MB", flush=True)
+    results["scheduler"] = scheduler_cost()
+    s = results["scheduler"]
+    print(f"  scheduler: {s['tasks']} trivial tasks in {s['wall_s']:.1f} s ({s['ms_per_task']:.2f} ms/task), "
+          f"{s['kb_per_task']:.1f} KB/task held", flush=True)
+    print(f"2. throughput, per-drive strategy on {a.scale_drives} drives", flush=True)
+    results["throughput"] = [throughput(a.scale_drives, w, root / f"scale-{w}", a.seed + 100) for w in (1, 2)]
+    for t in results["throughput"]:
+        print(f"  {t['workers']} worker(s): {t['task_phase_s']:.1f} s for {t['tasks']} tasks, "
+              f"{t['drives_per_min']:.1f} drives/min", flush=True)
+    ratio = results["throughput"][1]["drives_per_min"] / results["throughput"][0]["drives_per_min"]
+    results["throughput_ratio"] = ratio
+    print(f"  ratio 2/1 workers: {ratio:.2f}", flush=True)
+    if not a.skip_fleet:
+        print(f"3. the fleet: {a.drives} drives, clusters {a.clusters} and per-drive, 2 workers", flush=True)
+        results["fleet"] = fleet(a.drives, clusters, root / "fleet", a.seed)
+        f = results["fleet"]
+        print(f"  wall {f['wall_s']:.0f} s, {f['drives_per_min']:.1f} drives/min ({f['tasks']} tasks)", flush=True)
+        print("  | strategy | designs | mean 3σ | p95 3σ | worst 3σ | all stable | design time [s] |")
+        for st in f["summary"]["strategies"]:
+            print(f"  | {st['name']} | {st['designs']} | {st['mean_three_sigma_pct']:.2f} | "
+                  f"{st['p95_three_sigma_pct']:.2f} | "
+                  f"{'—' if st['worst_three_sigma_pct'] is None else format(st['worst_three_sigma_pct'], '.2f')} | "
+                  f"{'yes' if st['all_stable'] else 'NO'} | {st['design_time_s']:.0f} |")
+    print("4. on paper", flush=True)
+    for line in paper(results["tasks"], results["scheduler"], results["throughput"][0], len(clusters) + 1):
+        print("  " + line)
+    (root / "bench_fleet.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
+    print(f"wrote {root / 'bench_fleet.json'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,105 @@
+"""The benchmark fleet (``frdsynth hdd fleet``): a seeded population of drives -> distances on the design
+grid -> clusters -> one verified controller per cluster (and per drive) -> every drive scored by the
+benchmark's time-domain simulation on its own model.
+
+The drives are written as ``DIR/drives/drive-NNNN.json`` (:func:`frdsynth.fleet.population.save_drive`),
+the rest as :mod:`.workflow` describes. The distance (:func:`frdsynth.fleet.distance.distance_matrix`) is
+taken on the design grid of the fleet preset over :data:`BAND_HZ`, 100 Hz up to the grid's top (25.2 kHz):
+the designs bound |S| over the whole band, and the PZT resonances that decide those bounds lie above
+10 kHz (14.8-28 kHz and the folded 40-46 kHz modes). Over the servo band alone (100 Hz - 10 kHz) they
+are invisible to the clustering and to the choice of design members, and a cluster's controller designed
+on its members broke |S| <= 6 dB on other members at 24 kHz (measured with 200 drives of seed 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path as FsPath
+from typing import Callable
+
+from ..errors import ValidationError
+from .tasks import FLEET_PRESET, HddFleetPreset, hdd_design, hdd_score
+from .workflow import FleetRun, Plan, Unit, check_dir, check_strategies, run_fleet
+
+BAND_HZ = (100.0, 25200.0)  # the distance's band, Hz (module docstring)
+
+
+def write_drives(out: FsPath, drives) -> int:
+    """Write each drive's file unless an equal one is there; return how many were written."""
+    from .population import load_drive, drive_path, save_drive
+
+    written = 0
+    for d in drives:
+        p = drive_path(out, d)
+        if p.exists():
+            try:
+                if load_drive(p) == d:
+                    continue
+            except ValidationError:
+                pass
+        save_drive(d, p)
+        written += 1
+    return written
+
+
+def hdd_plan(*, drives: int, seed: int, clusters: tuple[int, ...], per_drive: bool,
+             preset: HddFleetPreset = FLEET_PRESET) -> tuple[list, Plan]:
+    """The population of ``drives`` drives of ``seed`` and the plan of its fleet run (distances on the
+    preset's design grid, strategies, task functions and settings)."""
+    from ..hdd.presets import preset_grid
+    from .distance import distance_matrix
+    from .population import drive_frd, generate
+
+    if drives < 1:
+        raise ValidationError(f"--drives must be a positive integer (got {drives})")
+    check_strategies(drives, tuple(clusters), per_drive, "drives")
+    population = generate(drives, seed)
+    omega = preset_grid(preset.points)
+    D = distance_matrix(drive_frd(population, omega), band_hz=BAND_HZ)
+    plan = Plan(
+        kind="hdd", units=[Unit(d.id, d.to_dict()) for d in population], D=D, clusters=tuple(clusters),
+        per_unit="per-drive" if per_drive else None, seed=seed, design_fn=hdd_design, score_fn=hdd_score,
+        design_inputs={"settings": preset.as_dict()}, score_inputs={}, unit_key="drive",
+        describe={"preset": preset.as_dict(), "drives": drives, "seed": seed,
+                  "distance": {"name": "largest relative response difference", "band_hz": list(BAND_HZ),
+                               "grid_points": int(omega.size)}})
+    return population, plan
+
+
+def hdd_fleet(
+    out,
+    *,
+    drives: int,
+    seed: int,
+    clusters: tuple[int, ...] = (1, 4, 16),
+    per_drive: bool = False,
+    preset: HddFleetPreset = FLEET_PRESET,
+    order: int | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    quiet: bool = False,
+    say: Callable[[str], None] | None = None,
+    client=None,
+    report: bool = True,
+) -> FleetRun:
+    """Generate ``drives`` drives of population ``seed``, design per strategy, score, write ``out``.
+
+    Parameters
+    ----------
+    clusters : the K of each ``clusters-K`` strategy.
+    per_drive : also design one controller per drive (strategy ``per-drive``).
+    preset : the designs' specification, order, grid and H2 steps (:class:`.tasks.HddFleetPreset`);
+        ``order`` overrides its order.
+    scheduler, workers, quiet, say, client, report : as :func:`.workflow.run_fleet`.
+    """
+    say = say or (lambda _line: None)
+    if order is not None:
+        preset = replace(preset, order=order)
+    population, plan = hdd_plan(drives=drives, seed=seed, clusters=clusters, per_drive=per_drive, preset=preset)
+    out = FsPath(out)
+    check_dir(out, plan)
+    out.mkdir(parents=True, exist_ok=True)
+    n = write_drives(out, population)
+    say(f"population: {drives} drives of seed {seed}, {n} drive file(s) written to {out / 'drives'}")
+    return run_fleet(out, plan, scheduler=scheduler, workers=workers, quiet=quiet, say=say, client=client,
+                     report=report)

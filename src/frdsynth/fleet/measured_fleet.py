@@ -1,0 +1,122 @@
+"""A fleet of measured units (``frdsynth fleet``): FRD files -> distances -> clusters -> one verified
+controller per cluster (and per unit) designed from a TOML specification -> every unit checked and
+scored with its strategy's controller on its own measured points.
+
+Every plant in the files is a unit (a CSV file holds one; ``.npz``/``.mat``/``.pkl`` files may hold
+several), named by the files' plant names (the CSV file's stem). All units must share one frequency grid
+and channel set (the distance compares them point by point; nothing is interpolated). The distance
+(:func:`frdsynth.fleet.distance.distance_matrix`) is taken over the whole measured band. Designs follow
+``frdsynth design`` (a quarter of the points, verified on every measured point of every member); the
+score is :func:`frdsynth.fleet.tasks.objective_pct`, the stability the winding number.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path as FsPath
+from typing import Callable
+
+from ..errors import ValidationError
+from .tasks import measured_design, measured_score
+from .workflow import FleetRun, Plan, Unit, check_strategies, run_fleet
+
+SUFFIXES = (".csv", ".txt", ".npz", ".mat", ".pkl", ".pickle")
+
+
+def frd_dir_files(directory) -> list[FsPath]:
+    """The FRD files of ``directory`` (suffixes :data:`SUFFIXES`), sorted by name."""
+    d = FsPath(directory)
+    if not d.is_dir():
+        raise ValidationError(f"--frd-dir {d}: not a directory")
+    files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES)
+    if not files:
+        raise ValidationError(f"--frd-dir {d}: no FRD files ({', '.join(SUFFIXES)})")
+    return files
+
+
+def _sha256(path: FsPath) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def measured_units(files, Ts: float | None):
+    """Read every file (checking formats, grids and channels as ``frdsynth design`` does): the stacked
+    FRD and one unit payload per plant (``name``, ``file`` absolute, ``plant`` index in it, ``sha256``)."""
+    from ..io.frd_files import read_frd
+
+    paths = [FsPath(f) for f in files]
+    full = read_frd([str(p) for p in paths] if len(paths) > 1 else str(paths[0]), Ts=Ts)
+    payloads = []
+    for p in paths:
+        n = read_frd(str(p), Ts=Ts).n_plants
+        digest = _sha256(p)
+        for j in range(n):
+            payloads.append({"file": str(p.resolve()), "plant": j, "sha256": digest})
+    names = list(full.plant_names)
+    if len(set(names)) != len(names) or any(not n for n in names):
+        names = [f"unit{i + 1}" for i in range(len(names))]
+    for name, pl in zip(names, payloads):
+        pl["name"] = name
+    return full, payloads
+
+
+def measured_fleet(
+    out,
+    *,
+    files,
+    spec_file,
+    Ts: float | None = None,
+    clusters: tuple[int, ...] = (1, 4, 16),
+    per_unit: bool = False,
+    order: int | None = None,
+    iterations: int | None = None,
+    design_points: int | None = None,
+    solver: str | None = None,
+    seed: int = 0,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    quiet: bool = False,
+    say: Callable[[str], None] | None = None,
+    client=None,
+    report: bool = True,
+) -> FleetRun:
+    """Cluster the measured units of ``files``, design per strategy from ``spec_file``, check and score
+    every unit, write ``out``. Bad input (files, spec, a pole count the data contradict, more clusters
+    than units) is a one-line ``ValidationError`` before any work.
+
+    Parameters
+    ----------
+    Ts : sampling time in s (required for CSV files).
+    order, iterations, design_points, solver : override the spec's ``[design]`` table.
+    seed : the k-medoids initialisation.
+    """
+    from ..io.spec_toml import load_spec
+    from ..verify import check_declared, estimate_poles_at_one
+    from .distance import distance_matrix
+
+    say = say or (lambda _line: None)
+    files = list(files)
+    if not files:
+        raise ValidationError("no FRD files given (--frd FILES... or --frd-dir DIR)")
+    full, payloads = measured_units(files, Ts)
+    check_strategies(len(payloads), tuple(clusters), per_unit, "units")
+    sf = load_spec(spec_file)
+    check_declared(sf.spec.poles_at_one, estimate_poles_at_one(full))
+    sf.spec.check_against(full, sf.spectra(full.omega, full.n_plants))
+    spec_path = FsPath(spec_file).resolve()
+    band = (float(full.freq_hz[0]), float(full.freq_hz[-1]))
+    D = distance_matrix(full, band_hz=band)
+    say(f"units: {len(payloads)} measured unit(s) from {len(files)} file(s), {full.omega.size} points, "
+        f"channels {', '.join(full.channel_names)}")
+    settings = {"Ts": full.Ts, "order": order, "iterations": iterations, "design_points": design_points,
+                "solver": solver}
+    spec_in = {"spec": str(spec_path), "spec_sha256": _sha256(spec_path)}
+    plan = Plan(
+        kind="measured", units=[Unit(p["name"], p) for p in payloads], D=D, clusters=tuple(clusters),
+        per_unit="per-unit" if per_unit else None, seed=seed, design_fn=measured_design, score_fn=measured_score,
+        design_inputs={**spec_in, "settings": settings}, score_inputs={**spec_in, "Ts": full.Ts, "channels": list(full.channel_names)},
+        unit_key="unit_data",
+        describe={"spec": str(spec_path), "settings": settings,
+                  "distance": {"name": "largest relative response difference", "band_hz": list(band),
+                               "grid_points": int(full.omega.size)}})
+    return run_fleet(out, plan, scheduler=scheduler, workers=workers, quiet=quiet, say=say, client=client,
+                     report=report)

@@ -1,0 +1,370 @@
+"""The fleet's task functions: design one group's controller, score one unit with one controller.
+
+Every function here is pure in the sense the runner needs (:mod:`.runner`): its result depends only on
+its JSON-ready inputs (drive dictionaries, file paths with their content hashes, settings) and on the
+results of the tasks it depends on; it writes only below the fleet directory ``root`` (a design's
+files), and returns a small JSON-ready dictionary. They run on Dask workers, print nothing and import
+nothing of Dask.
+
+A design (``hdd_design``, ``measured_design``) runs :func:`frdsynth.pipeline.design` with the group's
+design members as the plants and is verified as any design is (H-infinity bounds on the model's dense
+grid or on every measured point; stability by closed-loop eigenvalues of the drives' state-space models,
+DSA and VCM only, or by the winding number of measured data). When the group has more members than
+design members, the same checks run on the other members too, and the design is verified only when
+every check on every member passed; members that break a bound or are unstable are added to the design
+members and the design is repeated, up to ``EXTRA_ROUNDS`` times (:func:`_grow`). It writes ``root/<out>/controller.json`` and ``metrics.json`` (the
+design record with a ``fleet`` extension), or ``controller.unverified.json`` when a check failed or
+could not be decided; a design that could not be computed at all (infeasible, solver failure) writes
+``error.txt``. Files of an earlier run there that would contradict this one are removed.
+
+A score (``hdd_score``, ``measured_score``) is one row of ``results.csv``. A unit whose strategy's
+design is not verified is not scored: ``stable_*`` false, scores empty, never a success.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from ..errors import FrdsynthError
+from ..frd import FRD
+from ..io.controller_json import load_controller, save_controller
+from ..io.files import atomic_write_text
+from ..io.jsonutil import write_json
+from ..parametrization import INTEGRATOR, Parametrization
+from ..pipeline import PlantSource, design
+from ..verify import Check, CheckStatus, Verification, estimate_poles_at_one, verify_design
+
+CONTROLLER = "controller.json"
+UNVERIFIED = "controller.unverified.json"
+ERROR = "error.txt"
+EXTRA_ROUNDS = 3
+ADD_PER_ROUND = 4
+_STATUS = {"passed": "verified", "failed": "failed", "unverified": "unverified"}
+
+
+@dataclass(frozen=True)
+class HddFleetPreset:
+    """The benchmark fleet's design settings: the ``best`` specification of :mod:`frdsynth.hdd.presets`
+    (|S| <= 6 dB DSA and 9.5 dB VCM only, objective d_p + d_f + RRO, stroke 3 sigma(y_cp) <= 50 nm) at a
+    lower order on a coarser grid than the 9-case benchmark design (order 30, 5 H2 steps, 300 points,
+    ~40 s for 9 plants): order 16, 3 H2 steps, :func:`frdsynth.hdd.presets.preset_grid` of 200 points (200
+    equally spaced up to 25.2 kHz and 20 log-spaced below the first). Measured on the 2-core machine: a
+    one-drive design 2.7 s idle, 5-6 s while other work shares the cores (benchmark case 1 alone: 3 sigma
+    6.8 % Tp), a 9-drive design 11.5-20 s; scoring a drive 0.3-0.7 s more (2 s in a fresh process)."""
+
+    spec: str = "best"
+    order: int = 16
+    points: int = 200
+    iterations: int = 3
+
+    def as_dict(self) -> dict:
+        return {"spec": self.spec, "order": self.order, "points": self.points, "iterations": self.iterations}
+
+
+FLEET_PRESET = HddFleetPreset()
+
+
+def _none(_controller) -> list:
+    # stability of the other members is checked once, by the group's eigenvalue check
+    return []
+
+
+def _combined(ver: Verification, extra: Verification, n_others: int) -> Verification:
+    named = tuple(replace(c, name=f"{c.name} (the other {n_others} member(s))") for c in extra.checks)
+    return Verification(ver.checks + named)
+
+
+def _clear(out: FsPath, keep: str | None) -> None:
+    for name in (CONTROLLER, UNVERIFIED, ERROR):
+        if name != keep and (out / name).exists():
+            (out / name).unlink()
+
+
+def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: float) -> dict:
+    """Write a design's controller and record; return the design task's result."""
+    out_rel = inputs["out"]
+    out = FsPath(root) / out_rel
+    name = CONTROLLER if ver.passed else UNVERIFIED
+    status = _STATUS[ver.status.value]
+    record = replace(d.record, status=status, verification=ver.as_dict(),
+                     extensions={**d.record.extensions, "fleet": fleet})
+    out.mkdir(parents=True, exist_ok=True)
+    save_controller(d.controller, out / name)
+    write_json(out / "metrics.json", record.as_dict())
+    _clear(out, name)
+    bad = ver.failures()
+    return {"status": status, "controller": f"{out_rel}/{name}", "metrics": f"{out_rel}/metrics.json",
+            "message": "" if not bad else f"{bad[0].name}: {bad[0].detail}",
+            "design_time_s": time.perf_counter() - t0}
+
+
+def _design_error(root, inputs: dict, exc: Exception, t0: float) -> dict:
+    out_rel = inputs["out"]
+    out = FsPath(root) / out_rel
+    message = " ".join(str(exc).split())
+    atomic_write_text(out / ERROR, f"{type(exc).__name__}: {message}\n")
+    _clear(out, ERROR)
+    if (out / "metrics.json").exists():
+        (out / "metrics.json").unlink()
+    return {"status": "error", "controller": None, "metrics": None, "message": message,
+            "design_time_s": time.perf_counter() - t0}
+
+
+def _fleet_ext(inputs: dict, design_ids: list, member_ids: list) -> dict:
+    return {"strategy": inputs["strategy"], "cluster": inputs["cluster"], "members": member_ids,
+            "design_members": design_ids}
+
+
+def _row(inputs: dict, design: dict) -> dict:
+    """A unit's row before scoring: not proven stable. ``stable_vcm_only`` is empty (not applicable) for
+    measured data without a ``vcm`` channel beside others (``inputs["channels"]``)."""
+    ch = inputs.get("channels")
+    vcm = ch is None or ("vcm" in ch and len(ch) > 1)
+    return {"drive": inputs["unit"], "strategy": inputs["strategy"], "clusters": inputs["clusters"],
+            "cluster": inputs["cluster"], "controller": design["controller"], "three_sigma_pct": None,
+            "max_abs_ycp_nm": None, "stable_dsa": False, "stable_vcm_only": False if vcm else None}
+
+
+def _failing(theta, spec, param, frd: FRD, radii=None) -> list[int]:
+    """The plants of ``frd`` that break a bound (largest |W M| >= 1 on its points) or whose closed loop
+    has a pole radius >= 1 (``radii``, when known), worst first."""
+    from ..maps import Evaluator
+
+    level = np.zeros(frd.n_plants)
+    if spec.hinf:
+        ev = Evaluator(frd, replace(spec, objective=(), h2=()), param, {})
+        level = np.max([M.max(axis=1) for M in ev.hinf_values(theta)], axis=0)
+    if radii is not None:
+        level = np.maximum(level, radii)
+    bad = np.flatnonzero(level >= 1.0)
+    return [int(i) for i in bad[np.argsort(-level[bad], kind="stable")]]
+
+
+def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: float) -> dict:
+    """Design on ``chosen``, verify on every member; while a member outside ``chosen`` fails a check
+    (``attempt(chosen, others) -> (design, verification, failing others worst first)``), add the
+    ``ADD_PER_ROUND`` worst of them to the design members and design again, at most ``EXTRA_ROUNDS``
+    times (cutting planes over the members). The last design computed is written, verified or not (a
+    round that cannot be computed, e.g. infeasible with more members, leaves the one before)."""
+    added: list = []
+    last = None
+    for rounds in range(1, EXTRA_ROUNDS + 2):
+        ids = {name(x) for x in chosen}
+        others = [m for m in members if name(m) not in ids]
+        try:
+            d, ver, failing = attempt(chosen, others)
+        except FrdsynthError as exc:
+            if last is None:
+                return _design_error(root, inputs, exc, t0)
+            (d, ver, chosen, added), rounds = last, rounds - 1
+            break
+        last = (d, ver, chosen, list(added))
+        if ver.passed or not failing or rounds > EXTRA_ROUNDS:
+            break
+        more = [others[i] for i in failing[:ADD_PER_ROUND]]
+        chosen = chosen + more
+        added += [name(x) for x in more]
+    fleet = {**_fleet_ext(inputs, [name(x) for x in chosen], [name(m) for m in members]), "added_members": added,
+             "design_rounds": rounds}
+    return _write_design(root, inputs, d, ver, fleet=fleet, t0=t0)
+
+
+# ---------------------------------------------------------------- the benchmark fleet (drives)
+def pole_radius(controller, drive, *, vcm_only: bool) -> float:
+    """Largest closed-loop eigenvalue radius of the slow-rate loop of ``controller`` with ``drive``."""
+    from ..hdd.stability import slow_closed_loop
+
+    return float(np.max(np.abs(np.linalg.eigvals(slow_closed_loop(controller, drive, vcm_only=vcm_only).A))))
+
+
+def eigenvalue_checks(controller, drives) -> list[Check]:
+    """Closed-loop eigenvalues of every drive's state-space model, DSA and VCM only (PZT failed)."""
+    checks = []
+    for label, vcm_only in (("DSA", False), ("VCM only", True)):
+        radii = [pole_radius(controller, d, vcm_only=vcm_only) for d in drives]
+        worst = int(np.argmax(radii))
+        checks.append(Check(
+            f"stability {label} (state-space eigenvalues, {len(drives)} drive(s))", all(r < 1.0 for r in radii),
+            f"largest closed-loop pole radius {radii[worst]:.6f} ({drives[worst].id}) of the drives' "
+            "state-space models", {"evidence": "state-space model", "pole_radius": radii,
+                                   "drives": [d.id for d in drives]}))
+    return checks
+
+
+def hdd_design(root, inputs: dict) -> dict:
+    """Design one controller for a group of drives (module docstring; :func:`_grow` when members beyond
+    the design members fail a check).
+
+    ``inputs``: ``strategy``, ``cluster``, ``out`` (directory relative to ``root``), ``design_members``
+    and ``members`` (``frdsynth.drive/1`` dictionaries; the design members are among the members),
+    ``settings`` (:class:`HddFleetPreset` as a dictionary).
+    """
+    from ..hdd import params as P
+    from ..hdd.disturbances import disturbance_spectra
+    from ..hdd.lifting import CHANNELS
+    from ..hdd.presets import get_preset, preset_grid
+    from .population import Drive, drive_frd
+
+    t0 = time.perf_counter()
+    s = inputs["settings"]
+    members = [Drive.from_dict(d) for d in inputs["members"]]
+    spec = get_preset(s["spec"]).spec
+    omega = preset_grid(s["points"])
+    param = Parametrization(s["order"], CHANNELS, P.TS)
+
+    def attempt(drives: list, others: list):
+        source = PlantSource(
+            "hdd-fleet", f"{len(drives)} fleet drive(s) of {inputs['strategy']}, group {inputs['cluster']} (model)",
+            drive_frd(drives, omega), model=lambda om: drive_frd(drives, om),
+            state_space_check=lambda K: eigenvalue_checks(K, members))
+        d = design(source, spec, param, spectra=lambda om: disturbance_spectra(om, drives), design_omega=omega,
+                   iterations=s["iterations"], settings_extra={"preset": f"fleet ({s['spec']})", "points": s["points"]})
+        if not others:
+            return d, d.verification, []
+        ofrd = drive_frd(others, d.verify_frd.omega)
+        extra = verify_design(d.synthesis.theta, spec, param, frd=ofrd, design_omega=d.synthesis.design_omega,
+                              state_space_check=_none, oracle=lambda om: drive_frd(others, om))
+        # the members' pole radii (DSA, VCM only) from the group's eigenvalue checks
+        radii = np.max([c.evidence["pole_radius"] for c in d.verification.checks
+                        if c.evidence.get("evidence") == "state-space model"], axis=0)
+        index = {m.id: i for i, m in enumerate(members)}
+        worst = _failing(d.synthesis.theta, spec, param, ofrd, radii[[index[o.id] for o in others]])
+        return d, _combined(d.verification, extra, len(others)), worst
+
+    return _grow(root, inputs, members, [Drive.from_dict(d) for d in inputs["design_members"]], attempt,
+                 lambda x: x.id, t0)
+
+
+def hdd_score(root, inputs: dict, design: dict) -> dict:
+    """One drive with its strategy's controller: stability by the eigenvalues of its slow-rate closed
+    loop (DSA and VCM only), then the benchmark's time-domain score on its own model.
+
+    ``inputs``: ``unit`` (the drive id), ``drive`` (its dictionary), ``strategy``, ``clusters``,
+    ``cluster``; ``design``: the result of the design task.
+    """
+    from ..hdd.simulate import simulate
+    from .population import Drive
+
+    row = _row(inputs, design)
+    if design["status"] != "verified":
+        return row
+    drive = Drive.from_dict(inputs["drive"])
+    K = load_controller(FsPath(root) / design["controller"])
+    row["stable_dsa"] = pole_radius(K, drive, vcm_only=False) < 1.0
+    row["stable_vcm_only"] = pole_radius(K, drive, vcm_only=True) < 1.0
+    if row["stable_dsa"]:
+        c = simulate(K, cases=[drive]).cases[0]
+        row["three_sigma_pct"] = c.three_sigma_pct
+        row["max_abs_ycp_nm"] = c.max_abs_ycp_nm
+    return row
+
+
+# ---------------------------------------------------------------- measured units
+def load_units(units: list[dict], Ts: float | None) -> FRD:
+    """The FRD of measured ``units`` (``name``, ``file``, ``plant``: index in the file), stacked as plants
+    in the order given, channels as the first unit's. The grids were checked equal by the client."""
+    from ..io.frd_files import read_frd
+
+    files: dict = {}
+    parts = []
+    for u in units:
+        if u["file"] not in files:
+            files[u["file"]] = read_frd(u["file"], Ts=Ts)
+        parts.append(files[u["file"]].select(plants=[u["plant"]]))
+    first = parts[0]
+    resp = np.concatenate([p.select(channels=first.channel_names).response for p in parts])
+    return FRD(first.omega, resp, first.Ts, tuple(u["name"] for u in units), first.channel_names)
+
+
+def measured_design(root, inputs: dict) -> dict:
+    """Design one controller for a group of measured units from the spec file (:func:`_grow` when
+    members beyond the design members fail a check).
+
+    ``inputs``: ``strategy``, ``cluster``, ``out``, ``design_members`` and ``members`` (unit
+    dictionaries, :func:`load_units`), ``spec`` (the TOML file's path), ``settings`` (``Ts``, ``order``,
+    ``iterations``, ``design_points``, ``solver``; None: the spec's, else the defaults of
+    ``frdsynth design``).
+    """
+    from ..io.frd_files import write_npz
+    from ..io.spec_toml import load_spec
+    from ..record import DATA_FILE
+
+    t0 = time.perf_counter()
+    s = inputs["settings"]
+    sf = load_spec(inputs["spec"])
+    opt = sf.options
+    order = s["order"] or opt.get("order", 8)
+    iterations = opt.get("iterations", 2) if s["iterations"] is None else s["iterations"]
+    integrator = opt.get("integrator", False)
+
+    def attempt(units: list, others: list):
+        full = load_units(units, s["Ts"])
+        param = Parametrization(order, full.channel_names, full.Ts,
+                                fixed_den=INTEGRATOR if integrator else np.ones(1))
+        source = PlantSource.measured(full, files=sorted({u["file"] for u in units}),
+                                      description=f"{full.n_plants} measured unit(s) of {inputs['strategy']}, "
+                                                  f"group {inputs['cluster']}")
+        d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
+                   design_points=s["design_points"] or opt.get("design_points"), iterations=iterations,
+                   solver=s["solver"] or opt.get("solver", "ipm"), settings_extra={"spec_file": inputs["spec"]})
+        write_npz(full, FsPath(root) / inputs["out"] / DATA_FILE)
+        if not others:
+            return d, d.verification, []
+        rest = load_units(others, s["Ts"])
+        extra = verify_design(d.synthesis.theta, sf.spec, param, frd=rest, design_omega=d.synthesis.design_omega,
+                              poles=estimate_poles_at_one(rest))
+        worst = _failing(d.synthesis.theta, sf.spec, param, rest)
+        return d, _combined(d.verification, extra, len(others)), worst
+
+    return _grow(root, inputs, inputs["members"], inputs["design_members"], attempt, lambda u: u["name"], t0)
+
+
+def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
+    """The unit's score on measured data: 100 sqrt(sum_t ||M_t D_t||^2 / sum_t ||D_t||^2) over the
+    specification's objective terms t (map M_t with the controller, disturbance spectrum D_t), on the
+    measured points: the objective's 3 sigma with the controller in per cent of the same disturbances'
+    3 sigma unattenuated (|M| = 1). None without objective terms."""
+    from ..maps import Evaluator
+    from ..start import theta_of
+    from ..verify.controller import match_channels
+
+    if not spec.objective:
+        return None
+    K, _ = match_channels(controller, frd)
+    param = Parametrization(max(int(K.order), 1), frd.channel_names, frd.Ts)
+    ev = Evaluator(frd, replace(spec, h2=()), param, spectra)
+    theta = theta_of(K, param)
+    num = sum(float(ev.term_values(theta, t)[0]) for t in spec.objective)
+    den = sum(float(ev.h2_factor * (np.abs(ev.spectrum(t)[0]) ** 2 @ ev.trap)) for t in spec.objective)
+    return 100.0 * float(np.sqrt(num / den)) if den > 0 else None
+
+
+def measured_score(root, inputs: dict, design: dict) -> dict:
+    """One measured unit with its strategy's controller: stability by the winding number with the unit's
+    own pole count at z = 1 (every channel acting; ``stable_vcm_only`` the channel ``vcm`` alone when the
+    data have it beside others, else empty), True only when passed (failed or unverified: False), and
+    :func:`objective_pct` as ``three_sigma_pct``; ``max_abs_ycp_nm`` stays empty (no stroke measured).
+
+    ``inputs``: ``unit`` (name), ``unit_data`` (:func:`load_units` dictionary), ``spec``, ``Ts``,
+    ``channels`` (the data's), ``strategy``, ``clusters``, ``cluster``.
+    """
+    from ..io.spec_toml import load_spec
+    from ..verify.controller import analyze_frd
+
+    row = _row(inputs, design)
+    if design["status"] != "verified":
+        return row
+    frd = load_units([inputs["unit_data"]], inputs["Ts"])
+    K = load_controller(FsPath(root) / design["controller"])
+    a = analyze_frd(frd, K)[0]
+    by_subset = dict(zip(a.subsets, a.stability))
+    row["stable_dsa"] = a.stability[0].status is CheckStatus.PASSED
+    vcm = by_subset.get(("vcm",)) if frd.n_channels > 1 else None
+    row["stable_vcm_only"] = None if vcm is None else vcm.status is CheckStatus.PASSED
+    sf = load_spec(inputs["spec"])
+    row["three_sigma_pct"] = objective_pct(frd, K, sf.spec, sf.spectra(frd.omega, 1))
+    return row

@@ -1,0 +1,143 @@
+"""Learning gains for a periodic disturbance of a given period, from measured FRD data.
+
+For a period of N samples the candidate harmonics are h = 1 .. ceil(N/2) - 1 at w_h = 2 pi h / (N Ts)
+inside the measured band (or those asked for). Per harmonic the sensitivity S = 1 / (1 + sum_j G_j K_j)
+of every plant and of every actuator subset the specification's H-infinity constraints name (e.g. an
+actuator failed) must give |1 - g S| <= rho: the gain is the least one reaching ``rho`` (or the harmonic's
+rho_min when that is larger, up to ``rho_max``; beyond, the harmonic is not learned), an SOC problem
+(:func:`frdsynth.periodic.gains.least_gain`). Without a model of the random error here, the smallest gain
+for the required convergence is the one that absorbs the least noise.
+
+Verification: the factor on every plant and subset at the harmonic frequencies. It is *passed* only when
+each learned harmonic is a measured frequency (relative tolerance 1e-6); a harmonic between measured
+points uses interpolated data and makes the check *unverified* (measure at the harmonics: f_h = h / (N Ts)).
+The per-harmonic factor assumes the loop settles within a period (quasi-static); the report of a model
+source can check the exact lifted map, measured data cannot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..verify.checks import Check, CheckStatus
+from .gains import convergence_factors, least_gain, rho_min
+from .law import LearningLaw
+
+ON_GRID_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class PeriodicLearning:
+    law: LearningLaw
+    check: Check
+    extension: dict
+
+
+def parse_harmonics(text: str | None) -> list[int] | None:
+    """``"1-20,25,30"`` -> [1, ..., 20, 25, 30]; None -> None (all)."""
+    if text is None:
+        return None
+    out: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                a, b = part.split("-", 1)
+                lo, hi = int(a), int(b)
+                if lo > hi:
+                    raise ValueError
+                out.update(range(lo, hi + 1))
+            elif part:
+                out.add(int(part))
+        except ValueError:
+            raise ValidationError(f"--harmonics: {part!r} is not a harmonic or a range like 1-20") from None
+    if not out or min(out) < 1:
+        raise ValidationError("--harmonics must name harmonics 1, 2, ...")
+    return sorted(out)
+
+
+def _response_at(frd, omega_h):
+    """G at omega_h (plants, channels, H): measured where on the grid, else linear interpolation; and the
+    on-grid mask (H,)."""
+    om = frd.omega
+    idx = np.clip(np.searchsorted(om, omega_h), 1, om.size - 1)
+    lo, hi = idx - 1, idx
+    near = np.where(np.abs(om[hi] - omega_h) < np.abs(om[lo] - omega_h), hi, lo)
+    on = np.abs(om[near] - omega_h) <= ON_GRID_RTOL * omega_h
+    w = (omega_h - om[lo]) / (om[hi] - om[lo])
+    G = frd.response[:, :, lo] * (1 - w) + frd.response[:, :, hi] * w
+    G[:, :, on] = frd.response[:, :, near[on]]
+    return G, on
+
+
+def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: float = 0.7,
+                    rho_max: float = 0.95) -> PeriodicLearning:
+    """Learning law for ``controller`` on the measured ``frd`` (all its plants), period in samples."""
+    if not isinstance(period, (int, np.integer)) or period < 3:
+        raise ValidationError(f"--periodic must be a period of at least 3 samples (got {period})")
+    if not 0 < rho < rho_max < 1:
+        raise ValidationError(f"need 0 < rho ({rho}) < rho_max ({rho_max}) < 1")
+    top = (period + 1) // 2 - 1
+    cand = np.arange(1, top + 1) if harmonics is None else np.asarray(harmonics, dtype=int)
+    if cand.size and cand.max() > top:
+        raise ValidationError(f"harmonic {int(cand.max())} is above {top}, the highest of a {period}-sample period")
+    omega_h = 2 * np.pi * cand / (period * frd.Ts)
+    inside = (omega_h >= frd.omega[0] * (1 - ON_GRID_RTOL)) & (omega_h <= frd.omega[-1] * (1 + ON_GRID_RTOL))
+    if harmonics is not None and not inside.all():
+        bad = cand[~inside]
+        raise ValidationError(f"harmonic(s) {', '.join(map(str, bad[:5]))} lie outside the measured band "
+                              f"{frd.omega[0] / 2 / np.pi:.4g}-{frd.omega[-1] / 2 / np.pi:.4g} Hz")
+    cand, omega_h = cand[inside], omega_h[inside]
+    if cand.size == 0:
+        raise ValidationError(f"no harmonic of a {period}-sample period ({1 / (period * frd.Ts):.4g} Hz) lies in the "
+                              "measured band")
+    G, on = _response_at(frd, omega_h)
+    K = controller.freq_response(omega_h)
+    names = list(frd.channel_names)
+    subsets = {tuple(range(len(names)))}
+    for c in spec.hinf:
+        if c.actuators:
+            subsets.add(tuple(sorted(names.index(a) for a in c.actuators)))
+    S = []
+    for A in sorted(subsets):
+        L = sum(G[:, j] * K[j][None, :] for j in A)
+        S.append(1 / (1 + L))
+    S = np.vstack(S)  # (plants x subsets, H)
+    chosen, gains, rows = [], [], []
+    for i, h in enumerate(cand):
+        _, rmin = rho_min(S[:, i])
+        target = max(rho, rmin * 1.02 + 1e-3)
+        g = least_gain(S[:, i], target) if target <= rho_max else None
+        if g is not None:
+            chosen.append(int(h))
+            gains.append(g)
+        rows.append({"harmonic": int(h), "freq_hz": float(omega_h[i] / 2 / np.pi), "measured": bool(on[i]),
+                     "rho_min": float(rmin), "learned": g is not None})
+    law = LearningLaw(period, np.asarray(chosen, dtype=int), np.asarray(gains, dtype=complex))
+    sel = np.searchsorted(cand, law.harmonics)
+    f = convergence_factors(law, S[:, sel]) if sel.size else np.zeros((S.shape[0], 0))
+    fmax = float(f.max()) if f.size else 0.0
+    off = [int(h) for h, o in zip(law.harmonics, on[sel]) if not o]
+    name = f"periodic learning converges (period {period}, per harmonic, measured FRD, every plant and subset)"
+    if not law.harmonics.size:
+        check = Check(name, CheckStatus.UNVERIFIED, "no harmonic can be learned with a factor below "
+                      f"{rho_max:g} on every plant and subset", {"evidence": "measured FRD"})
+    elif fmax >= 1:
+        check = Check(name, CheckStatus.FAILED, f"largest factor |1 - g S| {fmax:.4f} per period",
+                      {"evidence": "measured FRD", "max_factor": fmax})
+    elif off:
+        check = Check(name, CheckStatus.UNVERIFIED,
+                      f"{len(off)} learned harmonic(s) (e.g. {off[0]} at {off[0] / (period * frd.Ts):.5g} Hz) are not "
+                      "measured frequencies: their sensitivity is interpolated (measure at f_h = h / (N Ts))",
+                      {"evidence": "measured FRD, interpolated", "off_grid": off, "max_factor": fmax})
+    else:
+        check = Check(name, CheckStatus.PASSED,
+                      f"largest factor |1 - g S| {fmax:.4f} per period over {law.harmonics.size} harmonics at "
+                      f"measured frequencies, {S.shape[0]} plant-subset loops",
+                      {"evidence": "measured FRD", "max_factor": fmax})
+    ext = {"law": law.to_dict(), "rho": rho, "rho_max": rho_max,
+           "max_factor_per_harmonic": f.max(axis=0).tolist() if f.size else [], "harmonics": rows}
+    return PeriodicLearning(law, check, ext)

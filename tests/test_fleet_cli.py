@@ -1,0 +1,154 @@
+"""``frdsynth fleet`` and ``frdsynth hdd fleet`` at the command line: the generic fleet on generated
+measured units with its own local cluster, the benchmark fleet on an existing scheduler (and its resume),
+and bad input refused in one line (exit 2) before any cluster starts."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+
+from _fleet_shared import TINY_CLI, csv_rows, local_client, write_stage_units
+from frdsynth.cli import main
+from frdsynth.fleet.results import COLUMNS
+
+
+def _run(args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_measured_fleet_on_generated_units(tmp_path, monkeypatch):
+    files, spec = write_stage_units(tmp_path, monkeypatch)
+    out = tmp_path / "out"
+    res = _run(["-q", "fleet", "--frd-dir", files[0].parent, "--spec", spec, "--ts", "1e-4", "--clusters", "1,2",
+                "--per-unit", "--workers", "2", "--out", out])
+    assert res.exit_code == 0, (res.stdout, res.stderr)
+    # quiet: the closing table and the written files, no progress lines and no progress bar
+    assert "dask:" not in res.stdout and "fleet tasks" not in res.stderr
+    assert f"wrote {out / 'results.csv'}" in res.stdout
+    rows = csv_rows(out / "results.csv")
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 1 + 3 * 5
+    body = [dict(zip(COLUMNS, r)) for r in rows[1:]]
+    assert {r["drive"] for r in body} == {f"u{i}" for i in range(1, 6)}
+    # one channel ("motor"): no vcm-only check; no stroke
+    assert all(r["stable_dsa"] == "True" and r["stable_vcm_only"] == "" and r["max_abs_ycp_nm"] == "" for r in body)
+    assert all(0 < float(r["three_sigma_pct"]) < 100 for r in body)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["drives"] == 5 and summary["scheduler"] == "local"
+    assert [(s["name"], s["clusters"], s["designs"], s["all_stable"]) for s in summary["strategies"]] == [
+        ("clusters-1", 1, 1, True), ("clusters-2", 2, 2, True), ("per-unit", None, 5, True)]
+    for r in body:
+        d = (out / r["controller"]).parent
+        assert (d / "metrics.json").is_file() and (d / "frd.npz").is_file()
+    assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
+
+
+def test_hdd_fleet_on_an_existing_scheduler(tmp_path):
+    out = tmp_path / "out"
+    args = ["hdd", "fleet", "--drives", "3", "--seed", "2", "--clusters", "1", *TINY_CLI, "--out", out, "--no-report"]
+    with local_client(2) as (client, _):
+        address = client.scheduler.address
+        res = _run([*args, "--scheduler", address])
+        assert res.exit_code == 0, (res.stdout, res.stderr)
+        assert f"dask: {address}, 2 worker(s)" in res.stdout
+    assert json.loads((out / "summary.json").read_text())["scheduler"] == address
+    assert sorted(p.name for p in (out / "drives").iterdir()) == ["drive-0000.json", "drive-0001.json",
+                                                                  "drive-0002.json"]
+    # the rerun needs no cluster at all: everything is stored (the scheduler is gone by now)
+    res = _run([*args, "--scheduler", address])
+    assert res.exit_code == 0, (res.stdout, res.stderr)
+    assert "note: resumed: skipped 4 of 4 tasks finished earlier, ran 0" in res.stdout
+
+
+@pytest.fixture
+def no_dask(monkeypatch):
+    """Starting a cluster is a test failure: bad input must be refused before."""
+    import frdsynth.fleet.workflow as W
+
+    def fail(*args, **kwargs):
+        raise AssertionError("a Dask cluster was started before the input was checked")
+
+    monkeypatch.setattr(W, "Cluster", fail)
+
+
+def _one_line(args) -> str:
+    res = _run(args)
+    assert res.exit_code == 2, (res.stdout, res.stderr)
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("frdsynth: error: "), res.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--drives", "0"], "--drives must be a positive integer (got 0)"),
+    (["--drives", "3", "--clusters", "4"], "--clusters 4 is more than the 3 drives"),
+    (["--drives", "3", "--clusters", "1,x"], "--clusters: cannot read 'x' (use e.g. 1,4,16)"),
+    (["--drives", "3", "--clusters", "0"], "--clusters: the number of clusters must be positive (got 0)"),
+    (["--drives", "3", "--clusters", ""], "nothing to do"),
+    (["--drives", "3", "--scheduler", "localhost:8786"], "expected a Dask scheduler address"),
+    (["--drives", "3", "--scheduler", "tcp://127.0.0.1:9", "--workers", "2"], "--workers sizes the local cluster"),
+])
+def test_hdd_fleet_bad_input(tmp_path, no_dask, extra, message):
+    assert message in _one_line(["hdd", "fleet", *extra, "--out", tmp_path / "out"])
+    assert not (tmp_path / "out").exists()
+
+
+def test_fleet_bad_input(tmp_path, monkeypatch, no_dask):
+    files, spec = write_stage_units(tmp_path, monkeypatch)
+    _, spec0 = write_stage_units(tmp_path, monkeypatch, poles=0)
+    units = files[0].parent
+    out = ["--clusters", "1,2", "--out", tmp_path / "out"]
+    assert "no FRD files given" in _one_line(["fleet", "--spec", spec, *out])
+    assert "either --frd FILES... or --frd-dir DIR" in _one_line(["fleet", "--frd", files[0], "--frd-dir", units,
+                                                                  "--spec", spec, *out])
+    assert "not a directory" in _one_line(["fleet", "--frd-dir", tmp_path / "nope", "--spec", spec, *out])
+    assert "poles_at_one = 0 is declared, but the data show 2" in _one_line(
+        ["fleet", "--frd-dir", units, "--spec", spec0, "--ts", "1e-4", *out])
+    assert "--clusters 9 is more than the 5 units" in _one_line(
+        ["fleet", "--frd-dir", units, "--spec", spec, "--ts", "1e-4", *out, "--clusters", "9"])
+    assert "Ts" in _one_line(["fleet", "--frd-dir", units, "--spec", spec, *out])
+    assert "no such specification file" in _one_line(["fleet", "--frd-dir", units, "--spec", tmp_path / "x.toml",
+                                                      "--ts", "1e-4", *out])
+    assert not (tmp_path / "out").exists()
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    assert "is an existing file, not a directory" in _one_line(["fleet", "--frd-dir", units, "--spec", spec,
+                                                                "--ts", "1e-4", "--clusters", "1", "--out", f])
+
+
+def test_another_fleets_directory_is_refused(tmp_path, no_dask):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "fleet.json").write_text(json.dumps({"format": "frdsynth.fleet/1", "kind": "hdd", "units": 7,
+                                                "units_fingerprint": "0" * 20}))
+    line = _one_line(["hdd", "fleet", "--drives", "2", "--clusters", "1", "--out", out])
+    assert "holds another fleet (hdd, 7 units); use a new directory" in line
+    assert not (out / "drives").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
+    out = tmp_path / "out"
+    args = [sys.executable, "-m", "frdsynth.cli", "hdd", "fleet", "--drives", "4", "--seed", "1", "--clusters", "1,2",
+            *TINY_CLI, "--workers", "2", "--out", str(out), "--no-report"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and proc.poll() is None and not any((out / "tasks").rglob("*.json")):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert stderr.splitlines()[-1] == "frdsynth: interrupted"
+    assert "rerun the same command to resume" in stdout
+    assert not (out / "results.csv").exists() and not (out / "summary.json").exists()
+    stored = [json.loads(p.read_text()) for p in (out / "tasks").rglob("*.json")]
+    assert 1 <= len(stored) < 11 and all(d["format"] == "frdsynth.fleet.task/1" for d in stored)
+    res = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, (res.stdout, res.stderr)
+    assert f"note: resumed: skipped {len(stored)} of 11 tasks finished earlier, ran {11 - len(stored)}" in res.stdout
+    assert len(csv_rows(out / "results.csv")) == 1 + 2 * 4

@@ -1,0 +1,80 @@
+"""Learning gains for a periodic disturbance from measured data: designed from the FRD, checked on the
+truth (the generating discrete model, run with the law), unverified between measured points."""
+
+import numpy as np
+import pytest
+
+import _plants as P
+from frdsynth.controller import Controller
+from frdsynth.errors import ValidationError
+from frdsynth.frd import FRD
+from frdsynth.periodic.law import LiftedLoop, run_table
+from frdsynth.periodic.measured import design_periodic, parse_harmonics
+from frdsynth.spec import H2Term, HinfConstraint, Spec, Weight
+from frdsynth.verify import CheckStatus
+
+PERIOD = 50  # 200 Hz at Ts = 1e-4: harmonics every 200 Hz
+KIND = 0  # the stiff stage: stable with a plain gain
+
+
+def _frd(freq_hz):
+    resp = np.stack([P.response(KIND, u, freq_hz)[None, :] for u in range(len(P.UNITS))])
+    return FRD(2 * np.pi * freq_hz, resp, P.TS, ("u1", "u2"), ("motor",))
+
+
+def _controller():
+    k = 0.5 / abs(P.response(KIND, 0, np.array([1.0]))[0])  # loop gain 0.5 at low frequency
+    ctrl = Controller.from_polynomials([1.0], [[k]], P.TS, ("motor",))
+    assert P.closed_loop_radius(KIND, ctrl) < 1
+    return ctrl
+
+
+def _spec():
+    return Spec(hinf=(HinfConstraint("S", Weight.bound(2.0)),), objective=(H2Term("S", "d"),), poles_at_one=0)
+
+
+def _true_loop(unit, ctrl):
+    Ag, Bg, Cg, _ = P.discrete_ss(KIND, unit)
+    Ak, Bk, Ck, Dk = ctrl.ss()
+    A = np.block([[Ag - Bg @ Dk @ Cg, Bg @ Ck], [-Bk @ Cg, Ak]])
+    B = np.vstack([Bg @ Dk, Bk])
+    C = np.hstack([Cg, np.zeros((1, Ak.shape[0]))])
+    return A, B, C
+
+
+def test_gains_from_measured_points_converge_on_the_true_model():
+    ctrl = _controller()
+    frd = _frd(P.grid("lin", 500))  # 10 Hz steps: every harmonic of 200 Hz is measured
+    pl = design_periodic(frd, ctrl, _spec(), PERIOD, rho=0.5)
+    assert pl.check.status is CheckStatus.PASSED, pl.check.detail
+    assert pl.law.harmonics.size > 15  # of 24
+    rng = np.random.default_rng(3)
+    d = rng.standard_normal(PERIOD)  # a pure periodic disturbance at the loop's input
+    keep = np.zeros(PERIOD, bool)
+    keep[pl.law.harmonics] = keep[PERIOD - pl.law.harmonics] = True
+    target = np.fft.ifft(np.where(keep, np.fft.fft(d), 0)).real
+    for unit in range(len(P.UNITS)):
+        A, B, C = _true_loop(unit, ctrl)
+        lifted = LiftedLoop.build(A, B, C, 0.0, PERIOD)
+        assert lifted.convergence_radius(pl.law) < 1
+        table = run_table(lifted, pl.law, np.tile(d, 80))
+        np.testing.assert_allclose(table[-PERIOD:], target, atol=1e-6 * np.abs(target).max())
+
+
+def test_harmonics_between_measured_points_are_unverified():
+    ctrl = _controller()
+    frd = _frd(P.grid("log", 400))
+    pl = design_periodic(frd, ctrl, _spec(), PERIOD, rho=0.5)
+    assert pl.check.status is CheckStatus.UNVERIFIED
+    assert "interpolated" in pl.check.detail
+
+
+def test_bad_periodic_requests():
+    ctrl, frd = _controller(), _frd(P.grid("lin", 500))
+    with pytest.raises(ValidationError, match="above 24"):
+        design_periodic(frd, ctrl, _spec(), PERIOD, harmonics=[30])
+    with pytest.raises(ValidationError, match="at least 3"):
+        design_periodic(frd, ctrl, _spec(), 2)
+    assert parse_harmonics("1-3,7") == [1, 2, 3, 7]
+    with pytest.raises(ValidationError, match="range"):
+        parse_harmonics("3-1")
