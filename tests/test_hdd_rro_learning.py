@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from frdsynth.errors import ValidationError
+from frdsynth.errors import UnstableError, ValidationError
 from frdsynth.hdd import params as P
 from frdsynth.hdd.design import design
 from frdsynth.hdd.disturbances import builtin_rro, dp_signal
@@ -110,3 +110,6 @@ def test_a_diverging_law_is_caught(ctrl):
     bad = replace(ctrl, rro_learning=LearningLaw(P.SECTORS, good.harmonics, -good.gain))
     checks = learning_checks(bad)
     assert not checks[0].passed and not checks[1].passed
+    # and the simulator refuses to score a diverging table
+    with pytest.raises(UnstableError, match="diverges"):
+        simulate(bad, cases=[1])

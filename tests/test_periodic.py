@@ -114,6 +114,9 @@ def test_law_json_round_trip_and_errors():
         ({"period": 420, "harmonics": [1, 2], "gain_re": [0.1], "gain_im": [0]}, "gains"),
         ({"period": 2.5, "harmonics": [1], "gain_re": [0.1], "gain_im": [0]}, "period"),
         ({"period": 420, "harmonics": ["a"], "gain_re": [0.1], "gain_im": [0]}, "integers"),
+        ({"period": 10**6, "harmonics": [1], "gain_re": [0.1], "gain_im": [0]}, "3..65536"),
+        ({"period": 420, "harmonics": [1], "gain_re": ["0.1"], "gain_im": [0]}, "list of numbers"),
+        ({"period": 420, "harmonics": [1], "gain_re": [0.1], "gain_im": [True]}, "list of numbers"),
     ]
     for d, words in bad:
         with pytest.raises(ValidationError, match=words):

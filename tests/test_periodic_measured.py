@@ -46,7 +46,9 @@ def test_gains_from_measured_points_converge_on_the_true_model():
     ctrl = _controller()
     frd = _frd(P.grid("lin", 500))  # 10 Hz steps: every harmonic of 200 Hz is measured
     pl = design_periodic(frd, ctrl, _spec(), PERIOD, rho=0.5)
-    assert pl.check.status is CheckStatus.PASSED, pl.check.detail
+    # the factor holds on the design's own points in the quasi-static model: never a pass on its own
+    assert pl.check.status is CheckStatus.UNVERIFIED and "quasi-static" in pl.check.detail
+    assert pl.check.evidence["max_factor"] < 0.95  # rho_max
     assert pl.law.harmonics.size > 15  # of 24
     rng = np.random.default_rng(3)
     d = rng.standard_normal(PERIOD)  # a pure periodic disturbance at the loop's input

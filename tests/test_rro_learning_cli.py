@@ -34,9 +34,11 @@ def test_design_records_the_learning(learned):
     assert max(with_l) < max(without) - 0.2  # learning helps on every run of this design
     assert [c["three_sigma_pct"] for c in rec["extensions"]["benchmark"]["cases"]] == with_l
     assert max(rl["lifted_radius_per_case"]["vcm_only"]) < 1 and max(rl["lifted_radius_per_case"]["dsa"]) < 1
-    # the prediction tracks the simulation (the sampled position against the fast-rate score)
-    for p, s in zip(rl["predicted_three_sigma_pct"]["with"], with_l):
-        assert abs(p - s) / s < 0.1
+    # the prediction (design spectra, the learning's noise model) against the simulated sampled position y_d:
+    # the design spectra alone agree within about 1 % (no learning); 3 % leaves room for the noise model
+    for key in ("without", "with"):
+        for p, s in zip(rl["predicted_three_sigma_pct"][key], rl["simulated_three_sigma_yd_pct"][key]):
+            assert abs(p - s) / s < 0.03, (key, p, s)
     html = (out / "report.html").read_text()
     assert 'id="rro-learning"' in html and 'alt="learning spectrum"' in html and 'alt="learning table"' in html
 

@@ -182,6 +182,11 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
         if ctrl.rro_learning is not None:
             out["rro_learning"] = {"law": ctrl.rro_learning.to_dict(), "checks": [c.as_dict() for c in learning]}
         write_json(json_path, out)
+    bad = [c for c in learning if not c.passed]
+    if bad:
+        from ..errors import VerificationError
+
+        raise VerificationError(f"the controller's RRO learning does not converge: {bad[0].name} ({bad[0].detail})")
 
 
 def _at(margin: float, freq_hz: float) -> str:

@@ -15,7 +15,7 @@ allocation and no I/O.
 
 A controller with an RRO-learning law (:mod:`frdsynth.periodic.law`) also gets its table::
 
-    typedef struct { double table[N]; double acc_re[H]; double acc_im[H]; int k; } frdsynth_ctrl_rro_state;
+    typedef struct { double table[N]; double acc_re[H], acc_im[H]; int phase[H]; int k; } frdsynth_ctrl_rro_state;
     void frdsynth_ctrl_rro_init(frdsynth_ctrl_rro_state *r);      /* zero table, at t = 0 */
     double frdsynth_ctrl_rro_step(frdsynth_ctrl_rro_state *r, double e);   /* returns e' = e - c[k mod N] */
 
@@ -171,6 +171,7 @@ typedef struct {{
     double table[{P}_RRO_PERIOD];          /* c[k mod period], m */
     double acc_re[{P}_RRO_N_HARMONICS];    /* this period's sum of e' cos(2 pi h k / N) */
     double acc_im[{P}_RRO_N_HARMONICS];    /* and of -e' sin(2 pi h k / N) */
+    int phase[{P}_RRO_N_HARMONICS];        /* (h k) mod N */
     int k;                                 /* index within the period */
 }} {prefix}_rro_state;
 
@@ -217,21 +218,26 @@ double {prefix}_rro_step({prefix}_rro_state *r, double e)
     const double ep = e - r->table[k];
     int i, m;
     for (i = 0; i < n_h; ++i) {{
-        const int idx = ({prefix}_rro_h[i] * k) % {P}_RRO_PERIOD;
+        const int idx = r->phase[i];  /* (h k) mod N, kept incrementally: no overflow */
         r->acc_re[i] += ep * {prefix}_rro_cos[idx];
         r->acc_im[i] -= ep * {prefix}_rro_sin[idx];
+        r->phase[i] = idx + {prefix}_rro_h[i] >= {P}_RRO_PERIOD ? idx + {prefix}_rro_h[i] - {P}_RRO_PERIOD
+                                                             : idx + {prefix}_rro_h[i];
     }}
     if (k == {P}_RRO_PERIOD - 1) {{
         for (i = 0; i < n_h; ++i) {{
             /* (2/N) Re(g E exp(j theta)) = pr cos(theta) - pim sin(theta) */
             const double pr = 2.0 / {P}_RRO_PERIOD * ({prefix}_rro_gre[i] * r->acc_re[i] - {prefix}_rro_gim[i] * r->acc_im[i]);
             const double pim = 2.0 / {P}_RRO_PERIOD * ({prefix}_rro_gre[i] * r->acc_im[i] + {prefix}_rro_gim[i] * r->acc_re[i]);
+            int idx = 0;  /* (h m) mod N */
             for (m = 0; m < {P}_RRO_PERIOD; ++m) {{
-                const int idx = ({prefix}_rro_h[i] * m) % {P}_RRO_PERIOD;
                 r->table[m] += pr * {prefix}_rro_cos[idx] - pim * {prefix}_rro_sin[idx];
+                idx += {prefix}_rro_h[i];
+                if (idx >= {P}_RRO_PERIOD) idx -= {P}_RRO_PERIOD;
             }}
             r->acc_re[i] = 0.0;
             r->acc_im[i] = 0.0;
+            r->phase[i] = 0;
         }}
         r->k = 0;
     }} else {{

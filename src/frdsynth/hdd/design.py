@@ -202,8 +202,9 @@ def _predicted(controller: Controller) -> list:
 
 def learning_extension(d: BenchmarkDesign) -> dict:
     """The record's ``extensions.benchmark.rro_learning``: the law, per-case convergence factors (per
-    harmonic on the FRD: the largest; lifted map: the spectral radius), the per-harmonic decisions, and the
-    predicted and simulated 3 sigma with and without learning."""
+    harmonic on the FRD: the largest; lifted map: the spectral radius), the per-harmonic decisions, the
+    predicted 3 sigma of the sampled position y_d and the simulated 3 sigma of y_d and of the score's y_c,
+    with and without learning."""
     ld = d.learning
     ctrl = d.controller
     radii = {c.name: c.evidence.get("radius") for c in d.verification.checks if "RRO learning" in c.name}
@@ -223,6 +224,9 @@ def learning_extension(d: BenchmarkDesign) -> dict:
     if d.sim is not None and d.sim_without_learning is not None:
         out["simulated_three_sigma_pct"] = {"without": [c.three_sigma_pct for c in d.sim_without_learning.cases],
                                             "with": [c.three_sigma_pct for c in d.sim.cases]}
+        # the sampled position y_d(k) = y_c(k TS), the quantity the prediction is of
+        yd = lambda sim: [c.three_sigma_yd_nm / (P.TRACK_PITCH * 1e9) * 100 for c in sim.cases]  # noqa: E731
+        out["simulated_three_sigma_yd_pct"] = {"without": yd(d.sim_without_learning), "with": yd(d.sim)}
         out["without_learning"] = result_to_json(d.sim_without_learning)
     return out
 

@@ -37,7 +37,8 @@ class CaseResult:
     in nm over the window; ``three_sigma_yd_nm``: 3 std of the sampled y_d = y_c(k TS) in the window, nm.
     ``y_c``, ``y_cp`` (1,008,000,) in m when traces were kept, else None; the window starts at 0.1 s.
     ``table`` (revolutions, 420) in m: the RRO-learning table in use during each revolution (learning
-    running and traces kept), else None.
+    running and traces kept), else None; ``learning_radius``: the spectral radius of the exact
+    per-revolution map of loop state and table (learning running), else None.
     """
 
     case: Case
@@ -47,6 +48,7 @@ class CaseResult:
     y_c: np.ndarray | None = None
     y_cp: np.ndarray | None = None
     table: np.ndarray | None = None
+    learning_radius: float | None = None
 
 
 @dataclass(frozen=True)
@@ -58,11 +60,11 @@ class SimResult:
 
     @property
     def worst_three_sigma_pct(self) -> float:
-        return max(c.three_sigma_pct for c in self.cases)
+        return float(np.max([c.three_sigma_pct for c in self.cases]))  # a NaN case makes the worst NaN
 
     @property
     def worst_max_abs_ycp_nm(self) -> float:
-        return max(c.max_abs_ycp_nm for c in self.cases)
+        return float(np.max([c.max_abs_ycp_nm for c in self.cases]))
 
     @property
     def time_window(self) -> np.ndarray:
@@ -123,11 +125,15 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
     Raises
     ------
     UnstableError
-        When a case's slow-rate closed loop has an eigenvalue on or outside the unit circle.
+        When a case's slow-rate closed loop has an eigenvalue on or outside the unit circle, or, with RRO
+        learning, when the table diverges (the exact per-revolution map's spectral radius is not below 1).
     """
     cs = resolve_cases(cases)
     source = "builtin" if rro is None else "array"
     rro = builtin_rro() if rro is None else check_rro(rro)
+    law = getattr(controller, "rro_learning", None) if learning else None
+    if law is not None and law.period != P.SECTORS:
+        raise ValidationError(f"the controller's rro_learning period is {law.period}; the benchmark's is {P.SECTORS}")
     loops = []
     for c in cs:
         loop = slow_closed_loop(controller, c)
@@ -141,13 +147,14 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
     out = []
     for c, loop in zip(cs, loops):
         ydf = vcm_df_response(c)
-        law = getattr(controller, "rro_learning", None) if learning else None
-        table = None
+        table = radius = None
         if law is not None:
-            if law.period != P.SECTORS:
-                raise ValidationError(
-                    f"the controller's rro_learning period is {law.period}; the benchmark's is {P.SECTORS}")
-            table = learning_table(loop, law, rro, ydf, dp)
+            lifted = _lifted(loop, law)
+            radius = lifted.convergence_radius(law)
+            if not radius < 1.0:
+                raise UnstableError(f"the RRO-learning table diverges in the closed loop of {c.name} (spectral radius "
+                                    f"{radius:.6g} of the per-revolution map of loop state and table)")
+            table = run_table(lifted, law, _slow_input(rro, ydf, dp))
         yc, ycp = closed_loop_traces(loop, rro, ydf, dp, table=table)
         yc, ycp = yc[WINDOW], ycp[WINDOW]
         yd = yc[:: P.MR_P]
@@ -160,6 +167,7 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
             y_cp=ycp if keep_traces else None,
             table=table[: table.size // P.SECTORS * P.SECTORS].reshape(-1, P.SECTORS)
             if keep_traces and table is not None else None,
+            learning_radius=radius,
         ))
     return SimResult(tuple(out), source)
 
@@ -175,8 +183,12 @@ def learning_table(loop, law, rro, ydf, dp) -> np.ndarray:
     """The RRO-learning table c[k mod 420] in use at every slow step k (m), the law of
     :mod:`frdsynth.periodic.law` running in the closed loop ``loop`` from t = 0: the controller's input is
     e'(k) = r(k) - c[k mod 420] - y_c^u(k TS), and the table sees nothing else."""
-    lifted = LiftedLoop.build(loop.A, loop.B, loop.C_yc[0], loop.D_yc[0], law.period)
-    return run_table(lifted, law, _slow_input(rro, ydf, dp))
+    return run_table(_lifted(loop, law), law, _slow_input(rro, ydf, dp))
+
+
+def _lifted(loop, law) -> LiftedLoop:
+    """One revolution of ``loop`` from r' to e' = r' - y_c^u(k TS) (:class:`frdsynth.periodic.law.LiftedLoop`)."""
+    return LiftedLoop.build(loop.A, loop.B, loop.C_yc[0], loop.D_yc[0], law.period)
 
 
 def closed_loop_traces(loop, rro, ydf, dp, *, table=None) -> tuple[np.ndarray, np.ndarray]:

@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import ValidationError
 
 FORMAT_KEY = "rro_learning"
+MAX_PERIOD = 65536  # tables beyond this are not a servo's (and the C export's indices stay small)
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,9 @@ class LearningLaw:
     gain: np.ndarray
 
     def __post_init__(self) -> None:
-        if not isinstance(self.period, (int, np.integer)) or isinstance(self.period, bool) or self.period < 3:
-            raise ValidationError(f"rro_learning.period must be an integer >= 3 (got {self.period!r})")
+        if (not isinstance(self.period, (int, np.integer)) or isinstance(self.period, bool)
+                or not 3 <= self.period <= MAX_PERIOD):
+            raise ValidationError(f"rro_learning.period must be an integer in 3..{MAX_PERIOD} (got {self.period!r})")
         h = np.asarray(self.harmonics)
         g = np.asarray(self.gain, dtype=complex)
         if h.ndim != 1 or (h.size and not np.issubdtype(h.dtype, np.integer)):
@@ -100,11 +102,12 @@ class LearningLaw:
         h = d["harmonics"]
         if not isinstance(h, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in h):
             raise ValidationError(f"{src}: field 'rro_learning.harmonics' must be a list of integers")
-        try:
-            re = np.asarray(d["gain_re"], dtype=float)
-            im = np.asarray(d["gain_im"], dtype=float)
-        except (TypeError, ValueError):
-            raise ValidationError(f"{src}: fields 'rro_learning.gain_re' and 'gain_im' must be lists of numbers") from None
+        for key in ("gain_re", "gain_im"):
+            v = d[key]
+            if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+                raise ValidationError(f"{src}: field 'rro_learning.{key}' must be a list of numbers")
+        re = np.asarray(d["gain_re"], dtype=float)
+        im = np.asarray(d["gain_im"], dtype=float)
         if re.ndim != 1 or im.shape != re.shape:
             raise ValidationError(f"{src}: 'rro_learning.gain_re' and 'gain_im' must be lists of equal length")
         try:

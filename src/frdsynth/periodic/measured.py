@@ -8,11 +8,12 @@ rho_min when that is larger, up to ``rho_max``; beyond, the harmonic is not lear
 (:func:`frdsynth.periodic.gains.least_gain`). Without a model of the random error here, the smallest gain
 for the required convergence is the one that absorbs the least noise.
 
-Verification: the factor on every plant and subset at the harmonic frequencies. It is *passed* only when
-each learned harmonic is a measured frequency (relative tolerance 1e-6); a harmonic between measured
-points uses interpolated data and makes the check *unverified* (measure at the harmonics: f_h = h / (N Ts)).
-The per-harmonic factor assumes the loop settles within a period (quasi-static); the report of a model
-source can check the exact lifted map, measured data cannot.
+Verification: the factor on every plant and subset at the harmonic frequencies. It *fails* when a
+factor reaches 1; otherwise it is *unverified*: the factor is met on the very points the gains were
+designed on, and it is the quasi-static model (the loop settles within a period), which a loop with a
+slow transient breaks (a table can diverge with every factor at 0.9). The exact per-period map needs a
+model of the loop (the benchmark's check has one). Harmonics between measured points (relative
+tolerance 1e-6) use interpolated data, and the check says so.
 """
 
 from __future__ import annotations
@@ -134,10 +135,14 @@ def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: 
                       "measured frequencies: their sensitivity is interpolated (measure at f_h = h / (N Ts))",
                       {"evidence": "measured FRD, interpolated", "off_grid": off, "max_factor": fmax})
     else:
-        check = Check(name, CheckStatus.PASSED,
-                      f"largest factor |1 - g S| {fmax:.4f} per period over {law.harmonics.size} harmonics at "
-                      f"measured frequencies, {S.shape[0]} plant-subset loops",
-                      {"evidence": "measured FRD", "max_factor": fmax})
+        # the factor is met on the very points the gains were designed on, and it is the quasi-static model:
+        # it says nothing about a loop whose transient outlasts a period (the exact per-period map needs a
+        # model of the loop), so it is not evidence of convergence
+        check = Check(name, CheckStatus.UNVERIFIED,
+                      f"per-harmonic factor |1 - g S| at most {fmax:.4f} per period over {law.harmonics.size} measured "
+                      f"harmonics and {S.shape[0]} plant-subset loops, but on the design's own points and in the "
+                      "quasi-static model only: exact convergence needs a model of the loop",
+                      {"evidence": "measured FRD, design points, quasi-static", "max_factor": fmax})
     ext = {"law": law.to_dict(), "rho": rho, "rho_max": rho_max,
            "max_factor_per_harmonic": f.max(axis=0).tolist() if f.size else [], "harmonics": rows}
     return PeriodicLearning(law, check, ext)

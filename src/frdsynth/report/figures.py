@@ -806,7 +806,7 @@ def fig_learning(revolutions, update_rms: Mapping[str, np.ndarray], table_nm, re
     if len(update_rms) <= 3:
         ax.legend(fontsize=MIN_FONT_PT)
     sector = np.arange(np.asarray(table_nm).size)
-    bx.plot(sector, table_nm, lw=0.9, color="C0", label="table after the last revolution")
+    bx.plot(sector, table_nm, lw=0.9, color="C0", label="table during the last revolution")
     if reference_nm is not None:
         bx.plot(sector, reference_nm, "--", lw=0.9, color="C3", label="RRO at the learned harmonics")
     bx.set_xlabel("sector (sample within the revolution)")

@@ -99,17 +99,21 @@ def _learning(b: BenchmarkData, *, dpi: int) -> str:
             v = d.get(key)
             return fmt(v[i], ".4g") if isinstance(v, list) and i < len(v) and v[i] is not None else "–"
 
+        simyd = rec.get("simulated_three_sigma_yd_pct") or {}
         rows = [[str(i + 1), col(fac, "dsa", i), col(rad, "dsa", i), col(fac, "vcm_only", i), col(rad, "vcm_only", i),
-                 col(pred, "without", i), col(pred, "with", i), col(simd, "without", i), col(simd, "with", i)]
+                 col(pred, "without", i), col(pred, "with", i), col(simyd, "without", i), col(simyd, "with", i),
+                 col(simd, "without", i), col(simd, "with", i)]
                 for i in range(len(b.rows))]
         out.append(f"<p>{rec.get('harmonics_learned', '?')} of {rec.get('harmonics_candidates', '?')} harmonics of "
                    f"120 Hz learned; convergence required on every case with both actuators and with the PZT failed "
                    f"(factor per revolution at most {fmt(rec.get('rho_max'), 'g')}).</p>")
         out.append(table(["case", "factor DSA", "lifted radius DSA", "factor VCM only", "lifted radius VCM only",
-                          "predicted 3σ(y_d) without", "with", "simulated 3σ(y_c) without", "with"], rows))
+                          "predicted 3σ(y_d) without", "with", "simulated 3σ(y_d) without", "with",
+                          "simulated 3σ(y_c) without", "with"], rows))
         out.append("<p class=meta>Factor: the largest |1 − g S(ω_h)| over the learned harmonics on the model's "
                    "exact FRD; lifted radius: the spectral radius of the exact per-revolution map of loop state and "
-                   "table (below 1: the table converges). Predictions in % Tp from the design spectra.</p>")
+                   "table (below 1: the table converges). 3σ in % Tp: the prediction (design spectra, the learning's "
+                   "noise model) is of the sampled position y_d, the score of y_c at the fast rate.</p>")
     upd = {}
     for r in b.sim.cases:
         if r.table is not None:
@@ -122,7 +126,7 @@ def _learning(b: BenchmarkData, *, dpi: int) -> str:
                              title="RMS of the table's update per revolution")
         out.append(img(fig, "learning table", "Top: how much the table changes in each revolution (all simulated "
                        "cases; it falls as the table converges, down to the random error it keeps absorbing). "
-                       f"Bottom: case {ld.worst_case}'s table after the last revolution against the built-in RRO at "
+                       f"Bottom: case {ld.worst_case}'s table in use during the last revolution against the built-in RRO at "
                        "the learned harmonics (the table never sees the RRO: it learns from the error).", dpi=dpi))
     spectra = {f"case {ld.worst_case} without learning ({fmt(ld.three_sigma_without_pct, '.2f')} %)": ld.spectrum_without,
                f"case {ld.worst_case} with learning ({fmt(worst_r.three_sigma_pct, '.2f')} %)": b.spectra[ld.worst_case]}
