@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .._threads import one_blas_thread
 from ..analysis import h2_norm_sq
 from ..controller import Controller
 from ..errors import ValidationError
@@ -102,7 +103,8 @@ def design_learning(controller: Controller, *, rho_max: float = DEFAULT_RHO_MAX,
     0: the plain average)."""
     for c in resolve_cases(cases):
         for vcm_only in (False, True):
-            rad = float(np.max(np.abs(np.linalg.eigvals(slow_closed_loop(controller, c, vcm_only=vcm_only).A))))
+            with one_blas_thread():
+                rad = float(np.max(np.abs(np.linalg.eigvals(slow_closed_loop(controller, c, vcm_only=vcm_only).A))))
             if rad >= 1.0:
                 raise ValidationError(
                     f"the feedback loop is unstable ({'VCM only' if vcm_only else 'DSA'}, case {c.number}, pole "
@@ -142,7 +144,8 @@ def learning_checks(controller: Controller) -> list[Check]:
         names = (f"RRO learning converges {label} (per harmonic, exact FRD, 9 cases)",
                  f"RRO learning converges {label} (lifted state-space map, 9 cases)")
         loops = [slow_closed_loop(controller, c, vcm_only=vcm_only) for c in P.CASES]
-        poles = [float(np.max(np.abs(np.linalg.eigvals(lp.A)))) for lp in loops]
+        with one_blas_thread():
+            poles = [float(np.max(np.abs(np.linalg.eigvals(lp.A)))) for lp in loops]
         if max(poles) >= 1.0:
             w = int(np.argmax(poles))
             why = (f"the feedback loop itself is unstable (case {w + 1}, pole radius {poles[w]:.6f}): "

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._threads import one_blas_thread
 from ..errors import ValidationError
 
 FORMAT_KEY = "rro_learning"
@@ -171,12 +172,13 @@ class LiftedLoop:
         < 1 exactly when the table converges in this loop (no quasi-static approximation)."""
         Q = harmonic_basis(law)
         if Q.shape[1] == 0:
-            return 0.0
-        F = learning_matrix(law)
-        QF = Q.T @ F
-        top = np.hstack([self.Phi, -self.Gamma @ Q])
-        bot = np.hstack([-QF @ self.O, np.eye(Q.shape[1]) - QF @ self.M @ Q])
-        return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bot])))))
+            return float(np.max(np.abs(np.linalg.eigvals(self.Phi)), initial=0.0))
+        with one_blas_thread():
+            F = learning_matrix(law)
+            QF = Q.T @ F
+            top = np.hstack([self.Phi, -self.Gamma @ Q])
+            bot = np.hstack([-QF @ self.O, np.eye(Q.shape[1]) - QF @ self.M @ Q])
+            return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bot])))))
 
 
 def run_table(lifted: LiftedLoop, law: LearningLaw, r: np.ndarray) -> np.ndarray:
