@@ -80,3 +80,47 @@ def test_bad_periodic_requests():
     assert parse_harmonics("1-3,7") == [1, 2, 3, 7]
     with pytest.raises(ValidationError, match="range"):
         parse_harmonics("3-1")
+
+
+SPEC_TOML = """
+[design]
+order = 6
+iterations = 1
+poles_at_one = 0
+margin = 0.01
+
+[[hinf]]
+name = "|S| <= 6 dB"
+map = "S"
+bound_db = 6
+
+[spectra.d]
+tf = { num = [1.0], den = [0.005, 1.0] }
+
+[[objective]]
+map = "S"
+spectrum = "d"
+"""
+
+
+def test_cli_periodic_writes_the_table_and_says_unverified(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from frdsynth.cli import main
+
+    files = P.write_units(tmp_path / "u", KIND, P.grid("lin", 1000), noise=0.0)  # 5 Hz steps
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC_TOML)
+    args = ["design", *[a for f in files for a in ("--frd", str(f))], "--spec", str(spec), "--ts", str(P.TS),
+            "--out", str(tmp_path / "out"), "--no-report", "--periodic", str(PERIOD), "--harmonics", "1-10"]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 3, res.output  # the feedback verified, the learning cannot be
+    assert "check: UNVERIFIED periodic learning converges" in res.output
+    ctrl = json.loads((tmp_path / "out" / "controller.unverified.json").read_text())
+    assert ctrl["rro_learning"]["period"] == PERIOD and ctrl["rro_learning"]["harmonics"] == list(range(1, 11))
+    rec = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert rec["status"] == "unverified" and rec["extensions"]["periodic"]["law"]["period"] == PERIOD
+    bad = CliRunner().invoke(main, args[:-4] + ["--harmonics", "1-3"])
+    assert bad.exit_code == 2 and "--harmonics needs --periodic" in bad.output
