@@ -1,7 +1,7 @@
 """The benchmark fleet at scale, measured on this machine, and a paper estimate for larger fleets.
 
     python benchmarks/bench_fleet.py [--drives 200] [--seed 1] [--clusters 1,2,4,8] [--scale-drives 24]
-                                     [--out /tmp/bench_fleet] [--skip-fleet] [--paper bench_fleet.json]
+                                     [--out /tmp/bench_fleet] [--parts 1,2,3] [--keep]
 
 1. Per-task cost and memory: one per-drive design (fleet preset), one 9-member cluster design, one score,
    each in a fresh process (wall time, peak resident memory; the import alone for reference), and the
@@ -99,10 +99,11 @@ def throughput(n: int, workers: int, out: Path, seed: int) -> dict:
             "wall_s": wall, "drives_per_min": 60 * n / run.stats.elapsed_s}
 
 
-def fleet(n: int, clusters: tuple[int, ...], out: Path, seed: int) -> dict:
+def fleet(n: int, clusters: tuple[int, ...], out: Path, seed: int, *, keep: bool) -> dict:
     from frdsynth.fleet.hdd_fleet import hdd_fleet
 
-    shutil.rmtree(out, ignore_errors=True)
+    if not keep:
+        shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
     run = hdd_fleet(out, drives=n, seed=seed, clusters=clusters, per_drive=True, workers=2, quiet=False,
                     say=print)
@@ -153,17 +154,32 @@ def main() -> None:
     ap.add_argument("--clusters", default="1,2,4,8")
     ap.add_argument("--scale-drives", type=int, default=24)
     ap.add_argument("--out", default="/tmp/bench_fleet")
-    ap.add_argument("--skip-fleet", action="store_true", help="Parts 1, 2 and 4 only.")
-    ap.add_argument("--paper", metavar="JSON", help="Only part 4, from an earlier run's bench_fleet.json.")
+    ap.add_argument("--parts", default="1,2,3", help="Which of parts 1-3 to run (4 runs from what is known).")
+    ap.add_argument("--keep", action="store_true",
+                    help="Part 3 resumes in its directory (finished tasks of the same inputs are reused).")
     a = ap.parse_args()
     clusters = tuple(int(k) for k in a.clusters.split(","))
-    if a.paper:
-        r = json.loads(Path(a.paper).read_text())
-        for line in paper(r["tasks"], r["scheduler"], r["throughput"][0], len(clusters) + 1):
-            print(line)
-        return
+    parts = {int(x) for x in a.parts.split(",") if x}
     root = Path(a.out)
-    results: dict = {}
+    root.mkdir(parents=True, exist_ok=True)
+    saved = root / "bench_fleet.json"
+    # the parts not run now keep their figures of an earlier run
+    results: dict = json.loads(saved.read_text()) if saved.exists() else {}
+    if 1 in parts:
+        part1(results)
+    if 2 in parts:
+        part2(results, a.scale_drives, root, a.seed)
+    if 3 in parts:
+        part3(results, a.drives, a.clusters, clusters, root, a.seed, keep=a.keep)
+    saved.write_text(json.dumps(results, indent=1, default=str) + "\n")
+    if {"tasks", "scheduler", "throughput"} <= set(results):
+        print("4. on paper", flush=True)
+        for line in paper(results["tasks"], results["scheduler"], results["throughput"][0], len(clusters) + 1):
+            print("  " + line)
+    print(f"wrote {saved}")
+
+
+def part1(results: dict) -> None:
     print("1. per-task cost and memory (fresh processes)", flush=True)
     results["tasks"] = task_costs()
     for k, v in results["tasks"].items():
@@ -174,30 +190,32 @@ def main() -> None:
     s = results["scheduler"]
     print(f"  scheduler: {s['tasks']} trivial tasks in {s['wall_s']:.1f} s ({s['ms_per_task']:.2f} ms/task), "
           f"{s['kb_per_task']:.1f} KB/task held", flush=True)
-    print(f"2. throughput, per-drive strategy on {a.scale_drives} drives", flush=True)
-    results["throughput"] = [throughput(a.scale_drives, w, root / f"scale-{w}", a.seed + 100) for w in (1, 2)]
+
+
+def part2(results: dict, n: int, root: Path, seed: int) -> None:
+    print(f"2. throughput, per-drive strategy on {n} drives", flush=True)
+    results["throughput"] = [throughput(n, w, root / f"scale-{w}", seed + 100) for w in (1, 2)]
     for t in results["throughput"]:
         print(f"  {t['workers']} worker(s): {t['task_phase_s']:.1f} s for {t['tasks']} tasks, "
               f"{t['drives_per_min']:.1f} drives/min", flush=True)
     ratio = results["throughput"][1]["drives_per_min"] / results["throughput"][0]["drives_per_min"]
     results["throughput_ratio"] = ratio
     print(f"  ratio 2/1 workers: {ratio:.2f}", flush=True)
-    if not a.skip_fleet:
-        print(f"3. the fleet: {a.drives} drives, clusters {a.clusters} and per-drive, 2 workers", flush=True)
-        results["fleet"] = fleet(a.drives, clusters, root / "fleet", a.seed)
-        f = results["fleet"]
-        print(f"  wall {f['wall_s']:.0f} s, {f['drives_per_min']:.1f} drives/min ({f['tasks']} tasks)", flush=True)
-        print("  | strategy | designs | mean 3σ | p95 3σ | worst 3σ | all stable | design time [s] |")
-        for st in f["summary"]["strategies"]:
-            print(f"  | {st['name']} | {st['designs']} | {st['mean_three_sigma_pct']:.2f} | "
-                  f"{st['p95_three_sigma_pct']:.2f} | "
-                  f"{'—' if st['worst_three_sigma_pct'] is None else format(st['worst_three_sigma_pct'], '.2f')} | "
-                  f"{'yes' if st['all_stable'] else 'NO'} | {st['design_time_s']:.0f} |")
-    print("4. on paper", flush=True)
-    for line in paper(results["tasks"], results["scheduler"], results["throughput"][0], len(clusters) + 1):
-        print("  " + line)
-    (root / "bench_fleet.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
-    print(f"wrote {root / 'bench_fleet.json'}")
+
+
+def _f(x) -> str:
+    return "—" if x is None else f"{x:.2f}"
+
+
+def part3(results: dict, n: int, text: str, clusters: tuple[int, ...], root: Path, seed: int, *, keep: bool) -> None:
+    print(f"3. the fleet: {n} drives, clusters {text} and per-drive, 2 workers", flush=True)
+    results["fleet"] = f = fleet(n, clusters, root / "fleet", seed, keep=keep)
+    print(f"  wall {f['wall_s']:.0f} s, {f['drives_per_min']:.1f} drives/min ({f['tasks']} tasks run)", flush=True)
+    print("  | strategy | designs | mean 3σ | p95 3σ | worst 3σ | all stable | design time [s] |")
+    for st in f["summary"]["strategies"]:
+        print(f"  | {st['name']} | {st['designs']} | {_f(st['mean_three_sigma_pct'])} | "
+              f"{_f(st['p95_three_sigma_pct'])} | {_f(st['worst_three_sigma_pct'])} | "
+              f"{'yes' if st['all_stable'] else 'NO'} | {st['design_time_s']:.0f} |")
 
 
 if __name__ == "__main__":

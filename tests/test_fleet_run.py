@@ -74,8 +74,9 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     client, _ = dask
     out = tmp_path / "fleet"
     lines: list[str] = []
+    # max_members 2: the clusters' controllers are designed on 2 drives and verified on all
     run = hdd_fleet(out, drives=4, seed=3, clusters=(1, 2), per_drive=True, preset=TINY, client=client,
-                    quiet=True, say=lines.append)
+                    quiet=True, say=lines.append, max_members=2)
     n_tasks = (1 + 2 + 4) + 3 * 4
     assert run.stats.ran == n_tasks and run.stats.skipped == 0
     # the drives, exactly as generated
@@ -99,10 +100,16 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
         assert c.endswith("/controller.json") and (out / c).is_file()
         rec = json.loads((out / c).parent.joinpath("metrics.json").read_text())
         assert rec["status"] == "verified" and rec["extensions"]["fleet"]["members"]
-    # the clusters-1 design is verified on every drive, by eigenvalues
+    # the clusters-1 design is verified on every drive: eigenvalues of all 4, H-infinity bounds on those
+    # it was not designed on (after growing its design members while one of them failed)
     rec = json.loads((out / "designs/clusters-1/0/metrics.json").read_text())
     eig = [c for c in rec["verification"]["checks"] if c["evidence"].get("evidence") == "state-space model"]
     assert len(eig) == 2 and all(len(c["evidence"]["pole_radius"]) == 4 for c in eig)
+    ext = rec["extensions"]["fleet"]
+    assert len(ext["members"]) == 4 and set(ext["design_members"]) <= set(ext["members"])
+    assert len(ext["design_members"]) == 2 + len(ext["added_members"]) and ext["design_rounds"] >= 1
+    others = [c for c in rec["verification"]["checks"] if "other" in c["name"]]
+    assert bool(others) == (len(ext["design_members"]) < 4)
     # summary.json: exact keys
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS and summary["drives"] == 4
@@ -124,14 +131,14 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     before = (out / "results.csv").read_text()
     lines.clear()
     again = hdd_fleet(out, drives=4, seed=3, clusters=(1, 2), per_drive=True, preset=TINY, client=client,
-                      quiet=True, say=lines.append)
+                      quiet=True, say=lines.append, max_members=2)
     assert again.stats.ran == 0 and again.stats.skipped == n_tasks
     assert f"note: resumed: skipped {n_tasks} of {n_tasks} tasks finished earlier, ran 0" in lines
     assert (out / "results.csv").read_text() == before
     # other settings in the same directory: the old outputs are set aside, unchanged tasks reused
     lines.clear()
     third = hdd_fleet(out, drives=4, seed=3, clusters=(2,), per_drive=False, preset=TINY, client=client,
-                      quiet=True, say=lines.append, report=False)
+                      quiet=True, say=lines.append, report=False, max_members=2)
     assert third.stats.ran == 0 and third.stats.skipped == 2 + 4
     assert (out / "report.html.stale").exists() and not (out / "report.html").exists()
     assert len(csv_rows(out / "results.csv")) == 1 + 4

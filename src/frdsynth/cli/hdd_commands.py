@@ -148,6 +148,10 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
     GM: the phase crossing closest to 0 dB, PM: the gain crossing of smallest |PM| (python-control's
     ``stability_margins``), each with its frequency; disk: the balanced disk margin alpha and the
     gain (±dB) and phase (±deg) variations it allows. No prediction for an unstable DSA loop.
+
+    A controller with an ``rro_learning`` table: the RRO term of the prediction is the learning's, and
+    its convergence is checked (per harmonic on the FRD, and the exact per-revolution map, both actuators
+    and PZT failed); exit status 1 when a check fails.
     """
     from ..hdd import analyze
     from ..io.files import check_output_file

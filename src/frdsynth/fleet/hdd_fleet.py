@@ -19,7 +19,7 @@ from typing import Callable
 
 from ..errors import ValidationError
 from .tasks import FLEET_PRESET, HddFleetPreset, hdd_design, hdd_score
-from .workflow import FleetRun, Plan, Unit, check_dir, check_strategies, run_fleet
+from .workflow import MAX_MEMBERS, FleetRun, Plan, Unit, check_dir, check_strategies, run_fleet
 
 BAND_HZ = (100.0, 25200.0)  # the distance's band, Hz (module docstring)
 
@@ -43,9 +43,10 @@ def write_drives(out: FsPath, drives) -> int:
 
 
 def hdd_plan(*, drives: int, seed: int, clusters: tuple[int, ...], per_drive: bool,
-             preset: HddFleetPreset = FLEET_PRESET) -> tuple[list, Plan]:
+             preset: HddFleetPreset = FLEET_PRESET, max_members: int = MAX_MEMBERS) -> tuple[list, Plan]:
     """The population of ``drives`` drives of ``seed`` and the plan of its fleet run (distances on the
-    preset's design grid, strategies, task functions and settings)."""
+    preset's design grid, strategies, task functions and settings; a cluster's controller designed on at
+    most ``max_members`` of its drives, then verified on all)."""
     from ..hdd.presets import preset_grid
     from .distance import distance_matrix
     from .population import drive_frd, generate
@@ -62,7 +63,7 @@ def hdd_plan(*, drives: int, seed: int, clusters: tuple[int, ...], per_drive: bo
         design_inputs={"settings": preset.as_dict()}, score_inputs={}, unit_key="drive",
         describe={"preset": preset.as_dict(), "drives": drives, "seed": seed,
                   "distance": {"name": "largest relative response difference", "band_hz": list(BAND_HZ),
-                               "grid_points": int(omega.size)}})
+                               "grid_points": int(omega.size)}}, max_members=max_members)
     return population, plan
 
 
@@ -81,6 +82,7 @@ def hdd_fleet(
     say: Callable[[str], None] | None = None,
     client=None,
     report: bool = True,
+    max_members: int = MAX_MEMBERS,
 ) -> FleetRun:
     """Generate ``drives`` drives of population ``seed``, design per strategy, score, write ``out``.
 
@@ -91,11 +93,13 @@ def hdd_fleet(
     preset : the designs' specification, order, grid and H2 steps (:class:`.tasks.HddFleetPreset`);
         ``order`` overrides its order.
     scheduler, workers, quiet, say, client, report : as :func:`.workflow.run_fleet`.
+    max_members : design a cluster's controller on at most this many of its drives (verified on all).
     """
     say = say or (lambda _line: None)
     if order is not None:
         preset = replace(preset, order=order)
-    population, plan = hdd_plan(drives=drives, seed=seed, clusters=clusters, per_drive=per_drive, preset=preset)
+    population, plan = hdd_plan(drives=drives, seed=seed, clusters=clusters, per_drive=per_drive, preset=preset,
+                                max_members=max_members)
     out = FsPath(out)
     check_dir(out, plan)
     out.mkdir(parents=True, exist_ok=True)

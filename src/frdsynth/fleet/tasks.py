@@ -41,7 +41,7 @@ from ..verify import Check, CheckStatus, Verification, estimate_poles_at_one, ve
 CONTROLLER = "controller.json"
 UNVERIFIED = "controller.unverified.json"
 ERROR = "error.txt"
-EXTRA_ROUNDS = 3
+EXTRA_ROUNDS = 2
 ADD_PER_ROUND = 4
 _STATUS = {"passed": "verified", "failed": "failed", "unverified": "unverified"}
 
