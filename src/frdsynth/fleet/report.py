@@ -20,7 +20,7 @@ import numpy as np
 from .. import __version__
 from ..errors import ValidationError
 from ..io.files import atomic_write_text
-from ..report.markup import CSS, fmt, img, table
+from ..report.markup import CSS, fmt, img, status, table
 from . import results as R
 
 REPORT_FILE = "report.html"
@@ -181,7 +181,7 @@ def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None)
     if cl:
         pick = max(cl, key=lambda c: c["clusters"] if c["clusters"] <= 10 else 0) if any(
             c["clusters"] <= 10 for c in cl) else cl[0]
-        sections.append(("clusters", "Clusters", _clusters_html(cl, ids, dpi=dpi)))
+        sections.append(("clusters", "Clusters", _clusters_html(out, cl, ids, dpi=dpi)))
         sections.append(("embedding", "2-D embedding of the distances",
                          img(fig_embedding(xy, pick), "embedding of the units",
                              f"Classical multidimensional scaling of the distance matrix "
@@ -229,13 +229,30 @@ def _strategies_table(summary: dict, hdd: bool) -> str:
             "Design time: the sum of the strategy's design tasks (synthesis and verification).</p>")
 
 
-def _clusters_html(cl: list[dict], ids: list[str], *, dpi: int) -> str:
+def _design_of(out: FsPath, strategy: str, group: int) -> tuple[list, str]:
+    """The design members a group's controller was finally designed on and its status, from its record
+    (empty and "—" when there is none)."""
+    try:
+        rec = json.loads((out / "designs" / strategy / str(group) / "metrics.json").read_text(encoding="utf-8"))
+        return list(rec["extensions"]["fleet"]["design_members"]), str(rec["status"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return [], "—"
+
+
+def _clusters_html(out: FsPath, cl: list[dict], ids: list[str], *, dpi: int) -> str:
     parts = [img(fig_cluster_sizes(cl), "cluster sizes", "Cluster sizes of each clustering.", dpi=dpi)]
     for c in cl:
-        rows = [[fmt(g["cluster"], "d"), fmt(len(g["members"]), "d"), escape(ids[g["medoid"]]),
-                 escape(", ".join(ids[i] for i in g["design_members"]))] for g in c["groups"]]
+        rows = []
+        for g in c["groups"]:
+            final, st = _design_of(out, c["name"], g["cluster"])
+            first = [ids[i] for i in g["design_members"]]
+            added = [x for x in final if x not in first]
+            rows.append([fmt(g["cluster"], "d"), fmt(len(g["members"]), "d"), escape(ids[g["medoid"]]),
+                         escape(", ".join(first)) + (f" <b>+ {escape(', '.join(added))}</b>" if added else ""),
+                         status({"verified": "passed"}.get(st, st))])
         parts.append(f"<details{' open' if c['clusters'] <= 4 else ''}><summary>{escape(c['name'])}: "
                      f"{c['clusters']} cluster(s), k-medoids loss {fmt(c['loss'], '.4g')}</summary>"
-                     + table(["cluster", "size", "medoid", "designed on"], rows, left={2, 3}) + "</details>")
+                     + table(["cluster", "size", "medoid", "designed on", "design"], rows, left={2, 3}) + "</details>")
     return "".join(parts) + ("<p class=meta>A cluster's controller is designed on its medoid and the members "
-                             "farthest from those already chosen (at most 9), and verified on every member.</p>")
+                             "farthest from those already chosen (at most 9; in bold the members added because "
+                             "an earlier design broke a check on them), and verified on every member.</p>")
