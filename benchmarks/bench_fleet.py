@@ -133,16 +133,16 @@ def paper(costs: dict, sched: dict, one_worker: dict, n_strategies: int) -> list
             f"{tasks:,} tasks: the scheduler would hold {tasks * sched['kb_per_task'] / 2**20:,.1f} GB and spend "
             f"{tasks * sched['ms_per_task'] / 3.6e6:,.2f} h of its one thread if submitted at once; results "
             f"{tasks:,} task files (~0.5 KB each), the distance matrix {8 * n * n / 2**30:,.1f} GiB")
+    w10k, w1m = (n * (per_drive_cpu + cluster_score_cpu) / 3600 for n in (10_000, 1_000_000))
     lines += [
-        "10,000: one machine of ~80 cores, or a small Dask cluster, finishes in the hour; the scheduler holds the "
-        "whole graph easily; the store stays a shared file system (NFS); the distance matrix (0.75 GiB) and "
-        "k-medoids still fit one client.",
-        "1,000,000: ~8,000 cores for the hour, so batches (e.g. 1,000 drives per task, with the per-drive results "
-        "written as one Parquet part) to keep the scheduler at thousands, not millions, of tasks, submitted as a "
-        "moving window (distributed.as_completed with a bounded queue); the result store must move to object "
-        "storage (S3/GCS: one Parquet part per batch, tasks/ as prefixes, atomic by object PUT); the full "
-        "distance matrix (7 TiB) is out: cluster a sample (e.g. 20,000 drives, CLARA-style) and assign every "
-        "drive to its nearest medoid with fleet.distance.cross_distance in the batches.",
+        f"10,000: ~{w10k:.0f} workers (a few machines) finish in the hour; the scheduler holds the whole graph; "
+        "the store stays a shared file system (NFS); the distance matrix (0.75 GiB) and k-medoids fit one client.",
+        f"1,000,000: ~{w1m:,.0f} workers for the hour; batch the drives (e.g. 1,000 per task, each batch's rows "
+        "written as one Parquet part) so that the scheduler holds thousands, not millions, of tasks, submitted as "
+        "a moving window; the result store must move to object storage (S3/GCS: one Parquet part per batch, "
+        "atomic by object PUT); the full distance matrix (7 TiB) is out: cluster a sample (e.g. 20,000 drives, "
+        "CLARA-style) and assign every drive to its nearest medoid with fleet.distance.cross_distance in the "
+        "batches.",
     ]
     return lines
 

@@ -257,7 +257,7 @@ def test_hdd_design_option_ranges_in_one_line(tmp_path, no_work, option, value, 
     (["hdd", "nosuch"], "No such command 'nosuch' (see 'frdsynth hdd --help')"),
     (["design"], "Missing option '--frd' (see 'frdsynth design --help')"),
     (["hdd", "design", "--preset", "fast"],
-     "Invalid value for '--preset': 'fast' is not one of 'best', 'paper' (see 'frdsynth hdd design --help')"),
+     "Invalid value for '--preset': 'fast' is not one of 'best', 'paper', 'learning' (see 'frdsynth hdd design --help')"),
     (["export"], "Missing argument 'CONTROLLER' (see 'frdsynth export --help')"),
     (["analyze", "--frd", "x.csv"], "Missing option '--controller' (see 'frdsynth analyze --help')"),
 ])
@@ -301,10 +301,11 @@ def _help(*args) -> str:
 
 
 def test_hdd_design_help_agrees_with_the_presets():
-    best, paper = get_preset("best"), get_preset("paper")
+    best, paper, learning = get_preset("best"), get_preset("paper"), get_preset("learning")
     text = _help("hdd", "design")
-    assert f"best {best.order}, paper {paper.order}" in text
-    assert f"best {best.iterations}, paper {paper.iterations}" in text
+    assert f"best {best.order}, paper {paper.order}, learning {learning.order}" in text
+    assert f"best {best.iterations}, paper {paper.iterations}, learning {learning.iterations}" in text
+    assert f"best at order {learning.order}" in text
     assert not best.integrator and not paper.integrator
     assert "preset's: none" in text and "integrator)" not in text
     assert f"order {best.order}, {best.iterations} H2 steps, no integrator" in text

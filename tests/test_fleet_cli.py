@@ -131,7 +131,6 @@ def test_another_fleets_directory_is_refused(tmp_path, no_dask):
     assert not (out / "drives").exists()
 
 
-@pytest.mark.slow
 def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     out = tmp_path / "out"
     args = [sys.executable, "-m", "frdsynth.cli", "hdd", "fleet", "--drives", "4", "--seed", "1", "--clusters", "1,2",

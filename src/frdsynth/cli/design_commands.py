@@ -74,12 +74,12 @@ def _settings(verbose: bool):
                    "learning (the default with --rro-learning): best at order 44 with the PZT stroke bound "
                    "3σ ≤ 35 nm on each case.")
 @click.option("--order", type=IntAtLeast(1), default=None,
-              help="Controller order p (default: the spec file's, else the preset's: best 30, paper 12).")
+              help="Controller order p (default: the spec file's, else the preset's: best 30, paper 12, learning 44).")
 @click.option("--points", type=IntAtLeast(10), default=300, show_default=True,
               help="Equally spaced design frequencies up to 25.2 kHz (plus 20 log-spaced ones below the first).")
 @click.option("--iterations", type=IntAtLeast(0), default=None,
               help="Linearised H2 steps after the initial design (default: the spec file's, else the "
-                   "preset's: best 5, paper 2).")
+                   "preset's: best 5, paper 2, learning 5).")
 @click.option("--integrator/--no-integrator", default=None,
               help="Fixed integrator (1 - z^-1) in Y (default: the spec file's, else the preset's: none).")
 @click.option("--spec", "spec_file", default=None,

@@ -41,7 +41,7 @@ from ..verify import Check, CheckStatus, Verification, estimate_poles_at_one, ve
 CONTROLLER = "controller.json"
 UNVERIFIED = "controller.unverified.json"
 ERROR = "error.txt"
-EXTRA_ROUNDS = 2
+EXTRA_ROUNDS = 6  # a 40-drive cluster of seed 1 verified after 6 rounds (9 + 18 members); 2 were too few
 ADD_PER_ROUND = 4
 _STATUS = {"passed": "verified", "failed": "failed", "unverified": "unverified"}
 
