@@ -133,21 +133,34 @@ def test_another_fleets_directory_is_refused(tmp_path, no_dask):
 
 def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     out = tmp_path / "out"
-    args = [sys.executable, "-m", "frdsynth.cli", "hdd", "fleet", "--drives", "4", "--seed", "1", "--clusters", "1,2",
-            *TINY_CLI, "--workers", "2", "--out", str(out), "--no-report"]
+    n = 8  # 3 designs and 16 scores: the run outlasts the interrupt
+    total = 3 + 2 * n
+    args = [sys.executable, "-m", "frdsynth.cli", "hdd", "fleet", "--drives", str(n), "--seed", "1", "--clusters",
+            "1,2", *TINY_CLI, "--workers", "2", "--out", str(out), "--no-report"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None and not any((out / "tasks").rglob("*.json")):
         time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    # Ctrl-C as a person presses it: again if the first one is not acted on within a second (seen once in CI)
+    stdout = stderr = ""
+    for _ in range(20):
+        if proc.poll() is not None:
+            break
+        proc.send_signal(signal.SIGINT)
+        try:
+            stdout, stderr = proc.communicate(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            continue
+    if proc.poll() is None:
+        stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, (stdout, stderr)
     assert stderr.splitlines()[-1] == "frdsynth: interrupted"
     assert "rerun the same command to resume" in stdout
     assert not (out / "results.csv").exists() and not (out / "summary.json").exists()
     stored = [json.loads(p.read_text()) for p in (out / "tasks").rglob("*.json")]
-    assert 1 <= len(stored) < 11 and all(d["format"] == "frdsynth.fleet.task/1" for d in stored)
+    assert 1 <= len(stored) < total and all(d["format"] == "frdsynth.fleet.task/1" for d in stored)
     res = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, (res.stdout, res.stderr)
-    assert f"note: resumed: skipped {len(stored)} of 11 tasks finished earlier, ran {11 - len(stored)}" in res.stdout
-    assert len(csv_rows(out / "results.csv")) == 1 + 2 * 4
+    assert (f"note: resumed: skipped {len(stored)} of {total} tasks finished earlier, ran {total - len(stored)}"
+            in res.stdout)
+    assert len(csv_rows(out / "results.csv")) == 1 + 2 * n

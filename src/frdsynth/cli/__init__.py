@@ -117,6 +117,7 @@ class _Group(click.Group):
             click.echo(f"frdsynth: error: {exc}", err=True)
             sys.exit(1)
         except KeyboardInterrupt:
+            _ignore_more_interrupts()
             click.echo("frdsynth: interrupted", err=True)
             sys.exit(130)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException, SystemExit):
@@ -127,6 +128,15 @@ class _Group(click.Group):
             click.echo(f"frdsynth: internal error: {type(exc).__name__}: {exc} "
                        "(set FRDSYNTH_DEBUG=1 for the traceback)", err=True)
             sys.exit(1)
+
+
+def _ignore_more_interrupts() -> None:
+    """After the first Ctrl-C, further ones would only interrupt the clean-up: ignore them."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

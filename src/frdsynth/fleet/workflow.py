@@ -256,6 +256,7 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     # nothing left to do: no cluster to start
     cluster = None if client is not None or len(done) == len(tasks) else Cluster(scheduler=scheduler, workers=workers)
     address = scheduler or "local"
+    previous = None  # the SIGINT handler while the clean-up after a Ctrl-C runs
     try:
         if cluster is not None:
             client = cluster.__enter__().client
@@ -264,11 +265,20 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
             address = client.scheduler.address
         stats = run(client, out, tasks, done=done, quiet=quiet)
     except KeyboardInterrupt:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():  # a second Ctrl-C must not cut the clean-up short
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
         say(f"note: interrupted; the finished tasks are stored in {out / 'tasks'}: rerun the same command to resume")
         raise
     finally:
         if cluster is not None:
             cluster.__exit__(None, None, None)
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, previous)
     if stats.skipped:
         say(f"note: resumed: skipped {stats.skipped} of {len(tasks)} tasks finished earlier, ran {stats.ran}")
     rows = []
