@@ -137,11 +137,14 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     total = 3 + 2 * n
     args = [sys.executable, "-m", "frdsynth.cli", "hdd", "fleet", "--drives", str(n), "--seed", "1", "--clusters",
             "1,2", *TINY_CLI, "--workers", "2", "--out", str(out), "--no-report"]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a shell that starts the tests in the background (no job control) makes SIGINT ignored, and the ignored
+    # disposition is inherited: give the child Ctrl-C back, as a terminal would
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None and not any((out / "tasks").rglob("*.json")):
         time.sleep(0.1)
-    # Ctrl-C as a person presses it: again if the first one is not acted on within a second (seen once in CI)
+    # Ctrl-C as a person presses it: again if the first one is not acted on within a second
     stdout = stderr = ""
     for _ in range(20):
         if proc.poll() is not None:
