@@ -20,25 +20,7 @@ TINY_CLI = ["--order", "6", "--points", "40", "--iterations", "1"]
 # five stage units (gain, flexible mode Hz) around _plants.UNITS
 STAGE_UNITS = ((4.0e6, 2300.0), (4.2e6, 2150.0), (3.9e6, 2350.0), (4.1e6, 2250.0), (4.3e6, 2100.0))
 # the rigid-body stage of _plants, its flexible mode resolved (a linear grid: steps of 3.3 Hz at 2.3 kHz)
-STAGE_SPEC = """
-[design]
-order = 6
-iterations = 1
-poles_at_one = {poles}
-margin = 0.01
-
-[[hinf]]
-name = "|S| <= 6 dB"
-map = "S"
-bound_db = 6
-
-[spectra.d]
-tf = {{ num = [1.0], den = [0.005, 1.0] }}
-
-[[objective]]
-map = "S"
-spectrum = "d"
-"""
+STAGE_SPEC = P.STAGE_SPEC
 
 
 @contextlib.contextmanager

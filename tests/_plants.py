@@ -97,3 +97,25 @@ def true_peak_db(kind: int, controller, n: int = 40000) -> float:
     f = np.linspace(1.0, NYQUIST_HZ, n)
     K = controller.freq_response(2 * np.pi * f)[0]
     return max(float(np.max(20 * np.log10(np.abs(1 / (1 + response(kind, u, f) * K))))) for u in range(len(UNITS)))
+
+
+# a small design of these stages: order 6, |S| <= 6 dB, one H2 step (``.format(poles=...)``)
+STAGE_SPEC = """
+[design]
+order = 6
+iterations = 1
+poles_at_one = {poles}
+margin = 0.01
+
+[[hinf]]
+name = "|S| <= 6 dB"
+map = "S"
+bound_db = 6
+
+[spectra.d]
+tf = {{ num = [1.0], den = [0.005, 1.0] }}
+
+[[objective]]
+map = "S"
+spectrum = "d"
+"""

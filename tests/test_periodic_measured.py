@@ -82,25 +82,6 @@ def test_bad_periodic_requests():
         parse_harmonics("3-1")
 
 
-SPEC_TOML = """
-[design]
-order = 6
-iterations = 1
-poles_at_one = 0
-margin = 0.01
-
-[[hinf]]
-name = "|S| <= 6 dB"
-map = "S"
-bound_db = 6
-
-[spectra.d]
-tf = { num = [1.0], den = [0.005, 1.0] }
-
-[[objective]]
-map = "S"
-spectrum = "d"
-"""
 
 
 def test_cli_periodic_writes_the_table_and_says_unverified(tmp_path):
@@ -112,7 +93,7 @@ def test_cli_periodic_writes_the_table_and_says_unverified(tmp_path):
 
     files = P.write_units(tmp_path / "u", KIND, P.grid("lin", 1000), noise=0.0)  # 5 Hz steps
     spec = tmp_path / "spec.toml"
-    spec.write_text(SPEC_TOML)
+    spec.write_text(P.STAGE_SPEC.format(poles=0))
     args = ["design", *[a for f in files for a in ("--frd", str(f))], "--spec", str(spec), "--ts", str(P.TS),
             "--out", str(tmp_path / "out"), "--no-report", "--periodic", str(PERIOD), "--harmonics", "1-10"]
     res = CliRunner().invoke(main, args)

@@ -153,6 +153,25 @@ class Design:
     def controller(self) -> Controller:
         return self.synthesis.controller
 
+    def amended(self, controller: Controller, checks, *, extension: tuple[str, dict] | None = None) -> "Design":
+        """This design with ``controller`` in its place (e.g. the same feedback with a learning table), the
+        ``checks`` added to its verification and the record's status, and ``extension`` = (name, block)
+        added to the record's extensions."""
+        from dataclasses import replace
+
+        ver = Verification(self.verification.checks + tuple(checks))
+        ext = dict(self.record.extensions or {})
+        if extension is not None:
+            ext[extension[0]] = extension[1]
+        record = replace(self.record, status=record_status(ver), verification=ver.as_dict(), extensions=ext)
+        return replace(self, synthesis=replace(self.synthesis, controller=controller), verification=ver,
+                       record=record)
+
+
+def record_status(ver: Verification) -> str:
+    """The design record's ``status`` of a verification: verified, failed or unverified."""
+    return {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
+
 
 def default_design_points(n_measured: int) -> int:
     """The default design grid of measured data: a quarter of the points (at least 10, at most all), which
@@ -264,7 +283,7 @@ def design(
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
     }
     record = DesignRecord(
-        status={"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value],
+        status=record_status(ver),
         source=source.as_dict(data_file=None if source.is_model else DATA_FILE),
         settings=settings_d, spec=spec_summary(spec), hinf_bounds=bounds_json(spec, frd.freq_hz[0], frd.freq_hz[-1]),
         poles_at_one=poles.as_dict(), plants=plants, iterations=iterations_json(res),

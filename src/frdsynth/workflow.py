@@ -63,14 +63,7 @@ def with_periodic_learning(d: Design, period: int, *, harmonics=None, rho: float
     from dataclasses import replace
 
     from .periodic.measured import design_periodic
-    from .verify import Verification
 
     pl = design_periodic(d.source.frd, d.controller, d.synthesis.spec, period, harmonics=harmonics, rho=rho,
                          rho_max=rho_max)
-    ver = Verification(d.verification.checks + (pl.check,))
-    status = {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
-    ext = dict(d.record.extensions or {})
-    ext["periodic"] = pl.extension
-    record = replace(d.record, status=status, verification=ver.as_dict(), extensions=ext)
-    ctrl = replace(d.controller, rro_learning=pl.law)
-    return replace(d, synthesis=replace(d.synthesis, controller=ctrl), verification=ver, record=record)
+    return d.amended(replace(d.controller, rro_learning=pl.law), [pl.check], extension=("periodic", pl.extension))

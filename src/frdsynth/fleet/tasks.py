@@ -35,7 +35,7 @@ from ..io.controller_json import load_controller, save_controller
 from ..io.files import atomic_write_text
 from ..io.jsonutil import write_json
 from ..parametrization import INTEGRATOR, Parametrization
-from ..pipeline import PlantSource, design
+from ..pipeline import PlantSource, design, record_status
 from ..verify import Check, CheckStatus, Verification, estimate_poles_at_one, verify_design
 
 CONTROLLER = "controller.json"
@@ -43,7 +43,6 @@ UNVERIFIED = "controller.unverified.json"
 ERROR = "error.txt"
 EXTRA_ROUNDS = 6  # a 40-drive cluster of seed 1 verified after 6 rounds (9 + 18 members); 2 were too few
 ADD_PER_ROUND = 4
-_STATUS = {"passed": "verified", "failed": "failed", "unverified": "unverified"}
 
 
 @dataclass(frozen=True)
@@ -89,7 +88,7 @@ def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: 
     out_rel = inputs["out"]
     out = FsPath(root) / out_rel
     name = CONTROLLER if ver.passed else UNVERIFIED
-    status = _STATUS[ver.status.value]
+    status = record_status(ver)
     record = replace(d.record, status=status, verification=ver.as_dict(),
                      extensions={**d.record.extensions, "fleet": fleet})
     out.mkdir(parents=True, exist_ok=True)
@@ -178,7 +177,7 @@ def pole_radius(controller, drive, *, vcm_only: bool) -> float:
     """Largest closed-loop eigenvalue radius of the slow-rate loop of ``controller`` with ``drive``."""
     from ..hdd.stability import slow_closed_loop
 
-    return float(np.max(np.abs(np.linalg.eigvals(slow_closed_loop(controller, drive, vcm_only=vcm_only).A))))
+    return slow_closed_loop(controller, drive, vcm_only=vcm_only).pole_radius()
 
 
 def eigenvalue_checks(controller, drives) -> list[Check]:

@@ -30,7 +30,7 @@ from .lifting import CHANNELS, benchmark_frd
 from .presets import Preset, get_preset, preset_grid
 from .rro_learning import DEFAULT_RHO_MAX, LearningDesign, design_learning, learning_checks
 from .simulate import SimResult, result_to_json, simulate
-from .stability import closed_loop_poles
+from .stability import pole_radius
 
 
 @dataclass(frozen=True)
@@ -74,8 +74,7 @@ def oracle(omega: np.ndarray):
 
 def pole_radii(controller: Controller) -> tuple[list[float], list[float]]:
     """Largest closed-loop pole radius of the slow-rate loop per case, DSA and VCM only."""
-    return tuple([float(np.max(np.abs(closed_loop_poles(controller, c, vcm_only=v)))) for c in P.CASES]
-                 for v in (False, True))
+    return tuple([pole_radius(controller, c, vcm_only=v) for c in P.CASES] for v in (False, True))
 
 
 def state_space_checks(controller: Controller) -> list[Check]:
@@ -188,10 +187,7 @@ def design(
 def _with_learning(d: Design, learning: LearningDesign) -> Design:
     """The design with the learning law in its controller and the convergence checks in its verification."""
     ctrl = learning.controller(d.controller)
-    ver = Verification(d.verification.checks + tuple(learning_checks(ctrl)))
-    status = {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
-    record = replace(d.record, status=status, verification=ver.as_dict())
-    return replace(d, synthesis=replace(d.synthesis, controller=ctrl), verification=ver, record=record)
+    return d.amended(ctrl, learning_checks(ctrl))
 
 
 def _predicted(controller: Controller) -> list:

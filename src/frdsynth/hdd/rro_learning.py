@@ -23,8 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .._threads import one_blas_thread
-from ..analysis import h2_norm_sq
+from ..analysis import closed_loop, h2_norm_sq
 from ..controller import Controller
 from ..errors import ValidationError
 from ..periodic.gains import HarmonicChoice, convergence_factors, design_gains, predicted_power
@@ -65,12 +64,7 @@ def sensitivities(controller: Controller, omega, cases=None) -> tuple[np.ndarray
     """(S_dsa, S_vcm) (cases, N) of ``controller`` on the benchmark's exact FRD at ``omega`` (rad/s)."""
     controller_ss(controller)  # checks Ts and channels
     frd = benchmark_frd(omega, cases)
-    K = controller.freq_response(omega)
-    names = controller.channel_names
-    iv, ip = (names.index("vcm"), names.index("pzt")) if set(names) == {"vcm", "pzt"} else (0, 1)
-    Lv = frd.response[:, 0] * K[iv]
-    Lp = frd.response[:, 1] * K[ip]
-    return 1 / (1 + Lv + Lp), 1 / (1 + Lv)
+    return closed_loop(frd, controller).S, closed_loop(frd, controller, channels=("vcm",)).S
 
 
 def noise_coefficient_variance(S_dsa, omega, cases=None) -> np.ndarray:
@@ -103,8 +97,7 @@ def design_learning(controller: Controller, *, rho_max: float = DEFAULT_RHO_MAX,
     0: the plain average)."""
     for c in resolve_cases(cases):
         for vcm_only in (False, True):
-            with one_blas_thread():
-                rad = float(np.max(np.abs(np.linalg.eigvals(slow_closed_loop(controller, c, vcm_only=vcm_only).A))))
+            rad = slow_closed_loop(controller, c, vcm_only=vcm_only).pole_radius()
             if rad >= 1.0:
                 raise ValidationError(
                     f"the feedback loop is unstable ({'VCM only' if vcm_only else 'DSA'}, case {c.number}, pole "
@@ -144,8 +137,7 @@ def learning_checks(controller: Controller) -> list[Check]:
         names = (f"RRO learning converges {label} (per harmonic, exact FRD, 9 cases)",
                  f"RRO learning converges {label} (lifted state-space map, 9 cases)")
         loops = [slow_closed_loop(controller, c, vcm_only=vcm_only) for c in P.CASES]
-        with one_blas_thread():
-            poles = [float(np.max(np.abs(np.linalg.eigvals(lp.A)))) for lp in loops]
+        poles = [lp.pole_radius() for lp in loops]
         if max(poles) >= 1.0:
             w = int(np.argmax(poles))
             why = (f"the feedback loop itself is unstable (case {w + 1}, pole radius {poles[w]:.6f}): "

@@ -15,7 +15,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from .._threads import one_blas_thread
 from ..controller import Controller
 from ..errors import UnstableError, ValidationError
 from ..periodic.law import LiftedLoop, run_table
@@ -138,8 +137,7 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
     loops = []
     for c in cs:
         loop = slow_closed_loop(controller, c)
-        with one_blas_thread():
-            rad = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+        rad = loop.pole_radius()
         if not rad < 1.0:
             raise UnstableError(
                 f"the closed loop of {c.name} is unstable (largest pole radius {rad:.6g})"

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._threads import one_blas_thread
 from ..controller import Controller
 from ..errors import ValidationError
 from . import params as P
@@ -33,6 +34,11 @@ class SlowClosedLoop:
     D_ycp: np.ndarray
     C_u: np.ndarray
     D_u: np.ndarray
+
+    def pole_radius(self) -> float:
+        """The largest closed-loop eigenvalue radius (one BLAS thread: a small dense problem)."""
+        with one_blas_thread():
+            return float(np.max(np.abs(np.linalg.eigvals(self.A))))
 
 
 def controller_ss(controller: Controller):
@@ -100,6 +106,12 @@ def closed_loop_poles(controller: Controller, case, *, vcm_only: bool = False) -
     return np.linalg.eigvals(slow_closed_loop(controller, c, vcm_only=vcm_only).A)
 
 
+def pole_radius(controller: Controller, case, *, vcm_only: bool = False) -> float:
+    """Largest closed-loop eigenvalue radius of the slow-rate loop of ``controller`` with ``case``."""
+    (c,) = resolve_cases([case])
+    return slow_closed_loop(controller, c, vcm_only=vcm_only).pole_radius()
+
+
 def is_stable(controller: Controller, case, *, vcm_only: bool = False) -> bool:
     """True when every closed-loop eigenvalue lies strictly inside the unit circle."""
-    return bool(np.max(np.abs(closed_loop_poles(controller, case, vcm_only=vcm_only))) < 1.0)
+    return pole_radius(controller, case, vcm_only=vcm_only) < 1.0

@@ -22,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..analysis import closed_loop
 from ..errors import ValidationError
+from ..frd import FRD
 from ..verify.checks import Check, CheckStatus
 from .gains import convergence_factors, least_gain, rho_min
 from .law import LearningLaw
@@ -96,17 +98,11 @@ def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: 
         raise ValidationError(f"no harmonic of a {period}-sample period ({1 / (period * frd.Ts):.4g} Hz) lies in the "
                               "measured band")
     G, on = _response_at(frd, omega_h)
-    K = controller.freq_response(omega_h)
-    names = list(frd.channel_names)
-    subsets = {tuple(range(len(names)))}
-    for c in spec.hinf:
-        if c.actuators:
-            subsets.add(tuple(sorted(names.index(a) for a in c.actuators)))
-    S = []
-    for A in sorted(subsets):
-        L = sum(G[:, j] * K[j][None, :] for j in A)
-        S.append(1 / (1 + L))
-    S = np.vstack(S)  # (plants x subsets, H)
+    at_h = FRD(omega_h, G, frd.Ts, frd.plant_names, frd.channel_names)
+    # every plant with all actuators and with each actuator subset the spec names (in the data's channel order)
+    subsets = {tuple(frd.channel_names)} | {tuple(n for n in frd.channel_names if n in c.actuators)
+                                            for c in spec.hinf if c.actuators}
+    S = np.vstack([closed_loop(at_h, controller, channels=A).S for A in sorted(subsets)])  # (plants x subsets, H)
     chosen, gains, rows = [], [], []
     for i, h in enumerate(cand):
         _, rmin = rho_min(S[:, i])
