@@ -81,7 +81,7 @@ def test_designed_learning_verifies_and_improves_the_score(paper_ctrl):
     assert ld.law.harmonics.size > 100
     learned = ld.controller(paper_ctrl)
     checks = learning_checks(learned)
-    assert len(checks) == 4 and all(c.passed for c in checks), [c.detail for c in checks]
+    assert len(checks) == 2 and all(c.passed for c in checks), [c.detail for c in checks]
     radii = [c.evidence["radius"] for c in checks if "radius" in c.evidence]
     assert max(max(r) for r in radii) < 1
     before = simulate(paper_ctrl, cases=[7]).cases[0].three_sigma_pct
@@ -95,8 +95,8 @@ def test_learning_needs_a_loop_stable_in_both_modes(ctrl):
         design_learning(ctrl)
     law = _law_dsa(ctrl, np.arange(150, 160))
     checks = learning_checks(replace(ctrl, rro_learning=law))
-    assert [c.passed for c in checks] == [True, True, False, False]
-    assert "unstable" in checks[2].detail and "unstable" in checks[3].detail
+    assert [c.passed for c in checks] == [True, False]
+    assert "unstable" in checks[1].detail
 
 
 def _law_dsa(ctrl, h):
@@ -105,11 +105,11 @@ def _law_dsa(ctrl, h):
 
 
 def test_a_diverging_law_is_caught(ctrl):
-    # the opposite sign of a good gain makes |1 - g S| > 1: both DSA checks must fail
+    # the opposite sign of a good gain makes |1 - g S| > 1: the DSA check must fail
     good = _law_dsa(ctrl, np.arange(150, 160))
     bad = replace(ctrl, rro_learning=LearningLaw(P.SECTORS, good.harmonics, -good.gain))
     checks = learning_checks(bad)
-    assert not checks[0].passed and not checks[1].passed
+    assert not checks[0].passed and max(checks[0].evidence["max_factor_per_case"]) > 1
     # and the simulator refuses to score a diverging table
     with pytest.raises(UnstableError, match="diverges"):
         simulate(bad, cases=[1])

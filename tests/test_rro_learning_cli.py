@@ -66,9 +66,9 @@ def test_simulate_and_analyze_read_the_learning(learned, tmp_path):
     an = CliRunner().invoke(main, ["hdd", "analyze", "--controller", ctrl, "--cases", "7", "--json",
                                    str(tmp_path / "an.json")])
     assert an.exit_code == 0, an.output
-    assert an.output.count("check: pass") == 4
+    assert an.output.count("check: pass") == 2
     d = json.loads((tmp_path / "an.json").read_text())
-    assert len(d["rro_learning"]["checks"]) == 4
+    assert len(d["rro_learning"]["checks"]) == 2
 
 
 def test_rho_max_needs_learning(tmp_path):

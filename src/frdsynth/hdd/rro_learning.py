@@ -11,9 +11,9 @@ head position y_d. Gains: :func:`frdsynth.periodic.gains.design_gains` with
 * the RRO's design spectrum (flat, 0.05 nm per harmonic: |d_h|^2 = (0.025 nm)^2);
 * the scored revolutions 12 .. 131 (0.1 s to 1.1 s).
 
-Verification: the per-harmonic factor on the model's exact FRD at the harmonic frequencies, and the exact
-per-revolution map of (loop state, table) of each case's lifted state-space model (spectral radius < 1),
-both actuators and PZT failed. Prediction (:func:`rro_variance`, used by :func:`frdsynth.hdd.analyze`):
+Verification: the exact per-revolution map of (loop state, table) of each case's lifted state-space model
+(spectral radius < 1), both actuators and PZT failed; the per-harmonic factor on the model's FRD (the
+design's own quasi-static model on its own points) is reported beside it, not counted as evidence. Prediction (:func:`rro_variance`, used by :func:`frdsynth.hdd.analyze`):
 the RRO's share of the sampled head position's variance, without and with learning.
 """
 
@@ -124,9 +124,10 @@ def lifted_radius(controller: Controller, case, *, vcm_only: bool = False) -> fl
 
 
 def learning_checks(controller: Controller) -> list[Check]:
-    """Convergence of the controller's learning law on every case, both actuators and PZT failed:
-    the per-harmonic factor max |1 - g S| on the model's exact FRD at the learned harmonics, and the
-    spectral radius of the exact lifted per-revolution map."""
+    """Convergence of the controller's learning law on every case, both actuators and PZT failed: the
+    spectral radius of the exact lifted per-revolution map (one check per mode), with the per-harmonic
+    factor max |1 - g S| on the model's FRD beside it (the design's quasi-static model, evaluated on the
+    points the gains were chosen on: information, not evidence)."""
     law = controller.rro_learning
     if law is None:
         return []
@@ -134,33 +135,28 @@ def learning_checks(controller: Controller) -> list[Check]:
     om = harmonic_omega(law.harmonics)
     S_dsa, S_vcm = sensitivities(controller, om)
     for label, S, vcm_only in (("DSA", S_dsa, False), ("VCM only", S_vcm, True)):
-        names = (f"RRO learning converges {label} (per harmonic, exact FRD, 9 cases)",
-                 f"RRO learning converges {label} (lifted state-space map, 9 cases)")
+        name = f"RRO learning converges {label} (lifted state-space map, 9 cases)"
         loops = [slow_closed_loop(controller, c, vcm_only=vcm_only) for c in P.CASES]
         poles = [lp.pole_radius() for lp in loops]
         if max(poles) >= 1.0:
             w = int(np.argmax(poles))
-            why = (f"the feedback loop itself is unstable (case {w + 1}, pole radius {poles[w]:.6f}): "
-                   "no table can converge")
-            checks += [Check(n, False, why, {"evidence": "lifted state-space model", "pole_radius": poles}) for n in names]
+            checks.append(Check(name, False, f"the feedback loop itself is unstable (case {w + 1}, pole radius "
+                                f"{poles[w]:.6f}): no table can converge",
+                                {"evidence": "lifted state-space model", "pole_radius": poles}))
             continue
+        # the per-harmonic factor is the design's own model (quasi-static, on the FRD points the gains were
+        # chosen on): reported beside the evidence, not as evidence
         f = convergence_factors(law, S)
-        worst = np.unravel_index(int(np.argmax(f)), f.shape) if f.size else (0, 0)
         fmax = float(f.max()) if f.size else 0.0
-        checks.append(Check(
-            names[0], fmax < 1.0,
-            f"largest factor |1 - g S| {fmax:.4f} per revolution (case {worst[0] + 1}, harmonic "
-            f"{int(law.harmonics[worst[1]]) if f.size else 0}) over {law.harmonics.size} harmonics",
-            {"evidence": "model FRD at the harmonics",
-             "max_factor_per_case": f.max(axis=1).tolist() if f.size else [0.0] * len(P.CASES)},
-        ))
         radii = [LiftedLoop.build(lp.A, lp.B, lp.C_yc[0], lp.D_yc[0], P.SECTORS).convergence_radius(law)
                  for lp in loops]
         w = int(np.argmax(radii))
         checks.append(Check(
-            names[1], max(radii) < 1.0,
-            f"largest spectral radius of the per-revolution map {radii[w]:.6f} (case {w + 1})",
-            {"evidence": "lifted state-space model", "radius": radii},
+            name, max(radii) < 1.0,
+            f"largest spectral radius of the per-revolution map {radii[w]:.6f} (case {w + 1}); per-harmonic factor "
+            f"|1 - g S| at most {fmax:.4f} over {law.harmonics.size} harmonics (the design's quasi-static model)",
+            {"evidence": "lifted state-space model", "radius": radii,
+             "max_factor_per_case": f.max(axis=1).tolist() if f.size else [0.0] * len(P.CASES)},
         ))
     return checks
 
