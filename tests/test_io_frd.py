@@ -387,3 +387,55 @@ def test_pickle_keeps_the_names_people_gave(tmp_path, frd):
     other = [named[0], control.frd(frd.response[1][None], frd.omega, dt=TS, inputs=["vcm", "dms"])]
     with pytest.raises(ValidationError, match=r"item 2's input labels \(vcm, dms\) differ from item 1's \(vcm, pzt\)"):
         read_frd(other)
+
+
+# ---------------------------------------------------------------- std (uncertainty per point)
+def _frd_with_std():
+    omega = 2 * np.pi * np.array([1.0, 2.0, 5.0, 10.0])
+    resp = np.array([[[1 + 1j, 0.5, 0.2j, -0.1], [2.0, 1j, -1.0, 0.5 - 0.5j]]])
+    std = np.abs(resp) * np.array([0.01, 0.02, 0.05, 0.1])
+    return FRD(omega, resp, 1e-3, ("p",), ("a", "b"), std=std)
+
+
+def test_std_round_trips_through_npz_csv_and_mat(tmp_path):
+    from scipy import io as sio
+
+    from frdsynth.io.frd_files import write_csv, write_npz
+
+    f = _frd_with_std()
+    write_npz(f, tmp_path / "x.npz")
+    g = read_frd(tmp_path / "x.npz")
+    np.testing.assert_array_equal(g.std, f.std)
+    (path,) = write_csv(f, tmp_path)
+    assert "a_std" in path.read_text().splitlines()[1]
+    h = read_frd(path, Ts=1e-3)
+    np.testing.assert_array_equal(h.std, f.std)
+    np.testing.assert_array_equal(h.response, f.response)
+    sio.savemat(tmp_path / "m.mat", {"freq_hz": f.freq_hz, "response": f.response, "std": f.std, "Ts": 1e-3})
+    np.testing.assert_array_equal(read_frd(tmp_path / "m.mat").std, f.std)
+    # select and stacking keep it; plants without std beside plants with one are refused
+    assert read_frd([tmp_path / "x.npz", path], Ts=1e-3, channels=["b"]).std.shape == (2, 1, 4)
+    FRD(f.omega, f.response, f.Ts, ("q",), f.channel_names)
+    write_npz(FRD(f.omega, f.response, f.Ts, ("q",), f.channel_names), tmp_path / "nostd.npz")
+    with pytest.raises(ValidationError, match="carries a std"):
+        read_frd([tmp_path / "x.npz", tmp_path / "nostd.npz"])
+
+
+@pytest.mark.parametrize("header, row, match", [
+    ("freq_hz,a_re,a_im,a_std,b_re,b_im", "1,1,0,0.1,1,0", "has a '_std' column but 'b' has none"),
+    ("freq_hz,a_re,a_im,a_std", "1,1,0,-0.1", "must be non-negative"),
+    ("freq_hz,a_std", "1,0.1", "std without the channel's response"),
+])
+def test_bad_std_columns_are_refused(tmp_path, header, row, match):
+    p = tmp_path / "u.csv"
+    p.write_text(f"{header}\n{row}\n2{row[1:]}\n")
+    with pytest.raises(ValidationError, match=match):
+        read_frd(p, Ts=1e-3)
+
+
+def test_std_must_match_the_response():
+    f = _frd_with_std()
+    with pytest.raises(ValidationError, match="shape"):
+        FRD(f.omega, f.response, f.Ts, std=f.std[:, :1])
+    with pytest.raises(ValidationError, match="non-negative"):
+        FRD(f.omega, f.response, f.Ts, std=-f.std)

@@ -45,6 +45,10 @@ class FRD:
         Sampling time in s.
     plant_names, channel_names : tuple of str
         Labels; defaults ``plant1``..., ``u1``...
+    std : (plants, channels, N) float, optional
+        Standard deviation of each measured response value (of the complex value: E|G - G_true|^2 =
+        std^2), e.g. from the period-to-period spread of an identification (:mod:`frdsynth.identify`).
+        ``None`` when the data carry no uncertainty. Non-negative and finite.
     """
 
     omega: np.ndarray
@@ -52,6 +56,7 @@ class FRD:
     Ts: float
     plant_names: tuple[str, ...] = field(default=())
     channel_names: tuple[str, ...] = field(default=())
+    std: np.ndarray | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         omega = np.ascontiguousarray(self.omega, dtype=float)
@@ -82,6 +87,14 @@ class FRD:
             raise ValidationError(f"{len(channels)} channel names for {resp.shape[1]} channels")
         if len(set(channels)) != len(channels):
             raise ValidationError(f"channel names must be unique: {channels}")
+        if self.std is not None:
+            std = np.ascontiguousarray(self.std, dtype=float)
+            if std.shape != resp.shape:
+                raise ValidationError(f"std must have the shape of response {resp.shape}; got {std.shape}")
+            if not np.all(np.isfinite(std)) or np.any(std < 0):
+                raise ValidationError("std must be finite and non-negative")
+            std.setflags(write=False)
+            object.__setattr__(self, "std", std)
         omega.setflags(write=False)
         resp.setflags(write=False)
         object.__setattr__(self, "omega", omega)
@@ -109,6 +122,11 @@ class FRD:
         """Points of the unit circle ``exp(1j*omega*Ts)``, shape (N,)."""
         return np.exp(1j * self.omega * self.Ts)
 
+    @property
+    def has_std(self) -> bool:
+        """True when the data carry a standard deviation per point (:attr:`std`)."""
+        return self.std is not None
+
     def channel_index(self, name: str) -> int:
         try:
             return self.channel_names.index(name)
@@ -125,13 +143,21 @@ class FRD:
             if channels is None
             else [self.channel_index(c) if isinstance(c, str) else int(c) for c in channels]
         )
+        ix = np.ix_(p_idx, c_idx, np.arange(self.omega.size))
         return FRD(
             self.omega,
-            self.response[np.ix_(p_idx, c_idx, np.arange(self.omega.size))],
+            self.response[ix],
             self.Ts,
             tuple(self.plant_names[i] for i in p_idx),
             tuple(self.channel_names[j] for j in c_idx),
+            std=None if self.std is None else self.std[ix],
         )
+
+    def at(self, index) -> "FRD":
+        """The sub-FRD at the frequency indices ``index`` (strictly increasing), std included."""
+        idx = np.asarray(index, dtype=int)
+        return FRD(self.omega[idx], self.response[:, :, idx], self.Ts, self.plant_names, self.channel_names,
+                   std=None if self.std is None else self.std[:, :, idx])
 
     # ------------------------------------------------------------ interop
     def to_control(self) -> list:

@@ -75,8 +75,7 @@ class PlantSource:
         idx = np.flatnonzero(np.isin(self.frd.omega, omega))
         if idx.size != np.asarray(omega).size:
             raise ValidationError("measured data are known at the measured frequencies only")
-        f = self.frd
-        return FRD(f.omega[idx], f.response[:, :, idx], f.Ts, f.plant_names, f.channel_names)
+        return self.frd.at(idx)
 
     def as_dict(self, *, data_file: str | None) -> dict:
         f = self.frd
@@ -187,8 +186,7 @@ def subsample(frd: FRD, n: int) -> FRD:
         return frd
     if n < 10:
         raise ValidationError(f"design_points must be at least 10 (got {n})")
-    idx = np.unique(np.linspace(0, frd.omega.size - 1, n).round().astype(int))
-    return FRD(frd.omega[idx], frd.response[:, :, idx], frd.Ts, frd.plant_names, frd.channel_names)
+    return frd.at(np.unique(np.linspace(0, frd.omega.size - 1, n).round().astype(int)))
 
 
 def design(
@@ -304,7 +302,7 @@ def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametr
         # the H2 terms on the design grid (where the objective was minimised; its points are points of the
         # verification grid)
         idx = np.flatnonzero(np.isin(vfrd.omega, res.design_omega))
-        dfrd = FRD(vfrd.omega[idx], vfrd.response[:, :, idx], vfrd.Ts, vfrd.plant_names, vfrd.channel_names)
+        dfrd = vfrd.at(idx)
         ev2 = Evaluator(dfrd, spec, param, spectra(dfrd.omega))
         values = {t.label: ev2.term_values(res.theta, t) for t in terms}
     out = []

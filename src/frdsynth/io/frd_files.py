@@ -21,17 +21,20 @@ CSV (one file per plant)
     ``<ch>_mag``, ``<ch>_phase_deg|rad``      linear magnitude (non-negative)
     ========================================  =============================================
 
-    Example: ``freq_hz,vcm_re,vcm_im,pzt_mag_db,pzt_phase_deg``. Unit suffixes are matched without regard
+    A channel may add a ``<ch>_std`` column: the standard deviation of the complex response at each
+    frequency (same units as the response's magnitude; e.g. from ``frdsynth identify``); then every
+    channel needs one. Example: ``freq_hz,vcm_re,vcm_im,pzt_mag_db,pzt_phase_deg``. Unit suffixes are matched without regard
     to case; channel names keep their case and are ordered by first appearance. The plant is named after
     the file's stem. CSV carries no sampling time: ``Ts`` must be given.
 ``.npz``
     ``freq_hz`` (N,) in Hz *or* ``omega`` (N,) in rad/s; ``response`` (plants, channels, N) complex (or
     (N,) for one plant and one channel); optional ``Ts`` (scalar, s), ``channel_names``, ``plant_names``
-    (string arrays).
+    (string arrays), ``std`` (the shape of ``response``, real, non-negative: the standard deviation of
+    each value).
 MATLAB ``.mat``, v5 (``save -v7``) or v7.3 (``save -v7.3``, HDF5)
     ``freq_hz`` or ``omega`` (vector); ``response`` either ``plants x channels x N`` or, for one plant,
     ``N x channels`` (a vector: one plant, one channel); optional ``Ts`` (scalar, s), ``channel_names``,
-    ``plant_names`` (cell arrays of char or char rows). Complex v7.3 data is the HDF5 compound
+    ``plant_names`` (cell arrays of char or char rows), ``std`` (the shape of ``response``). Complex v7.3 data is the HDF5 compound
     ``{real, imag}`` MATLAB writes; v7.3 arrays are stored transposed and read back in MATLAB's order.
 Pickle (``.pkl``, ``.pickle``)
     A python-control ``FrequencyResponseData`` or a list of them (one per plant, one output each).
@@ -66,7 +69,7 @@ __all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write
 FORMATS = ("csv", "npz", "mat", "pickle")
 _SUFFIX_FORMAT = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".mat": "mat", ".pkl": "pickle", ".pickle": "pickle"}
 # longest first, so that "_mag_db" wins over "_db"-less "_mag"
-_UNITS = ("mag_db", "phase_deg", "phase_rad", "mag", "re", "im")
+_UNITS = ("mag_db", "phase_deg", "phase_rad", "mag", "std", "re", "im")
 _PAIRS = {
     frozenset({"re", "im"}),
     frozenset({"mag_db", "phase_deg"}),
@@ -174,7 +177,7 @@ def _freq_from_arrays(arrays: dict, src: str) -> tuple[np.ndarray, str]:
     return (vec if field == "freq_hz" else vec / (2 * np.pi)), field
 
 
-def _build(freq_hz, resp, Ts, src, freq_field, plant_names, channel_names, stem) -> FRD:
+def _build(freq_hz, resp, Ts, src, freq_field, plant_names, channel_names, stem, std=None) -> FRD:
     _check_freq_hz(freq_hz, Ts, src, lambda k: f"field {freq_field!r} index {k + 1}")
     n_p, n_c, _ = resp.shape
     if plant_names is None:
@@ -183,12 +186,13 @@ def _build(freq_hz, resp, Ts, src, freq_field, plant_names, channel_names, stem)
         channel_names = tuple(f"u{j + 1}" for j in range(n_c))
     if len(set(channel_names)) != len(channel_names):
         raise ValidationError(f"{src}: field 'channel_names' has duplicates: {', '.join(channel_names)}")
-    return FRD(2 * np.pi * freq_hz, resp, Ts, tuple(plant_names), tuple(channel_names))
+    return FRD(2 * np.pi * freq_hz, resp, Ts, tuple(plant_names), tuple(channel_names), std=std)
 
 
 # ---------------------------------------------------------------------------------------------- CSV
-def _csv_header(names: list[str], src: str) -> list[tuple[str, tuple[int, str], tuple[int, str]]]:
-    """Channels of a header: (name, (column, unit), (column, unit)) in order of first appearance."""
+def _csv_header(names: list[str], src: str) -> list[tuple[str, tuple[int, str], tuple[int, str], int | None]]:
+    """Channels of a header: (name, (column, unit), (column, unit), std column or None) in order of first
+    appearance."""
     if names[0].lower() != "freq_hz":
         raise ValidationError(f"{src}: column 1 must be 'freq_hz' (frequency in Hz), got {names[0]!r}")
     units: dict[str, dict[str, int]] = {}
@@ -201,12 +205,23 @@ def _csv_header(names: list[str], src: str) -> list[tuple[str, tuple[int, str], 
                 f"(expected <channel>_re/_im, _mag_db/_mag with _phase_deg/_phase_rad)"
             )
         channel = name[: -len(unit) - 1]
+        if unit == "std":
+            stds = units.setdefault(channel, {})
+            if "std" in stds:
+                raise ValidationError(f"{src}: column {col + 1} {name!r} repeats column {stds['std'] + 1}")
+            stds["std"] = col
+            continue
         got = units.setdefault(channel, {})
         if unit in got:
             raise ValidationError(f"{src}: column {col + 1} {name!r} repeats column {got[unit] + 1}")
         got[unit] = col
     channels = []
     for channel, got in units.items():
+        got = {u: c for u, c in got.items() if u != "std"}
+        if not got:
+            col = units[channel]["std"]
+            raise ValidationError(f"{src}: column {col + 1} {names[col]!r} is a std without the channel's response "
+                                  f"columns")
         if frozenset(got) not in _PAIRS:
             col, unit = min((c, u) for u, c in got.items())
             if len(got) == 1:
@@ -220,9 +235,14 @@ def _csv_header(names: list[str], src: str) -> list[tuple[str, tuple[int, str], 
                 f"(re/im or mag_db|mag with phase_deg|phase_rad)"
             )
         (c1, u1), (c2, u2) = sorted((c, u) for u, c in got.items())
-        channels.append((channel, (c1, u1), (c2, u2)))
+        channels.append((channel, (c1, u1), (c2, u2), units[channel].get("std")))
     if not channels:
         raise ValidationError(f"{src}: the header names no channel columns after 'freq_hz'")
+    with_std = [ch[0] for ch in channels if ch[3] is not None]
+    if with_std and len(with_std) != len(channels):
+        missing = next(ch[0] for ch in channels if ch[3] is None)
+        raise ValidationError(f"{src}: channel {with_std[0]!r} has a '_std' column but {missing!r} has none; "
+                              "give a std for every channel or for none")
     return channels
 
 
@@ -302,13 +322,21 @@ def read_csv(path, *, Ts: float) -> FRD:
             data[r, c] = v
     _check_freq_hz(data[:, 0], Ts, src, lambda k: f"line {lines[k]}")
     resp = np.empty((1, len(channels), len(rows)), dtype=complex)
-    for j, (_, (c1, u1), (c2, u2)) in enumerate(channels):
+    std = np.empty((1, len(channels), len(rows))) if channels[0][3] is not None else None
+    for j, (_, (c1, u1), (c2, u2), cs) in enumerate(channels):
         mag_col = c1 if u1 == "mag" else c2
         resp[0, j] = _to_complex(
             {u1: data[:, c1], u2: data[:, c2]},
             lambda k: f"{src}, line {lines[k]}, column {mag_col + 1} {header[mag_col]!r}",
         )
-    return FRD(2 * np.pi * data[:, 0], resp, Ts, (FsPath(path).stem,), tuple(ch[0] for ch in channels))
+        if std is not None:
+            neg = data[:, cs] < 0
+            if neg.any():
+                k = int(np.argmax(neg))
+                raise ValidationError(f"{src}, line {lines[k]}, column {cs + 1} {header[cs]!r}: a standard deviation "
+                                      f"must be non-negative (got {data[k, cs]:g})")
+            std[0, j] = data[:, cs]
+    return FRD(2 * np.pi * data[:, 0], resp, Ts, (FsPath(path).stem,), tuple(ch[0] for ch in channels), std=std)
 
 
 def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
@@ -319,8 +347,8 @@ def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
     frd : FRD
     directory : str or os.PathLike
     form : {"re_im", "mag_db"}
-        Column pairs ``<ch>_re,<ch>_im`` or ``<ch>_mag_db,<ch>_phase_deg``. Values are written with 17
-        significant digits (``re_im`` round-trips exactly).
+        Column pairs ``<ch>_re,<ch>_im`` or ``<ch>_mag_db,<ch>_phase_deg`` (and ``<ch>_std`` when the data
+        carry a std). Values are written with 17 significant digits (``re_im`` round-trips exactly).
 
     Returns
     -------
@@ -332,18 +360,20 @@ def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
     if form not in ("re_im", "mag_db"):
         raise ValidationError(f"form must be 're_im' or 'mag_db' (got {form!r})")
     suffixes = ("re", "im") if form == "re_im" else ("mag_db", "phase_deg")
+    if frd.has_std:
+        suffixes += ("std",)
     header = ",".join(["freq_hz"] + [f"{c}_{s}" for c in frd.channel_names for s in suffixes])
     out = []
     for i, plant in enumerate(frd.plant_names):
         resp = frd.response[i]
-        if form == "re_im":
-            cols = [part for j in range(frd.n_channels) for part in (resp[j].real, resp[j].imag)]
-        else:
-            cols = [
-                part
-                for j in range(frd.n_channels)
-                for part in (20 * np.log10(np.abs(resp[j])), np.rad2deg(np.angle(resp[j])))
-            ]
+        cols = []
+        for j in range(frd.n_channels):
+            if form == "re_im":
+                cols += [resp[j].real, resp[j].imag]
+            else:
+                cols += [20 * np.log10(np.abs(resp[j])), np.rad2deg(np.angle(resp[j]))]
+            if frd.has_std:
+                cols.append(frd.std[i, j])
         table = np.column_stack([frd.freq_hz] + cols)
         body = "\n".join(",".join(repr(float(v)) for v in row) for row in table)
         path = FsPath(directory) / f"{plant}.csv"
@@ -389,10 +419,30 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
         raise ValidationError(
             f"{src}: field 'response' must have shape (plants, channels, {freq_hz.size}); got {resp.shape}"
         )
-    return _from_arrays(arrays, freq_hz, freq_field, _response_check(resp, src), Ts, path)
+    resp = _response_check(resp, src)
+    std = _std_field(arrays, resp, src, reshape=lambda a: a[None, None, :] if a.ndim == 1 else a)
+    return _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std)
 
 
-def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path) -> FRD:
+def _std_field(arrays, resp: np.ndarray, src: str, reshape=None) -> np.ndarray | None:
+    """The optional ``std`` field: real, finite, non-negative, the shape of ``response``."""
+    if "std" not in arrays:
+        return None
+    raw = np.asarray(arrays["std"])
+    if reshape is not None:
+        raw = reshape(raw)
+    if raw.dtype.kind not in "biuf":
+        raise ValidationError(f"{src}: field 'std' must be real numbers (got dtype {raw.dtype})")
+    if raw.shape != resp.shape:
+        raise ValidationError(f"{src}: field 'std' has shape {raw.shape}; it must have the shape of 'response' "
+                              f"{resp.shape}")
+    std = raw.astype(float)
+    if not np.all(np.isfinite(std)) or np.any(std < 0):
+        raise ValidationError(f"{src}: field 'std' must be finite and non-negative")
+    return std
+
+
+def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std=None) -> FRD:
     src = str(path)
     file_Ts = _check_Ts(arrays["Ts"], src) if "Ts" in arrays else None
     Ts = _resolve_Ts(file_Ts, Ts, src)
@@ -400,24 +450,23 @@ def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path) -> FRD:
     channels = (
         _names(arrays["channel_names"], resp.shape[1], src, "channel_names") if "channel_names" in arrays else None
     )
-    return _build(freq_hz, resp, Ts, src, freq_field, plants, channels, FsPath(path).stem)
+    return _build(freq_hz, resp, Ts, src, freq_field, plants, channels, FsPath(path).stem, std)
 
 
-def write_npz(frd: FRD, path) -> None:
-    """Write ``frd`` as an ``.npz`` archive (``freq_hz``, ``response``, ``Ts``, names), atomically."""
+def write_npz(frd: FRD, path, *, extra: dict | None = None) -> None:
+    """Write ``frd`` as an ``.npz`` archive (``freq_hz``, ``response``, ``Ts``, names, ``std`` when the data
+    carry one, and any ``extra`` arrays, e.g. an identification's ``coherence``), atomically."""
     import io
 
     from .files import atomic_write_bytes
 
     buf = io.BytesIO()
-    np.savez(
-        buf,
-        freq_hz=frd.freq_hz,
-        response=frd.response,
-        Ts=np.float64(frd.Ts),
-        channel_names=np.array(frd.channel_names),
-        plant_names=np.array(frd.plant_names),
-    )
+    arrays = dict(freq_hz=frd.freq_hz, response=frd.response, Ts=np.float64(frd.Ts),
+                  channel_names=np.array(frd.channel_names), plant_names=np.array(frd.plant_names))
+    if frd.has_std:
+        arrays["std"] = frd.std
+    arrays.update(extra or {})
+    np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -525,8 +574,9 @@ def read_mat(path, *, Ts: float | None = None) -> FRD:
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
         raise ValidationError(f"{src}: missing variable 'response' (plants x channels x N)")
-    resp = _mat_response(np.asarray(arrays["response"]), freq_hz.size, src)
-    return _from_arrays(arrays, freq_hz, freq_field, _response_check(resp, src), Ts, path)
+    resp = _response_check(_mat_response(np.asarray(arrays["response"]), freq_hz.size, src), src)
+    std = _std_field(arrays, resp, src, reshape=lambda a: _mat_response(a, freq_hz.size, src))
+    return _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std)
 
 
 # ---------------------------------------------------------------------------------------------- pickle
@@ -636,6 +686,7 @@ def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
     """Stack single-file FRDs as plants; grids and channel sets must agree."""
     src0, first = parts[0]
     responses = [first.response]
+    stds = [first.std]
     plant_names = list(first.plant_names)
     for src, frd in parts[1:]:
         if not math.isclose(frd.Ts, first.Ts, rel_tol=1e-12):
@@ -656,11 +707,18 @@ def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
                 f"{src}: channels ({', '.join(frd.channel_names)}) differ from those of {src0} "
                 f"({', '.join(first.channel_names)})"
             )
-        responses.append(frd.select(channels=first.channel_names).response)
+        if frd.has_std != first.has_std:
+            with_, without = (src, src0) if frd.has_std else (src0, src)
+            raise ValidationError(f"{with_}: carries a std and {without} does not; give a std for every plant or "
+                                  "for none")
+        sel = frd.select(channels=first.channel_names)
+        responses.append(sel.response)
+        stds.append(sel.std)
         plant_names.extend(frd.plant_names)
     if len(set(plant_names)) != len(plant_names):
         plant_names = [f"plant{i + 1}" for i in range(len(plant_names))]
-    return FRD(first.omega, np.concatenate(responses), first.Ts, tuple(plant_names), first.channel_names)
+    std = np.concatenate(stds) if first.has_std else None
+    return FRD(first.omega, np.concatenate(responses), first.Ts, tuple(plant_names), first.channel_names, std=std)
 
 
 def read_frd(
@@ -722,5 +780,5 @@ def read_frd(
         names = tuple(plant_names)
         if len(names) != frd.n_plants:
             raise ValidationError(f"{src}: {len(names)} plant names for {frd.n_plants} plants")
-        frd = FRD(frd.omega, frd.response, frd.Ts, names, frd.channel_names)
+        frd = FRD(frd.omega, frd.response, frd.Ts, names, frd.channel_names, std=frd.std)
     return frd
