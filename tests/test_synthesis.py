@@ -164,9 +164,9 @@ def test_high_order_conversion_is_accurate():
     Kss = np.stack([C @ np.linalg.solve(zk * np.eye(30) - A, B)[:, 0] + D[:, 0] for zk in z], axis=1)
     np.testing.assert_allclose(Kss, K, rtol=1e-8, atol=1e-10 * np.abs(K).max())
     zz, pp, kk = ctrl.paths[0].zpk()
-    from frdsynth.controller import Path
+    from frdsynth.controller import ControllerPath
 
-    Kz = Path.from_zpk(zz, pp, kk).freq_response(z)
+    Kz = ControllerPath.from_zpk(zz, pp, kk).freq_response(z)
     np.testing.assert_allclose(Kz, K[0], rtol=1e-6, atol=1e-8 * np.abs(K[0]).max())
 
 

@@ -1,6 +1,6 @@
 """frdsynth: data-driven mixed H2/H-infinity controller synthesis from frequency response data."""
 
-from .controller import Controller, Path
+from .controller import Controller, ControllerPath
 from .errors import (
     FrdsynthError,
     InfeasibleError,
@@ -17,7 +17,7 @@ __all__ = [
     "FRD",
     "Spectrum",
     "Controller",
-    "Path",
+    "ControllerPath",
     "FrdsynthError",
     "ValidationError",
     "InfeasibleError",

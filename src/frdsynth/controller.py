@@ -30,7 +30,7 @@ def _as_matrix(value, name: str, shape=None) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Path:
+class ControllerPath:
     """One SISO path e -> u_j, as a transfer function in z^-1 and a state-space realisation.
 
     ``num``, ``den``: coefficients of powers z^0, z^-1, ..., ``den[0] == 1``.
@@ -45,7 +45,7 @@ class Path:
     D: np.ndarray
 
     @classmethod
-    def from_tf(cls, num, den) -> "Path":
+    def from_tf(cls, num, den) -> "ControllerPath":
         num = np.atleast_1d(np.asarray(num, dtype=float))
         den = np.atleast_1d(np.asarray(den, dtype=float))
         if num.ndim != 1 or den.ndim != 1 or den.size == 0:
@@ -71,7 +71,7 @@ class Path:
         return cls(num, den, A, B, C, D)
 
     @classmethod
-    def from_ss(cls, A, B, C, D) -> "Path":
+    def from_ss(cls, A, B, C, D) -> "ControllerPath":
         A = _as_matrix(A, "A") if np.size(A) else np.zeros((0, 0))
         nx = A.shape[0] if A.size else 0
         if A.size and A.shape[0] != A.shape[1]:
@@ -87,7 +87,7 @@ class Path:
         return cls(np.asarray(num, float), np.asarray(den, float), A, B, C, D)
 
     @classmethod
-    def from_zpk(cls, zeros, poles, gain) -> "Path":
+    def from_zpk(cls, zeros, poles, gain) -> "ControllerPath":
         zeros = np.atleast_1d(np.asarray(zeros, dtype=complex))
         poles = np.atleast_1d(np.asarray(poles, dtype=complex))
         if zeros.size > poles.size:
@@ -126,7 +126,7 @@ class Controller:
     ----------
     Ts : float
         Sampling time in s.
-    paths : tuple of Path
+    paths : tuple of ControllerPath
         One per channel, in the order of ``channel_names``.
     channel_names : tuple of str
     den, num : ndarray or None
@@ -138,7 +138,7 @@ class Controller:
     """
 
     Ts: float
-    paths: tuple[Path, ...]
+    paths: tuple[ControllerPath, ...]
     channel_names: tuple[str, ...] = field(default=())
     den: np.ndarray | None = None
     num: np.ndarray | None = None
@@ -171,18 +171,18 @@ class Controller:
         q = max(den.size, num.shape[1]) - 1
         den = np.pad(den, (0, q + 1 - den.size))
         num = np.pad(num, ((0, 0), (0, q + 1 - num.shape[1])))
-        paths = tuple(Path.from_tf(row, den) for row in num)
+        paths = tuple(ControllerPath.from_tf(row, den) for row in num)
         return cls(Ts, paths, tuple(channel_names), den, num)
 
     @classmethod
     def from_zpk(cls, zpks, Ts: float, channel_names=()) -> "Controller":
         """``zpks``: one (zeros, poles, gain) per channel, z-plane."""
-        return cls(Ts, tuple(Path.from_zpk(*zpk) for zpk in zpks), tuple(channel_names))
+        return cls(Ts, tuple(ControllerPath.from_zpk(*zpk) for zpk in zpks), tuple(channel_names))
 
     @classmethod
     def from_ss(cls, systems, Ts: float, channel_names=()) -> "Controller":
         """``systems``: one (A, B, C, D) per channel (SISO)."""
-        return cls(Ts, tuple(Path.from_ss(*abcd) for abcd in systems), tuple(channel_names))
+        return cls(Ts, tuple(ControllerPath.from_ss(*abcd) for abcd in systems), tuple(channel_names))
 
     # ------------------------------------------------------------ views
     @property
@@ -208,7 +208,7 @@ class Controller:
         realisations stacked block-diagonally.
         """
         if self.den is not None and self.num is not None:
-            ref = Path.from_tf(self.num[0], self.den)
+            ref = ControllerPath.from_tf(self.num[0], self.den)
             C = np.vstack([self.num[j, 1:] - self.num[j, 0] * self.den[1:] for j in range(self.n_channels)])
             D = self.num[:, :1].copy()
             return ref.A, ref.B, C.reshape(self.n_channels, -1), D

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from pathlib import Path as FsPath
+from pathlib import Path
 
 from .errors import ValidationError
 from .io.jsonutil import json_safe
@@ -74,7 +74,7 @@ class DesignRecord:
 def load_record(directory) -> dict:
     """``directory/metrics.json`` as a dictionary; a missing, malformed or foreign file is a one-line
     ``ValidationError`` naming it."""
-    path = FsPath(directory) / METRICS_FILE
+    path = Path(directory) / METRICS_FILE
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

@@ -6,7 +6,7 @@ count). Margins of a loop that is not known to be stable are printed, but never 
 from __future__ import annotations
 
 import math
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import click
 
@@ -60,7 +60,7 @@ def _crossings(r: PlantAnalysis) -> str:
     return f"{r.plant}: gain crossings {gain}; phase crossings {phase}"
 
 
-def _write_plots(out: FsPath, frd: FRD, controller: Controller, results: list[PlantAnalysis]) -> list[FsPath]:
+def _write_plots(out: Path, frd: FRD, controller: Controller, results: list[PlantAnalysis]) -> list[Path]:
     from ..report import figures as F
 
     cl = closed_loop(frd, controller)
@@ -116,7 +116,7 @@ def analyze_cmd(frd_files, more_frd, controller_file, Ts, json_path, plots_dir):
         check_output_dir(plots_dir, "--plots")
     files = [*frd_files, *more_frd]
     controller = load_controller(controller_file)
-    if Ts is None and any(FsPath(f).suffix.lower() in (".csv", ".txt") for f in files):
+    if Ts is None and any(Path(f).suffix.lower() in (".csv", ".txt") for f in files):
         Ts = controller.Ts
     frd = read_frd(files if len(files) > 1 else files[0], Ts=Ts)
     controller, note = match_channels(controller, frd)
@@ -143,5 +143,5 @@ def analyze_cmd(frd_files, more_frd, controller_file, Ts, json_path, plots_dir):
         })
         click.echo(f"wrote {json_path}")
     if plots_dir:
-        written = _write_plots(FsPath(plots_dir), frd, controller, results)
+        written = _write_plots(Path(plots_dir), frd, controller, results)
         click.echo(f"wrote {len(written)} figures to {plots_dir} ({', '.join(p.name for p in written)})")

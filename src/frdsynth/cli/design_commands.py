@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import click
 
@@ -23,7 +23,7 @@ def _echo(line: str) -> None:
 STALE = ("controller.json", "controller.unverified.json", "report.html")
 
 
-def set_aside_stale(out: FsPath, keep: str | None = None) -> None:
+def set_aside_stale(out: Path, keep: str | None = None) -> None:
     """Rename the outputs of an earlier run in ``out`` (except ``keep``) to ``NAME.stale`` and say so,
     so that nothing left there looks like this run's result."""
     for name in STALE:
@@ -33,7 +33,7 @@ def set_aside_stale(out: FsPath, keep: str | None = None) -> None:
             _echo(f"note: {p} is from an earlier run: renamed to {name}.stale")
 
 
-def _write_outputs(out: FsPath, controller, metrics: dict, verification) -> FsPath:
+def _write_outputs(out: Path, controller, metrics: dict, verification) -> Path:
     """Print the checks; write controller.json and metrics.json, or, when verification failed or could
     not decide, controller.unverified.json and metrics.json for inspection, and raise
     ``VerificationError`` (exit 1: a check failed) or ``UnverifiedError`` (exit 3: no check failed, some
@@ -110,7 +110,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
 
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
-    out = FsPath(out_dir)
+    out = Path(out_dir)
     try:
         res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
                      spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose),
@@ -138,7 +138,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     _finish(out, path, report)
 
 
-def _finish(out: FsPath, path: FsPath, report: bool) -> None:
+def _finish(out: Path, path: Path, report: bool) -> None:
     _echo(f"wrote {path}")
     _echo(f"wrote {out / 'metrics.json'}")
     if report:
@@ -191,7 +191,7 @@ def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_poi
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
     initial = load_controller(initial_file) if initial_file else None
-    out = FsPath(out_dir)
+    out = Path(out_dir)
     try:
         res = design_from_files(list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order,
                                 iterations=iterations, design_points=design_points, solver=solver, progress=_echo,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import click
 
@@ -13,17 +13,17 @@ TARGETS = ("json", "sos", "c", "mat", "python-control")
 
 
 @main.command("export")
-@click.argument("controller", type=click.Path(dir_okay=False, path_type=FsPath))
+@click.argument("controller", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--to", "target", type=click.Choice(TARGETS), required=True, help="Output format.")
 @click.option(
     "--out",
-    type=click.Path(dir_okay=False, path_type=FsPath),
+    type=click.Path(dir_okay=False, path_type=Path),
     default=None,
     help="Output file (for c: the base name of NAME.h and NAME.c). Default: json, sos and "
     "python-control print to stdout; c and mat are written next to CONTROLLER with its stem.",
 )
 @click.option("--prefix", default="frdsynth_ctrl", show_default=True, help="C name prefix (--to c).")
-def export(controller: FsPath, target: str, out: FsPath | None, prefix: str) -> None:
+def export(controller: Path, target: str, out: Path | None, prefix: str) -> None:
     """Export the controller file CONTROLLER (frdsynth.controller/1 JSON) for firmware or MATLAB."""
     from .. import export as ex
     from ..io.controller_json import controller_to_dict, load_controller

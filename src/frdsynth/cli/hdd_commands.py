@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import click
 
@@ -91,11 +91,11 @@ def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir, no_l
 
         write_json(json_path, result_to_json(sim))
     if plots_dir:
-        _write_plots(FsPath(plots_dir), ctrl, sim)
+        _write_plots(Path(plots_dir), ctrl, sim)
         click.echo(f"figures written to {plots_dir}")
 
 
-def _write_plots(out: FsPath, ctrl, sim) -> None:
+def _write_plots(out: Path, ctrl, sim) -> None:
     from ..analysis import amplitude_spectral_density, closed_loop, margins
     from ..hdd import benchmark_frd, design_grid
     from ..hdd import params as P

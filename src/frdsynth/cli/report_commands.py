@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import click
 
@@ -19,5 +19,5 @@ def report(directory: str, n_freq: int) -> None:
     from ..io.files import check_output_file
     from ..report.html import REPORT_FILE, render_report
 
-    check_output_file(FsPath(directory) / REPORT_FILE, "report")
+    check_output_file(Path(directory) / REPORT_FILE, "report")
     click.echo(str(render_report(directory, n_freq=n_freq)))

@@ -30,7 +30,7 @@ Coefficients are printed with 17 significant digits, so the C filter is the Pyth
 from __future__ import annotations
 
 import re
-from pathlib import Path as FsPath
+from pathlib import Path
 
 from ..controller import Controller
 from ..errors import ValidationError
@@ -248,14 +248,14 @@ double {prefix}_rro_step({prefix}_rro_state *r, double e)
 """
 
 
-def write_c(ctrl: Controller, out, *, prefix: str = "frdsynth_ctrl", source: str = "controller") -> tuple[FsPath, FsPath]:
+def write_c(ctrl: Controller, out, *, prefix: str = "frdsynth_ctrl", source: str = "controller") -> tuple[Path, Path]:
     """Write ``<out>.h`` and ``<out>.c`` atomically (a ``.c`` or ``.h`` suffix on ``out`` is dropped).
 
     Returns
     -------
     (header_path, source_path) : tuple of pathlib.Path
     """
-    base = FsPath(out)
+    base = Path(out)
     if base.suffix in (".c", ".h"):
         base = base.with_suffix("")
     h_path, c_path = base.with_name(base.name + ".h"), base.with_name(base.name + ".c")

@@ -23,7 +23,7 @@ import json
 import numpy as np
 from scipy import signal
 
-from ..controller import Controller, Path
+from ..controller import Controller, ControllerPath
 
 FORMAT = "frdsynth.sos/1"
 _DELAY_RTOL = 1e-12
@@ -33,7 +33,7 @@ CONVENTION = (
 )
 
 
-def path_sos(path: Path) -> np.ndarray:
+def path_sos(path: ControllerPath) -> np.ndarray:
     """Second-order sections of one path, shape (sections, 6), ``[b0 b1 b2 a0 a1 a2]`` rows.
 
     The z-plane zeros and poles are the roots of the path's ``num`` and ``den`` (powers of z^-1);

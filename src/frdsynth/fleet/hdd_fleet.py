@@ -14,7 +14,7 @@ on its members broke |S| <= 6 dB on other members at 24 kHz (measured with 200 d
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Callable
 
 from ..errors import ValidationError
@@ -24,7 +24,7 @@ from .workflow import MAX_MEMBERS, FleetRun, Plan, Unit, check_dir, check_strate
 BAND_HZ = (100.0, 25200.0)  # the distance's band, Hz (module docstring)
 
 
-def write_drives(out: FsPath, drives) -> int:
+def write_drives(out: Path, drives) -> int:
     """Write each drive's file unless an equal one is there; return how many were written."""
     from .population import load_drive, drive_path, save_drive
 
@@ -100,7 +100,7 @@ def hdd_fleet(
         preset = replace(preset, order=order)
     population, plan = hdd_plan(drives=drives, seed=seed, clusters=clusters, per_drive=per_drive, preset=preset,
                                 max_members=max_members)
-    out = FsPath(out)
+    out = Path(out)
     check_dir(out, plan)
     out.mkdir(parents=True, exist_ok=True)
     n = write_drives(out, population)

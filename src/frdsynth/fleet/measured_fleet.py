@@ -13,7 +13,7 @@ score is :func:`frdsynth.fleet.tasks.objective_pct`, the stability the winding n
 from __future__ import annotations
 
 import hashlib
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Callable
 
 from ..errors import ValidationError
@@ -23,9 +23,9 @@ from .workflow import FleetRun, Plan, Unit, check_strategies, run_fleet
 SUFFIXES = (".csv", ".txt", ".npz", ".mat", ".pkl", ".pickle")
 
 
-def frd_dir_files(directory) -> list[FsPath]:
+def frd_dir_files(directory) -> list[Path]:
     """The FRD files of ``directory`` (suffixes :data:`SUFFIXES`), sorted by name."""
-    d = FsPath(directory)
+    d = Path(directory)
     if not d.is_dir():
         raise ValidationError(f"--frd-dir {d}: not a directory")
     files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES)
@@ -34,7 +34,7 @@ def frd_dir_files(directory) -> list[FsPath]:
     return files
 
 
-def _sha256(path: FsPath) -> str:
+def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
@@ -43,7 +43,7 @@ def measured_units(files, Ts: float | None):
     FRD and one unit payload per plant (``name``, ``file`` absolute, ``plant`` index in it, ``sha256``)."""
     from ..io.frd_files import read_frd
 
-    paths = [FsPath(f) for f in files]
+    paths = [Path(f) for f in files]
     full = read_frd([str(p) for p in paths] if len(paths) > 1 else str(paths[0]), Ts=Ts)
     payloads = []
     for p in paths:
@@ -102,7 +102,7 @@ def measured_fleet(
     sf = load_spec(spec_file)
     check_declared(sf.spec.poles_at_one, estimate_poles_at_one(full))
     sf.spec.check_against(full, sf.spectra(full.omega, full.n_plants))
-    spec_path = FsPath(spec_file).resolve()
+    spec_path = Path(spec_file).resolve()
     band = (float(full.freq_hz[0]), float(full.freq_hz[-1]))
     D = distance_matrix(full, band_hz=band)
     say(f"units: {len(payloads)} measured unit(s) from {len(files)} file(s), {full.omega.size} points, "

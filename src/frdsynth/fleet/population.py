@@ -15,7 +15,7 @@ import json
 import math
 import re
 from dataclasses import dataclass
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 
@@ -250,7 +250,7 @@ def drive_id(k: int) -> str:
     return f"drive-{int(k):04d}"
 
 
-def drive_path(directory, drive) -> FsPath:
+def drive_path(directory, drive) -> Path:
     """``DIRECTORY/drives/<id>.json`` for a drive id, a :class:`Drive` or a population index ``k``."""
     if isinstance(drive, Drive):
         name = drive.id
@@ -260,7 +260,7 @@ def drive_path(directory, drive) -> FsPath:
         name = drive
     if not isinstance(name, str) or not _ID.match(name):
         raise ValidationError(f"not a drive id: {name!r}")
-    return FsPath(directory) / "drives" / f"{name}.json"
+    return Path(directory) / "drives" / f"{name}.json"
 
 
 def case_drive(case) -> Drive:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from datetime import UTC, datetime
 from html import escape
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 
@@ -27,7 +27,7 @@ REPORT_FILE = "report.html"
 MIN_FONT_PT = 9.0
 
 
-def _load(path: FsPath) -> dict:
+def _load(path: Path) -> dict:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -146,14 +146,14 @@ def fig_embedding(xy: np.ndarray, clustering: dict | None):
     return fig
 
 
-def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None) -> FsPath:
+def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None) -> Path:
     """Write ``out_dir/report.html`` for the fleet in ``out_dir`` and return its path.
 
     Raises
     ------
     ValidationError : a missing or malformed fleet file (the message names it).
     """
-    out = FsPath(out_dir)
+    out = Path(out_dir)
     summary = _load(out / R.SUMMARY)
     clusters = _load(out / "clusters.json")
     manifest = _load(out / "fleet.json")
@@ -229,7 +229,7 @@ def _strategies_table(summary: dict, hdd: bool) -> str:
             "Design time: the sum of the strategy's design tasks (synthesis and verification).</p>")
 
 
-def _design_of(out: FsPath, strategy: str, group: int) -> tuple[list, str]:
+def _design_of(out: Path, strategy: str, group: int) -> tuple[list, str]:
     """The design members a group's controller was finally designed on and its status, from its record
     (empty and "—" when there is none)."""
     try:
@@ -239,7 +239,7 @@ def _design_of(out: FsPath, strategy: str, group: int) -> tuple[list, str]:
         return [], "—"
 
 
-def _clusters_html(out: FsPath, cl: list[dict], ids: list[str], *, dpi: int) -> str:
+def _clusters_html(out: Path, cl: list[dict], ids: list[str], *, dpi: int) -> str:
     parts = [img(fig_cluster_sizes(cl), "cluster sizes", "Cluster sizes of each clustering.", dpi=dpi)]
     for c in cl:
         rows = []

@@ -62,9 +62,9 @@ def write_results(root, rows: list[dict]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from pathlib import Path as FsPath
+    from pathlib import Path
 
-    root = FsPath(root)
+    root = Path(root)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(COLUMNS)
@@ -117,8 +117,8 @@ def strategy_summary(name: str, clusters: int | None, rows: list[dict], designs:
 
 def write_summary(root, *, drives: int, scheduler: str, strategies: list[dict]) -> dict:
     """Write ``root/summary.json`` (atomically) and return its content."""
-    from pathlib import Path as FsPath
+    from pathlib import Path
 
     doc = {"drives": int(drives), "scheduler": scheduler, "strategies": strategies}
-    write_json(FsPath(root) / SUMMARY, doc)
+    write_json(Path(root) / SUMMARY, doc)
     return doc

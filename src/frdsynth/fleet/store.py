@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from pathlib import Path as FsPath
+from pathlib import Path
 
 from ..errors import ValidationError
 from ..io.files import atomic_write_text
@@ -42,9 +42,9 @@ def _check_key(key: str) -> str:
     return key
 
 
-def task_path(root, key: str) -> FsPath:
+def task_path(root, key: str) -> Path:
     """``root/tasks/<key>.json``."""
-    return FsPath(root) / TASKS_DIR / f"{_check_key(key)}.json"
+    return Path(root) / TASKS_DIR / f"{_check_key(key)}.json"
 
 
 def write_result(root, key: str, fp: str, result: dict, *, elapsed_s: float) -> None:
@@ -71,7 +71,7 @@ class TaskStore:
     """The store of one fleet directory ``root`` (the client's view)."""
 
     def __init__(self, root):
-        self.root = FsPath(root)
+        self.root = Path(root)
 
     def finished(self, key: str, fp: str) -> dict | None:
         """The result of task ``key`` when it is stored with fingerprint ``fp``, else None."""

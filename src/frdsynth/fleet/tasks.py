@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 
@@ -77,7 +77,7 @@ def _combined(ver: Verification, extra: Verification, n_others: int) -> Verifica
     return Verification(ver.checks + named)
 
 
-def _clear(out: FsPath, keep: str | None) -> None:
+def _clear(out: Path, keep: str | None) -> None:
     for name in (CONTROLLER, UNVERIFIED, ERROR):
         if name != keep and (out / name).exists():
             (out / name).unlink()
@@ -86,7 +86,7 @@ def _clear(out: FsPath, keep: str | None) -> None:
 def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: float) -> dict:
     """Write a design's controller and record; return the design task's result."""
     out_rel = inputs["out"]
-    out = FsPath(root) / out_rel
+    out = Path(root) / out_rel
     name = CONTROLLER if ver.passed else UNVERIFIED
     status = record_status(ver)
     record = replace(d.record, status=status, verification=ver.as_dict(),
@@ -103,7 +103,7 @@ def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: 
 
 def _design_error(root, inputs: dict, exc: Exception, t0: float) -> dict:
     out_rel = inputs["out"]
-    out = FsPath(root) / out_rel
+    out = Path(root) / out_rel
     message = " ".join(str(exc).split())
     atomic_write_text(out / ERROR, f"{type(exc).__name__}: {message}\n")
     _clear(out, ERROR)
@@ -252,7 +252,7 @@ def hdd_score(root, inputs: dict, design: dict) -> dict:
     if design["status"] != "verified":
         return row
     drive = Drive.from_dict(inputs["drive"])
-    K = load_controller(FsPath(root) / design["controller"])
+    K = load_controller(Path(root) / design["controller"])
     row["stable_dsa"] = pole_radius(K, drive, vcm_only=False) < 1.0
     row["stable_vcm_only"] = pole_radius(K, drive, vcm_only=True) < 1.0
     if row["stable_dsa"]:
@@ -310,7 +310,7 @@ def measured_design(root, inputs: dict) -> dict:
         d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
                    design_points=s["design_points"] or opt.get("design_points"), iterations=iterations,
                    solver=s["solver"] or opt.get("solver", "ipm"), settings_extra={"spec_file": inputs["spec"]})
-        write_npz(full, FsPath(root) / inputs["out"] / DATA_FILE)
+        write_npz(full, Path(root) / inputs["out"] / DATA_FILE)
         if not others:
             return d, d.verification, []
         rest = load_units(others, s["Ts"])
@@ -358,7 +358,7 @@ def measured_score(root, inputs: dict, design: dict) -> dict:
     if design["status"] != "verified":
         return row
     frd = load_units([inputs["unit_data"]], inputs["Ts"])
-    K = load_controller(FsPath(root) / design["controller"])
+    K = load_controller(Path(root) / design["controller"])
     a = analyze_frd(frd, K)[0]
     by_subset = dict(zip(a.subsets, a.stability))
     row["stable_dsa"] = a.stability[0].status is CheckStatus.PASSED

@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, field
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -87,7 +87,7 @@ class FleetRun:
     summary: dict
     rows: list[dict]
     stats: RunStats
-    report: FsPath
+    report: Path
 
 
 def parse_clusters(text: str) -> tuple[int, ...]:
@@ -116,7 +116,7 @@ def check_strategies(n_units: int, clusters: tuple[int, ...], per_unit: bool, wh
         raise ValidationError(f"--clusters {too_many[0]} is more than the {n_units} {what}")
 
 
-def _write_json(path: FsPath, doc) -> None:
+def _write_json(path: Path, doc) -> None:
     atomic_write_text(path, json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n")
 
 
@@ -153,7 +153,7 @@ def _fingerprints(plan: Plan) -> tuple[str, str]:
 def check_dir(out, plan: Plan) -> dict | None:
     """Refuse (one line) a directory that holds another fleet (other kind or units); return its manifest
     (None for a new directory)."""
-    out = FsPath(out)
+    out = Path(out)
     path = out / MANIFEST
     if not path.exists():
         return None
@@ -169,7 +169,7 @@ def check_dir(out, plan: Plan) -> dict | None:
     return old
 
 
-def _prepare_dir(out: FsPath, plan: Plan, say) -> None:
+def _prepare_dir(out: Path, plan: Plan, say) -> None:
     """Refuse a directory of another fleet; set aside the outputs of other settings; write fleet.json."""
     units_fp, run_fp = _fingerprints(plan)
     old = check_dir(out, plan)
@@ -235,7 +235,7 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     say : progress and result lines (e.g. the CLI's ``say``).
     """
     say = say or (lambda _line: None)
-    out = FsPath(out)
+    out = Path(out)
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     _prepare_dir(out, plan, say)
@@ -302,7 +302,7 @@ def _fmt(x, spec: str = ".2f") -> str:
     return "—" if x is None else format(x, spec)
 
 
-def _closing(out: FsPath, summary: dict, stats: RunStats, wall_s: float, say, report: bool) -> None:
+def _closing(out: Path, summary: dict, stats: RunStats, wall_s: float, say, report: bool) -> None:
     say("")
     say(f"{'strategy':<14} {'designs':>7} {'mean 3σ':>8} {'p95 3σ':>8} {'worst 3σ':>9} {'stable':>6} {'design s':>9}")
     for s in summary["strategies"]:

@@ -7,7 +7,7 @@ spectra are in design units (nm, METHOD section 7).
 from __future__ import annotations
 
 from functools import lru_cache
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 from scipy import signal
@@ -108,7 +108,7 @@ def builtin_rro() -> np.ndarray:
 
 def load_rro(path) -> np.ndarray:
     """Read the official ``Data_RRO.txt`` (420 comma-separated values x 0.5e-10 m); returns m, (420,)."""
-    p = FsPath(path)
+    p = Path(path)
     text = read_text(p, "RRO file")
     try:
         values = np.array([float(v) for v in text.replace("\n", ",").split(",") if v.strip()])

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 
@@ -124,7 +124,7 @@ def _paths_from_dict(d: dict, src: str) -> Controller:
 
 def load_controller(path) -> Controller:
     """Read a controller file; a missing or malformed file is a one-line ``ValidationError``."""
-    p = FsPath(path)
+    p = Path(path)
     text = read_text(p, "controller file")
     try:
         data = json.loads(text)

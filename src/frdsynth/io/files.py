@@ -6,7 +6,7 @@ from __future__ import annotations
 import errno
 import os
 import tempfile
-from pathlib import Path as FsPath
+from pathlib import Path
 
 from ..errors import ValidationError
 
@@ -14,7 +14,7 @@ from ..errors import ValidationError
 def atomic_write_bytes(path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers never see a half-written file (temporary file in the
     same directory, then rename), with the permissions of a normally created file."""
-    path = FsPath(path)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -37,7 +37,7 @@ def atomic_write_text(path, text: str) -> None:
 def read_text(path, what: str) -> str:
     """The text of ``path``; a missing or unreadable file is a one-line ``ValidationError`` naming it
     and ``what`` it should have been (e.g. "controller file")."""
-    p = FsPath(path)
+    p = Path(path)
     try:
         return p.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -50,7 +50,7 @@ def read_text(path, what: str) -> str:
         raise ValidationError(f"{p}: not a text file ({what})") from None
 
 
-def _nearest_existing(path: FsPath) -> FsPath:
+def _nearest_existing(path: Path) -> Path:
     """``path`` or its closest ancestor that exists (the current directory for a relative path)."""
     p = path
     while not p.exists() and p != p.parent:
@@ -58,7 +58,7 @@ def _nearest_existing(path: FsPath) -> FsPath:
     return p
 
 
-def _probe(directory: FsPath, *, make_dir: bool) -> None:
+def _probe(directory: Path, *, make_dir: bool) -> None:
     """Create and remove a temporary file (or, with ``make_dir``, a directory) in ``directory``: the same
     system calls the writers will make, so that an unwritable place is refused before any work."""
     if make_dir:
@@ -69,7 +69,7 @@ def _probe(directory: FsPath, *, make_dir: bool) -> None:
         os.unlink(tmp)
 
 
-def _check_writable_dir(path: FsPath, label: str, *, named: bool) -> FsPath:
+def _check_writable_dir(path: Path, label: str, *, named: bool) -> Path:
     """The checks of :func:`check_output_dir`; ``label`` starts the messages: it names ``path`` itself
     (``named``) or a file to be written in it."""
     if named and path.exists() and not path.is_dir():
@@ -87,7 +87,7 @@ def _check_writable_dir(path: FsPath, label: str, *, named: bool) -> FsPath:
     return path
 
 
-def check_output_dir(path, what: str = "--out") -> FsPath:
+def check_output_dir(path, what: str = "--out") -> Path:
     """Refuse an output directory that could not be written, before any work is done.
 
     ``path`` must be a directory or not exist yet; the closest existing ancestor must be a directory in
@@ -106,11 +106,11 @@ def check_output_dir(path, what: str = "--out") -> FsPath:
     -------
     pathlib.Path
     """
-    path = FsPath(path)
+    path = Path(path)
     return _check_writable_dir(path, f"{what} {path}", named=True)
 
 
-def check_output_file(path, what: str) -> FsPath:
+def check_output_file(path, what: str) -> Path:
     """Refuse an output file that could not be written, before any work is done: ``path`` must not be a
     directory, and its directory must pass :func:`check_output_dir` (it may still be missing: the
     writers create it). Creates nothing; an existing file is left as it is (the writers replace files
@@ -123,7 +123,7 @@ def check_output_file(path, what: str) -> FsPath:
         The option it came from (``"--json"``, ``"--out"``), or a description of a default path
         (``"output file"``); messages start with ``"<what> <path>: "``.
     """
-    path = FsPath(path)
+    path = Path(path)
     label = f"{what} {path}"
     if path.is_dir():
         raise ValidationError(f"{label}: is a directory, not a file")
@@ -133,10 +133,10 @@ def check_output_file(path, what: str) -> FsPath:
     return path
 
 
-def check_input_file(path, what: str = "file") -> FsPath:
+def check_input_file(path, what: str = "file") -> Path:
     """``path`` as a readable regular file, else a one-line ``ValidationError`` naming it and ``what`` it
     should have been: missing, a directory, or unreadable."""
-    p = FsPath(path)
+    p = Path(path)
     if not p.exists():
         raise ValidationError(f"{p}: no such file")
     if p.is_dir():

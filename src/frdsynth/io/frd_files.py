@@ -55,7 +55,7 @@ import os
 import pickle
 import re
 import zipfile
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
@@ -336,10 +336,10 @@ def read_csv(path, *, Ts: float) -> FRD:
                 raise ValidationError(f"{src}, line {lines[k]}, column {cs + 1} {header[cs]!r}: a standard deviation "
                                       f"must be non-negative (got {data[k, cs]:g})")
             std[0, j] = data[:, cs]
-    return FRD(2 * np.pi * data[:, 0], resp, Ts, (FsPath(path).stem,), tuple(ch[0] for ch in channels), std=std)
+    return FRD(2 * np.pi * data[:, 0], resp, Ts, (Path(path).stem,), tuple(ch[0] for ch in channels), std=std)
 
 
-def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
+def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[Path]:
     """Write one CSV file per plant, ``<directory>/<plant name>.csv``, atomically.
 
     Parameters
@@ -376,7 +376,7 @@ def write_csv(frd: FRD, directory, *, form: str = "re_im") -> list[FsPath]:
                 cols.append(frd.std[i, j])
         table = np.column_stack([frd.freq_hz] + cols)
         body = "\n".join(",".join(repr(float(v)) for v in row) for row in table)
-        path = FsPath(directory) / f"{plant}.csv"
+        path = Path(directory) / f"{plant}.csv"
         atomic_write_text(path, f"# Ts = {frd.Ts!r} s\n{header}\n{body}\n")
         out.append(path)
     return out
@@ -450,7 +450,7 @@ def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std=None) -> FRD:
     channels = (
         _names(arrays["channel_names"], resp.shape[1], src, "channel_names") if "channel_names" in arrays else None
     )
-    return _build(freq_hz, resp, Ts, src, freq_field, plants, channels, FsPath(path).stem, std)
+    return _build(freq_hz, resp, Ts, src, freq_field, plants, channels, Path(path).stem, std)
 
 
 def write_npz(frd: FRD, path, *, extra: dict | None = None) -> None:
@@ -647,7 +647,7 @@ def _format_of(path, fmt: str | None) -> str:
         if fmt not in FORMATS:
             raise ValidationError(f"unknown FRD format {fmt!r}; expected one of {', '.join(FORMATS)}")
         return fmt
-    suffix = FsPath(path).suffix.lower()
+    suffix = Path(path).suffix.lower()
     if suffix not in _SUFFIX_FORMAT:
         raise ValidationError(
             f"{path}: cannot tell the format from the suffix {suffix!r} "
@@ -659,7 +659,7 @@ def _format_of(path, fmt: str | None) -> str:
 def _read_text(path) -> str:
     check_input_file(path, "CSV file")
     try:
-        text = FsPath(path).read_text(encoding="utf-8-sig")
+        text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ValidationError(f"{path}: not a UTF-8 text file (byte {exc.start}; a binary file?)") from None
     except OSError as exc:
@@ -673,9 +673,9 @@ def _read_text(path) -> str:
 def _refuse_repeats(paths) -> None:
     """The same file twice (by resolved path: also through another relative path or a symbolic link)
     would count one unit as two plants."""
-    seen: dict[FsPath, str] = {}
+    seen: dict[Path, str] = {}
     for p in paths:
-        key = FsPath(p).resolve()
+        key = Path(p).resolve()
         if key in seen:
             again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
             raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")

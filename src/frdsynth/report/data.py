@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
@@ -46,7 +46,7 @@ class ReportInputs:
     """The record (``metrics.json`` as a dictionary) and the controller of one design directory;
     ``controller_file``: the file the controller was read from."""
 
-    source_dir: FsPath
+    source_dir: Path
     record: dict
     controller: Controller
     controller_file: str
@@ -148,11 +148,11 @@ def _subset(actuators, channels: tuple[str, ...]) -> tuple[str, ...]:
     return channels if actuators is None else tuple(c for c in channels if c in actuators)
 
 
-def _fail(path: FsPath, what: str) -> NoReturn:
+def _fail(path: Path, what: str) -> NoReturn:
     raise ValidationError(f"{path}: {what}")
 
 
-def _check_record(record: dict, path: FsPath) -> None:
+def _check_record(record: dict, path: Path) -> None:
     """The keys the report reads, with their types (one-line ``ValidationError`` naming ``path``)."""
     if record.get("status") not in STATUSES:
         _fail(path, f"'status' must be one of {', '.join(STATUSES)} (got {record.get('status')!r})")
@@ -179,7 +179,7 @@ def load_inputs(directory) -> ReportInputs:
     The controller is ``controller.json`` of a verified design and ``controller.unverified.json``
     otherwise (a design that failed or could not be verified writes that file instead).
     """
-    d = FsPath(directory)
+    d = Path(directory)
     if not d.is_dir():
         raise ValidationError(f"{d}: no such design directory")
     record = load_record(d)
@@ -224,7 +224,7 @@ def load_plants(inputs: ReportInputs, *, n_freq: int = 2000) -> tuple[FRD, bool]
     return frd, measured
 
 
-def _band(src: dict, path: FsPath) -> tuple[float, float]:
+def _band(src: dict, path: Path) -> tuple[float, float]:
     lo, hi = src.get("f_min_hz"), src.get("f_max_hz")
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in (lo, hi)) or lo >= hi:
         _fail(path, "'source.f_min_hz' and 'source.f_max_hz' must be two increasing positive frequencies")
@@ -253,7 +253,7 @@ def record_margins(entry: dict, *, where: str) -> Margins:
     return Margins(**values)
 
 
-def record_bounds(record: dict, path: FsPath) -> tuple[Bound, ...]:
+def record_bounds(record: dict, path: Path) -> tuple[Bound, ...]:
     """The record's ``hinf_bounds`` as :class:`Bound` (the plants a constraint applies to from its
     ``spec.hinf`` entry)."""
     plants_of = {c.get("name"): c.get("plants") for c in record["spec"].get("hinf") or [] if isinstance(c, dict)}

@@ -16,7 +16,7 @@ import gc
 import math
 from datetime import UTC, datetime
 from html import escape
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 
@@ -35,7 +35,7 @@ _EVIDENCE = {"points": "points", "independent_points": "independent points", "de
              "grid": "grid", "evidence": "evidence"}
 
 
-def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime | None = None) -> FsPath:
+def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime | None = None) -> Path:
     """Write ``out_dir/report.html`` for the design in ``out_dir`` and return its path.
 
     Parameters
@@ -66,7 +66,7 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     finally:
         if gc_enabled:
             gc.enable()
-    path = FsPath(out_dir) / REPORT_FILE
+    path = Path(out_dir) / REPORT_FILE
     atomic_write_text(path, page)
     return path
 
