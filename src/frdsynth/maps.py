@@ -7,6 +7,17 @@ terms (trapezoid rule, :func:`frdsynth.analysis.trapezoid_weights`), the constra
 Re-condition's violations for any theta, on any grid (no affine tensors: cheap on dense verification
 grids); it also extrapolates P~ below the grid from the low-frequency expansion of G~. The conic problem
 (:mod:`frdsynth.problem.assemble`) builds on it.
+
+Data with a std per point (``FRD.std``) and ``k = spec.k_sigma(frd) > 0`` are known only to within a disk
+|G_j - G0_j| <= k std_j around the measurement (REAL-DATA section 2). Then every H-infinity level is the
+largest over the disks, bounded by
+
+    level = (|W N0| + |W| sum_{j in num} rho~_j |X_j|) / (|P~0| - sum_{j in A} rho~_j |X_j|),
+
+rho~_j = |Delta| k std_j, ``num`` the channels whose G_j is in the numerator (T, Y_j), A the acting
+ones: exact for S and U (the numerator does not depend on G), an upper bound for T and Y (numerator and
+denominator bounded separately); infinite where the disk reaches P~ = 0 (no stability for every response
+there).
 """
 
 from __future__ import annotations
@@ -19,7 +30,7 @@ from .analysis import trapezoid_weights
 from .errors import ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
-from .spec import H2Term, Spec
+from .spec import H2Term, HinfConstraint, HinfObjective, Spec
 
 LOW_POINTS = 12
 LOW_FIT = 8
@@ -79,6 +90,9 @@ class Evaluator:
         self.zi = np.exp(-1j * omega * frd.Ts)
         self.delta = (1 - self.zi) ** spec.poles_at_one
         self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
+        self.k_sigma = spec.k_sigma(frd)
+        # radii of the disks of uncertainty of G~ (l, n, N), or None without uncertainty
+        self.rho = (self.k_sigma * frd.std * np.abs(self.delta)[None, None, :]) if self.k_sigma > 0 else None
         self.trap = trapezoid_weights(omega)
         self.h2_factor = frd.Ts / np.pi
         self._polys_cache: dict = {}
@@ -118,8 +132,9 @@ class Evaluator:
         return tuple(self.frd.channel_index(c) for c in actuators)
 
     def hinf_subsets(self) -> list[tuple[int, ...]]:
-        """The actuator subsets (channel indices) the H-infinity constraints name, sorted: one loop each."""
-        return sorted({self.subset(c.actuators) for c in self.spec.hinf})
+        """The actuator subsets (channel indices) the H-infinity constraints and objectives name, sorted:
+        one loop each."""
+        return sorted({self.subset(c.actuators) for c in self.spec.hinf + self.spec.hinf_objective})
 
     def P_dc_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """P~ at z = 1 (real): P0 (l,), Pt (l, nt)."""
@@ -199,20 +214,57 @@ class Evaluator:
         return self.h2_factor * (np.abs(H) ** 2 @ self.trap)
 
     def objective_at(self, theta: np.ndarray) -> float:
-        """The true plant-averaged H2 objective (not the convex bound)."""
-        return float(sum(self.term_values(theta, t).mean() for t in self.spec.objective))
+        """The true objective (not the convex bound): the plant-averaged H2 terms plus, per H-infinity
+        objective, its scale times its squared largest level."""
+        h2 = sum(self.term_values(theta, t).mean() for t in self.spec.objective)
+        return float(h2 + sum(c.scale * float(self.level(theta, c).max()) ** 2 for c in self.spec.hinf_objective))
+
+    def numerator_channels(self, m: str, channel, A: tuple[int, ...]) -> tuple[int, ...]:
+        """The acting channels whose G_j is in the numerator of map ``m`` (T: all of A; Y_j: j)."""
+        if m == "T":
+            return A
+        if m == "Y":
+            j = self.frd.channel_index(channel)
+            return (j,) if j in A else ()
+        return ()
+
+    def level(self, theta: np.ndarray, c: HinfConstraint | HinfObjective,
+              param: Parametrization | None = None) -> np.ndarray:
+        """|W M| of one H-infinity constraint or objective, (l, N): the largest over the disks of
+        uncertainty when the data carry them (module docstring), zero for plants it excludes."""
+        A = self.subset(c.actuators)
+        W = c.weight.magnitude(self.frd.omega)[None]
+        N = np.abs(self.N_at(theta, c.map, c.channel, A, param)) * W
+        P = np.abs(self.P_at(theta, A, param))
+        if self.rho is not None:
+            _, X = self.polys_at(theta, param)
+            ax = np.abs(X)
+            for j in self.numerator_channels(c.map, c.channel, A):
+                N = N + W * self.rho[:, j] * ax[j][None]
+            for j in A:
+                P = P - self.rho[:, j] * ax[j][None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            M = np.where(P > 0, N / np.where(P > 0, P, 1.0), np.inf)
+        if c.plants is not None:
+            mask = np.zeros(self.l, bool)
+            mask[list(c.plants)] = True
+            M = np.where(mask[:, None], M, 0.0)
+        return M
 
     def hinf_values(self, theta: np.ndarray, param: Parametrization | None = None) -> list[np.ndarray]:
-        """|W M| per H-infinity constraint, each (l, N) (zero for plants the constraint excludes)."""
-        out = []
-        for c in self.spec.hinf:
-            M = np.abs(self.map_at(theta, c.map, c.channel, c.actuators, param)) * c.weight.magnitude(self.frd.omega)[None]
-            if c.plants is not None:
-                mask = np.zeros(self.l, bool)
-                mask[list(c.plants)] = True
-                M = np.where(mask[:, None], M, 0.0)
-            out.append(M)
-        return out
+        """|W M| per H-infinity constraint (:meth:`level`), each (l, N)."""
+        return [self.level(theta, c, param) for c in self.spec.hinf]
+
+    def robust_margin(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
+        """(|P~0| - sum_j rho~_j |X_j|) / |P~0| per plant and point (l, N): > 0 where no response within the
+        disks of uncertainty moves P~ through 0 (1 without uncertainty)."""
+        P = np.abs(self.P_at(theta, A, param))
+        if self.rho is None:
+            return np.ones_like(P)
+        _, X = self.polys_at(theta, param)
+        r = sum((self.rho[:, j] * np.abs(X[j])[None] for j in A), np.zeros_like(P))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(P > 0, (P - r) / np.where(P > 0, P, 1.0), -np.inf)
 
     def group_values(self, theta: np.ndarray) -> list[GroupValue]:
         out = []

@@ -180,3 +180,48 @@ class Parametrization:
             qj, rj = P.polydiv(np.asarray(num[j], float), f)
             theta[self.x_slice(j)] = np.pad(qj, (0, max(0, self.n_x(j) - qj.size)))[: self.n_x(j)]
         return theta
+
+
+def theta_of(controller: Controller, param: Parametrization) -> np.ndarray:
+    """theta of ``controller`` in ``param`` (same channels and Ts; order at most ``param.order``; the fixed
+    factors of ``param`` must divide its polynomials)."""
+    if abs(controller.Ts - param.Ts) > 1e-9 * param.Ts:
+        raise ValidationError(f"the initial controller's Ts {controller.Ts:g} s differs from the design's {param.Ts:g} s")
+    if set(controller.channel_names) != set(param.channel_names):
+        raise ValidationError(f"the initial controller's channels {list(controller.channel_names)} differ from the "
+                              f"design's {list(param.channel_names)}")
+    paths = [controller.paths[controller.channel_names.index(c)] for c in param.channel_names]
+    if controller.den is not None and controller.num is not None:
+        order = [controller.channel_names.index(c) for c in param.channel_names]
+        den, num = controller.den, controller.num[order]
+    else:
+        # common denominator of the paths: den = prod den_j, num_j = num_j prod_{i != j} den_i
+        den = np.ones(1)
+        for p in paths:
+            den = np.convolve(den, p.den)
+        num = []
+        for j, p in enumerate(paths):
+            nj = p.num
+            for i, q in enumerate(paths):
+                if i != j:
+                    nj = np.convolve(nj, q.den)
+            num.append(nj)
+        width = max(den.size, max(n.size for n in num))
+        den = np.pad(den, (0, width - den.size))
+        num = np.array([np.pad(n, (0, width - n.size)) for n in num])
+    den = np.trim_zeros(np.asarray(den, float), "b")
+    q = max(den.size - 1, max(np.flatnonzero(np.abs(n) > 0).max(initial=0) for n in num))
+    if q > param.order:
+        raise ValidationError(f"the initial controller has order {q}, above the design order {param.order}: "
+                              "raise --order or give a lower-order controller")
+    num = np.asarray(num, float)[:, : q + 1]
+    try:
+        theta = param.theta_from_polynomials(den, num)
+    except ValidationError as exc:
+        raise ValidationError(f"the initial controller does not fit the design's fixed factors: {exc}") from None
+    d2, n2 = param.polynomials(theta)
+    ref = np.max(np.abs(np.concatenate([den, num.ravel()])))
+    if (np.max(np.abs(np.pad(den, (0, d2.size - den.size)) - d2)) > 1e-8 * ref
+            or np.max(np.abs(np.pad(num, ((0, 0), (0, n2.shape[1] - num.shape[1]))) - n2)) > 1e-8 * ref):
+        raise ValidationError("the initial controller does not contain the design's fixed factors")
+    return theta

@@ -119,6 +119,32 @@ class HinfConstraint:
 
 
 @dataclass(frozen=True)
+class HinfObjective:
+    """Minimise ``scale`` * ||W M||_inf^2, the largest weighted level over the plants (or the listed
+    ``plants``) and frequencies, with the ``actuators`` acting. The square keeps the units of the H2 terms
+    (variances) beside which it may stand in the objective (a weighted sum)."""
+
+    map: str
+    weight: Weight
+    channel: str | None = None
+    actuators: tuple[str, ...] | None = None
+    plants: tuple[int, ...] | None = None
+    scale: float = 1.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        _check_map(self.map, self.channel)
+        if not (np.isfinite(self.scale) and self.scale > 0):
+            raise ValidationError(f"H-infinity objective scale must be positive (got {self.scale!r})")
+        if not self.name:
+            object.__setattr__(self, "name", f"min Hinf {_label(self.map, self.channel, self.actuators)}")
+
+    @property
+    def label(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True)
 class H2Term:
     """``scale`` * ||M D||_2^2 averaged over plants; ``spectrum`` names an entry of the spectra dict
     (or is a :class:`Spectrum`) in design units (METHOD section 7)."""
@@ -171,9 +197,13 @@ class Spec:
     hinf : H-infinity constraints.
     objective : H2 terms whose plant-averaged sum is minimised.
     h2 : H2 constraints.
+    hinf_objective : H-infinity objectives: their scaled squared peaks are added to the objective.
     poles_at_one : number r of known plant poles at z = 1 (the VCM's rigid body: 2); every numerator and
         P are multiplied by (1 - z^-1)^r (METHOD section 3).
     margin : relative strictness margin eps: |W N| <= (1 - eps) Re(P conj(Pc))/|Pc|.
+    uncertainty_sigma : k of the disks of uncertainty: with data that carry a ``std``, every H-infinity
+        constraint and the stability condition hold for every response within k std of the measurement
+        (:mod:`frdsynth.problem.assemble`). None: 2 when the data carry a std; 0 ignores the std.
     dc_floor : lower bound on P~ at z = 1 (Delta G(1) X(1) with poles at one), which fixes the sign
         of the loop's DC gain below the grid's first frequency (METHOD section 3).
     """
@@ -185,21 +215,35 @@ class Spec:
     margin: float = 1e-3
     dc_floor: float = 1e-3
     name: str = "custom"
+    hinf_objective: tuple[HinfObjective, ...] = ()
+    uncertainty_sigma: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hinf", tuple(self.hinf))
         object.__setattr__(self, "objective", tuple(self.objective))
         object.__setattr__(self, "h2", tuple(self.h2))
+        object.__setattr__(self, "hinf_objective", tuple(self.hinf_objective))
+        if self.uncertainty_sigma is not None and not (np.isfinite(self.uncertainty_sigma)
+                                                       and self.uncertainty_sigma >= 0):
+            raise ValidationError("uncertainty_sigma must be a non-negative number (0 ignores the data's std)")
         if not isinstance(self.poles_at_one, (int, np.integer)) or self.poles_at_one < 0:
             raise ValidationError("poles_at_one must be a non-negative integer")
         if not (np.isfinite(self.dc_floor) and self.dc_floor > 0):
             raise ValidationError("dc_floor must be positive")
         if not (0 <= self.margin < 1):
             raise ValidationError("margin must lie in [0, 1)")
-        if not self.hinf:
+        if not self.hinf and not self.hinf_objective:
             raise ValidationError(
-                "the specification needs at least one H-infinity constraint (they guarantee stability)"
+                "the specification needs at least one H-infinity constraint or objective (they guarantee "
+                "stability)"
             )
+
+    def k_sigma(self, frd: FRD) -> float:
+        """The k of the disks of uncertainty on ``frd``: ``uncertainty_sigma``, by default 2 when the data
+        carry a std, else 0."""
+        if not frd.has_std:
+            return 0.0
+        return 2.0 if self.uncertainty_sigma is None else float(self.uncertainty_sigma)
 
     def check_against(self, frd: FRD, spectra: dict[str, Spectrum]) -> None:
         """Raise ``ValidationError`` naming the first channel, spectrum or plant the data lacks."""
@@ -212,7 +256,7 @@ class Spec:
                         f"{what}: unknown channel {c!r}; the data has {', '.join(frd.channel_names)}"
                     )
 
-        for c in self.hinf:
+        for c in self.hinf + self.hinf_objective:
             chk_channels(c.name, c.channel, c.actuators)
             if c.plants is not None and any(not 0 <= i < frd.n_plants for i in c.plants):
                 raise ValidationError(f"{c.name}: plant index out of range (the data has {frd.n_plants} plants)")

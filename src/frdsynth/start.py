@@ -1,41 +1,66 @@
-"""Starting controllers for the synthesis: a given one, or a low-order lead found from the data.
+"""Starting controllers for the synthesis, and phase 1: from any stabilising start to one that meets every
+H-infinity bound.
 
 The paper's K_0 comes from the plain form of the H-infinity constraints (Pc = 1), which is conservative:
 with a double integrator it often has no solution at low order although simple controllers meet the
 bounds easily. Any stabilising controller can start the phase-aligned iterations instead (METHOD section 3:
-Re(P~ conj Pc) > 0 keeps the winding number of Pc). This module provides such a start:
+Re(P~ conj Pc) > 0 keeps the winding number of Pc). The strategies, in order (:func:`initial_solution`):
 
-* :func:`theta_of` puts a given controller (of order at most the design order) into the design's
-  parametrisation (common denominator, fixed factors, zero padding);
-* :func:`lead_start` searches a family of textbook loop shapes on the data: for a loop with r_eff poles at
+* a given controller (:func:`frdsynth.parametrization.theta_of` puts it into the design's parametrisation),
+  whose stability is checked on every point the data hold (:func:`confirm_initial`);
+* the plain form of every H-infinity constraint (the paper's K_0), else of the S constraints alone;
+* :func:`lead_starts` searches a family of textbook loop shapes on the data: for a loop with r_eff poles at
   z = 1 (the plants' r plus fixed integrators of the controller), r_eff - 1 lead stages
   k ((1 + s/(w_c/a)) / (1 + s/(a w_c)))^m with an optional roll-off pole at b w_c (r_eff = 1: a gain with
   roll-off; r_eff = 0: a small gain), discretised by Tustin prewarped at the crossover w_c, with k putting
-  the median loop gain over the plants at 1 at w_c. The crossover runs over the data's grid (from 4 times
+  the median loop gain over the plants at 1 at w_c. The crossover runs over the data's grid (from twice
   its lowest frequency to a quarter of its highest). A candidate must stabilise every plant and actuator
   subset of the spec (winding number of P~ on the data with the data's pole count); of those that meet
   every H-infinity bound the one with the highest crossover is kept (the best start for disturbance
   rejection), else the one with the smallest worst level max_g ||W M||_g.
+
+Phase 1 (:func:`phase1`, REAL-DATA section 3) takes a stabilising start whose levels break some bounds
+to one that meets them all by the convex-concave procedure: every violated group's squared level is an
+epigraph variable t_g >= |W M|^2 (``problem.assemble``, epigraph form: t_g b >= |W N/Pc|^2 with b the
+first-order lower bound of |P~/Pc|^2), the other groups keep their bounds, and the problem minimises
+sum_g t_g / t_g(current); the current controller is feasible, so the true levels never increase. It
+stops when every level is within the bound (then phase 2, the objective) or when the levels stall,
+and then names the smallest levels reached, where and for which plant.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Callable, Protocol
 
 import numpy as np
 
 from .controller import Controller
 from .errors import InfeasibleError, ValidationError
 from .frd import FRD
-from .parametrization import Parametrization
-from .maps import Evaluator
+from .maps import Evaluator, Reference
+from .parametrization import Parametrization, theta_of
+from .problem.assemble import DesignData, Epigraph
 from .spec import Spec
-from .verify.winding import winding_numbers
+from .verify.checks import CheckStatus
+from .verify.poles import PoleEstimate
+from .verify.winding import stability_check, winding_numbers
 
 LEAD_RATIOS = (2.0, 3.0, 4.0, 6.0)
 ROLL_OFF = (4.0, 10.0, None)
 CROSSOVERS = 40
+LEAD_POINTS_MAX = 20_000
 SMALL_GAINS = (0.1, 0.3, 0.5, 0.8)
+PHASE1_ROUNDS = 60
+PHASE1_STALL = 2  # convex-concave rounds in a row ...
+PHASE1_PROGRESS = 0.02  # ... that remove less than this fraction of the remaining excess: stalled
+# a centring round that removes less than this fraction of the excess hands over to the convex-concave
+# rounds (centring creeps where the bounds are tight: 0.3 % a round on a lab plant)
+PHASE1_CENTRE_PROGRESS = 0.25
+# Phase 1's objective is the levels; where they reach their floors the optimal set is large and an interior
+# point would return its centre, arbitrary for the objective: a small share of the spec's objective
+# (relative to its value at the start) picks the point of that set that is best for phase 2.
+PHASE1_OBJECTIVE_SHARE = 1e-2
 
 
 @dataclass(frozen=True)
@@ -48,61 +73,17 @@ class Start:
     description: str
 
 
-def theta_of(controller: Controller, param: Parametrization) -> np.ndarray:
-    """theta of ``controller`` in ``param`` (same channels and Ts; order at most ``param.order``; the fixed
-    factors of ``param`` must divide its polynomials)."""
-    if abs(controller.Ts - param.Ts) > 1e-9 * param.Ts:
-        raise ValidationError(f"the initial controller's Ts {controller.Ts:g} s differs from the design's {param.Ts:g} s")
-    if set(controller.channel_names) != set(param.channel_names):
-        raise ValidationError(f"the initial controller's channels {list(controller.channel_names)} differ from the "
-                              f"design's {list(param.channel_names)}")
-    paths = [controller.paths[controller.channel_names.index(c)] for c in param.channel_names]
-    if controller.den is not None and controller.num is not None:
-        order = [controller.channel_names.index(c) for c in param.channel_names]
-        den, num = controller.den, controller.num[order]
-    else:
-        # common denominator of the paths: den = prod den_j, num_j = num_j prod_{i != j} den_i
-        den = np.ones(1)
-        for p in paths:
-            den = np.convolve(den, p.den)
-        num = []
-        for j, p in enumerate(paths):
-            nj = p.num
-            for i, q in enumerate(paths):
-                if i != j:
-                    nj = np.convolve(nj, q.den)
-            num.append(nj)
-        width = max(den.size, max(n.size for n in num))
-        den = np.pad(den, (0, width - den.size))
-        num = np.array([np.pad(n, (0, width - n.size)) for n in num])
-    den = np.trim_zeros(np.asarray(den, float), "b")
-    q = max(den.size - 1, max(np.flatnonzero(np.abs(n) > 0).max(initial=0) for n in num))
-    if q > param.order:
-        raise ValidationError(f"the initial controller has order {q}, above the design order {param.order}: "
-                              "raise --order or give a lower-order controller")
-    num = np.asarray(num, float)[:, : q + 1]
-    try:
-        theta = param.theta_from_polynomials(den, num)
-    except ValidationError as exc:
-        raise ValidationError(f"the initial controller does not fit the design's fixed factors: {exc}") from None
-    d2, n2 = param.polynomials(theta)
-    ref = np.max(np.abs(np.concatenate([den, num.ravel()])))
-    if (np.max(np.abs(np.pad(den, (0, d2.size - den.size)) - d2)) > 1e-8 * ref
-            or np.max(np.abs(np.pad(num, ((0, 0), (0, n2.shape[1] - num.shape[1]))) - n2)) > 1e-8 * ref):
-        raise ValidationError("the initial controller does not contain the design's fixed factors")
-    return theta
-
-
 def _first_order(c: float, w: float) -> np.ndarray:
     """(1 + s/w) under Tustin s = c (1 - z^-1)/(1 + z^-1), times (1 + z^-1): coefficients in z^-1."""
     return np.array([1 + c / w, 1 - c / w])
 
 
-def _shape(r_eff: int, wc: float, a: float, b: float | None, Ts: float, max_order: int):
-    """(den, num) in z^-1 of the lead/roll-off shape with unit gain, or None when it exceeds ``max_order``."""
+def _shape(leads: int, wc: float, a: float, b: float | None, Ts: float, max_order: int):
+    """(den, num) in z^-1 of the shape with ``leads`` lead stages and unit gain, or None when it exceeds
+    ``max_order``."""
     c = wc / np.tan(wc * Ts / 2)
     den, num = np.ones(1), np.ones(1)
-    for _ in range(max(r_eff - 1, 0)):
+    for _ in range(leads):
         num = np.convolve(num, _first_order(c, wc / a))
         den = np.convolve(den, _first_order(c, wc * a))
     if b is not None:
@@ -145,8 +126,9 @@ class StartCheck:
         return tuple(float(M.max()) for M in self.ev.hinf_values(theta))
 
 
-def lead_start(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict) -> Start:
-    """The best stabilising lead/roll-off start on the data (module docstring).
+def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict, *, count: int = 4) -> list[Start]:
+    """The best ``count`` stabilising lead/roll-off starts on the data (module docstring), best first, each
+    of another shape (channel, number of lead stages, roll-off).
 
     ``poles_count``: the loop's poles at z = 1 per actuator subset (tuple of channel indices) of the spec.
     Raises ``InfeasibleError`` when no candidate stabilises every plant and subset.
@@ -160,14 +142,13 @@ def lead_start(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict) 
                               "give one with --initial")
     fixed_int = int(np.sum(np.abs(np.roots(param.fixed_den) - 1) < 1e-9)) if param.fixed_den.size > 1 else 0
     om = frd.omega
-    inside = np.flatnonzero((om >= 4 * om[0]) & (om <= om[-1] / 4))
+    inside = np.flatnonzero((om >= 2 * om[0]) & (om <= om[-1] / 4))
     if inside.size == 0:
         inside = np.arange(om.size)
     picks = np.unique(inside[np.linspace(0, inside.size - 1, min(CROSSOVERS, inside.size)).round().astype(int)])
     zi = np.exp(-1j * om * frd.Ts)
     fd = np.polyval(param.fixed_den[::-1], zi)
-    best: Start | None = None
-    best_key = None
+    found: list[tuple] = []  # (key, crossover index, Start)
     eps = spec.margin
     for j in sorted(common, key=lambda j: -max(poles_count[A] for A in cand.subsets)):
         ch = frd.channel_names[j]
@@ -178,23 +159,26 @@ def lead_start(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict) 
         room_x = param.order - (fn.size - 1)
         shapes = []
         if r_eff == 0:
-            shapes = [(g, None) for g in SMALL_GAINS]
+            shapes = [(g, None, (0, None)) for g in SMALL_GAINS]
         else:
+            # the integrators' r_eff - 1 lead stages, and up to two more for the phase a plant's own roll-off
+            # takes (a corner below the crossover)
             for k in picks:
-                for a in LEAD_RATIOS if r_eff >= 2 else (1.0,):
-                    for b in ROLL_OFF:
-                        s = _shape(r_eff, om[k], a, b, frd.Ts, min(room, room_x))
-                        if s is not None:
-                            shapes.append((k, s))
+                for leads in range(max(r_eff - 1, 0), r_eff + 2):
+                    for a in LEAD_RATIOS if leads else (1.0,):
+                        for b in ROLL_OFF:
+                            s = _shape(leads, om[k], a, b, frd.Ts, min(room, room_x))
+                            if s is not None:
+                                shapes.append((k, s, (leads, b)))
         for item in shapes:
             if r_eff == 0:
-                g, _ = item
+                g, _, family = item
                 den_c, num_c = np.ones(1), np.ones(1)
                 base = np.abs(Gj * np.polyval(fn[::-1], zi) / fd).max()
                 gain = g / base
                 label = f"gain with max loop gain {g:g}"
             else:
-                k, (den_c, num_c) = item
+                k, (den_c, num_c), family = item
                 Kc = np.polyval(num_c[::-1], zi[k]) * np.polyval(fn[::-1], zi[k]) / (np.polyval(den_c[::-1], zi[k]) * fd[k])
                 gain = 1.0 / np.median(np.abs(Gj[:, k] * Kc))
                 label = f"lead shape at {frd.freq_hz[k]:.4g} Hz crossover, order {den_c.size - 1}"
@@ -209,10 +193,227 @@ def lead_start(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict) 
             lv = cand.levels(theta)
             wc = 0.0 if r_eff == 0 else om[item[0]]
             key = (0.0, -wc, max(lv)) if max(lv) < 1 - 2 * eps else (max(lv), 0.0, 0.0)
-            if best is None or key < best_key:
-                best, best_key = Start(theta, lv, f"{label} on channel {ch}"), key
-    if best is None:
+            found.append((key, (j, family), Start(theta, lv, f"{label} on channel {ch}")))
+    if not found:
         raise InfeasibleError("no stabilising start was found: neither the plain form of the H-infinity constraints "
                               "nor a lead/roll-off search on the data stabilises every plant; give a stabilising "
                               "controller with --initial")
-    return best
+    # the best of each family (channel, lead stages, roll-off), best first: phase 1 is local, and starts of
+    # other shapes lead it into other basins
+    out, seen = [], set()
+    for _, family, start in sorted(found, key=lambda f: f[0]):
+        if family not in seen:
+            seen.add(family)
+            out.append(start)
+        if len(out) == count:
+            break
+    return out
+
+
+# ---------------------------------------------------------------- the strategies and phase 1
+class Stepper(Protocol):
+    """What the strategies need of a synthesis run (:class:`frdsynth.synthesis._Run`)."""
+
+    spec: Spec
+    param: Parametrization
+    dd: DesignData  # the design grid as refined so far; replaced by the refinement
+    dense: Evaluator | None  # every point the data hold (measured) or the model's dense grid
+    refinement: object | None  # frdsynth.refinement.Refinement: the cutting planes on that grid
+    poles: PoleEstimate
+    say: Callable[[str], None]
+
+    def solve_step(self, reference, **kw): ...
+
+    def levels(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[float, ...]: ...
+
+    def fail(self, sol, prob, what: str): ...
+
+    def pole_count(self, A) -> int: ...
+
+
+def confirm_initial(run: Stepper, theta: np.ndarray) -> None:
+    """Check that a given initial controller stabilises every plant and actuator subset of the spec on
+    every point the data hold (the winding number of P~ with the data's pole count, the verification's
+    own check): refuse it (``ValidationError``) when the data show it does not; say so, and go on, when
+    the points cannot confirm it (the final verification decides)."""
+    ev = run.dense if run.dense is not None else run.dd
+    frd = ev.frd
+    for A in run.dd.hinf_subsets():
+        chk = stability_check(theta, run.spec, run.param, frd, A, run.poles)
+        names = "+".join(frd.channel_names[j] for j in A)
+        if chk.status is CheckStatus.FAILED:
+            raise ValidationError(f"the initial controller does not stabilise every plant with [{names}] acting, on "
+                                  f"all {frd.omega.size} points of the data: {chk.detail}")
+        if chk.status is CheckStatus.UNVERIFIED:
+            run.say(f"note: the data cannot confirm that the initial controller stabilises every plant with [{names}] "
+                    f"acting ({chk.detail}); starting from it anyway: the verification of the design decides")
+
+
+def _excess(levels, target: float) -> float:
+    """How far the levels are above the target: sum of log(level / target) over the violated groups."""
+    return float(sum(np.log(w / target) for w in levels if w > target))
+
+
+def phase1(run: Stepper, start: Start, *, reference_param: Parametrization | None = None, first=None):
+    """From a stabilising ``start`` to a controller within every H-infinity bound (module docstring).
+
+    Two kinds of rounds, both linearised at the current controller. While they make progress, centring
+    rounds: every violated group relaxed to ||W M|| < its level / (1 - 2 eps), the feasibility problem's
+    interior-point solution (central: a good linearisation point for phase 2; the levels fall by at least
+    the margin's share each round, but never rise by more than it). When they stall, convex-concave rounds
+    (:class:`frdsynth.problem.assemble.Epigraph`): the violated groups' squared levels minimised, their
+    sum relative to the current ones, with a small share of the objective; the true levels never rise.
+    ``reference_param``: the parametrisation of ``start.theta`` (default the design's); ``first``: the
+    (solution, problem) that produced the start, returned when it already meets every bound. Returns
+    (solution, problem, assembly time, note); raises ``InfeasibleError`` naming the smallest levels
+    reached when the convex-concave rounds stall too."""
+    spec = run.spec
+    eps = spec.margin
+    target = 1.0 - 2 * eps
+    param = reference_param or run.param
+    theta = start.theta
+    levels = run.levels(theta, param)  # over every known point, not only the design grid
+    sol, prob = first if first is not None else (None, None)
+    ta = 0.0
+    run.say(f"    start: {start.description}; levels " + ", ".join(f"{w:.4g}" for w in levels))
+    best = (_excess(levels, target), levels, theta)
+    mode, stalled, rounds, ccp_started, best_before = "centre", 0, [], False, np.inf
+    for rnd in range(PHASE1_ROUNDS):
+        if all(w <= target for w in levels):
+            if sol is None:  # a start that meets every bound: centre it in the phase-aligned form
+                sol, prob, ta_r = run.solve_step(Reference(param, theta), with_objective=False,
+                                                 with_h2_constraints=False)
+                ta += ta_r
+                if not sol.status.ok:
+                    run.fail(sol, prob, "the phase-aligned problem at the start")
+            kinds = ", ".join(f"{rounds.count(k)} {k}" for k in ("centring", "convex-concave") if k in rounds)
+            return sol, prob, ta, f"K_0 by phase 1 from {start.description} ({kinds or 'no'} rounds)"
+        ref = Reference(param, theta)
+        if mode == "centre":
+            gam = tuple(max(1.0, w / target) for w in levels)
+            sol, prob, ta_r = run.solve_step(ref, with_objective=False, with_h2_constraints=False, hinf_relax=gam)
+        else:
+            # cap t at its current value: the objective's share must not buy a higher level
+            viol = {i: Epigraph(f"t:{c.name}", 1.0 / w**2, w**2, floor=target**2, cap=w**2)
+                    for i, (c, w) in enumerate(zip(spec.hinf, levels)) if w > target}
+            j0 = run.dd.objective_at(theta) if param is run.param else np.nan
+            weight = PHASE1_OBJECTIVE_SHARE / j0 if np.isfinite(j0) and j0 > 0 else 0.0
+            sol, prob, ta_r = run.solve_step(ref, with_objective=weight > 0, with_h2_constraints=False, phase1=viol,
+                                             hinf_relax=tuple(w if i in viol else 1.0 for i, w in enumerate(levels)),
+                                             objective_weight=weight)
+        ta += ta_r
+        rounds.append("centring" if mode == "centre" else "convex-concave")
+        if not sol.status.ok:
+            run.fail(sol, prob, f"phase 1 round {rnd}")
+        theta, param = sol.theta, run.param
+        before = _excess(levels, target)
+        levels = run.levels(theta)
+        now = _excess(levels, target)
+        run.say(f"    phase 1 round {rnd} ({rounds[-1]}): levels " + ", ".join(f"{w:.4g}" for w in levels))
+        if now < best[0]:
+            best = (now, levels, theta)
+        if mode == "centre":
+            # after the convex-concave rounds have started, one centring round follows each of them
+            if ccp_started or now > (1 - PHASE1_CENTRE_PROGRESS) * before:
+                mode = "ccp"
+            continue
+        ccp_started = True
+        stalled = stalled + 1 if now > (1 - PHASE1_PROGRESS) * best_before else 0
+        best_before = min(best_before, now)
+        if stalled >= PHASE1_STALL:
+            break
+        mode = "centre"
+    raise InfeasibleError(_stall_message(run, best[2], start, len(rounds)))
+
+
+def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -> str:
+    """The smallest levels phase 1 reached, where and for which plant, and what to change."""
+    ev = run.dense if run.dense is not None else run.dd
+    f = ev.frd.freq_hz
+    target = 1.0 - 2 * run.spec.margin
+    bad = []
+    for c, M in zip(run.spec.hinf, ev.hinf_values(theta)):
+        i, k = np.unravel_index(np.argmax(M), M.shape)
+        if M[i, k] > target:
+            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, at {f[k]:.4g} Hz for "
+                       f"{ev.frd.plant_names[i]})")
+    return (f"phase 1 could not meet {', '.join(bad)} from {start.description} at order {run.param.order}: the levels "
+            f"stopped falling after {rounds} rounds; raise the order, relax the bound near that frequency, or narrow "
+            "the band where it applies")
+
+
+def initial_solution(run: Stepper, initial: Controller | None):
+    """K_0 by the strategies of the module docstring, through phase 1 where a start breaks a bound.
+    Returns (solution, problem, assembly time, note)."""
+    if initial is not None:
+        theta0 = theta_of(initial, run.param)
+        confirm_initial(run, theta0)
+        return phase1(run, Start(theta0, run.levels(theta0), "the given initial controller"))
+    try:
+        return _plain(run)
+    except InfeasibleError as plain_error:
+        run.say(f"note: {plain_error}; searching a stabilising lead start on the data")
+        counts = {A: run.pole_count(A) for A in run.dd.hinf_subsets()}
+        # every measured point (stability and crossovers on the design grid alone miss what lies between its
+        # points), unless that is a model's large dense grid
+        data = run.dense.frd if run.dense is not None and run.dense.N <= LEAD_POINTS_MAX else run.dd.frd
+        errors = []
+        try:
+            for start in lead_starts(data, run.spec, run.param, counts):
+                try:
+                    return phase1(run, start)
+                except InfeasibleError as exc:
+                    errors.append(exc)
+                    run.say(f"note: {exc}")
+        except InfeasibleError as exc:  # no stabilising candidate at all
+            errors.append(exc)
+        raise InfeasibleError(f"{plain_error}; and {errors[0]}") from None
+
+
+def _plain(run: Stepper):
+    """The paper's K_0: the plain form (Pc = 1) of the H-infinity constraints, a feasibility problem.
+    Fixed factors on the unit circle (an integrator) make the plain form infeasible
+    (Re(Delta (1 - z^-1) Y') > 0 near Nyquist): then it is solved without them, and K_0 is a feasible
+    controller with them, phase-aligned to it (same winding number, METHOD section 3). When the
+    plain form of all groups is infeasible, K_0 by phase 1 from the S constraints alone."""
+    spec, param = run.spec, run.param
+    note = ""
+    reference = None
+    unit_roots = param.fixed_den.size > 1 and bool(np.any(np.abs(np.abs(np.roots(param.fixed_den)) - 1) < 1e-9))
+    if unit_roots:
+        boot = Parametrization(param.order, param.channel_names, param.Ts, fixed_num=param.fixed_num)
+        run.dd = DesignData(run.dd.frd, spec, boot, run.dd.spectra)
+        sol, prob, _ = run.solve_step(None, with_objective=False, with_h2_constraints=False)
+        run.dd = DesignData(run.dd.frd, spec, param, run.dd.spectra)
+        if not sol.status.ok:
+            run.fail(sol, prob, "the initial (plain-form H-infinity) problem without the fixed factors")
+        note = "K_0 phase-aligned to a plain-form design without the fixed unit-circle factors"
+        run.say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, "
+                f"{sol.solve_time_s:.2f} s")
+        reference = Reference(boot, sol.theta)
+    # K_0 from the H-infinity constraints; the H2 constraints join in the re-centring step (their plain
+    # form is so conservative that the solver mostly fails on it)
+    sol, prob, ta = run.solve_step(reference, with_objective=False, with_h2_constraints=False)
+    if not sol.status.ok and len(spec.hinf) > 1 and any(c.map == "S" for c in spec.hinf) \
+            and not all(c.map == "S" for c in spec.hinf):
+        run.say(f"note: the plain form is {sol.status.value}; starting from the S constraints alone")
+        sol, prob, ta, extra = _relax_from_s(run, reference)
+        note = (note + "; " if note else "") + extra
+    if not sol.status.ok:
+        run.fail(sol, prob, "the initial (plain-form H-infinity) problem")
+    return sol, prob, ta, note
+
+
+def _relax_from_s(run: Stepper, reference, loose: float = 1e6):
+    """K_0 when the plain form of all H-infinity constraints is infeasible (it is conservative: a U
+    bound, for instance, then asks Re P~ > |W Delta X| for a phase-unaligned P~): start from the
+    constraints on S alone (plain form; the other groups relaxed by ``loose``, which leaves only their
+    Re-condition, the stability of their loop), then phase 1."""
+    is_s = [c.map == "S" for c in run.spec.hinf]
+    # a starting point only (phase 1 refines): no grid refinement
+    sol, prob, _ = run.solve_step(reference, with_objective=False, with_h2_constraints=False,
+                                  hinf_relax=tuple(1.0 if s_ else loose for s_ in is_s), refine=False)
+    if not sol.status.ok:
+        run.fail(sol, prob, "the initial (plain-form) problem with the S constraints alone")
+    start = Start(sol.theta, run.levels(sol.theta), "the S constraints alone")
+    return phase1(run, start, reference_param=run.dd.param, first=(sol, prob))

@@ -24,10 +24,10 @@ from .parametrization import Parametrization
 from .maps import Evaluator, GroupValue, Reference
 from .problem.assemble import DesignData
 from .problem.cones import ConicProblem
+from .refinement import Refinement
 from .solvers.base import Solution, SolverSettings, get_backend
 from .spec import Spec
-from .start import Start, StartCheck, lead_start, theta_of
-from .verify.bounds import refine_on_model
+from .start import initial_solution
 from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
 
 
@@ -145,8 +145,8 @@ def synthesize(
         where a narrow peak between its points could cross a bound. False for measured data (the oracle
         knows only the measured frequencies).
     initial : a stabilising controller to start from instead of the plain-form K_0 (order at most
-        ``param.order``, the design's fixed factors included); the constraints are tightened from its
-        levels (:func:`frdsynth.start.theta_of`).
+        ``param.order``, the design's fixed factors included); phase 1 takes it within the bounds
+        (:mod:`frdsynth.start`).
     poles : the plants' poles at z = 1 as read from the data (default: estimated from ``frd``); a spec
         whose ``poles_at_one`` disagrees with a determined count is refused.
 
@@ -178,15 +178,13 @@ class _Run:
         self.say = progress or (lambda _line: None)
         self.backend = get_backend(solver)
         self.dd = DesignData(frd, spec, param, dict(spectra))
-        self.max_refine, self.max_new = max_refine, max_new
+        self.max_refine = max_refine
         self.poles = poles
-        self.zoom = oracle_is_model
         self.history: list[IterationRecord] = []
-        self.added = 0
         self.solver_time = 0.0  # every solve: the recorded steps, and the starts and refinement rounds
         self.solves = 0
         self.assemble_time = 0.0  # problem assembly and refinement checks of every solve
-        self.dense = None
+        self.refinement: Refinement | None = None
         if oracle is not None:
             if dense_omega is None:
                 # 1.5x: still refine_factor x the design grid after the refinement has added points, capped
@@ -195,48 +193,50 @@ class _Run:
                 n_dense = min(int(1.5 * refine_factor * frd.omega.size), max(DENSE_MAX, 3 * frd.omega.size))
                 dense_omega = np.linspace(frd.omega[0], frd.omega[-1], n_dense)
             dfrd, _ = oracle(np.union1d(dense_omega, frd.omega))
-            self.dense = Evaluator(dfrd, replace(spec, objective=(), h2=()), param, {})
+            self.refinement = Refinement(oracle, dfrd, spec, param, zoom=oracle_is_model, max_new=max_new)
+
+    @property
+    def dense(self) -> Evaluator | None:
+        """The dense grid's evaluator (every measured point, or the model's dense grid), or None."""
+        return None if self.refinement is None else self.refinement.dense
 
     # ------------------------------------------------------------ one convex problem
     def solve_step(self, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
-                   hinf_relax=None, refine=True, spec: Spec | None = None):
+                   hinf_relax=None, refine=True, spec: Spec | None = None, phase1=None, objective_weight=1.0):
         """Solve one convex problem; with a model oracle (and ``refine``), add the dense-grid frequencies
         where the solution breaks a bound or the Re-condition and solve again (cutting planes).
-        ``spec``: another specification on the same grid (diagnostic problems)."""
+        ``hinf_relax``: one factor per H-infinity constraint (its bound times it); ``phase1``: constraint
+        index -> epigraph variable (:mod:`frdsynth.start`; ``hinf_relax`` holds their current levels);
+        ``spec``: another specification on the same grid (diagnostic problems). The solution's theta is
+        the controller's (the epigraph variables dropped)."""
         ta_total = ts_total = 0.0
         its = 0
         for rnd in range(self.max_refine + 1):
             t0 = time.perf_counter()
             dd = self.dd if spec is None else DesignData(self.dd.frd, spec, self.dd.param, self.dd.spectra)
             prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints,
-                              hinf_relax=hinf_relax)
+                              hinf_relax=None if phase1 else hinf_relax, phase1=phase1,
+                              objective_weight=objective_weight)
             ta_total += time.perf_counter() - t0
             sol = self.backend.solve(prob, self.settings)
+            sol = replace(sol, theta=sol.theta[: dd.nt])
             ts_total += sol.solve_time_s
             self.solver_time += sol.solve_time_s
             self.solves += 1
             its += sol.iterations
-            if not sol.status.ok or self.dense is None or not refine or rnd == self.max_refine:
+            if not sol.status.ok or self.refinement is None or not refine or rnd == self.max_refine:
                 break
             t0 = time.perf_counter()
-            bad = self.dense.violations(sol.theta, reference, self.dd.param, hinf_relax)
-            if bad.size == 0 and self.zoom and hinf_relax is None and self.dd.param is self.param:
-                # between the dense points a narrow peak can still cross a bound: refine the dense grid on
-                # the model where the samples cannot exclude it (verify.bounds), then look again
-                zoomed = refine_on_model(sol.theta, self.dense, lambda om: self.oracle(om)[0])
-                if zoomed.frd.omega.size > self.dense.frd.omega.size:
-                    self.dense = zoomed
-                    bad = self.dense.violations(sol.theta, reference, self.dd.param, hinf_relax)
+            bad = self.refinement.violations(sol.theta, reference, self.dd.param, hinf_relax,
+                                             may_zoom=hinf_relax is None and self.dd.param is self.param)
             ta_total += time.perf_counter() - t0
             if bad.size == 0:
                 break
-            new = _pick(self.dense.frd.omega, bad, self.dd.frd.omega, self.max_new)
-            self.added += new.size
-            omega = np.union1d(self.dd.frd.omega, new)
-            f2, s2 = self.oracle(omega)
-            self.dd = DesignData(f2, self.spec, self.dd.param, s2)
+            self.dd, new = self.refinement.extend(self.dd, bad, self.spec)
+            if new.size == 0:  # only design points: nothing a cutting plane can add
+                break
             self.say(f"    refine: {bad.size} dense-grid violations, +{new.size} design frequencies "
-                     f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {omega.size} points")
+                     f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {self.dd.N} points")
         self.assemble_time += ta_total
         # solve time and iterations of every refinement round of this step
         return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total
@@ -265,26 +265,11 @@ class _Run:
 
     # ------------------------------------------------------------ 1. K_0
     def initial(self, center_rounds: int, initial: Controller | None) -> np.ndarray:
-        """K_0: the given controller, else the plain form (the paper's nominal controller), else a lead
-        start from the data; each tightened to the H-infinity bounds and re-centred (with the H2
-        constraints) in the phase-aligned form."""
+        """K_0 (:func:`frdsynth.start.initial_solution`: the given controller, the plain form, or a lead
+        start, through phase 1 where needed), re-centred (with the H2 constraints) in the phase-aligned
+        form."""
         spec, param = self.spec, self.param
-        if initial is not None:
-            theta0 = theta_of(initial, param)
-            start = Start(theta0, self._levels(theta0), "the given initial controller")
-            self._check_start_stable(start)
-            sol, prob, ta, note = self._tighten(start)
-        else:
-            try:
-                sol, prob, ta, note = self._plain()
-            except InfeasibleError as plain_error:
-                self.say(f"note: {plain_error}; searching a stabilising lead start on the data")
-                counts = {A: self._pole_count(A) for A in self.dd.hinf_subsets()}
-                try:
-                    start = lead_start(self.dd.frd, spec, param, counts)
-                    sol, prob, ta, note = self._tighten(start)
-                except InfeasibleError as lead_error:
-                    raise InfeasibleError(f"{plain_error}; and {lead_error}") from None
+        sol, prob, ta, note = initial_solution(self, initial)
         # Re-centre: the plain form's feasible set is a conservative inner part of the true one; the
         # phase-aligned feasibility problem around K_0 is larger and its interior-point solution more
         # central (lower levels, a better linearisation point for the first H2 step).
@@ -302,107 +287,17 @@ class _Run:
         self.record("initial", sol, prob, ta, note)
         return sol.theta
 
-    def _plain(self):
-        """The paper's K_0: the plain form (Pc = 1) of the H-infinity constraints, a feasibility problem.
-        Fixed factors on the unit circle (an integrator) make the plain form infeasible
-        (Re(Delta (1 - z^-1) Y') > 0 near Nyquist): then it is solved without them, and K_0 is a feasible
-        controller with them, phase-aligned to it (same winding number, METHOD section 3). When the
-        plain form of all groups is infeasible, K_0 by relaxation from the S constraints."""
-        spec, param = self.spec, self.param
-        note = ""
-        reference = None
-        unit_roots = param.fixed_den.size > 1 and bool(np.any(np.abs(np.abs(np.roots(param.fixed_den)) - 1) < 1e-9))
-        if unit_roots:
-            boot = Parametrization(param.order, param.channel_names, param.Ts, fixed_num=param.fixed_num)
-            self.dd = DesignData(self.dd.frd, spec, boot, self.dd.spectra)
-            sol, prob, _ = self.solve_step(None, with_objective=False, with_h2_constraints=False)
-            self.dd = DesignData(self.dd.frd, spec, param, self.dd.spectra)
-            if not sol.status.ok:
-                self.fail(sol, prob, "the initial (plain-form H-infinity) problem without the fixed factors")
-            note = "K_0 phase-aligned to a plain-form design without the fixed unit-circle factors"
-            self.say(f"[-] feasibility without the fixed factors: {sol.iterations} IPM iterations, "
-                     f"{sol.solve_time_s:.2f} s")
-            reference = Reference(boot, sol.theta)
-        # K_0 from the H-infinity constraints; the H2 constraints join in the re-centring step (their plain
-        # form is so conservative that the solver mostly fails on it)
-        sol, prob, ta = self.solve_step(reference, with_objective=False, with_h2_constraints=False)
-        if not sol.status.ok and len(spec.hinf) > 1 and any(c.map == "S" for c in spec.hinf) \
-                and not all(c.map == "S" for c in spec.hinf):
-            self.say(f"note: the plain form is {sol.status.value}; starting from the S constraints alone")
-            sol, prob, ta, extra = self._relax_from_s(reference)
-            note = (note + "; " if note else "") + extra
-        if not sol.status.ok:
-            self.fail(sol, prob, "the initial (plain-form H-infinity) problem")
-        return sol, prob, ta, note
+    def levels(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[float, ...]:
+        """The H-infinity constraints' levels max |W M| over every point known (the dense grid: every
+        measured point, or the model's dense grid; else the design grid): no point the refinement can add
+        holds a higher one, so a relaxation set from them keeps the controller feasible."""
+        ev = self.dense if self.dense is not None else self.dd
+        return tuple(float(M.max()) for M in ev.hinf_values(theta, param))
 
-    def _relax_from_s(self, reference, loose: float = 1e6):
-        """K_0 when the plain form of all H-infinity constraints is infeasible (it is conservative: a U
-        bound, for instance, then asks Re P~ > |W Delta X| for a phase-unaligned P~): start from the
-        constraints on S alone (plain form; the other groups relaxed by ``loose``, which leaves only their
-        Re-condition, the stability of their loop), then tighten (:meth:`_tighten`)."""
-        is_s = [c.map == "S" for c in self.spec.hinf]
-        # a starting point only (the rounds are refined): no grid refinement
-        sol, prob, _ = self.solve_step(reference, with_objective=False, with_h2_constraints=False,
-                                       hinf_relax=tuple(1.0 if s_ else loose for s_ in is_s), refine=False)
-        if not sol.status.ok:
-            self.fail(sol, prob, "the initial (plain-form) problem with the S constraints alone")
-        start = Start(sol.theta, self._levels(sol.theta), "the S constraints alone")
-        return self._tighten(start, reference_param=self.dd.param, first=(sol, prob))
-
-    def _levels(self, theta: np.ndarray) -> tuple[float, ...]:
-        return tuple(g.worst for g in self.dd.group_values(theta)[: len(self.spec.hinf)])
-
-    def _tighten(self, start: Start, *, reference_param: Parametrization | None = None, first=None,
-                 rounds: int = 40):
-        """From a stabilising start, tighten every H-infinity group to its bound: every round solves the
-        phase-aligned feasibility problem with each group relaxed to ||W M|| < gamma_g, gamma_g the group's
-        current level; the interior-point solution lies inside the relaxed set, so the levels fall round
-        by round until every gamma_g = 1. The levels are evaluated on the design grid as refined so far.
-        A group that stops falling is reported as infeasible, with what to change. ``first``: the
-        (solution, problem) that produced the start, returned as K_0 when it already meets every bound."""
-        eps = self.spec.margin
-        param = reference_param or self.param
-        theta, levels = start.theta, start.levels
-        sol, prob = first if first is not None else (None, None)
-        ta = 0.0
-        levels_prev = None
-        self.say(f"    start: {start.description}; levels " + ", ".join(f"{w:.3g}" for w in levels))
-        for rnd in range(rounds):
-            gam = tuple(max(1.0, w / (1 - 2 * eps)) for w in levels)
-            if all(g_ == 1.0 for g_ in gam) and sol is not None:
-                return sol, prob, ta, f"K_0 tightened from {start.description} ({rnd} rounds)"
-            if levels_prev is not None and all(w >= 0.999 * wp for w, wp in zip(levels, levels_prev) if wp > 1):
-                break
-            levels_prev = levels
-            sol, prob, ta_r = self.solve_step(Reference(param, theta), with_objective=False,
-                                              with_h2_constraints=False, hinf_relax=gam)
-            ta += ta_r
-            if not sol.status.ok:
-                self.fail(sol, prob, "the initial relaxation step")
-            theta, param = sol.theta, self.param
-            levels = self._levels(theta)
-            self.say(f"    relax round {rnd}: levels " + ", ".join(f"{w:.3g}" for w in levels))
-        f = self.dd.frd.freq_hz
-        bad = []
-        for c, M in zip(self.spec.hinf, self.dd.hinf_values(theta)):
-            i, k = np.unravel_index(np.argmax(M), M.shape)
-            if M[i, k] > 1:
-                bad.append(f"'{c.name}' (best ||W M|| = {M[i, k]:.3g}, at {f[k]:.4g} Hz for {self.plant_names[i]})")
-        raise InfeasibleError(
-            f"the initial problem could not meet {', '.join(bad)} from {start.description} at order "
-            f"{self.param.order}: raise the order, relax the bound near that frequency, or narrow the band where "
-            "it applies")
-
-    def _pole_count(self, A) -> int:
+    def pole_count(self, A) -> int:
         """The loop's poles at z = 1 for the subset A: the data's count when determined, else the spec's."""
         r = self.poles.count([self.dd.frd.channel_names[j] for j in A])
         return self.spec.poles_at_one if r is None else r
-
-    def _check_start_stable(self, start: Start) -> None:
-        counts = {A: self._pole_count(A) for A in self.dd.hinf_subsets()}
-        if not StartCheck(self.dd.frd, self.spec, self.param, counts).stable(start.theta):
-            raise ValidationError("the initial controller does not stabilise every plant and actuator subset of the "
-                                  "specification on the design grid (winding number of P~)")
 
     def _diagnose_h2(self, theta: np.ndarray) -> None:
         """Name an H2 constraint that cannot be met: minimise its own value from K_0 (two linearised
@@ -449,16 +344,6 @@ class _Run:
         timing = {"total": time.perf_counter() - self.t_start, "solve": self.solver_time, "solves": self.solves,
                   "assemble": self.assemble_time}
         return SynthesisResult(self.param.controller(theta), theta, tuple(h), self.spec, self.param, timing,
-                               design_omega=self.dd.frd.omega, refined_points=self.added,
+                               design_omega=self.dd.frd.omega,
+                               refined_points=0 if self.refinement is None else self.refinement.added,
                                dense_frd=None if self.dense is None else self.dense.frd, poles=self.poles)
-
-
-def _pick(omega_dense: np.ndarray, bad: np.ndarray, omega_design: np.ndarray, max_new: int) -> np.ndarray:
-    """One new design frequency per run of consecutive violating dense points (its middle), at most
-    ``max_new``, skipping frequencies already in the design grid."""
-    runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
-    picks = np.array([omega_dense[r[len(r) // 2]] for r in runs])
-    picks = picks[~np.isin(picks, omega_design)]
-    if picks.size > max_new:
-        picks = picks[np.linspace(0, picks.size - 1, max_new).round().astype(int)]
-    return picks

@@ -328,7 +328,7 @@ def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
     measured points: the objective's 3 sigma with the controller in per cent of the same disturbances'
     3 sigma unattenuated (|M| = 1). None without objective terms."""
     from ..maps import Evaluator
-    from ..start import theta_of
+    from ..parametrization import theta_of
     from ..verify.controller import match_channels
 
     if not spec.objective:

@@ -5,16 +5,28 @@ P~ = Delta Y + sum_j G~_j X_j (affine in theta), every closed-loop map is N/P~ w
 N (``S``: Delta Y, ``T``: sum G~_j X_j, ``U_j``: Delta X_j, ``Y_j``: G~_j X_j). With Pc the value of P~ at
 a reference controller (the current one: phase-aligned form; Pc = 1: the paper's plain form):
 
-* H-infinity, one 3-dimensional cone per plant and frequency:
+* H-infinity, one cone per plant and frequency (``GroupForm``: linear form):
   ``|W N| <= (1 - eps) Re(P~ conj(Pc)) / |Pc|``. It implies |W M| < 1 and Re(P~ conj Pc) > 0 on the grid,
   hence the winding-number stability argument of METHOD section 3. The margin is relative, so the current
   controller (|W Mc| <= 1 - eps) is feasible for the next linearisation.
+* H-infinity in epigraph form (a group's level as a variable: phase 1 and H-infinity objectives): one
+  more theta block t (length 1, power 0) and one rotated cone per point, ``t b >= |W N / Pc|^2`` with
+  b = 2 Re(P~/Pc) - 1 <= |P~/Pc|^2, so that t bounds the squared level |W M|^2 from above and the current
+  controller is feasible with t = its own largest squared level (the convex-concave procedure: the true
+  level never increases over the linearisations).
+* Disks of uncertainty (data with a std, ``docs/uncertainty.md``): with rho~_j = |Delta| k std_j the
+  linear form becomes |W N0| + sum_j c_j |X_j| <= (1 - eps) Re(P~0 conj Pc)/|Pc| with c_j = rho~_j
+  (+ |W| rho~_j when G_j is in the numerator), for every G in the disks. The sum of norms is one cone by
+  Cauchy-Schwarz, |a_0| + sum_i |a_i| <= ||(a_0/sqrt(l_0), a_1/sqrt(l_1), ...)|| for any l_i > 0 summing to
+  1, with equality when l_i is proportional to |a_i|: the l_i are taken at the reference controller, so
+  the cone is tangent there (exact at the current controller, which stays feasible) and conservative
+  elsewhere. Dimension 1 + 2 (1 + channels).
 * H2, one cone and one slack per plant, frequency and group of terms with the same actuators (the
   same P~): the rotated cone ``gamma * b >= sum_t |F_t|^2`` with F_t = D_t N_t / |Pc| and
   b = 2 Re(P~/Pc) - 1 <= |P~|^2/|Pc|^2, written as
   ``||(2 Re F_1, 2 Im F_1, ..., a gamma - c b)|| <= a gamma + c b`` (dimension 2 + 2T) with a c = 1
-  balancing the two factors at the current point. gamma bounds |M D|^2 from above, the objective is the plant-averaged trapezoid rule of
-  (Ts/pi) sum_k w_k gamma_k (METHOD section 5).
+  balancing the two factors at the current point. gamma bounds |M D|^2 from above, the objective is the
+  plant-averaged trapezoid rule of (Ts/pi) sum_k w_k gamma_k (METHOD section 5).
 
 Below the grid: a DC row P~(z=1) >= dc_floor and stability-only cones Re(P~ conj Pc) >= 0 at points
 down to 1e-3 of the first frequency, with G~ extrapolated by its low-frequency expansion (the rigid-body
@@ -25,6 +37,8 @@ Everything is vectorised over plants and frequencies; the only loops are over co
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -32,8 +46,40 @@ from ..errors import ValidationError
 from ..frd import FRD, Spectrum
 from ..maps import Evaluator, Reference
 from ..parametrization import Parametrization
-from ..spec import H2Term, Spec
+from ..spec import H2Term, HinfConstraint, HinfObjective, Spec
 from .cones import ConicProblem, LinearBlock, PolyRows, SOCBlock
+
+LAMBDA_FLOOR = 1e-3  # smallest share of a term in the tangent Cauchy-Schwarz split (module docstring)
+
+
+@dataclass(frozen=True)
+class Epigraph:
+    """An epigraph variable t >= |W M|^2 at every point of its group (a theta block of its own).
+
+    ``weight``: its objective coefficient; ``current``: t at the reference (the reference's largest squared
+    level), which balances the rotated cones and is feasible; ``floor``: t >= floor (phase 1 does not push a
+    group below its bound); ``cap``: t <= cap (with uncertainty the disk bound is safe only while t does
+    not exceed the reference's value)."""
+
+    name: str
+    weight: float
+    current: float
+    floor: float = 0.0
+    cap: float | None = None
+
+
+@dataclass(frozen=True)
+class GroupForm:
+    """How one H-infinity constraint enters the problem: the linear form relaxed to ||W M|| < ``relax``,
+    or, with ``epigraph`` (an index into the problem's epigraph variables), the epigraph form. ``kappa``
+    (N,) in (0, 1] keeps the level below ``kappa`` times the bound at each design point (what the
+    verification's between-points estimate needs); ``active`` (l, N) bool selects the cones that are in
+    the problem (a working set; None: all)."""
+
+    relax: float = 1.0
+    epigraph: int | None = None
+    kappa: np.ndarray | None = None
+    active: np.ndarray | None = None
 
 class DesignData(Evaluator):
     """The design grid's affine pieces (independent of the current controller) and the conic problem.
@@ -41,7 +87,8 @@ class DesignData(Evaluator):
     The affine maps are kept in the parametrisation's block form (``Parametrization.theta_blocks``): a
     map's coefficient of theta block beta is a complex number per plant and frequency times the block's
     monomials z^-(power + j), so every cone is stored as a few complex numbers per row
-    (``problem.cones.PolyRows``), not n_theta reals."""
+    (``problem.cones.PolyRows``), not n_theta reals. Epigraph variables are theta blocks of length 1 and
+    power 0 after the controller's."""
 
     def __init__(self, frd: FRD, spec: Spec, param: Parametrization, spectra: dict[str, Spectrum] | None = None):
         super().__init__(frd, spec, param, spectra)
@@ -52,10 +99,11 @@ class DesignData(Evaluator):
         self.Y0 = self.fac[0]  # the constant term of Y is its fixed factor
 
     # ------------------------------------------------------------ affine pieces, block form
-    def _blocks(self, delta, fac, Gt, A, which: str, j: int | None = None) -> np.ndarray:
-        """(l, P, nb) block coefficients of P~ (``which="P"``) or of a numerator (S, T, U, Y)."""
+    def _blocks(self, delta, fac, Gt, A, which: str, j: int | None = None, nbt: int | None = None) -> np.ndarray:
+        """(l, P, nbt) block coefficients of P~ (``which="P"``) or of a numerator (S, T, U, Y); ``nbt``
+        (default ``nb``) leaves room for epigraph blocks (zero here)."""
         l, P = Gt.shape[0], fac.shape[1]
-        B = np.zeros((l, P, self.nb), complex)
+        B = np.zeros((l, P, nbt or self.nb), complex)
         if which in ("P", "S"):
             B[:, :, 0] = (delta * fac[0])[None]
         for i in A if which in ("P", "T") else ():
@@ -66,24 +114,26 @@ class DesignData(Evaluator):
             B[:, :, 1 + j] = Gt[:, j] * fac[1 + j][None]
         return B
 
-    def P_blocks(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """P~ on the grid: constant part P0 (l, N) and block coefficients (l, N, nb)."""
+    def P_blocks(self, A: tuple[int, ...], nbt: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """P~ on the grid: constant part P0 (l, N) and block coefficients (l, N, nbt)."""
         return (np.broadcast_to(self.delta * self.Y0, (self.l, self.N)),
-                self._blocks(self.delta, self.fac, self.Gt, A, "P"))
+                self._blocks(self.delta, self.fac, self.Gt, A, "P", nbt=nbt))
 
-    def N_blocks(self, m: str, channel: str | None, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """Numerator of map ``m``: constant part N0 (l, N) and block coefficients (l, N, nb)."""
+    def N_blocks(self, m: str, channel: str | None, A: tuple[int, ...],
+                 nbt: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator of map ``m``: constant part N0 (l, N) and block coefficients (l, N, nbt)."""
         l, N = self.l, self.N
         if m == "S":
-            return np.broadcast_to(self.delta * self.Y0, (l, N)), self._blocks(self.delta, self.fac, self.Gt, A, "S")
+            return np.broadcast_to(self.delta * self.Y0, (l, N)), self._blocks(self.delta, self.fac, self.Gt, A, "S",
+                                                                              nbt=nbt)
         if m == "T":
-            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "T")
+            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "T", nbt=nbt)
         j = self.frd.channel_index(channel)
         if m == "U":
-            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "U", j)
+            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "U", j, nbt=nbt)
         if j not in A:
             raise ValidationError(f"map Y_{channel} with {channel!r} not among the acting actuators")
-        return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "Y", j)
+        return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "Y", j, nbt=nbt)
 
     def P_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """P~ = P0 + Pt theta on the grid, dense: P0 (l, N), Pt (l, N, n_theta) (for checks)."""
@@ -100,10 +150,35 @@ class DesignData(Evaluator):
     # ------------------------------------------------------------ the conic problem
     def problem(self, reference: "Reference | None" = None, *,
                 with_objective: bool = True, with_h2_constraints: bool = True,
-                hinf_relax: tuple[float, ...] | None = None) -> ConicProblem:
+                hinf_relax: tuple[float, ...] | None = None, forms: tuple[GroupForm, ...] | None = None,
+                phase1: dict[int, Epigraph] | None = None, objective_weight: float = 1.0) -> ConicProblem:
         """The SOCP linearised at ``reference`` (the current controller: phase-aligned form; a controller
-        of another parametrisation; or None: the plain form, Pc = 1). ``hinf_relax``: one factor
-        gamma >= 1 per H-infinity constraint, relaxing it to ||W M|| < gamma (the initial phase)."""
+        of another parametrisation; or None: the plain form, Pc = 1).
+
+        ``hinf_relax``: one factor >= 1 per H-infinity constraint, relaxing it to ||W M|| < factor;
+        ``forms``: one :class:`GroupForm` per H-infinity constraint instead (relaxation, derating,
+        working set); ``phase1``: constraint index -> :class:`Epigraph`: those constraints in epigraph
+        form, their epigraph variables minimised (weight / current each). With ``with_objective`` the
+        spec's H-infinity objectives are epigraph variables too, weighted by their scale. The decision
+        vector is (controller theta, epigraph variables); ``ConicProblem.theta_names`` names them.
+        ``objective_weight`` multiplies the spec's objective (phase 1 keeps it small beside its levels)."""
+        if forms is None:
+            forms = tuple(GroupForm(relax=g) for g in (hinf_relax or (1.0,) * len(self.spec.hinf)))
+        epis: list[Epigraph] = []
+        groups: list[tuple] = []  # (group, form) of every H-infinity cone block
+        for i, (c, form) in enumerate(zip(self.spec.hinf, forms)):
+            if phase1 and i in phase1:
+                form = GroupForm(epigraph=len(epis), kappa=form.kappa, active=form.active)
+                epis.append(phase1[i])
+            groups.append((c, form))
+        if with_objective:
+            for c in self.spec.hinf_objective:
+                cur = max(float(self.level(reference.theta, c, reference.param).max()), 1e-12) ** 2 \
+                    if reference is not None else 1.0
+                groups.append((c, GroupForm(epigraph=len(epis))))
+                epis.append(Epigraph(f"t:{c.name}", objective_weight * c.scale, cur,
+                                     cap=cur if self.rho is not None else None))
+        nbt = self.nb + len(epis)
         Pc_cache: dict = {}
 
         def Pc(A):
@@ -111,34 +186,41 @@ class DesignData(Evaluator):
                 Pc_cache[A] = self.reference_P(reference, A)
             return Pc_cache[A]
 
-        relax = hinf_relax or (1.0,) * len(self.spec.hinf)
-        soc = [self._hinf_block(c, gam, Pc(self.subset(c.actuators))) for c, gam in zip(self.spec.hinf, relax)]
-        soc += [self._low_block(A, reference) for A in self.hinf_subsets()]
+        soc = [self._hinf_block(c, form, Pc(self.subset(c.actuators)), reference, nbt,
+                                None if form.epigraph is None else epis[form.epigraph]) for c, form in groups]
+        soc += [self._low_block(A, reference, nbt) for A in self.hinf_subsets()]
         base = np.tile(self.h2_factor * self.trap, self.l)  # trapezoid weights per cone of an H2 block
         n_gamma = 0
         c_gamma_parts = []
         h2_rows: list[tuple] = []
-        for kind, groups in (("objective", [(None, self.spec.objective)] if with_objective else []),
-                             ("constraint", [(hc, hc.terms) for hc in self.spec.h2] if with_h2_constraints else [])):
-            for hc, terms in groups:
+        for kind, h2groups in (("objective", [(None, self.spec.objective)] if with_objective else []),
+                               ("constraint", [(hc, hc.terms) for hc in self.spec.h2] if with_h2_constraints else [])):
+            for hc, terms in h2groups:
                 rows = []
                 for ts in self._by_actuators(terms):
                     name = ("H2 objective " if hc is None else f"{hc.name}: ") + " + ".join(t.label for t in ts)
-                    blk = self._h2_block(ts, name, Pc(self.subset(ts[0].actuators)), reference, n_gamma)
+                    blk = self._h2_block(ts, name, Pc(self.subset(ts[0].actuators)), reference, n_gamma, nbt)
                     n_gamma += blk.count
                     soc.append(blk)
                     rows.append(blk.gamma_index)
                     if hc is None:
-                        c_gamma_parts.append((blk.gamma_index, base / self.l))
+                        c_gamma_parts.append((blk.gamma_index, objective_weight * base / self.l))
                 if hc is not None:
                     h2_rows.append((hc, rows))
         c_gamma = np.zeros(n_gamma)
         for idx, coef in c_gamma_parts:
             c_gamma[idx] = coef
-        lin_blocks = [self._dc_block(A, reference, n_gamma) for A in self.hinf_subsets()]
-        lin_blocks += [self._h2_constraint_block(hc, rows, base, n_gamma) for hc, rows in h2_rows]
-        return ConicProblem(np.zeros(self.nt), c_gamma, tuple(soc), tuple(lin_blocks), self.param.theta_names,
-                            self.blocks)
+        ntt = self.nt + len(epis)
+        lin_blocks = [self._dc_block(A, reference, n_gamma, ntt) for A in self.hinf_subsets()]
+        lin_blocks += [self._h2_constraint_block(hc, rows, base, n_gamma, ntt) for hc, rows in h2_rows]
+        lin_blocks += self._epigraph_rows(epis, n_gamma)
+        c_theta = np.zeros(ntt)
+        for e, ep in enumerate(epis):
+            # phase 1: the sum of the levels relative to the current ones; objectives: their scale
+            c_theta[self.nt + e] = ep.weight
+        blocks = self.blocks + tuple((self.nt + e, 1, 0) for e in range(len(epis)))
+        names = self.param.theta_names + tuple(ep.name for ep in epis)
+        return ConicProblem(c_theta, c_gamma, tuple(soc), tuple(lin_blocks), names, blocks)
 
     def _by_actuators(self, terms) -> list[list[H2Term]]:
         groups: dict = {}
@@ -146,61 +228,126 @@ class DesignData(Evaluator):
             groups.setdefault(self.subset(t.actuators), []).append(t)
         return list(groups.values())
 
-    def _hinf_block(self, c, gam: float, pc: np.ndarray) -> SOCBlock:
-        """One 3-dimensional cone per plant and frequency: |W N| / gam <= (1 - eps) Re(P~ conj Pc)/|Pc|."""
-        eps, l, N, nb = self.spec.margin, self.l, self.N, self.nb
+    def _uncertain_terms(self, c, A: tuple[int, ...], W: np.ndarray, s_ref) -> list[tuple[int, np.ndarray]]:
+        """The terms c_j |X_j| of the disks of uncertainty (module docstring) as (channel j, c_j (l, N));
+        ``s_ref`` (1, N) multiplies the denominator's part (the level it is compared with)."""
+        if self.rho is None:
+            return []
+        num = self.numerator_channels(c.map, c.channel, A)
+        return [(j, s_ref * self.rho[:, j] + (W * self.rho[:, j] if j in num else 0.0)) for j in A]
+
+    def _hinf_block(self, c: HinfConstraint | HinfObjective, form: GroupForm, pc: np.ndarray, reference, nbt: int,
+                    epi: Epigraph | None) -> SOCBlock:
+        """One cone per plant and (active) frequency of an H-infinity group (module docstring)."""
+        eps, l, N = self.spec.margin, self.l, self.N
         A = self.subset(c.actuators)
-        P0, Pb = self.P_blocks(A)
+        P0, Pb = self.P_blocks(A, nbt)
+        N0, Nb = self.N_blocks(c.map, c.channel, A, nbt)
+        kappa = np.ones(N) if form.kappa is None else form.kappa
+        W = c.weight.magnitude(self.frd.omega)[None, :] / (form.relax if epi is None else 1.0)
+        # the factor of the disks' part of the denominator, moved to the left: level <= (1 - eps) kappa in
+        # the linear form, level <= sqrt(t) kappa with sqrt(t) <= sqrt(current) in the epigraph form (the
+        # rows there are divided by kappa)
+        s_ref = ((1 - eps) if epi is None else np.sqrt(epi.current)) * kappa[None]
+        terms = [(W * N0, W[..., None] * Nb)]
+        unc = self._uncertain_terms(c, A, W, s_ref)
+        for j, coef in unc:
+            B = np.zeros((l, N, nbt), complex)
+            B[:, :, 1 + j] = coef * self.fac[1 + j][None]
+            terms.append((np.zeros((l, N), complex), B))
+        if unc:
+            # the tangent split of the sum of norms (module docstring), at the reference's values
+            if reference is None:
+                lam = np.full((len(terms), l, N), 1.0 / len(terms))
+            else:
+                _, Xr = self.polys_at(reference.theta, reference.param)
+                mags = np.stack([np.abs(W * self.N_at(reference.theta, c.map, c.channel, A, reference.param))]
+                                + [coef * np.abs(Xr[j])[None] for j, coef in unc])
+                total = mags.sum(axis=0)
+                lam = np.maximum(mags, LAMBDA_FLOOR * total[None]) + 1e-300
+                lam = lam / lam.sum(axis=0, keepdims=True)
+            terms = [(T0 / np.sqrt(lm), Tb / np.sqrt(lm)[..., None]) for (T0, Tb), lm in zip(terms, lam)]
         u = np.conj(pc) / np.abs(pc)
-        N0, Nb = self.N_blocks(c.map, c.channel, A)
-        W = c.weight.magnitude(self.frd.omega)[None, :] / gam
         plants = np.array(c.plants if c.plants is not None else range(l))
-        h = np.stack([(1 - eps) * np.real(u * P0), np.real(W * N0), np.imag(W * N0)], axis=-1)
-        # G rows -(1-eps) Re(u P~), -Re(W N), -Im(W N) = -Re(-i W N)
-        C = np.stack([-(1 - eps) * u[..., None] * Pb, -W[..., None] * Nb, 1j * W[..., None] * Nb], axis=2)
+        if epi is None:
+            rows_h = [(1 - eps) * kappa[None] * np.real(u * P0)]
+            rows_C = [-(1 - eps) * (kappa[None] * u)[..., None] * Pb]
+            for T0, Tb in terms:
+                # G rows -Re(T), -Im(T) = -Re(-i T)
+                rows_h += [np.real(T0), np.imag(T0)]
+                rows_C += [-Tb, 1j * Tb]
+        else:
+            # t b >= sum_i |F_i|^2 (F_i = T_i / (kappa |Pc|), b = 2 Re(P~/Pc) - 1):
+            # ||(2 F, a t - cc b)|| <= a t + cc b with a = 1/sqrt(current), cc = sqrt(current)
+            e_col = self.nb + form.epigraph
+            a, cc = 1.0 / np.sqrt(epi.current), np.sqrt(epi.current)
+            inv_pc = 1.0 / pc
+            b0 = 2 * np.real(inv_pc * P0) - 1
+            bC = (2 * cc * inv_pc)[..., None] * Pb
+            scale = 2.0 / (kappa[None] * np.abs(pc))
+            rows_h = [cc * b0]
+            first = -bC.copy()
+            first[..., e_col] -= a
+            rows_C = [first]
+            for T0, Tb in terms:
+                rows_h += [scale * np.real(T0), scale * np.imag(T0)]
+                rows_C += [-scale[..., None] * Tb, 1j * scale[..., None] * Tb]
+            last = bC.copy()
+            last[..., e_col] -= a
+            rows_h.append(-cc * b0)
+            rows_C.append(last)
+        h = np.stack(rows_h, axis=-1)
+        C = np.stack(rows_C, axis=2)
+        d = h.shape[-1]
+        sel = np.zeros((l, N), bool)
+        sel[plants] = True
+        if form.active is not None:
+            sel &= form.active
+        pi, ki = np.nonzero(sel)
         return SOCBlock(
             c.name, None,
-            np.ascontiguousarray(h[plants].reshape(-1, 3)),
-            plant=np.repeat(plants, N), freq_index=np.tile(np.arange(N), plants.size),
-            poly=self._poly(self.zi, np.tile(np.arange(N), plants.size), C[plants].reshape(-1, 3, nb)),
+            np.ascontiguousarray(h[pi, ki].reshape(-1, d)),
+            plant=pi, freq_index=ki,
+            poly=self._poly(self.zi, ki, C[pi, ki].reshape(-1, d, nbt)),
         )
 
-    def _low_block(self, A: tuple[int, ...], reference) -> SOCBlock:
+    def _low_block(self, A: tuple[int, ...], reference, nbt: int) -> SOCBlock:
         """Stability-only cones Re(P~ conj Pc) >= 0 below the grid, G~ from its low-frequency expansion."""
-        l, nb = self.l, self.nb
-        Pb = self._blocks(self.delta_low, self.fac_low, self.Gt_low, A, "P")
+        l = self.l
+        Pb = self._blocks(self.delta_low, self.fac_low, self.Gt_low, A, "P", nbt=nbt)
         M = self.low_omega.size
         P0 = np.broadcast_to(self.delta_low * self.fac_low[0], (l, M))
         pc = np.ones_like(P0) if reference is None else self.P_low_at(reference.theta, A, reference.param)
         u = np.conj(pc) / np.abs(pc)
         h = np.zeros((l, M, 3))
         h[..., 0] = np.real(u * P0)
-        C = np.zeros((l, M, 3, nb), complex)
+        C = np.zeros((l, M, 3, nbt), complex)
         C[..., 0, :] = -u[..., None] * Pb
         names = "+".join(self.frd.channel_names[j] for j in A)
         return SOCBlock(
             f"stability below the grid [{names}]", None, h.reshape(-1, 3),
             plant=np.repeat(np.arange(l), M), freq_index=np.zeros(l * M, int),
-            poly=self._poly(self.zi_low, np.tile(np.arange(M), l), C.reshape(-1, 3, nb)),
+            poly=self._poly(self.zi_low, np.tile(np.arange(M), l), C.reshape(-1, 3, nbt)),
         )
 
-    def _h2_block(self, terms: list[H2Term], name: str, pc: np.ndarray, reference, gamma_offset: int) -> SOCBlock:
+    def _h2_block(self, terms: list[H2Term], name: str, pc: np.ndarray, reference, gamma_offset: int,
+                  nbt: int) -> SOCBlock:
         """One rotated cone per plant and frequency for terms sharing the actuator set (so the
         denominator P~): gamma b >= sum_t |F_t|^2, i.e. ||(2 F_1, ..., 2 F_T, a gamma - c b)||
         <= a gamma + c b, dimension 2 + 2T, its slacks numbered from ``gamma_offset``. Equivalent to one
         cone and slack per term (the terms of a sum carry the same weights), with fewer cones and slacks."""
-        l, N, nb = self.l, self.N, self.nb
+        l, N = self.l, self.N
         A = self.subset(terms[0].actuators)
-        P0, Pb = self.P_blocks(A)
+        P0, Pb = self.P_blocks(A, nbt)
         inv_pc = 1.0 / pc
         T = len(terms)
         d = 2 + 2 * T
         h = np.empty((l, N, d))
-        C = np.empty((l, N, d, nb), complex)
+        C = np.empty((l, N, d, nbt), complex)
         mag2 = np.zeros((l, N))
         dd2 = np.zeros((l, N))
         for i, term in enumerate(terms):
-            N0, Nb = self.N_blocks(term.map, term.channel, A)
+            N0, Nb = self.N_blocks(term.map, term.channel, A, nbt)
             D = self.spectrum(term)
             Fs = D / np.abs(pc)  # F' = D N / |Pc|
             F0 = Fs * N0
@@ -235,10 +382,10 @@ class DesignData(Evaluator):
             gamma_index=gamma_offset + np.arange(l * N),
             g=np.ascontiguousarray(g.reshape(-1, d)),
             plant=np.repeat(np.arange(l), N), freq_index=freq_tag,
-            poly=self._poly(self.zi, freq_tag, C.reshape(-1, d, nb)),
+            poly=self._poly(self.zi, freq_tag, C.reshape(-1, d, nbt)),
         )
 
-    def _dc_block(self, A: tuple[int, ...], reference, n_gamma: int) -> LinearBlock:
+    def _dc_block(self, A: tuple[int, ...], reference, n_gamma: int, ntt: int) -> LinearBlock:
         """P~(1) >= dc_floor: the same absolute bound in every step, so the current controller stays
         feasible and the bound cannot shrink from step to step; a reference with a smaller (positive)
         P~(1), a low-gain start, sets the floor at half its own value so that it stays feasible too."""
@@ -248,9 +395,12 @@ class DesignData(Evaluator):
             pc1 = self.P_dc_at(reference.theta, A, reference.param)
             floor = np.where((pc1 > 0) & (pc1 < 2 * floor), pc1 / 2, floor)
         names = "+".join(self.frd.channel_names[j] for j in A)
-        return LinearBlock(f"DC sign [{names}]", -Pt, sp.csr_matrix((self.l, n_gamma)), P0 - floor, "nonneg")
+        G = np.zeros((self.l, ntt))
+        G[:, : self.nt] = -Pt
+        return LinearBlock(f"DC sign [{names}]", G, sp.csr_matrix((self.l, n_gamma)), P0 - floor, "nonneg")
 
-    def _h2_constraint_block(self, hc, rows: list[np.ndarray], base: np.ndarray, n_gamma: int) -> LinearBlock:
+    def _h2_constraint_block(self, hc, rows: list[np.ndarray], base: np.ndarray, n_gamma: int,
+                             ntt: int) -> LinearBlock:
         """The H2 bound as linear rows over its slacks: the plant average (one row) or each plant."""
         l = self.l
         idx = np.concatenate(rows)
@@ -262,4 +412,24 @@ class DesignData(Evaluator):
         else:
             Gg = sp.csr_matrix((w, (plant, idx)), shape=(l, n_gamma))
             h = np.full(l, hc.bound)
-        return LinearBlock(hc.name, np.zeros((h.size, self.nt)), Gg, h, "nonneg")
+        return LinearBlock(hc.name, np.zeros((h.size, ntt)), Gg, h, "nonneg")
+
+    def _epigraph_rows(self, epis: list[Epigraph], n_gamma: int) -> list[LinearBlock]:
+        """t >= floor and t <= cap of the epigraph variables that have them."""
+        ntt = self.nt + len(epis)
+        rows, h = [], []
+        for e, ep in enumerate(epis):
+            if ep.floor > 0:
+                r = np.zeros(ntt)
+                r[self.nt + e] = -1.0  # h - G t = t - floor >= 0
+                rows.append(r)
+                h.append(-ep.floor)
+            if ep.cap is not None:
+                r = np.zeros(ntt)
+                r[self.nt + e] = 1.0  # cap - t >= 0
+                rows.append(r)
+                h.append(ep.cap)
+        if not rows:
+            return []
+        return [LinearBlock("epigraph bounds", np.array(rows), sp.csr_matrix((len(rows), n_gamma)), np.array(h),
+                            "nonneg")]

@@ -18,7 +18,7 @@ from ..errors import ValidationError
 from ..frd import FRD
 from ..parametrization import Parametrization
 from ..spec import HinfConstraint, Spec, Weight
-from ..start import theta_of
+from ..parametrization import theta_of
 from .checks import Check, CheckStatus
 from .poles import estimate_poles_at_one
 from .winding import stability_check
