@@ -68,21 +68,55 @@ def test_pole_count_is_read_from_noisy_data(tmp_path, kind, grid):
 
 
 def test_pole_count_undetermined_when_the_data_cannot_tell(tmp_path):
-    # the stiff stage measured only from 150 Hz: its 200 Hz suspension mode sits in the lowest points; the
-    # slope (-36 dB/decade) alone would say 2, the phase (-50 deg) says no
+    # the stiff stage measured only from 150 Hz: its 200 Hz suspension mode (second order) sits in the lowest
+    # points, where no first-order corner of any count fits them within the noise
     files = P.write_units(tmp_path / "mode", 0, np.geomspace(150.0, P.NYQUIST_HZ, 400))
     est = estimate_poles_at_one(read_frd(files, Ts=P.TS))
-    assert est.count() is None and "the phase -50 deg at low frequency does not" in est.reason()
-    # a slope in between (-30 dB/decade, as a fractional 1/(j omega)^1.5 shows it)
+    assert est.count() is None and "no low-order model fits the lowest frequencies" in est.reason(), est.reason()
+    # a slope in between (-30 dB/decade, as a fractional 1/(j omega)^1.5 shows it): no whole count fits
     from frdsynth.frd import FRD
 
     om = 2 * np.pi * np.geomspace(5.0, P.NYQUIST_HZ, 300)
     est = estimate_poles_at_one(FRD(om, (1j * om) ** -1.5, P.TS))
-    assert est.count() is None and "lies between" in est.reason(), est.reason()
+    assert est.count() is None and "no low-order model fits" in est.reason(), est.reason()
     # two low-frequency points only
     files = P.write_units(tmp_path / "few", 2, np.concatenate([[5.0, 7.0], np.linspace(100, P.NYQUIST_HZ, 300)]))
     est = estimate_poles_at_one(read_frd(files, Ts=P.TS))
     assert est.count() is None and "too few" in est.reason()
+
+
+def _low_frequency_plant(r: int, corner: float, f: np.ndarray, *, noise: float, seed: int, with_std: bool):
+    """c / (s^r (1 + s/w_c)) with the corner at ``corner`` times the lowest frequency (a stable low-pass plant
+    for r = 0, an integrator or a rigid body with a corner above them), sampled at f (Hz) with complex noise
+    of relative size ``noise`` (and its std when ``with_std``)."""
+    from frdsynth.frd import FRD
+
+    rng = np.random.default_rng(seed)
+    s = 2j * np.pi * f
+    G = (2 * np.pi * f[0]) ** r / (s**r * (1 + s / (2 * np.pi * corner * f[0])))
+    std = noise * np.abs(G)
+    G = G + std / np.sqrt(2) * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
+    return FRD(2 * np.pi * f, G, 0.02, std=std[None, None] if with_std else None)
+
+
+# the issue's lab plant: a corner at (or near) the lowest point, -20..-30 deg and -5..-10 dB/decade there
+@pytest.mark.parametrize("with_std", [True, False])
+@pytest.mark.parametrize("r, corner", [(0, 0.5), (0, 1.0), (0, 2.0), (0, 4.0), (1, 3.0), (1, 10.0), (2, 3.0),
+                                       (2, 10.0)])
+def test_pole_count_with_a_corner_near_the_lowest_frequency(r, corner, with_std):
+    f = np.arange(1, 256) / (511 * 0.02)  # a PRBS of period 511 at Ts = 20 ms: 0.098 Hz spacing
+    for seed in range(3):
+        frd = _low_frequency_plant(r, corner, f, noise=0.01, seed=seed, with_std=with_std)
+        est = estimate_poles_at_one(frd)
+        assert est.count() == r, (seed, est.reason(), est.describe())
+
+
+def test_pole_count_cannot_tell_a_corner_the_data_cannot_see():
+    # a corner at a fifth of the lowest point: the data show an integrator's slope and phase but flatten
+    # below; neither count is confirmed, and the estimate says so instead of guessing
+    f = np.arange(1, 256) / (511 * 0.02)
+    est = estimate_poles_at_one(_low_frequency_plant(0, 0.2, f, noise=0.01, seed=0, with_std=True))
+    assert est.count() is None, est.describe()
 
 
 @pytest.mark.parametrize("grid", ["log", "lin"])

@@ -1,12 +1,25 @@
 """The number of plant poles at z = 1 (integrators, a rigid body), read from the data itself.
 
-With r poles at z = 1, a plant behaves at the lowest frequencies like c / (j omega)^r: its magnitude falls
-by 20 r dB per decade and its phase tends to -90 r degrees (modulo 180: the sign of c is free), whatever
-the dynamics above. Per plant and channel the estimate fits, over the lowest measured frequencies (up to
-``SPAN`` times the lowest), the log-log slope of |G| and the phase extrapolated linearly in omega to
-omega = 0 (a delay or distant dynamics only add a phase linear in omega there). The count is determined
-when the slope lies within ``SLOPE_TOL`` of -r, the extrapolated phase within ``PHASE_TOL_DEG`` of
--90 r modulo 180, and every plant agrees; otherwise the data cannot tell, and the estimate says why.
+With r poles at z = 1 a plant behaves at the lowest frequencies like c R(s) / s^r with R(0) = 1: the
+magnitude tends to a slope of -20 r dB per decade and the phase to -90 r degrees (modulo 180: the sign of c
+is free). Where a corner of the plant lies at or near the lowest measured frequency, neither the slope nor
+the phase has reached its limit there (a stable low-pass plant shows -5 to -10 dB/decade and -20 to -30
+degrees), so the count is decided by model fits: per plant and channel, over the lowest decade of the data
+(then the lowest ``SPANS`` factors when no model fits a decade), the models
+
+    M_r(s) = c (1 + s/w_z) / (s^r (1 + s/w_p)),   r = 0 .. ``MAX_COUNT``,
+
+(c real of either sign, one real zero and one real pole each of either sign or absent; the delay of a
+measurement is a real zero's worth of phase there) are fitted to G by least squares with relative
+residuals. A corner below half the lowest measured frequency is not allowed: the
+data cannot see it, and with it any count could pass for another (a pole at 0 with a zero just above it
+looks like no pole). The residuals are relative (|log G - log M_r|), weighted by the data's relative
+standard deviation std/|G| where the data carry one (:attr:`frdsynth.frd.FRD.std`), else by the noise
+read from the data (the scatter of the second differences of log G over the lowest points), at least
+``NOISE_FLOOR``, so that the fit is judged against the noise. The count is the r whose fit is good
+(root-mean-square residual within ``ACCEPT`` noise standard deviations) and clearly better than every
+other count's (by ``DISTINCT`` times, and by more than the noise); otherwise the data cannot tell, and the
+estimate says why. Every plant must agree.
 
 P = Y + sum_j G_j X_j has the poles of every acting channel, so the count of a loop is the largest count
 of its channels (the VCM's 2 for the benchmark's dual-stage and VCM-only loops alike).
@@ -21,19 +34,21 @@ import numpy as np
 from ..errors import ValidationError
 from ..frd import FRD
 
-SPAN = 4.0  # fit over omega_min .. SPAN * omega_min
-MIN_POINTS = 3
+SPANS = (10.0, 4.0)  # fit over omega_min .. SPAN * omega_min, the first span a model fits
+MIN_POINTS = 4
 MIN_RATIO = 2.0  # the fitted points must span at least this frequency ratio
-SLOPE_TOL = 0.3  # in units of 20 dB/decade
-PHASE_TOL_DEG = 35.0
-MAX_COUNT = 4
+MAX_COUNT = 3
+CORNER_MIN = 0.5  # corners of a model at least this times the lowest measured frequency
+ACCEPT = 3.0  # a fit is good when its rms residual is within this many noise standard deviations
+DISTINCT = 3.0  # the next best count's rms residual must be this many times the best one's, and above 1
+NOISE_FLOOR = 1e-3  # relative noise assumed at least (model data: the low-order models' own misfit)
 
 
 @dataclass(frozen=True)
 class ChannelPoles:
-    """The estimate for one channel: ``count`` (None when the data cannot tell), the fitted slope
-    (-count ideally, in units of 20 dB/decade) and phase at omega -> 0 (deg) of every plant, and
-    ``reason`` when undetermined."""
+    """The estimate for one channel: ``count`` (None when the data cannot tell), the best model's slope at
+    the lowest point (in units of 20 dB/decade) and phase as omega -> 0 (deg) of every plant, the points
+    fitted, and ``reason`` when undetermined."""
 
     channel: str
     count: int | None
@@ -45,7 +60,8 @@ class ChannelPoles:
     def describe(self) -> str:
         s = ", ".join(f"{20 * v:.1f}" for v in self.slopes)
         p = ", ".join(f"{v:.0f}" for v in self.phases_deg)
-        return f"{self.channel}: slope {s} dB/decade, phase {p} deg over the lowest {self.points} points"
+        return (f"{self.channel}: slope {s} dB/decade at the lowest point, phase {p} deg extrapolated to 0 Hz, by "
+                f"low-order fits to the lowest {self.points} points")
 
 
 @dataclass(frozen=True)
@@ -85,52 +101,126 @@ class PoleEstimate:
         }
 
 
-def _fit(omega: np.ndarray, G: np.ndarray) -> tuple[float, float]:
-    """(log-log slope of |G|, phase in deg extrapolated to omega = 0) over the given points."""
-    lw = np.log10(omega)
-    slope = float(np.polyfit(lw, np.log10(np.abs(G)), 1)[0])
-    phase = np.unwrap(np.angle(G))
-    phase0 = float(np.polyfit(omega, phase, 1)[1]) if omega.size > 2 else float(phase[0])
-    return slope, float(np.degrees(phase0))
+@dataclass(frozen=True)
+class _Fit:
+    count: int
+    rms: float  # root-mean-square residual, in noise standard deviations (with a std) or relative
+    slope: float  # of the fitted model at the lowest point, in units of 20 dB/decade
+    phase_deg: float  # of the model's c R(s) s^-r as omega -> 0
 
 
-def _channel(frd: FRD, j: int, idx: np.ndarray) -> ChannelPoles:
+def _fit_count(omega: np.ndarray, G: np.ndarray, rel_std: np.ndarray, r: int) -> _Fit:
+    """The best model c (1 + a_z s) / (s^r (1 + a_p s)) over the given points (module docstring; the delay
+    of a measurement there is a real zero's worth of phase, e^(-s tau) ~ 1 - s tau, so a zero of either sign
+    stands for it). Linear least squares in (c, c a_z, a_p) on G s^r (1 + a_p s) = c (1 + a_z s), weighted
+    by 1/|c (1 + a_z s)| (two Sanathanan-Koerner passes) so that the residual is relative, with each of
+    the pole and the zero also tried absent; time constants beyond what the data can see
+    (|a| > 1/(``CORNER_MIN`` omega_min)) are not allowed."""
+    s = 1j * omega
+    Gs = G * s**r
+    w = 1.0 / rel_std
+    tmax = 1.0 / (CORNER_MIN * omega[0])
+    best = None
+    for use_p in (True, False):
+        for use_z in (True, False):
+            cols = [-np.ones_like(s)] + ([-s] if use_z else []) + ([Gs * s] if use_p else [])
+            A = np.stack(cols, axis=1)
+            wt = np.ones(omega.size)
+            for _ in range(3):
+                Aw, bw = A * wt[:, None], -Gs * wt
+                x = np.linalg.lstsq(np.concatenate([Aw.real, Aw.imag]), np.concatenate([bw.real, bw.imag]),
+                                    rcond=None)[0]
+                c = x[0]
+                az = x[1] / c if use_z and c != 0 else 0.0
+                ap = x[-1] if use_p else 0.0
+                num = c * (1 + az * s)
+                wt = w / np.maximum(np.abs(num), 1e-300)
+            if c == 0 or abs(az) > tmax or abs(ap) > tmax:
+                continue
+            e = np.log(G) - (np.log(c + 0j) + np.log(1 + az * s) - np.log(1 + ap * s) - r * np.log(s))
+            e = e.real + 1j * (np.mod(e.imag + np.pi, 2 * np.pi) - np.pi)
+            rms = float(np.sqrt(np.mean(np.abs(w * e) ** 2)))
+            if best is None or rms < best[0]:
+                best = (rms, c, az, ap)
+    if best is None:
+        return _Fit(r, np.inf, np.nan, np.nan)
+    rms, c, az, ap = best
+    m = np.log(c + 0j) + np.log(1 + az * s[:2]) - np.log(1 + ap * s[:2]) - r * np.log(s[:2])
+    slope = float(np.real(m[1] - m[0]) / np.log(omega[1] / omega[0]))
+    phase = float(np.degrees(np.angle(c) - r * np.pi / 2))
+    return _Fit(r, rms, slope, (phase + 180.0) % 360.0 - 180.0)
+
+
+def _decide(fits: list[_Fit]) -> tuple[int | None, str]:
+    """The count the fits (residuals in noise standard deviations) determine, or None and why."""
+    order = sorted(fits, key=lambda f: f.rms)
+    b, nxt = order[0], order[1]
+    unit = " noise standard deviations"
+    if b.rms > ACCEPT:
+        return None, (f"no low-order model fits the lowest frequencies within the noise (best: {b.count} pole(s) at "
+                      f"z = 1, rms residual {b.rms:.3g}{unit})")
+    if nxt.rms < DISTINCT * max(b.rms, 1.0):
+        return None, (f"{b.count} and {nxt.count} pole(s) at z = 1 fit comparably (rms residual {b.rms:.3g} and "
+                      f"{nxt.rms:.3g}{unit})")
+    return b.count, ""
+
+
+def _noise(G: np.ndarray) -> float:
+    """The relative noise of G (n,) read from the data: the robust scatter of the second differences of
+    log G (a smooth response has almost none; complex white noise of relative size sigma gives |d2| with
+    E|d2|^2 = 6 sigma^2, a Rayleigh variable of median 1.1774 sqrt(3) sigma), at least ``NOISE_FLOOR``."""
+    if G.shape[-1] < 3:
+        return NOISE_FLOOR
+    d2 = np.diff(np.log(G), n=2, axis=-1)
+    d2 = d2.real + 1j * (np.mod(d2.imag + np.pi, 2 * np.pi) - np.pi)
+    return max(float(np.median(np.abs(d2)) / (1.1774 * np.sqrt(3.0))), NOISE_FLOOR)
+
+
+def _channel(frd: FRD, j: int) -> ChannelPoles:
     name = frd.channel_names[j]
-    om = frd.omega[idx]
-    if idx.size < MIN_POINTS or om[-1] < MIN_RATIO * om[0]:
-        return ChannelPoles(name, None, (), (), int(idx.size),
-                            f"too few low-frequency points to tell ({idx.size} between "
-                            f"{frd.freq_hz[0]:.3g} and {SPAN * frd.freq_hz[0]:.3g} Hz; need {MIN_POINTS} spanning "
-                            f"a factor {MIN_RATIO:g})")
-    G = frd.response[:, j, idx]
-    if np.any(G == 0):
-        return ChannelPoles(name, None, (), (), int(idx.size), "the response is zero at the lowest frequencies")
-    fits = [_fit(om, G[i]) for i in range(frd.n_plants)]
-    slopes = tuple(f[0] for f in fits)
-    phases = tuple(f[1] for f in fits)
-    counts = []
-    for i, (s, ph) in enumerate(fits):
-        r = int(round(-s))
-        if not (0 <= r <= MAX_COUNT) or abs(-s - r) > SLOPE_TOL:
-            return ChannelPoles(name, None, slopes, phases, int(idx.size),
-                                f"{frd.plant_names[i]}: low-frequency slope {20 * s:.1f} dB/decade lies between "
-                                f"the slopes of whole numbers of poles at z = 1")
-        off = (ph + 90.0 * r + 90.0) % 180.0 - 90.0
-        if abs(off) > PHASE_TOL_DEG:
-            return ChannelPoles(name, None, slopes, phases, int(idx.size),
-                                f"{frd.plant_names[i]}: slope {20 * s:.1f} dB/decade says {r} but the phase "
-                                f"{ph:.0f} deg at low frequency does not (expected {-90 * r} deg modulo 180)")
-        counts.append(r)
-    if len(set(counts)) > 1:
-        return ChannelPoles(name, None, slopes, phases, int(idx.size),
-                            "the plants disagree: " + ", ".join(f"{p} {c}" for p, c in zip(frd.plant_names, counts)))
-    return ChannelPoles(name, counts[0], slopes, phases, int(idx.size))
+    om_all = frd.omega
+    reason = ""
+    idx = np.zeros(0, int)
+    for span in SPANS:
+        idx = np.flatnonzero(om_all <= span * om_all[0] * (1 + 1e-12))
+        om = om_all[idx]
+        if idx.size < MIN_POINTS or om[-1] < MIN_RATIO * om[0]:
+            reason = (f"too few low-frequency points to tell ({idx.size} between {frd.freq_hz[0]:.3g} and "
+                      f"{span * frd.freq_hz[0]:.3g} Hz; need {MIN_POINTS} spanning a factor {MIN_RATIO:g})")
+            continue
+        G = frd.response[:, j, idx]
+        if np.any(G == 0):
+            return ChannelPoles(name, None, (), (), int(idx.size), "the response is zero at the lowest frequencies")
+        if frd.std is not None:
+            rel = np.maximum(frd.std[:, j, idx] / np.abs(G), NOISE_FLOOR)
+        else:
+            low = frd.response[:, j, : max(idx.size, 12)]
+            rel = np.stack([np.full(idx.size, _noise(low[i])) for i in range(frd.n_plants)])
+        counts, slopes, phases, reasons = [], [], [], []
+        for i in range(frd.n_plants):
+            fits = [_fit_count(om, G[i], rel[i], r) for r in range(MAX_COUNT + 1)]
+            r, why = _decide(fits)
+            best = min(fits, key=lambda f: f.rms)
+            slopes.append(best.slope)
+            phases.append(best.phase_deg)
+            counts.append(r)
+            reasons.append(f"{frd.plant_names[i]}: {why}" if why else "")
+        if all(c is not None for c in counts):
+            if len(set(counts)) > 1:
+                return ChannelPoles(name, None, tuple(slopes), tuple(phases), int(idx.size),
+                                    "the plants disagree: " + ", ".join(f"{p} {c}" for p, c in
+                                                                        zip(frd.plant_names, counts)))
+            return ChannelPoles(name, counts[0], tuple(slopes), tuple(phases), int(idx.size))
+        reason = next(r for r in reasons if r)
+        if "no low-order model fits" not in reason:
+            break  # a decade the models fit but cannot tell apart: a shorter span will not tell either
+    return ChannelPoles(name, None, tuple(slopes) if idx.size >= MIN_POINTS else (),
+                        tuple(phases) if idx.size >= MIN_POINTS else (), int(idx.size), reason)
 
 
 def estimate_poles_at_one(frd: FRD) -> PoleEstimate:
     """Estimate the plant poles at z = 1 of every channel of ``frd`` from its lowest frequencies."""
-    idx = np.flatnonzero(frd.omega <= SPAN * frd.omega[0] * (1 + 1e-12))
-    return PoleEstimate(tuple(_channel(frd, j, idx) for j in range(frd.n_channels)), float(frd.freq_hz[0]))
+    return PoleEstimate(tuple(_channel(frd, j) for j in range(frd.n_channels)), float(frd.freq_hz[0]))
 
 
 def check_declared(declared: int, estimate: PoleEstimate, *, channels=None) -> None:
