@@ -147,8 +147,11 @@ def test_margins_table_matches_the_record(which, request):
     assert [r[0] for r in rows] == [p["plant"] for p in rec["plants"]] + ["worst"]
     for row, p in zip(rows, rec["plants"]):
         assert _close(row[1], p["crossover_hz"], 0)
-        assert _close(row[2], p["gain_margin_db"], 2) and row[2].endswith(f"@ {p['gain_margin_hz']:.0f}")
-        assert _close(row[3], p["phase_margin_deg"], 1) and row[3].endswith(f"@ {p['phase_margin_hz']:.0f}")
+        # a loop without a phase (gain) crossover has no gain (phase) margin and no frequency for it
+        for cell, key in ((row[2], "gain_margin"), (row[3], "phase_margin")):
+            value, at_hz = p[f"{key}_{'db' if key == 'gain_margin' else 'deg'}"], p[f"{key}_hz"]
+            assert _close(cell, value, 2 if key == "gain_margin" else 1)
+            assert (at_hz is None and "@" not in cell) or cell.endswith(f"@ {at_hz:.0f}")
         assert _close(row[4], p["disk_margin"], 3)
         assert f"±{p['disk_gain_margin_db']:.2f} dB" in row[4] and f"±{p['disk_phase_margin_deg']:.1f}°" in row[4]
         assert _close(row[5], p["peak_sensitivity_db"], 2) and row[5].endswith(f"@ {p['peak_sensitivity_hz']:.0f}")
@@ -208,7 +211,8 @@ def test_a_design_that_is_not_verified_has_a_red_banner(measured, tmp_path, stat
     assert res.output.strip() == str(d / "report.html")
     page = (d / "report.html").read_text(encoding="utf-8")
     banner = re.search(r'<div class="banner[^>]*>.*?</div>', _section(page, "summary")).group(0)
-    assert banner.startswith(f'<div class="banner bad">{word}: 1 of 4 checks')
+    n_checks = len(_record(d)["verification"]["checks"])
+    assert banner.startswith(f'<div class="banner bad">{word}: 1 of {n_checks} checks')
     assert "controller.unverified.json" in banner
     row = _rows(_section(page, "verification"))[-1]
     assert row[1] == word

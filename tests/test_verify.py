@@ -181,19 +181,43 @@ def test_design_on_every_point_is_unverified(tmp_path):
     assert "UNVERIFIED |S| <= 6 dB" in res.output and "the design's own points prove nothing" in res.output
 
 
-def test_coarse_grid_is_unverified_and_rightly_so(tmp_path):
+def test_coarse_grid_designs_what_the_data_can_verify(tmp_path):
     """400 log-spaced points cannot resolve the 1 % mode at 2.3 kHz (about 90 deg of phase between
-    neighbours): the bound and the stability are unverified, and the model shows why: |S| between the
-    points exceeds the bound."""
+    neighbours). The design keeps the loop gain low where the data's phase turns too fast (the
+    resolution bounds) and its levels below what the between-points estimates allow, so the data confirm
+    it; and the model agrees: stable, and |S| within the bound up to the data's own noise (0.3 % per
+    point, not declared: the checks take the data as exact)."""
     files = P.write_units(tmp_path / "data", 2, P.grid("log", 400))
     out = tmp_path / "out"
     res = _design(files, _spec(tmp_path, poles=2, order=12, iterations=2, margin=1e-3), out)
-    assert res.exit_code == 3, res.output
+    assert res.exit_code == 0, res.output
     metrics = json.loads((out / "metrics.json").read_text())
-    status = {c["name"]: c["status"] for c in metrics["verification"]["checks"]}
-    assert status == {"|S| <= 6 dB": "unverified", "stability [motor] (winding number)": "unverified"}
-    K = load_controller(out / "controller.unverified.json")
-    assert P.true_peak_db(2, K) > 6.0  # the honest call: the bound is broken between the points
+    names = [c["name"] for c in metrics["verification"]["checks"]]
+    assert any(n.startswith("loop gain |G K| of motor where the data cannot resolve the phase (2") for n in names)
+    K = load_controller(out / "controller.json")
+    assert P.closed_loop_radius(2, K) < 1.0
+    noise_db = 20 * np.log10(1 + 3 * np.sqrt(2) * 0.003)
+    assert P.true_peak_db(2, K) < 6.0 + noise_db
+
+
+def test_coarse_grid_with_its_std_holds_for_the_true_plant(tmp_path):
+    """The same data with their std (as ``frdsynth identify`` gives it): the bounds hold for every response
+    within 2 std of each point, and the true plant's |S| peak is within the bound."""
+    from frdsynth.frd import FRD
+    from frdsynth.io.frd_files import write_npz
+
+    f = P.grid("log", 400)
+    rng = np.random.default_rng(1)
+    G = np.array([P.response(2, u, f) * (1 + 0.003 * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)))
+                  for u in range(2)])
+    write_npz(FRD(2 * np.pi * f, G[:, None], P.TS, ("u1", "u2"), ("motor",),
+                  std=np.sqrt(2) * 0.003 * np.abs(G)[:, None]), tmp_path / "d.npz")
+    out = tmp_path / "out"
+    res = _design([tmp_path / "d.npz"], _spec(tmp_path, poles=2, order=12, iterations=2, margin=1e-3), out)
+    assert res.exit_code == 0, res.output
+    assert "for every response within 2 std of the data" in res.output
+    K = load_controller(out / "controller.json")
+    assert P.closed_loop_radius(2, K) < 1.0 and P.true_peak_db(2, K) < 6.0
 
 
 def test_dense_measurement_passes_and_holds(tmp_path):
@@ -201,7 +225,7 @@ def test_dense_measurement_passes_and_holds(tmp_path):
     out = tmp_path / "out"
     res = _design(files, _spec(tmp_path, poles=2, order=12), out)
     assert res.exit_code == 0, res.output
-    assert res.output.count("check: pass") == 2
+    assert res.output.count("check: pass") >= 2 and "FAIL" not in res.output and "UNVERIFIED" not in res.output
     metrics = json.loads((out / "metrics.json").read_text())
     st = metrics["settings"]
     assert st["design_points"] <= 3000 // 4 + st["refined_points"]

@@ -133,8 +133,8 @@ class Evaluator:
 
     def hinf_subsets(self) -> list[tuple[int, ...]]:
         """The actuator subsets (channel indices) the H-infinity constraints and objectives name, sorted:
-        one loop each."""
-        return sorted({self.subset(c.actuators) for c in self.spec.hinf + self.spec.hinf_objective})
+        one loop each (a loop-gain bound, map L, names no loop)."""
+        return sorted({self.subset(c.actuators) for c in self.spec.hinf + self.spec.hinf_objective if c.map != "L"})
 
     def P_dc_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """P~ at z = 1 (real): P0 (l,), Pt (l, nt)."""
@@ -196,13 +196,23 @@ class Evaluator:
         j = self.frd.channel_index(channel)
         if m == "U":
             return np.broadcast_to(self.delta * X[j], (self.l, self.N))
+        if m == "L":
+            return self.Gt[:, j] * X[j][None]
         return self.Gt[:, j] * X[j][None] if j in A else np.zeros((self.l, self.N), complex)
+
+    def denominator_at(self, theta: np.ndarray, m: str, A: tuple[int, ...],
+                       param: Parametrization | None = None) -> np.ndarray:
+        """The denominator of map ``m``: P~, or Delta Y for the loop gain L, (l, N)."""
+        if m == "L":
+            Y, _ = self.polys_at(theta, param)
+            return np.broadcast_to(self.delta * Y, (self.l, self.N))
+        return self.P_at(theta, A, param)
 
     def map_at(self, theta: np.ndarray, m: str, channel=None, actuators=None,
                param: Parametrization | None = None) -> np.ndarray:
-        """The closed-loop map on the grid, (l, N) complex."""
+        """The closed-loop map (or the loop gain, ``L``) on the grid, (l, N) complex."""
         A = self.subset(actuators)
-        return self.N_at(theta, m, channel, A, param) / self.P_at(theta, A, param)
+        return self.N_at(theta, m, channel, A, param) / self.denominator_at(theta, m, A, param)
 
     def spectrum(self, term: H2Term) -> np.ndarray:
         sp_ = self.spectra[term.spectrum] if isinstance(term.spectrum, str) else term.spectrum
@@ -220,13 +230,18 @@ class Evaluator:
         return float(h2 + sum(c.scale * float(self.level(theta, c).max()) ** 2 for c in self.spec.hinf_objective))
 
     def numerator_channels(self, m: str, channel, A: tuple[int, ...]) -> tuple[int, ...]:
-        """The acting channels whose G_j is in the numerator of map ``m`` (T: all of A; Y_j: j)."""
+        """The acting channels whose G_j is in the numerator of map ``m`` (T: all of A; Y_j, L_j: j)."""
         if m == "T":
             return A
-        if m == "Y":
+        if m in ("Y", "L"):
             j = self.frd.channel_index(channel)
-            return (j,) if j in A else ()
+            return (j,) if j in A or m == "L" else ()
         return ()
+
+    @staticmethod
+    def denominator_channels(m: str, A: tuple[int, ...]) -> tuple[int, ...]:
+        """The channels whose G_j is in the denominator of map ``m``: P~'s acting ones (none for L)."""
+        return () if m == "L" else A
 
     def level(self, theta: np.ndarray, c: HinfConstraint | HinfObjective,
               param: Parametrization | None = None) -> np.ndarray:
@@ -235,13 +250,13 @@ class Evaluator:
         A = self.subset(c.actuators)
         W = c.weight.magnitude(self.frd.omega)[None]
         N = np.abs(self.N_at(theta, c.map, c.channel, A, param)) * W
-        P = np.abs(self.P_at(theta, A, param))
+        P = np.abs(self.denominator_at(theta, c.map, A, param))
         if self.rho is not None:
             _, X = self.polys_at(theta, param)
             ax = np.abs(X)
             for j in self.numerator_channels(c.map, c.channel, A):
                 N = N + W * self.rho[:, j] * ax[j][None]
-            for j in A:
+            for j in self.denominator_channels(c.map, A):
                 P = P - self.rho[:, j] * ax[j][None]
         with np.errstate(divide="ignore", invalid="ignore"):
             M = np.where(P > 0, N / np.where(P > 0, P, 1.0), np.inf)
@@ -281,19 +296,22 @@ class Evaluator:
                 out.append(GroupValue(h.name, "h2", float(v[i]), h.bound, plant=i))
         return out
 
-    def reference_P(self, reference: "Reference | None", A: tuple[int, ...]) -> np.ndarray:
-        """Pc (l, N) on this grid: P~ of the reference controller, or 1 (the plain form)."""
+    def reference_P(self, reference: "Reference | None", A: tuple[int, ...], m: str = "S") -> np.ndarray:
+        """Pc (l, N) on this grid: the denominator of map ``m`` (P~; Delta Y for L) at the reference
+        controller, or 1 (the plain form)."""
         if reference is None:
             return np.ones((self.l, self.N), complex)
-        return self.P_at(reference.theta, A, reference.param)
+        return self.denominator_at(reference.theta, m, A, reference.param)
 
     def violations(self, theta: np.ndarray, reference: "Reference | None",
-                   param: Parametrization | None = None, hinf_relax=None) -> np.ndarray:
-        """Indices of grid points where ``theta`` breaks an H-infinity bound or the Re-condition
-        Re(P~ conj Pc) > 0 with respect to ``reference``."""
+                   param: Parametrization | None = None, hinf_relax=None, kappa=None) -> np.ndarray:
+        """Indices of grid points where ``theta`` breaks an H-infinity bound (relaxed by ``hinf_relax``,
+        derated by ``kappa``: one (N,) array per constraint or None) or the Re-condition Re(P~ conj Pc) > 0
+        with respect to ``reference``."""
         bad = np.zeros(self.N, bool)
-        for M, gam in zip(self.hinf_values(theta, param), hinf_relax or (1.0,) * len(self.spec.hinf)):
-            bad |= np.any(M >= gam, axis=0)
+        n = len(self.spec.hinf)
+        for M, gam, kap in zip(self.hinf_values(theta, param), hinf_relax or (1.0,) * n, kappa or (None,) * n):
+            bad |= np.any(M >= gam * (1.0 if kap is None else kap), axis=0)
         for A in self.hinf_subsets():
             P = self.P_at(theta, A, param)
             bad |= np.any(np.real(P * np.conj(self.reference_P(reference, A))) <= 0, axis=0)

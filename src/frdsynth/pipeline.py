@@ -29,6 +29,7 @@ from .solvers.base import SolverSettings
 from .spec import Spec
 from .synthesis import SynthesisResult, synthesize
 from .verify import Check, Verification, check_declared, estimate_poles_at_one, verify_design
+from .verify.winding import resolution_constraints
 
 VERIFY_FACTOR = 20
 DESIGN_FRACTION = 4
@@ -203,6 +204,7 @@ def design(
     progress: Callable[[str], None] | None = None,
     initial: Controller | None = None,
     settings_extra: dict | None = None,
+    phase_resolution: bool = True,
 ) -> Design:
     """Design, verify and record one controller for the plants of ``source``.
 
@@ -214,6 +216,9 @@ def design(
         :func:`default_design_points`. The rest are the verification's independent evidence.
     initial : a stabilising controller to start from.
     settings_extra : more entries for the record's ``settings`` (e.g. the preset's name).
+    phase_resolution : (measured sources) add the loop-gain bounds that let the verification confirm
+        stability where the data's phase turns too much between neighbouring points
+        (:func:`frdsynth.verify.winding.resolution_constraints`).
 
     Raises
     ------
@@ -238,6 +243,12 @@ def design(
     else:
         if design_points is not None and design_points < 1:
             raise ValidationError(f"design_points must be a positive integer (got {design_points})")
+        extra = resolution_constraints(full) if phase_resolution else ()
+        if extra:
+            spec = replace(spec, hinf=spec.hinf + extra)
+            say("note: " + "; ".join(c.name for c in extra) + ": the loop gain is kept low there, so that the data "
+                "can confirm stability (measure more densely there to relax this; phase_resolution = false turns "
+                "it off)")
         frd = subsample(full, design_points or default_design_points(full.omega.size))
         oracle = (lambda om: (source.response(om), spectra(om))) if full.omega.size > frd.omega.size else None
         dense_omega = full.omega
@@ -279,6 +290,7 @@ def design(
         "source_points": int(full.omega.size), "verify_points": int(vfrd.omega.size),
         "fixed_integrator": bool(param.fixed_den.size > 1), "margin": spec.margin,
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
+        "phase_resolution": bool(phase_resolution) and not source.is_model,
     }
     record = DesignRecord(
         status=record_status(ver),

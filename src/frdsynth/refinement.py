@@ -5,6 +5,16 @@ model evaluated on any grid. After every solve the solution is checked on the de
 points; a model's grid ``refine_factor`` times denser, refined on the model where a narrow peak between
 its points could cross a bound); where it breaks an H-infinity bound or the Re-condition, frequencies are
 added to the design grid (one per run of violating points) and the step is solved again.
+
+Measured data cannot be refined between their points, and the verification confirms a level there only
+where max(|W M|_k, |W M|_k+1) / cos(dphi_k / 2) < 1 (:mod:`frdsynth.verify.bounds`: two samples whose
+phases differ by dphi straddle a lightly damped peak at cos(dphi / 2) of its height) and where the
+parabola through the three points around a sampled maximum stays below 1. So that a design on adequately
+sampled data ends verified, the design keeps the level at every measured point below ``kappa`` times the
+bound, kappa the smaller cos(dphi / 2) of the point's two intervals and the parabola's rise
+(:meth:`Refinement.kappa`), the phase steps dphi those of the current controller's map (they change
+little from one linearisation to the next), never below the current controller's own level there (which
+keeps it feasible: the derating tightens step by step).
 """
 
 from __future__ import annotations
@@ -19,7 +29,7 @@ from .maps import Evaluator
 from .parametrization import Parametrization
 from .problem.assemble import DesignData
 from .spec import Spec
-from .verify.bounds import refine_on_model
+from .verify.bounds import LEVEL_FLOOR, MAX_STEP_RAD, parabola_peaks, refine_on_model
 
 Oracle = Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]]
 
@@ -43,16 +53,57 @@ class Refinement:
         self.added = 0
 
     def violations(self, theta: np.ndarray, reference, param: Parametrization, relax=None, *,
-                   may_zoom: bool = True) -> np.ndarray:
-        """Dense-grid indices where ``theta`` breaks a bound (each relaxed by ``relax``) or the Re-condition
-        with respect to ``reference``; with a model, first refined where a peak could hide between points."""
-        bad = self.dense.violations(theta, reference, param, relax)
+                   may_zoom: bool = True, kappa=None) -> np.ndarray:
+        """Dense-grid indices where ``theta`` breaks a bound (each relaxed by ``relax``, derated by ``kappa``)
+        or the Re-condition with respect to ``reference``; with a model, first refined where a peak could
+        hide between points."""
+        bad = self.dense.violations(theta, reference, param, relax, kappa)
         if bad.size == 0 and self.zoom and may_zoom:
             zoomed = refine_on_model(theta, self.dense, lambda om: self.oracle(om)[0])
             if zoomed.frd.omega.size > self.dense.frd.omega.size:
                 self.dense = zoomed
                 bad = self.dense.violations(theta, reference, param, relax)
         return bad
+
+    @property
+    def derates(self) -> bool:
+        """Whether the design is derated for the verification's between-points estimate (measured data)."""
+        return not self.zoom
+
+    def kappa(self, reference, margin: float) -> tuple[np.ndarray, ...] | None:
+        """Per H-infinity constraint, the derating (dense-grid N,) in (0, 1] at the reference controller
+        (module docstring); None for a model (its grid is refined instead) or without a reference."""
+        if not self.derates or reference is None:
+            return None
+        ev = self.dense
+        out = []
+        for c, level in zip(ev.spec.hinf, ev.hinf_values(reference.theta, reference.param)):
+            M = ev.map_at(reference.theta, c.map, c.channel, c.actuators, reference.param)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = np.abs(np.angle(M[:, 1:] / M[:, :-1]))
+            step = np.minimum(np.nan_to_num(step, nan=np.pi), MAX_STEP_RAD)
+            cos = np.cos(step / 2).min(axis=0)  # (N - 1,) the worst plant per interval
+            k = np.ones(ev.N)
+            k[:-1] = np.minimum(k[:-1], cos)
+            k[1:] = np.minimum(k[1:], cos)
+            # a smooth maximum between coarse points: keep its three points below by the parabola's rise
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rise = np.nan_to_num(level / parabola_peaks(level, ev.frd.omega), nan=1.0).min(axis=0)
+            k = np.minimum(k, rise)
+            k[1:] = np.minimum(k[1:], rise[:-1])
+            k[:-1] = np.minimum(k[:-1], rise[1:])
+            # intervals whose samples are far below the bound cannot hide a peak above it (as the check)
+            top = level.max(axis=0)
+            k = np.where(top >= LEVEL_FLOOR, k, 1.0)
+            out.append(np.minimum(1.0, np.maximum(k, top / (1 - margin) * (1 + 1e-9))))
+        return tuple(out)
+
+    def at_design(self, kappa: tuple[np.ndarray, ...] | None, dd: DesignData) -> tuple[np.ndarray, ...] | None:
+        """The dense-grid deratings at the design grid's points (measured data: a subset of them)."""
+        if kappa is None:
+            return None
+        idx = np.searchsorted(self.dense.frd.omega, dd.frd.omega)
+        return tuple(k[idx] for k in kappa)
 
     def extend(self, dd: DesignData, bad: np.ndarray, spec: Spec) -> tuple[DesignData, np.ndarray]:
         """The design data with one new frequency per run of consecutive violating dense points (its

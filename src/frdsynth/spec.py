@@ -6,6 +6,8 @@ Closed-loop maps (METHOD section 2), for a plant G = [G_1 .. G_n] and K = X/Y, P
 * ``T``  = sum_j G_j X_j/P (sensor-side noise, RRO -> position)
 * ``U``  = X_j/P          (disturbance -> actuator j input), needs ``channel``
 * ``Y``  = G_j X_j/P      (disturbance -> actuator j output, e.g. the PZT stroke), needs ``channel``
+* ``L``  = G_j X_j/Y      (the open loop G_j K_j of channel j), needs ``channel``; an H-infinity bound on
+  it keeps the loop gain low where the data cannot resolve the plant's phase (``frdsynth.verify.winding``)
 
 ``actuators`` selects the channels that act (the others fail: G_j = 0); ``None`` means all.
 """
@@ -19,7 +21,7 @@ import numpy as np
 from .errors import ValidationError
 from .frd import FRD, Spectrum
 
-MAPS = ("S", "T", "U", "Y")
+MAPS = ("S", "T", "U", "Y", "L")
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,18 @@ class Weight:
         return cls("frd", (omega, values))
 
     @classmethod
+    def points(cls, omega, values) -> "Weight":
+        """A weight given at some frequencies (rad/s) only, zero (no bound) at every other one: a bound
+        that applies at measured points, whatever grid of them is evaluated."""
+        omega = np.asarray(omega, dtype=float)
+        values = np.abs(np.asarray(values, dtype=float))
+        if omega.shape != values.shape or omega.ndim != 1 or np.any(np.diff(omega) <= 0):
+            raise ValidationError("point weight: omega (increasing) and values must be 1-D of equal length")
+        if not np.all(np.isfinite(values)):
+            raise ValidationError("point weight contains NaN or inf")
+        return cls("points", (omega, values))
+
+    @classmethod
     def piecewise_db(cls, freq_hz, db, *, inverse: bool = False) -> "Weight":
         """Magnitude in dB, linear in log10(frequency) between the breakpoints, constant outside.
 
@@ -97,6 +111,11 @@ class Weight:
             if w.shape != omega.shape or not np.allclose(w, omega, rtol=1e-12, atol=0):
                 raise ValidationError("a sampled (FRD) weight must be given on the design grid exactly")
             return v
+        if self.kind == "points":
+            w, v = self.data
+            i = np.clip(np.searchsorted(w, omega), 0, w.size - 1)
+            hit = np.abs(w[i] - omega) <= 1e-9 * np.abs(omega)
+            return np.where(hit, v[i], 0.0)
         f, d = self.data
         return 10 ** (np.interp(np.log10(omega / (2 * np.pi)), np.log10(f), d) / 20)
 
@@ -277,7 +296,7 @@ class Spec:
 def _check_map(m: str, channel) -> None:
     if m not in MAPS:
         raise ValidationError(f"unknown closed-loop map {m!r}; choose one of {', '.join(MAPS)}")
-    if m in ("U", "Y") and not channel:
+    if m in ("U", "Y", "L") and not channel:
         raise ValidationError(f"map {m!r} needs a channel")
     if m in ("S", "T") and channel:
         raise ValidationError(f"map {m!r} takes no channel")

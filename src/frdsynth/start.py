@@ -331,15 +331,18 @@ def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -
     ev = run.dense if run.dense is not None else run.dd
     f = ev.frd.freq_hz
     target = 1.0 - 2 * run.spec.margin
-    bad = []
+    bad, held = [], []
     for c, M in zip(run.spec.hinf, ev.hinf_values(theta)):
         i, k = np.unravel_index(np.argmax(M), M.shape)
+        where = f"at {f[k]:.4g} Hz for {ev.frd.plant_names[i]}"
         if M[i, k] > target:
-            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, at {f[k]:.4g} Hz for "
-                       f"{ev.frd.plant_names[i]})")
-    return (f"phase 1 could not meet {', '.join(bad)} from {start.description} at order {run.param.order}: the levels "
-            f"stopped falling after {rounds} rounds; raise the order, relax the bound near that frequency, or narrow "
-            "the band where it applies")
+            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, {where})")
+        elif M[i, k] > 0.99 * target:
+            held.append(f"'{c.name}' ({where})")
+    at_bound = f", held back by {', '.join(held)} at its bound" if held else ""
+    return (f"phase 1 could not meet {', '.join(bad)} from {start.description} at order {run.param.order}{at_bound}: "
+            f"the levels stopped falling after {rounds} rounds; raise the order, relax the bounds near those "
+            "frequencies, or narrow the bands where they apply")
 
 
 def initial_solution(run: Stepper, initial: Controller | None):
@@ -367,7 +370,7 @@ def initial_solution(run: Stepper, initial: Controller | None):
                     run.say(f"note: {exc}")
         except InfeasibleError as exc:  # no stabilising candidate at all
             errors.append(exc)
-        raise InfeasibleError(f"{plain_error}; and {errors[0]}") from None
+        raise InfeasibleError(f"{errors[0]} (the plain form, the paper's K_0, is infeasible too: {plain_error})") from None
 
 
 def _plain(run: Stepper):

@@ -22,7 +22,7 @@ from .errors import InfeasibleError, SolverError, ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
 from .maps import Evaluator, GroupValue, Reference
-from .problem.assemble import DesignData
+from .problem.assemble import DesignData, GroupForm
 from .problem.cones import ConicProblem
 from .refinement import Refinement
 from .solvers.base import Solution, SolverSettings, get_backend
@@ -211,11 +211,20 @@ class _Run:
         the controller's (the epigraph variables dropped)."""
         ta_total = ts_total = 0.0
         its = 0
+        derate = (self.refinement is not None and spec is None and reference is not None
+                  and reference.param is self.param)
+        kappa = self.refinement.kappa(reference, self.spec.margin) if derate else None
         for rnd in range(self.max_refine + 1):
             t0 = time.perf_counter()
             dd = self.dd if spec is None else DesignData(self.dd.frd, spec, self.dd.param, self.dd.spectra)
+            forms = None
+            if kappa is not None:
+                relax = hinf_relax or (1.0,) * len(self.spec.hinf)
+                # (no derating of phase 1's epigraph groups: their levels are above the bound anyway)
+                forms = tuple(GroupForm(relax=r, kappa=None if phase1 and i in phase1 else k)
+                              for i, (r, k) in enumerate(zip(relax, self.refinement.at_design(kappa, dd))))
             prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints,
-                              hinf_relax=None if phase1 else hinf_relax, phase1=phase1,
+                              hinf_relax=None if phase1 or forms else hinf_relax, forms=forms, phase1=phase1,
                               objective_weight=objective_weight)
             ta_total += time.perf_counter() - t0
             sol = self.backend.solve(prob, self.settings)
@@ -228,7 +237,7 @@ class _Run:
                 break
             t0 = time.perf_counter()
             bad = self.refinement.violations(sol.theta, reference, self.dd.param, hinf_relax,
-                                             may_zoom=hinf_relax is None and self.dd.param is self.param)
+                                             may_zoom=hinf_relax is None and self.dd.param is self.param, kappa=kappa)
             ta_total += time.perf_counter() - t0
             if bad.size == 0:
                 break

@@ -52,7 +52,8 @@ def design_from_files(
     return design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
                   design_points=design_points or sf.options.get("design_points"), iterations=iterations,
                   solver=solver or sf.options.get("solver", "ipm"), settings=settings, progress=progress,
-                  initial=initial, settings_extra={"spec_file": str(spec_file)})
+                  initial=initial, settings_extra={"spec_file": str(spec_file)},
+                  phase_resolution=sf.options.get("phase_resolution", True))
 
 
 def with_periodic_learning(d: Design, period: int, *, harmonics=None, rho: float = 0.7,

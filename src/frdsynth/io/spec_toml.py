@@ -7,6 +7,8 @@ iterations = 3            # H2 steps after K_0
 poles_at_one = 2          # known plant poles at z = 1 (rigid body)
 integrator = false        # fixed (1 - z^-1) in Y
 margin = 1e-3             # relative strictness margin
+uncertainty_sigma = 2     # with data carrying a std: bounds hold within this many std (0: ignore the std)
+phase_resolution = true   # measured data: low loop gain where the data's phase turns > 30 deg between points
 design_points = 300       # design on this many of the data's frequencies (uniformly picked); verify on all
 solver = "clarabel"       # or "ipm"
 
@@ -49,7 +51,8 @@ from .files import read_text
 from ..frd import Spectrum
 from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 
-_DESIGN_KEYS = {"order", "iterations", "poles_at_one", "integrator", "margin", "design_points", "solver", "dc_floor"}
+_DESIGN_KEYS = {"order", "iterations", "poles_at_one", "integrator", "margin", "design_points", "solver", "dc_floor",
+                "uncertainty_sigma", "phase_resolution"}
 _HINF_KEYS = {"map", "channel", "actuators", "bound_db", "weight_db", "weight_tf", "plants", "name"}
 _TERM_KEYS = {"map", "channel", "actuators", "spectrum", "scale"}
 _H2_KEYS = {"terms", "bound", "three_sigma_max", "mode", "name"}
@@ -211,10 +214,11 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             if isinstance(v, bool) or not isinstance(v, int) or v < (0 if key in ("poles_at_one", "iterations") else 1):
                 raise _err(src, "[design]", f"{key!r} must be a {'non-negative' if key in ('poles_at_one', 'iterations') else 'positive'} integer")
             opts[key] = v
-    if "integrator" in design:
-        if not isinstance(design["integrator"], bool):
-            raise _err(src, "[design]", "'integrator' must be true or false")
-        opts["integrator"] = design["integrator"]
+    for key in ("integrator", "phase_resolution"):
+        if key in design:
+            if not isinstance(design[key], bool):
+                raise _err(src, "[design]", f"{key!r} must be true or false")
+            opts[key] = design[key]
     if "solver" in design:
         opts["solver"] = str(design["solver"])
     kw = {}
@@ -222,6 +226,11 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
         kw["margin"] = _number(design["margin"], src, "[design]", "margin")
     if "dc_floor" in design:
         kw["dc_floor"] = _number(design["dc_floor"], src, "[design]", "dc_floor", positive=True)
+    if "uncertainty_sigma" in design:
+        v = _number(design["uncertainty_sigma"], src, "[design]", "uncertainty_sigma")
+        if v < 0:
+            raise _err(src, "[design]", "'uncertainty_sigma' must be a non-negative number (0 ignores the data's std)")
+        kw["uncertainty_sigma"] = v
     try:
         spec = Spec(tuple(hinf), tuple(objective), tuple(h2), poles_at_one=opts.get("poles_at_one", 0),
                     name=Path(src).stem, **kw)

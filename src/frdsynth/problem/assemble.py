@@ -181,12 +181,13 @@ class DesignData(Evaluator):
         nbt = self.nb + len(epis)
         Pc_cache: dict = {}
 
-        def Pc(A):
-            if A not in Pc_cache:
-                Pc_cache[A] = self.reference_P(reference, A)
-            return Pc_cache[A]
+        def Pc(A, m="S"):
+            key = (A, m == "L")
+            if key not in Pc_cache:
+                Pc_cache[key] = self.reference_P(reference, A, m)
+            return Pc_cache[key]
 
-        soc = [self._hinf_block(c, form, Pc(self.subset(c.actuators)), reference, nbt,
+        soc = [self._hinf_block(c, form, Pc(self.subset(c.actuators), c.map), reference, nbt,
                                 None if form.epigraph is None else epis[form.epigraph]) for c, form in groups]
         soc += [self._low_block(A, reference, nbt) for A in self.hinf_subsets()]
         base = np.tile(self.h2_factor * self.trap, self.l)  # trapezoid weights per cone of an H2 block
@@ -234,15 +235,19 @@ class DesignData(Evaluator):
         if self.rho is None:
             return []
         num = self.numerator_channels(c.map, c.channel, A)
-        return [(j, s_ref * self.rho[:, j] + (W * self.rho[:, j] if j in num else 0.0)) for j in A]
+        den = self.denominator_channels(c.map, A)
+        return [(j, (s_ref * self.rho[:, j] if j in den else 0.0) + (W * self.rho[:, j] if j in num else 0.0))
+                for j in sorted(set(num) | set(den))]
 
     def _hinf_block(self, c: HinfConstraint | HinfObjective, form: GroupForm, pc: np.ndarray, reference, nbt: int,
                     epi: Epigraph | None) -> SOCBlock:
         """One cone per plant and (active) frequency of an H-infinity group (module docstring)."""
         eps, l, N = self.spec.margin, self.l, self.N
         A = self.subset(c.actuators)
-        P0, Pb = self.P_blocks(A, nbt)
-        N0, Nb = self.N_blocks(c.map, c.channel, A, nbt)
+        # the denominator: P~, or Delta Y for the loop gain L (whose numerator G~_j X_j has every channel)
+        P0, Pb = self.N_blocks("S", None, A, nbt) if c.map == "L" else self.P_blocks(A, nbt)
+        N0, Nb = self.N_blocks("Y" if c.map == "L" else c.map, c.channel,
+                               tuple(range(self.n)) if c.map == "L" else A, nbt)
         kappa = np.ones(N) if form.kappa is None else form.kappa
         W = c.weight.magnitude(self.frd.omega)[None, :] / (form.relax if epi is None else 1.0)
         # the factor of the disks' part of the denominator, moved to the left: level <= (1 - eps) kappa in
@@ -303,6 +308,9 @@ class DesignData(Evaluator):
         sel[plants] = True
         if form.active is not None:
             sel &= form.active
+        if c.map == "L":
+            # a loop-gain bound has no stability role: no cone where it does not apply
+            sel &= (W > 0)
         pi, ki = np.nonzero(sel)
         return SOCBlock(
             c.name, None,

@@ -8,7 +8,9 @@ A bound ||W M||_inf < 1 is checked at every verification point. It is
   grid is too coarse for the map: between neighbouring points the peak of a resonance may exceed the
   sampled values. Near a lightly damped peak, two samples whose phases differ by dphi straddle it at
   |H| cos(dphi / 2) of its height (H ~ 1/(1 + j x)), so max(|W M|_k, |W M|_k+1) / cos(dphi_k / 2) estimates
-  the largest value between points k and k+1; a grid whose estimate reaches 1 cannot confirm the bound;
+  the largest value between points k and k+1; and a smooth maximum sampled coarsely rises above its
+  samples by what the parabola through the three points around it says (:func:`parabola_peaks`); a grid
+  whose estimate reaches 1 cannot confirm the bound;
 * ``passed`` otherwise.
 
 With a plant model (the benchmark), intervals whose estimate reaches 1 are refined on the model
@@ -41,21 +43,48 @@ def independent_points(omega: np.ndarray, design_omega: np.ndarray | None) -> in
     return int(np.sum(near > 1e-9 * omega))
 
 
-def _interval_estimates(level: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per interval between neighbouring points: the estimated largest |W M| (l, N-1) and M's phase step."""
+def parabola_peaks(level: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """(l, N) the peak of the parabola (in omega) through the three points around each sampled local
+    maximum of ``level`` (the level itself elsewhere): a smooth maximum between coarse points rises above
+    both of its samples even where the phase hardly turns."""
+    out = level.copy()
+    if level.shape[1] < 3:
+        return out
+    x0, x1, x2 = omega[:-2], omega[1:-1], omega[2:]
+    y0, y1, y2 = level[:, :-2], level[:, 1:-1], level[:, 2:]
+    peak = (y1 >= y0) & (y1 >= y2) & (y1 >= LEVEL_FLOOR)
+    # Lagrange parabola through the three points: a x^2 + b x + c
+    d0, d1, d2 = (x0 - x1) * (x0 - x2), (x1 - x0) * (x1 - x2), (x2 - x0) * (x2 - x1)
+    a = y0 / d0 + y1 / d1 + y2 / d2
+    b = -(y0 * (x1 + x2) / d0 + y1 * (x0 + x2) / d1 + y2 * (x0 + x1) / d2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xm = -b / (2 * a)
+        c = y1 - a * x1 * x1 - b * x1
+        top = a * xm * xm + b * xm + c
+    ok = peak & (a < 0) & (xm > x0) & (xm < x2) & np.isfinite(top)
+    out[:, 1:-1] = np.where(ok, np.maximum(top, y1), y1)
+    return out
+
+
+def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per interval between neighbouring points: the estimated largest |W M| (l, N-1) and M's phase step.
+    The larger of the resonance estimate max(|W M|_k, |W M|_k+1) / cos(dphi / 2) (module docstring) and
+    the peak of a smooth maximum (:func:`parabola_peaks`) at either end."""
     with np.errstate(divide="ignore", invalid="ignore"):
         step = np.abs(np.angle(M[:, 1:] / M[:, :-1]))
     step = np.minimum(np.nan_to_num(step, nan=np.pi), MAX_STEP_RAD)
     top = np.maximum(level[:, 1:], level[:, :-1])
-    return np.where(top >= LEVEL_FLOOR, top / np.cos(step / 2), top), step
+    est = np.where(top >= LEVEL_FLOOR, top / np.cos(step / 2), top)
+    par = parabola_peaks(level, omega)
+    return np.maximum(est, np.maximum(par[:, 1:], par[:, :-1])), step
 
 
-def between_points(level: np.ndarray, M: np.ndarray) -> tuple[float, float, int]:
+def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> tuple[float, float, int]:
     """(largest estimated |W M| between neighbouring points, the largest phase step of M there in deg,
-    the interval's index) over the rows of ``level`` = |W M| and ``M`` (l, N)."""
+    the interval's index) over the rows of ``level`` = |W M| and ``M`` (l, N) on ``omega`` (rad/s)."""
     if level.shape[1] < 2:
         return float(level.max(initial=0.0)), 0.0, 0
-    est, step = _interval_estimates(level, M)
+    est, step = _interval_estimates(level, M, omega)
     flat = int(np.argmax(est))
     i, k = np.unravel_index(flat, est.shape)
     return float(est[i, k]), float(np.degrees(step[i, k])), int(k)
@@ -73,7 +102,7 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
             M = ev.map_at(theta, c.map, c.channel, c.actuators)
             if level.max() >= 1.0 or level.shape[1] < 2:
                 continue
-            est, _ = _interval_estimates(level, M)
+            est, _ = _interval_estimates(level, M, om)
             ks = np.flatnonzero(est.max(axis=0) >= 1.0)
             new.extend(om[k] + np.arange(1, split) / split * (om[k + 1] - om[k]) for k in ks)
         if not new:
@@ -86,6 +115,18 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
         frd = FRD(omega[order], resp, ev.frd.Ts, ev.frd.plant_names, ev.frd.channel_names)
         ev = Evaluator(frd, ev.spec, ev.param, {})
     return ev
+
+
+def no_information(frd: FRD) -> dict:
+    """The points whose std exceeds |G| (the measurement says nothing there beyond the disk), counted, and
+    the band they span (for the evidence)."""
+    if frd.std is None:
+        return {}
+    bad = np.any(frd.std > np.abs(frd.response), axis=(0, 1))
+    if not bad.any():
+        return {"points_without_information": 0}
+    f = frd.freq_hz[bad]
+    return {"points_without_information": int(bad.sum()), "band_without_information_hz": f"{f.min():.4g}-{f.max():.4g} Hz"}
 
 
 def _level(x: float) -> str:
@@ -102,17 +143,26 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
     n_design = 0 if design_omega is None else int(np.asarray(design_omega).size)
     n_ind = independent_points(omega, design_omega)
     source = "model" if model else "measured"
+    robust = ""
+    extra: dict = {}
+    if ev.rho is not None:
+        robust = f" for every response within {ev.k_sigma:g} std of the data"
+        extra = {"uncertainty_sigma": ev.k_sigma, **no_information(frd)}
     out = []
     for c, level in zip(ev.spec.hinf, ev.hinf_values(theta)):
         M = ev.map_at(theta, c.map, c.channel, c.actuators)
         i, k = np.unravel_index(np.argmax(level), level.shape)
         worst = float(level[i, k])
-        est, step, kb = between_points(level, M)
+        # a bound given at measured points only (Weight.points) says nothing between them
+        est, step, kb = (worst, 0.0, 0) if c.weight.kind == "points" else between_points(level, M, omega)
         evidence = {"points": int(omega.size), "independent_points": n_ind, "design_points": n_design,
                     "grid": source, "max_level": worst, "max_level_hz": float(f[k]),
-                    "max_level_between_points_estimate": est, "phase_step_deg_there": step}
-        detail = (f"max |W M| = {_level(worst)} at {f[k]:.0f} Hz ({frd.plant_names[i]}) on {omega.size} {source} points, "
-                  f"{n_ind} of them not design points ({n_design} design points)")
+                    "max_level_between_points_estimate": est, "phase_step_deg_there": step, **extra}
+        detail = (f"max |W M|{robust} = {_level(worst)} at {f[k]:.0f} Hz ({frd.plant_names[i]}) on {omega.size} "
+                  f"{source} points, {n_ind} of them not design points ({n_design} design points)")
+        if extra.get("points_without_information"):
+            detail += (f"; {extra['points_without_information']} points ({extra['band_without_information_hz']}) "
+                       "carry a std above |G|: no information there beyond the disks")
         if worst >= 1.0:
             status = CheckStatus.FAILED
         elif n_ind < MIN_INDEPENDENT * max(n_design, 1):

@@ -32,7 +32,7 @@ import numpy as np
 from ..frd import FRD
 from ..parametrization import Parametrization
 from ..maps import Evaluator
-from ..spec import Spec
+from ..spec import HinfConstraint, Spec, Weight
 from .checks import Check, CheckStatus
 from .poles import PoleEstimate
 
@@ -45,6 +45,39 @@ REFINE_DEG = 20.0
 REFINE_SPLIT = 16
 REFINE_PASSES = 6
 REFINE_POINTS_MAX = 2_000_000
+
+
+RESOLUTION_SHARE = 0.98  # the design's loop-gain bounds keep this share of what the check allows
+
+
+def resolution_constraints(frd: FRD) -> tuple[HinfConstraint, ...]:
+    """Loop-gain bounds that let this check confirm stability on these data: where the data's phase turns
+    by more than ``MAX_DATA_STEP_DEG`` between neighbouring points (the plants' worst), an encirclement can
+    hide between them unless the loop gain is low there, so at both points of such an interval
+    |G_j K_j| <= share * max(``LOOP_GAIN_RISK`` cos(dphi / 2), ``LOOP_GAIN_FLOOR``) (the check's own
+    estimate of the loop gain between them, and its floor). One H-infinity constraint on the map L per
+    channel that has such intervals (a weight at those measured points only), named with its band."""
+    out = []
+    f = frd.freq_hz
+    for j, ch in enumerate(frd.channel_names):
+        G = frd.response[:, j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.abs(np.angle(G[:, 1:] / G[:, :-1]))
+        step = np.minimum(np.nan_to_num(step, nan=np.pi), np.radians(179.0)).max(axis=0)  # (N - 1,)
+        coarse = step > np.radians(MAX_DATA_STEP_DEG)
+        if not coarse.any():
+            continue
+        allowed = RESOLUTION_SHARE * np.maximum(LOOP_GAIN_RISK * np.cos(step / 2), LOOP_GAIN_FLOOR)
+        bound = np.full(f.size, np.inf)
+        ks = np.flatnonzero(coarse)
+        np.minimum.at(bound, ks, allowed[ks])
+        np.minimum.at(bound, ks + 1, allowed[ks])
+        pts = np.flatnonzero(np.isfinite(bound))
+        runs = np.split(pts, np.flatnonzero(np.diff(pts) > 1) + 1)
+        band = ", ".join(f"{f[r[0]]:.4g}-{f[r[-1]]:.4g}" for r in runs[:4]) + (", ..." if len(runs) > 4 else "") + " Hz"
+        out.append(HinfConstraint("L", Weight.points(frd.omega[pts], 1.0 / bound[pts]), channel=ch,
+                                  name=f"loop gain |G K| of {ch} where the data cannot resolve the phase ({band})"))
+    return tuple(out)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -166,6 +199,17 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
             f"extrapolated below {frd.freq_hz[0]:.3g} Hz")
     if np.any(np.abs(np.round(w)) >= 1) and np.all(np.abs(w - np.round(w)) < 0.1):
         return Check(label, CheckStatus.FAILED, base + ": an unstable closed loop", ev)
+    if dd.rho is not None:
+        # with disks of uncertainty: no response within them may move P~ through 0 (REAL-DATA section 2),
+        # else some plant the data allow has another winding number
+        rm = dd.robust_margin(theta, actuators)
+        i, k = np.unravel_index(np.argmin(rm), rm.shape)
+        ev.update(uncertainty_sigma=dd.k_sigma, robust_margin=float(rm[i, k]))
+        base += f"; for every response within {dd.k_sigma:g} std of the data"
+        if rm[i, k] <= 0:
+            return Check(label, CheckStatus.FAILED,
+                         base + f": a response within the disks at {frd.freq_hz[k]:.4g} Hz ({frd.plant_names[i]}) "
+                         "moves P~ through 0, so the loop is not stable for every plant the data allow", ev)
     if step > MAX_STEP_DEG:
         reasons.append(f"P~ turns by {step:.0f} deg between neighbouring points (at point {k + 1}): an "
                        "encirclement can hide there")
