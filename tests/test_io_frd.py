@@ -125,8 +125,12 @@ def test_csv_inconsistent_channels_name_both_files(tmp_path):
 
 def test_csv_needs_ts_and_known_suffix(tmp_path):
     a = write(tmp_path, "a.csv", csv_text())
-    with pytest.raises(ValidationError, match="argument Ts"):
+    # the message names the option and why CSV needs it
+    with pytest.raises(ValidationError) as info:
         read_frd(a)
+    assert str(info.value) == f"{a}: a CSV file holds no sampling time: give it with --ts SECONDS (Ts= in Python)"
+    with pytest.raises(ValidationError, match=r"^--ts \(Ts\) must be one positive number of seconds \(got -0\.001\)$"):
+        read_frd(a, Ts=-1e-3)
     with pytest.raises(ValidationError, match=r"a\.dat: cannot tell the format"):
         read_frd(tmp_path / "a.dat", Ts=TS)
     with pytest.raises(ValidationError, match=r"missing\.csv: no such file"):
@@ -149,7 +153,7 @@ def test_npz_omega_without_names_and_ts(tmp_path, frd):
     got = read_npz(path, Ts=TS)
     assert got.channel_names == ("u1", "u2") and got.plant_names == ("m_1", "m_2")
     np.testing.assert_allclose(got.omega, frd.omega, rtol=1e-15)
-    with pytest.raises(ValidationError, match=r"m\.npz: the file holds no sampling time 'Ts'; pass Ts"):
+    with pytest.raises(ValidationError, match=r"m\.npz: the file holds no sampling time \(field 'Ts'\): give it with --ts SECONDS"):
         read_npz(path)
 
 
@@ -272,10 +276,43 @@ def test_python_objects(tmp_path, frd):
     assert_same(read_frd(systems[0], Ts=TS), frd.select(plants=[0]))
     path = tmp_path / "sys.pkl"
     path.write_bytes(pickle.dumps(systems))
-    assert_same(read_frd(path), frd)
+    assert_same(read_frd(path, allow_pickle=True), frd)
     path.write_bytes(pickle.dumps([1, 2]))
     with pytest.raises(ValidationError, match=r"sys\.pkl: item 1 is a int, not a python-control"):
-        read_frd(path)
+        read_frd(path, allow_pickle=True)
+
+
+class _RunsCode:
+    """A pickle of this calls ``pathlib.Path.touch`` on its marker when it is loaded: what any pickle may do."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        from pathlib import Path
+
+        return (Path.touch, (Path(self.marker),))
+
+
+def test_pickle_is_read_only_when_allowed(tmp_path, frd):
+    marker = tmp_path / "ran"
+    evil = tmp_path / "units.pkl"
+    evil.write_bytes(pickle.dumps(_RunsCode(marker)))
+    for source, kw in ((evil, {}), (evil, {"fmt": "pickle"}), ([evil], {"Ts": TS})):
+        with pytest.raises(ValidationError) as info:
+            read_frd(source, **kw)
+        assert str(info.value) == (f"{evil}: reading a pickle runs code from the file: pass --allow-pickle if you "
+                                   "trust it")
+    assert not marker.exists()  # refused before it was unpickled
+    renamed = tmp_path / "units.data"
+    renamed.write_bytes(evil.read_bytes())
+    with pytest.raises(ValidationError, match="runs code from the file"):
+        read_frd(renamed, fmt="pickle")
+    assert not marker.exists()
+    # allowed: it is unpickled (and its code ran), then refused as no FRD
+    with pytest.raises(ValidationError, match=r"units\.pkl: item 1 is a NoneType, not a python-control"):
+        read_frd(evil, allow_pickle=True)
+    assert marker.exists()
 
 
 # ------------------------------------------------------------------------------------------- not what the suffix says
@@ -369,12 +406,12 @@ def test_pickle_keeps_the_names_people_gave(tmp_path, frd):
              for i in range(2)]
     path = tmp_path / "named.pkl"
     path.write_bytes(pickle.dumps(named))
-    got = read_frd(path)
+    got = read_frd(path, allow_pickle=True)
     assert got.plant_names == ("unit 1", "unit 2") and got.channel_names == ("vcm", "pzt")
     assert_same(got, frd)
     # python-control's defaults (sys[k], u[0]) are nobody's names: ours instead
     path.write_bytes(pickle.dumps(frd.to_control()))
-    got = read_frd(path)
+    got = read_frd(path, allow_pickle=True)
     assert got.plant_names == ("plant1", "plant2") and got.channel_names == ("u1", "u2")
     # a named input beside a default one, a named system beside a default one
     mixed = [control.frd(frd.response[i][None], frd.omega, dt=TS, inputs=["vcm", "u[1]"],

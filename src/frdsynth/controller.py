@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from .errors import ValidationError
 
@@ -27,6 +26,17 @@ def _as_matrix(value, name: str, shape=None) -> np.ndarray:
     if shape is not None and arr.shape != shape:
         raise ValidationError(f"{name} must have shape {shape}, got {arr.shape}")
     return arr
+
+
+def _monic(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``num / den[0]``, ``den / den[0]``; a tiny ``den[0]`` that takes a coefficient beyond any float is
+    a ``ValidationError``."""
+    with np.errstate(over="ignore"):
+        num, den = num / den[0], den / den[0]
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise ValidationError("the coefficients divided by den[0] (the z^0 coefficient) exceed any floating-point "
+                              "number: den[0] is too small")
+    return num, den
 
 
 @dataclass(frozen=True)
@@ -54,7 +64,7 @@ class ControllerPath:
             raise ValidationError("controller coefficients contain NaN or inf")
         if den[0] == 0:
             raise ValidationError("the denominator's first coefficient (z^0) must be non-zero")
-        num, den = num / den[0], den / den[0]
+        num, den = _monic(num, den)
         q = max(num.size, den.size) - 1
         num = np.pad(num, (0, q + 1 - num.size))
         den = np.pad(den, (0, q + 1 - den.size))
@@ -80,8 +90,13 @@ class ControllerPath:
         C = _as_matrix(C, "C").reshape(1, nx) if nx else np.zeros((1, 0))
         D = _as_matrix(D, "D", (1, 1))
         if nx:
-            num, den = signal.ss2tf(A, B, C, D)
+            from scipy import signal  # here, not at the top: importing scipy.signal takes seconds
+
+            with np.errstate(all="ignore"):  # a realisation beyond floating-point range is refused below
+                num, den = signal.ss2tf(A, B, C, D)
             num = np.atleast_2d(num)[0]
+            if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+                raise ValidationError("the realisation's transfer function exceeds floating-point range")
         else:
             num, den = D[0].copy(), np.ones(1)
         return cls(np.asarray(num, float), np.asarray(den, float), A, B, C, D)
@@ -167,7 +182,7 @@ class Controller:
             raise ValidationError("num contains NaN or inf")
         if den[0] == 0:
             raise ValidationError("den[0] (the z^0 coefficient) must be non-zero")
-        num, den = num / den[0], den / den[0]
+        num, den = _monic(num, den)
         q = max(den.size, num.shape[1]) - 1
         den = np.pad(den, (0, q + 1 - den.size))
         num = np.pad(num, ((0, 0), (0, q + 1 - num.shape[1])))

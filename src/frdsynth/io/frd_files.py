@@ -40,7 +40,8 @@ Pickle (``.pkl``, ``.pickle``)
     A python-control ``FrequencyResponseData`` or a list of them (one per plant, one output each).
     Channels are named by the systems' ``input_labels`` (the same for every system), plants by their
     ``name``; python-control's default labels and names (``u[0]``, ``sys[3]``) are replaced by ours
-    (``u1``, ``plant1``). Loading a pickle runs code from the file: read only pickles you trust.
+    (``u1``, ``plant1``). Loading a pickle runs code from the file: it is read only when asked for
+    (``allow_pickle=True``, ``--allow-pickle``), as NumPy's ``np.load`` reads object arrays.
 
 Several files are stacked as plants; they must have the same frequency grid (to 1e-9 relative) and
 the same channel set (reordered to the first file's order). They are never interpolated. A file given
@@ -54,7 +55,9 @@ import math
 import os
 import pickle
 import re
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -79,6 +82,12 @@ _PAIRS = {
 }
 _PARTNER = {"re": "im", "im": "re", "mag_db": "phase_deg", "mag": "phase_deg", "phase_deg": "mag_db", "phase_rad": "mag_db"}
 _GRID_RTOL = 1e-9
+# the most an .npz archive may unpack to: a million points of 60 plant-channel pairs, with room to spare
+NPZ_MAX_BYTES = 2**30
+# the refusal of a pickle that was not allowed (``allow_pickle=False``, the default)
+PICKLE_REFUSED = "reading a pickle runs code from the file: pass --allow-pickle if you trust it"
+# where the sampling time comes from when a file holds none (CSV never does)
+_TS_FROM = "give it with --ts SECONDS (Ts= in Python)"
 
 
 # ---------------------------------------------------------------------------------------------- checks
@@ -108,22 +117,50 @@ def _check_freq_hz(freq_hz: np.ndarray, Ts: float, src: str, where: Callable[[in
         )
 
 
-def _check_Ts(value, src: str) -> float:
+def _seconds(value) -> float:
+    """``value`` as one positive finite number (a scalar or a one-element real array), else NaN."""
     try:
-        Ts = float(np.asarray(value, dtype=float).reshape(-1)[0]) if np.size(value) == 1 else math.nan
-    except (TypeError, ValueError):
-        Ts = math.nan
-    if not (math.isfinite(Ts) and Ts > 0):
-        raise ValidationError(f"{src}: field 'Ts' must be one positive number of seconds (got {value!r})")
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        return math.nan
+    if arr.dtype.kind not in "iuf" or arr.size != 1:  # no bool, complex, string or object
+        return math.nan
+    Ts = float(arr.reshape(-1)[0])
+    return Ts if math.isfinite(Ts) and Ts > 0 else math.nan
+
+
+def _check_Ts(value, src: str) -> float:
+    """The field ``Ts`` of the file ``src``, in seconds."""
+    Ts = _seconds(value)
+    if math.isnan(Ts):
+        raise ValidationError(f"{src}: field 'Ts' must be one positive number of seconds (got {_brief(value)})")
+    return Ts
+
+
+def _brief(value) -> str:
+    """A value for a one-line message: an array by its shape and type, a scalar as itself."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        if value.size != 1:
+            return f"an array of shape {value.shape}, dtype {value.dtype}"
+        value = value.reshape(-1)[0].item()  # -1.0, not np.float64(-1.0)
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _given_Ts(value) -> float:
+    """The sampling time given by the caller (``--ts``, ``Ts=``), in seconds."""
+    Ts = _seconds(value)
+    if math.isnan(Ts):
+        raise ValidationError(f"--ts (Ts) must be one positive number of seconds (got {_brief(value)})")
     return Ts
 
 
 def _resolve_Ts(file_Ts: float | None, Ts: float | None, src: str) -> float:
     if Ts is not None:
-        Ts = _check_Ts(Ts, "argument Ts")
+        Ts = _given_Ts(Ts)
     if file_Ts is None:
         if Ts is None:
-            raise ValidationError(f"{src}: the file holds no sampling time 'Ts'; pass Ts")
+            raise ValidationError(f"{src}: the file holds no sampling time (field 'Ts'): {_TS_FROM}")
         return Ts
     if Ts is not None and not math.isclose(file_Ts, Ts, rel_tol=1e-12):
         raise ValidationError(f"{src}: field 'Ts' is {file_Ts:g} s but Ts = {Ts:g} s was given")
@@ -251,7 +288,12 @@ def _to_complex(values: dict[str, np.ndarray], where: Callable[[int], str]) -> n
     if "re" in values:
         return values["re"] + 1j * values["im"]
     if "mag_db" in values:
-        mag = 10.0 ** (values["mag_db"] / 20.0)
+        with np.errstate(over="ignore"):  # an overflow is refused below, with its line
+            mag = 10.0 ** (values["mag_db"] / 20.0)
+        big = ~np.isfinite(mag)
+        if big.any():
+            k = int(np.argmax(big))
+            raise ValidationError(f"{where(k)}: {values['mag_db'][k]:g} dB is beyond any floating-point number")
     else:
         mag = values["mag"]
         neg = mag < 0
@@ -270,7 +312,7 @@ def read_csv(path, *, Ts: float) -> FRD:
     path : str or os.PathLike
         The file; the plant is named after its stem.
     Ts : float
-        Sampling time in s (CSV holds none); frequencies must not exceed ``1/(2 Ts)`` Hz.
+        Sampling time in s, required: CSV holds none. Frequencies must not exceed ``1/(2 Ts)`` Hz.
 
     Returns
     -------
@@ -278,7 +320,9 @@ def read_csv(path, *, Ts: float) -> FRD:
         One plant, the file's channels, ``omega = 2 pi freq_hz`` in rad/s.
     """
     src = str(path)
-    Ts = _check_Ts(Ts, "argument Ts")
+    if Ts is None:
+        raise ValidationError(f"{src}: a CSV file holds no sampling time: {_TS_FROM}")
+    Ts = _given_Ts(Ts)
     text = _read_text(path)
     header = None
     rows: list[list[str]] = []
@@ -324,7 +368,7 @@ def read_csv(path, *, Ts: float) -> FRD:
     resp = np.empty((1, len(channels), len(rows)), dtype=complex)
     std = np.empty((1, len(channels), len(rows))) if channels[0][3] is not None else None
     for j, (_, (c1, u1), (c2, u2), cs) in enumerate(channels):
-        mag_col = c1 if u1 == "mag" else c2
+        mag_col = c1 if u1.startswith("mag") else c2
         resp[0, j] = _to_complex(
             {u1: data[:, c1], u2: data[:, c2]},
             lambda k: f"{src}, line {lines[k]}, column {mag_col + 1} {header[mag_col]!r}",
@@ -399,16 +443,25 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
     if not zipfile.is_zipfile(path):
         raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
+        # our own handle: NumPy leaves its file open when the archive is corrupt
+        with open(path, "rb") as fh:
+            _check_npz_size(fh, src)
+            with np.load(fh, allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+    except ValidationError:
+        raise
     except FileNotFoundError:
         raise ValidationError(f"{src}: no such file") from None
     except ValueError as exc:
         if "pickle" in str(exc):
             raise ValidationError(f"{src}: holds object arrays; store names as string arrays") from None
-        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
+        raise ValidationError(f"{src}: not a readable .npz archive ({_first_line(exc)})") from None
+    except MemoryError:  # an array header declaring more than the memory (the data is never that long)
+        raise ValidationError(f"{src}: not a readable .npz archive (an array declares a shape too large to "
+                              "hold)") from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError, NotImplementedError, zlib.error, struct.error,
+            OverflowError) as exc:  # corrupt, truncated, or of a zip flavour zipfile does not read
+        raise ValidationError(f"{src}: not a readable .npz archive ({_first_line(exc)})") from None
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
         raise ValidationError(f"{src}: missing field 'response' (plants, channels, N) complex")
@@ -422,6 +475,17 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
     resp = _response_check(resp, src)
     std = _std_field(arrays, resp, src, reshape=lambda a: a[None, None, :] if a.ndim == 1 else a)
     return _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std)
+
+
+def _check_npz_size(fh, src: str) -> None:
+    """Refuse an archive whose members would unpack to more than :data:`NPZ_MAX_BYTES` (a zip bomb)
+    before any is read: zipfile never unpacks more than a member's declared size."""
+    with zipfile.ZipFile(fh) as z:
+        total = sum(info.file_size for info in z.infolist())
+    fh.seek(0)
+    if total > NPZ_MAX_BYTES:
+        raise ValidationError(f"{src}: its arrays would unpack to {total} bytes, more than the {NPZ_MAX_BYTES} bytes "
+                              f"({NPZ_MAX_BYTES / 2**30:.3g} GiB) an FRD file may hold")
 
 
 def _std_field(arrays, resp: np.ndarray, src: str, reshape=None) -> np.ndarray | None:
@@ -580,28 +644,44 @@ def read_mat(path, *, Ts: float | None = None) -> FRD:
 
 
 # ---------------------------------------------------------------------------------------------- pickle
-def read_pickle(path, *, Ts: float | None = None) -> FRD:
+def read_pickle(path, *, Ts: float | None = None, allow_pickle: bool = False) -> FRD:
     """python-control ``FrequencyResponseData`` (one, or a list: one per plant) from a pickle.
 
-    Unpickling runs code from the file; read only files you trust.
+    Parameters
+    ----------
+    path : str or os.PathLike
+    Ts : float, optional
+        Sampling time in s; required when the systems carry none, checked against theirs otherwise.
+    allow_pickle : bool
+        Unpickling runs code from the file, so it is refused (a one-line ``ValidationError``) unless this
+        is True: pass it for files you trust only (NumPy's ``allow_pickle`` rule).
     """
     src = str(path)
     check_input_file(path, "pickle")
+    if not allow_pickle:
+        raise ValidationError(f"{src}: {PICKLE_REFUSED}")
     try:
         with open(path, "rb") as fh:
             obj = pickle.load(fh)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError, IndexError, KeyError,
-            TypeError) as exc:
-        raise ValidationError(f"{src}: not a readable pickle ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - unpickling runs the file's code, which may raise anything
+        raise ValidationError(f"{src}: not a readable pickle ({type(exc).__name__}: {_first_line(exc)})") from None
     return _from_objects(obj, Ts, src)
+
+
+def _first_line(exc: BaseException) -> str:
+    """An exception's message on one line (at most 200 characters)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:197] + "..."
 
 
 def _from_objects(obj, Ts, src: str) -> FRD:
     if isinstance(obj, FRD):
-        if Ts is not None and not math.isclose(obj.Ts, _check_Ts(Ts, "argument Ts"), rel_tol=1e-12):
+        if Ts is not None and not math.isclose(obj.Ts, _given_Ts(Ts), rel_tol=1e-12):
             raise ValidationError(f"{src}: Ts is {obj.Ts:g} s but Ts = {Ts:g} s was given")
         return obj
     systems = list(obj) if isinstance(obj, (list, tuple)) else [obj]
+    if not systems:
+        raise ValidationError(f"{src}: an empty list, no python-control FrequencyResponseData")
     for n, s in enumerate(systems):
         if not (hasattr(s, "omega") and hasattr(s, "frdata")):
             raise ValidationError(
@@ -618,6 +698,8 @@ def _from_objects(obj, Ts, src: str) -> FRD:
         return FRD.from_control(systems, Ts=Ts, channel_names=labels, plant_names=_plant_labels(systems))
     except ValidationError as exc:
         raise ValidationError(f"{src}: {exc}") from None
+    except (TypeError, ValueError, AttributeError) as exc:  # objects that only look like python-control's
+        raise ValidationError(f"{src}: not python-control FrequencyResponseData ({_first_line(exc)})") from None
 
 
 def _channel_labels(system) -> tuple[str, ...]:
@@ -728,6 +810,7 @@ def read_frd(
     fmt: str | None = None,
     channels: Iterable[str] | None = None,
     plant_names: Iterable[str] | None = None,
+    allow_pickle: bool = False,
 ) -> FRD:
     """Measured frequency responses of one or more plants, from files or Python objects.
 
@@ -746,6 +829,10 @@ def read_frd(
         Channel names to keep, in this order (e.g. ``("vcm", "pzt")``).
     plant_names : sequence of str, optional
         Names replacing the files' plant names, one per plant.
+    allow_pickle : bool
+        Read pickle files (``.pkl``, ``.pickle``, ``fmt="pickle"``). Unpickling runs code from the file,
+        so without it a pickle is refused in one line (:data:`PICKLE_REFUSED`); pass it for files you
+        trust only, as ``np.load(allow_pickle=True)``.
 
     Returns
     -------
@@ -765,7 +852,8 @@ def read_frd(
         frd, src = _from_objects(source, Ts, "python object"), "python object"
     else:
         _refuse_repeats(paths)
-        readers = {"csv": read_csv, "npz": read_npz, "mat": read_mat, "pickle": read_pickle}
+        readers = {"csv": read_csv, "npz": read_npz, "mat": read_mat,
+                   "pickle": lambda p, Ts: read_pickle(p, Ts=Ts, allow_pickle=allow_pickle)}
         parts = [(str(p), readers[_format_of(p, fmt)](p, Ts=Ts)) for p in paths]
         frd, src = _stack(parts), ", ".join(s for s, _ in parts)
     if channels is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -29,3 +30,14 @@ def json_safe(obj):
 def write_json(path, obj) -> None:
     """Strict JSON, written atomically."""
     atomic_write_text(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def as_float(value) -> float:
+    """A JSON or TOML number as a float: NaN for anything else (a bool, a string, a list) and for an
+    integer beyond any float, which ``float()`` refuses with an ``OverflowError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return math.nan
+    try:
+        return float(value)
+    except OverflowError:
+        return math.nan

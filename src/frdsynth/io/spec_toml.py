@@ -38,6 +38,7 @@ the table.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +47,7 @@ import numpy as np
 
 from ..errors import ValidationError
 from .files import read_text
+from .jsonutil import as_float
 from ..frd import Spectrum
 from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 
@@ -54,6 +56,8 @@ _HINF_KEYS = {"map", "channel", "actuators", "bound_db", "weight_db", "weight_tf
 _TERM_KEYS = {"map", "channel", "actuators", "spectrum", "scale"}
 _H2_KEYS = {"terms", "bound", "three_sigma_max", "mode", "name"}
 _SPECTRUM_KEYS = {"flat", "tf"}
+# the largest |dB| of a bound or weight: 10^(dB/20) must stay a floating-point number well within range
+_MAX_DB = 6000.0
 
 
 @dataclass(frozen=True)
@@ -89,26 +93,54 @@ def _check_keys(d: dict, allowed: set, src: str, where: str) -> None:
         raise _err(src, where, f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})")
 
 
+def _list(data: dict, key: str, src: str) -> list:
+    """An array of tables (``[[hinf]]``, ...); absent: empty."""
+    v = data.get(key, [])
+    if not isinstance(v, list):
+        raise _err(src, "top level", f"{key!r} must be an array of tables ([[{key}]])")
+    return v
+
+
+def _text(d: dict, key: str, src, where, *, required: bool = False) -> str | None:
+    """The string value of ``key`` in ``d`` (None when absent and not ``required``)."""
+    if key not in d:
+        if required:
+            raise _err(src, where, f"missing key {key!r}")
+        return None
+    v = d[key]
+    if not isinstance(v, str):
+        raise _err(src, where, f"{key!r} must be a string (got {type(v).__name__})")
+    return v
+
+
 def _number(v, src, where, key, *, positive=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or (positive and v <= 0):
+    x = as_float(v)
+    if not math.isfinite(x) or (positive and x <= 0):
         raise _err(src, where, f"{key!r} must be a {'positive ' if positive else ''}number")
-    return float(v)
+    return x
 
 
 def _db_weight(v, src, where, key, *, inverse: bool) -> Weight:
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         db = _number(v, src, where, key)
+        _check_db(np.array([db]), src, where, key)
         return Weight.constant(10 ** ((-db if inverse else db) / 20))
     try:
         arr = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond any float
         raise _err(src, where, f"{key!r} must be a number or a list of [freq_hz, dB] pairs") from None
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise _err(src, where, f"{key!r} must be a number or a list of [freq_hz, dB] pairs")
+    _check_db(arr[:, 1], src, where, key)
     try:
         return Weight.piecewise_db(arr[:, 0], arr[:, 1], inverse=inverse)
     except ValidationError as exc:
         raise _err(src, where, str(exc)) from None
+
+
+def _check_db(db: np.ndarray, src, where, key) -> None:
+    if np.any(np.abs(db) > _MAX_DB):  # NaN passes here: the weight refuses it
+        raise _err(src, where, f"{key!r}: a level of {float(np.max(np.abs(db))):g} dB is beyond ±{_MAX_DB:g} dB")
 
 
 def _tf(v, src, where, key):
@@ -117,11 +149,15 @@ def _tf(v, src, where, key):
     try:
         num = np.asarray(v["num"], dtype=float)
         den = np.asarray(v["den"], dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond any float
         raise _err(src, where, f"{key!r}: 'num' and 'den' must be lists of numbers") from None
     if num.ndim != 1 or den.ndim != 1 or not np.any(den):
         raise _err(src, where, f"{key!r}: 'num' and 'den' must be lists of numbers, den not all zero")
-    return num, den, v.get("Ts")
+    unknown = sorted(set(v) - {"num", "den", "Ts"})
+    if unknown:
+        raise _err(src, where, f"{key!r}: unknown key {unknown[0]!r} (allowed: Ts, den, num)")
+    Ts = v.get("Ts")
+    return num, den, None if Ts is None else _number(Ts, src, where, f"{key}.Ts", positive=True)
 
 
 def _str_list(v, src, where, key):
@@ -137,7 +173,8 @@ def _term(d, src, where) -> H2Term:
     if "map" not in d or "spectrum" not in d:
         raise _err(src, where, "a term needs 'map' and 'spectrum'")
     try:
-        return H2Term(d["map"], d["spectrum"], channel=d.get("channel"),
+        return H2Term(_text(d, "map", src, where), _text(d, "spectrum", src, where),
+                      channel=_text(d, "channel", src, where),
                       actuators=_str_list(d.get("actuators"), src, where, "actuators"),
                       scale=_number(d.get("scale", 1.0), src, where, "scale", positive=True))
     except ValidationError as exc:
@@ -150,7 +187,7 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
     design = data.get("design", {})
     _check_keys(design, _DESIGN_KEYS, src, "[design]")
     hinf = []
-    for i, d in enumerate(data.get("hinf", [])):
+    for i, d in enumerate(_list(data, "hinf", src)):
         where = f"[[hinf]] #{i + 1}"
         _check_keys(d, _HINF_KEYS, src, where)
         given = [k for k in ("bound_db", "weight_db", "weight_tf") if k in d]
@@ -162,39 +199,48 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             w = Weight.tf(num, den, Ts=Ts)
         else:
             w = _db_weight(d[k], src, where, k, inverse=(k == "bound_db"))
-        if "map" not in d:
-            raise _err(src, where, "missing key 'map'")
+        map_name = _text(d, "map", src, where, required=True)
         plants = d.get("plants")
-        if plants is not None and (not isinstance(plants, list) or not all(isinstance(p, int) for p in plants)):
+        if plants is not None and (not isinstance(plants, list) or
+                                   not all(isinstance(p, int) and not isinstance(p, bool) and p >= 1 for p in plants)):
             raise _err(src, where, "'plants' must be a list of plant numbers (1-based)")
         try:
-            hinf.append(HinfConstraint(d["map"], w, channel=d.get("channel"),
+            hinf.append(HinfConstraint(map_name, w, channel=_text(d, "channel", src, where),
                                        actuators=_str_list(d.get("actuators"), src, where, "actuators"),
                                        plants=None if plants is None else tuple(p - 1 for p in plants),
-                                       name=d.get("name", "")))
+                                       name=_text(d, "name", src, where) or ""))
         except ValidationError as exc:
             raise _err(src, where, str(exc)) from None
-    objective = [_term(d, src, f"[[objective]] #{i + 1}") for i, d in enumerate(data.get("objective", []))]
+    objective = [_term(d, src, f"[[objective]] #{i + 1}") for i, d in enumerate(_list(data, "objective", src))]
     h2 = []
-    for i, d in enumerate(data.get("h2", [])):
+    for i, d in enumerate(_list(data, "h2", src)):
         where = f"[[h2]] #{i + 1}"
         _check_keys(d, _H2_KEYS, src, where)
         if ("bound" in d) == ("three_sigma_max" in d):
             raise _err(src, where, "give exactly one of 'bound' (a variance) and 'three_sigma_max'")
-        bound = (_number(d["bound"], src, where, "bound", positive=True) if "bound" in d
-                 else (_number(d["three_sigma_max"], src, where, "three_sigma_max", positive=True) / 3) ** 2)
+        if "bound" in d:
+            bound = _number(d["bound"], src, where, "bound", positive=True)
+        else:
+            sigma = _number(d["three_sigma_max"], src, where, "three_sigma_max", positive=True) / 3
+            bound = sigma * sigma  # inf, not OverflowError, when it overflows: refused below
+            if not np.isfinite(bound):
+                raise _err(src, where, f"'three_sigma_max' {3 * sigma:g} squared is beyond any floating-point number")
         terms = d.get("terms")
         if not isinstance(terms, list) or not terms:
             raise _err(src, where, "'terms' must be a non-empty list of tables")
         try:
             h2.append(H2Constraint(tuple(_term(t, src, f"{where} term {j + 1}") for j, t in enumerate(terms)),
-                                   bound, mode=d.get("mode", "average"), name=d.get("name", "")))
+                                   bound, mode=_text(d, "mode", src, where) or "average",
+                                   name=_text(d, "name", src, where) or ""))
         except ValidationError as exc:
             if str(exc).startswith(src):
                 raise
             raise _err(src, where, str(exc)) from None
     spectra_defs = {}
-    for name, d in data.get("spectra", {}).items():
+    spectra = data.get("spectra", {})
+    if not isinstance(spectra, dict):
+        raise _err(src, "top level", "'spectra' must be a table of spectra ([spectra.NAME])")
+    for name, d in spectra.items():
         where = f"[spectra.{name}]"
         _check_keys(d, _SPECTRUM_KEYS, src, where)
         if len(d) != 1:
@@ -216,7 +262,7 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             raise _err(src, "[design]", "'integrator' must be true or false")
         opts["integrator"] = design["integrator"]
     if "solver" in design:
-        opts["solver"] = str(design["solver"])
+        opts["solver"] = _text(design, "solver", src, "[design]")
     kw = {}
     if "margin" in design:
         kw["margin"] = _number(design["margin"], src, "[design]", "margin")
@@ -235,6 +281,8 @@ def load_spec(path) -> SpecFile:
     text = read_text(p, "specification file")
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValidationError(f"{p}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ValidationError(f"{p}: not a specification: nested too deeply to read") from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more digits than Python converts
+        raise ValidationError(f"{p}: not valid TOML ({' '.join(str(exc).split())})") from None
     return parse_spec(data, src=str(p))

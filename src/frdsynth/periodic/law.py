@@ -103,12 +103,19 @@ class LearningLaw:
         h = d["harmonics"]
         if not isinstance(h, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in h):
             raise ValidationError(f"{src}: field 'rro_learning.harmonics' must be a list of integers")
+        if not all(1 <= v <= MAX_PERIOD for v in h):  # before NumPy, which cannot hold every Python integer
+            raise ValidationError(f"{src}: field 'rro_learning.harmonics' must lie in 1..{MAX_PERIOD}")
         for key in ("gain_re", "gain_im"):
             v = d[key]
             if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
                 raise ValidationError(f"{src}: field 'rro_learning.{key}' must be a list of numbers")
-        re = np.asarray(d["gain_re"], dtype=float)
-        im = np.asarray(d["gain_im"], dtype=float)
+        try:
+            re = np.asarray(d["gain_re"], dtype=float)
+            im = np.asarray(d["gain_im"], dtype=float)
+        except OverflowError:  # an integer beyond any float
+            re = im = np.array([np.inf])
+        if not (np.all(np.isfinite(re)) and np.all(np.isfinite(im))):
+            raise ValidationError(f"{src}: 'rro_learning' gains must be finite numbers")
         if re.ndim != 1 or im.shape != re.shape:
             raise ValidationError(f"{src}: 'rro_learning.gain_re' and 'gain_im' must be lists of equal length")
         try:
