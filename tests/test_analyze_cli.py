@@ -116,7 +116,10 @@ def test_unstable_loop_is_failed_and_its_margins_are_not_stability_margins(units
     assert P.closed_loop_radius(2, Controller.from_polynomials(den, -num[None], P.TS)) > 1  # the truth
     ctrl = _write_controller(tmp_path / "flipped.json", den, [-num], ["motor"])
     out = tmp_path / "a.json"
-    res = _analyze(["--frd", *units[1], "--controller", ctrl, "--json", out])
+    # a failed check exits 1, as in design; the table, the checks and the JSON are there all the same
+    res = _analyze(["--frd", *units[1], "--controller", ctrl, "--json", out], status=1)
+    assert res.stderr.startswith("frdsynth: error: the controller failed verification: stability u1 [motor] "
+                                 "(winding number) (") and len(res.stderr.splitlines()) == 1
     rec = _strict(out)
     for p in rec["plants"]:
         assert p["stability"] == {"motor": "failed"} and p["margins_are_stability_margins"] is False
@@ -133,7 +136,8 @@ def test_too_little_low_frequency_data_is_unverified(tmp_path):
     den, num = _lead()
     ctrl = _write_controller(tmp_path / "lead.json", den, [num], ["motor"])
     out = tmp_path / "a.json"
-    res = _analyze(["--frd", *files, "--controller", ctrl, "--json", out])
+    res = _analyze(["--frd", *files, "--controller", ctrl, "--json", out], status=3)
+    assert res.stderr.startswith("frdsynth: unverified: the controller could not be verified: stability u1 [motor]")
     rec = _strict(out)
     assert [p["stability"] for p in rec["plants"]] == [{"motor": "unverified"}] * 2
     assert all(p["margins_are_stability_margins"] is None for p in rec["plants"])
@@ -141,9 +145,10 @@ def test_too_little_low_frequency_data_is_unverified(tmp_path):
     assert "stability unverified: these may be no stability margins" in res.stdout
 
 
-def test_state_space_controller_and_channels_by_order(units, tmp_path):
-    """The controller file's state-space form gives the same analysis; other channel names are matched
-    by order (and said so)."""
+def test_state_space_controller_and_channels_by_name(units, tmp_path):
+    """The controller file's state-space form gives the same analysis; channels are matched by name: a
+    controller channel named otherwise than the data's is refused unless --map-channels maps it (and
+    the mapping is said)."""
     den, num = _lead()
     poly = _write_controller(tmp_path / "poly.json", den, [num], ["motor"])
     A, B, C, D = Controller.from_polynomials(den, num[None], P.TS).ss()
@@ -152,8 +157,13 @@ def test_state_space_controller_and_channels_by_order(units, tmp_path):
                               "drive": {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist()}}))
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     _analyze(["--frd", *units[1], "--controller", poly, "--json", a])
-    res = _analyze(["--frd", *units[1], "--controller", ss, "--json", b])
-    assert res.stdout.splitlines()[0] == "note: controller channels (drive) taken as the data's (motor) in this order"
+    res = _analyze(["--frd", *units[1], "--controller", ss, "--json", b], status=2)
+    assert res.stderr == ("frdsynth: error: the controller's channel 'drive' is none of the data's (motor); channels "
+                          "are matched by name: map them with --map-channels (e.g. drive=motor) if that is what you "
+                          "mean\n")
+    assert not b.exists()
+    res = _analyze(["--frd", *units[1], "--controller", ss, "--map-channels", "drive=motor", "--json", b])
+    assert res.stdout.splitlines()[0] == "note: controller channels applied to the data's: drive -> motor"
     ra, rb = _strict(a), _strict(b)
     for pa, pb in zip(ra["plants"], rb["plants"]):
         assert pb["stability"] == pa["stability"] == {"motor": "passed"}
@@ -172,6 +182,12 @@ def test_bad_inputs_in_one_line(units, tmp_path):
     assert res.stderr == f"frdsynth: error: the controller's Ts {2 * P.TS:g} s differs from the data's {P.TS:g} s\n"
     res = _analyze(["--frd", units[1][0], units[1][0], "--controller", two], status=2)
     assert "the same file is given twice" in res.stderr and len(res.stderr.splitlines()) == 1
+    one = _write_controller(tmp_path / "one.json", den, [num], ["motor"])
+    for mapping, message in (("motor", "'motor' is not CTRL=DATA (e.g. vcm=motor)"),
+                             ("vcm=motor", "the controller has no channel 'vcm' (it has motor)"),
+                             ("motor=a,motor=b", "'motor=b' maps a channel a second time")):
+        res = _analyze(["--frd", *units[1], "--controller", one, "--map-channels", mapping], status=2)
+        assert res.stderr == f"frdsynth: error: --map-channels: {message}\n"
 
 
 # ---------------------------------------------------------------------------------------------- two channels
@@ -197,7 +213,8 @@ def test_two_channels_each_subset_against_eigenvalues(tmp_path, gain_pzt):
     den, num = _lead()
     ctrl = _write_controller(tmp_path / "dual.json", den, [num, gain_pzt * den], ["vcm", "pzt"])
     out = tmp_path / "a.json"
-    res = _analyze(["--frd", data, "--controller", ctrl, "--json", out])
+    # an actuator alone that is unstable is a failed check too
+    res = _analyze(["--frd", data, "--controller", ctrl, "--json", out], status=0 if gain_pzt > 0 else 1)
     truth = _dual_truth(den, num, gain_pzt)
     rec = _strict(out)
     expected_words = set()

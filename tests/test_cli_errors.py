@@ -7,6 +7,7 @@ into ``tmp_path``; the plant is a stable, well-damped second-order system that a
 handles easily, so that every case fails for the reason it is meant to and for no other.
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -180,7 +181,7 @@ def test_missing_ts(files, spec, tmp_path):
     args = _design(files, spec, out)
     i = args.index("--ts")
     msg = _run(args[:i] + args[i + 2:], out, status=2)
-    assert "Ts" in msg
+    assert msg == f"frdsynth: error: {files[0]}: a CSV file holds no sampling time: give it with --ts SECONDS (Ts= in Python)"
 
 
 # ---------------------------------------------------------------------------------------------- bad specs
@@ -263,6 +264,64 @@ def test_verification_failure_at_cli(files, spec, tmp_path, monkeypatch):
     assert "the design failed verification: stability [g] (winding number) (winding numbers [1.0])" in msg
     # kept for inspection under a name nobody mistakes for a verified controller
     assert (out / "controller.unverified.json").exists() and (out / "metrics.json").exists()
+
+
+@pytest.mark.parametrize("status, word", [(CheckStatus.FAILED, "FAILED"), (CheckStatus.UNVERIFIED, "UNVERIFIED")])
+def test_a_design_that_is_not_verified_has_its_report(files, spec, tmp_path, monkeypatch, status, word):
+    """The README promises a report for every design: a failed or unverified one writes it too (its banner
+    says so), then exits 1 or 3."""
+    import frdsynth.pipeline as wf
+
+    check = Check("stability [g] (winding number)", status, "made up by the test")
+    monkeypatch.setattr(wf, "verify_design", lambda *a, **k: Verification((check,)))
+    out = tmp_path / "out"
+    args = [a for a in _design(files, spec, out) if a != "--no-report"]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == (1 if status is CheckStatus.FAILED else 3), (res.stdout, res.stderr)
+    assert len(res.stderr.splitlines()) == 1 and "Traceback" not in res.stdout + res.stderr
+    assert f"wrote {out / 'controller.unverified.json'} (not verified: kept for inspection)" in res.stdout
+    assert f"wrote {out / 'report.html'}" in res.stdout
+    page = (out / "report.html").read_text()
+    assert f'<div class="banner bad">{word}: 1 of 1 checks' in page
+    assert not (out / "controller.json").exists()
+
+
+def test_periodic_is_checked_before_any_design_work(files, spec, tmp_path, monkeypatch):
+    import frdsynth.workflow as wf
+
+    def fail(*args, **kwargs):
+        raise AssertionError("design work started before --periodic was checked")
+
+    monkeypatch.setattr(wf, "design", fail)
+    out = tmp_path / "out"
+    # Ts = 1 ms: a 3-sample period has one harmonic (333 Hz) below the Nyquist frequency
+    msg = _run(_design(files, spec, out, "--periodic", "3"), out, status=2)
+    assert msg == ("frdsynth: error: --periodic 3: only harmonic 1 (333.3 Hz) of a 3-sample period lies in the "
+                   "measured band 1-500 Hz; a learning table needs at least 2 (a longer period has more)")
+    msg = _run(_design(files, spec, out, "--periodic", "50", "--harmonics", "1-5,30"), out, status=2)
+    assert msg == ("frdsynth: error: --harmonics: harmonic 30 is above 24, the highest of a 50-sample period "
+                   "(h < period / 2)")
+    # 1 Hz is the lowest measured frequency: harmonic 1 of 2000 samples (0.5 Hz) lies below it
+    msg = _run(_design(files, spec, out, "--periodic", "2000", "--harmonics", "1,4"), out, status=2)
+    assert msg == ("frdsynth: error: --harmonics: harmonic(s) 1 of a 2000-sample period lie outside the measured "
+                   "band 1-500 Hz")
+    assert not out.exists()
+
+
+def test_initial_controller_channels_by_name(files, spec, tmp_path):
+    ctrl = tmp_path / "k0.json"
+    ctrl.write_text(json.dumps({"format": "frdsynth.controller/1", "Ts": TS, "den": [1.0, -0.5],
+                                "num": [[0.05, 0.0]], "channels": ["motor"]}))
+    out = tmp_path / "out"
+    msg = _run(_design(files, spec, out, "--initial", str(ctrl)), out, status=2)
+    assert msg == ("frdsynth: error: the controller's channel 'motor' is none of the data's (g); channels are "
+                   "matched by name: map them with --map-channels (e.g. motor=g) if that is what you mean")
+    msg = _run(_design(files, spec, out, "--map-channels", "motor=g"), out, status=2)
+    assert msg == "frdsynth: error: --map-channels maps the channels of the --initial controller: give --initial too"
+    res = CliRunner().invoke(main, _design(files, spec, out, "--initial", str(ctrl), "--map-channels", "motor=g"))
+    assert res.exit_code == 0, (res.stdout, res.stderr)
+    assert "note: controller channels applied to the data's: motor -> g" in res.stdout
+    assert json.loads((out / "metrics.json").read_text())["settings"]["initial"] == "given"
 
 
 def test_missing_files(spec, tmp_path):

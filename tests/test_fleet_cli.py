@@ -121,6 +121,50 @@ def test_fleet_bad_input(tmp_path, monkeypatch, no_dask):
                                                                 "--ts", "1e-4", "--clusters", "1", "--out", f])
 
 
+class _Touch:
+    """Pickled, loading it touches ``path``: the code a pickle may run."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        from pathlib import Path
+
+        return (Path.touch, (Path(self.path),))
+
+
+def test_fleet_reads_no_pickle_it_was_not_asked_to(tmp_path, monkeypatch, no_dask):
+    """A directory scan never unpickles (and says so); a pickle named with --frd needs --allow-pickle."""
+    import pickle
+
+    from frdsynth.fleet.measured_fleet import frd_dir_files
+
+    files, spec = write_stage_units(tmp_path, monkeypatch)
+    units = files[0].parent
+    marker = tmp_path / "code ran"
+    (units / "extra.pkl").write_bytes(pickle.dumps(_Touch(marker)))
+    assert frd_dir_files(units) == (sorted(files), [units / "extra.pkl"])
+    # read as far as the clusters check, which comes before any cluster starts: 5 units, the pickle not among them
+    res = _run(["fleet", "--frd-dir", units, "--spec", spec, "--ts", "1e-4", "--clusters", "9", "--out",
+                tmp_path / "out"])
+    assert res.exit_code == 2 and "--clusters 9 is more than the 5 units" in res.stderr, (res.stdout, res.stderr)
+    assert res.stdout.splitlines()[0] == (
+        f"note: --frd-dir {units}: 1 pickle file(s) not read (extra.pkl): a directory scan never unpickles, which "
+        "runs code from the file; name them with --frd and --allow-pickle if you trust them")
+    only = tmp_path / "only_pickles"
+    only.mkdir()
+    (only / "u.pkl").write_bytes(pickle.dumps(_Touch(marker)))
+    assert _one_line(["fleet", "--frd-dir", only, "--spec", spec, "--out", tmp_path / "out"]) == (
+        f"frdsynth: error: --frd-dir {only}: no FRD files (.csv, .txt, .npz, .mat); 1 pickle file(s) not read (u.pkl): "
+        "a directory scan never unpickles, which runs code from the file; name them with --frd and --allow-pickle "
+        "if you trust them")
+    assert _one_line(["fleet", "--frd", *files, units / "extra.pkl", "--spec", spec, "--ts", "1e-4",
+                      "--out", tmp_path / "out"]) == (
+        f"frdsynth: error: {units / 'extra.pkl'}: reading a pickle runs code from the file: pass --allow-pickle if you "
+        "trust it")
+    assert not marker.exists() and not (tmp_path / "out").exists()
+
+
 def test_another_fleets_directory_is_refused(tmp_path, no_dask):
     out = tmp_path / "out"
     out.mkdir()

@@ -330,9 +330,10 @@ def test_a_sample_through_the_command_line_in_one_line(good, tmp_path):
         for k, data in enumerate(rng.sample(refused, 2)):
             path = _written(tmp_path / f"bad{k}{suffix}", data)
             samples.append((path, ["analyze", "--frd", str(path), "--controller", str(ctrl)]))
-    # a pickle: refused unread
-    path = _written(tmp_path / "bad.pkl", good[".pkl"][: len(good[".pkl"]) // 2])
-    samples.append((path, ["analyze", "--frd", str(path), "--controller", str(ctrl)]))
+    # a pickle: refused unread without --allow-pickle; with it, a truncated one (no memory bound here)
+    for k, extra in enumerate(([], ["--allow-pickle"])):
+        path = _written(tmp_path / f"bad{k}.pkl", good[".pkl"][: len(good[".pkl"]) // 2])
+        samples.append((path, ["analyze", "--frd", str(path), "--controller", str(ctrl), *extra]))
     for suffix, option in ((".json", "--controller"), (".toml", "--spec")):
         data = next(m for m in _mutants(good[suffix], rng, 60)
                     if _outcome(READERS[suffix], _written(tmp_path / f"probe{suffix}", m)) == "refused")

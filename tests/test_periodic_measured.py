@@ -9,7 +9,7 @@ from frdsynth.controller import Controller
 from frdsynth.errors import ValidationError
 from frdsynth.frd import FRD
 from frdsynth.periodic.law import LiftedLoop, run_table
-from frdsynth.periodic.measured import design_periodic, parse_harmonics
+from frdsynth.periodic.measured import design_periodic, parse_harmonics, periodic_harmonics
 from frdsynth.spec import H2Term, HinfConstraint, Spec, Weight
 from frdsynth.verify import CheckStatus
 
@@ -71,13 +71,31 @@ def test_harmonics_between_measured_points_are_unverified():
     assert "interpolated" in pl.check.detail
 
 
+def test_harmonics_are_known_before_any_design():
+    """What a table would learn, from the data alone: the harmonics in the band and which are measured."""
+    on = _frd(P.grid("lin", 500))  # 10 Hz steps: every harmonic of 200 Hz is a measured frequency
+    plan = periodic_harmonics(on, PERIOD)
+    top = (PERIOD + 1) // 2 - 1
+    f = plan.numbers / (PERIOD * P.TS)
+    assert plan.numbers.tolist() == [h for h in range(1, top + 1) if on.freq_hz[0] <= h / (PERIOD * P.TS)]
+    assert plan.measured.all() and plan.off_grid == [] and plan.off_grid_words() == ""
+    np.testing.assert_allclose(plan.G, on.response[:, :, np.searchsorted(on.freq_hz, f - 1e-6)], rtol=1e-12)
+    off = _frd(P.grid("log", 400))
+    plan = periodic_harmonics(off, PERIOD, [1, 2, 3])
+    assert not plan.measured.any() and plan.off_grid == [1, 2, 3]
+    assert plan.off_grid_words() == ("3 harmonic(s) (e.g. 1 at 200 Hz) lie between measured points (measure at "
+                                     "f_h = h / (N Ts))")
+
+
 def test_bad_periodic_requests():
     ctrl, frd = _controller(), _frd(P.grid("lin", 500))
     with pytest.raises(ValidationError, match="above 24"):
         design_periodic(frd, ctrl, _spec(), PERIOD, harmonics=[30])
-    with pytest.raises(ValidationError, match="at least 3"):
+    with pytest.raises(ValidationError, match=r"a period of 3\.\.65536 samples \(got 2\)"):
         design_periodic(frd, ctrl, _spec(), 2)
     assert parse_harmonics("1-3,7") == [1, 2, 3, 7]
+    with pytest.raises(ValidationError, match=r"only harmonic 1 \(3333 Hz\) of a 3-sample period lies in the measured"):
+        design_periodic(_frd(P.grid("log", 400)), ctrl, _spec(), 3)  # was: omega must be a 1-D array of at least 2
     with pytest.raises(ValidationError, match="range"):
         parse_harmonics("3-1")
 

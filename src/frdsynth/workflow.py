@@ -33,15 +33,38 @@ def design_from_files(
     progress: Callable[[str], None] | None = None,
     settings: SolverSettings | None = None,
     initial: Controller | None = None,
+    map_channels: dict[str, str] | None = None,
+    allow_pickle: bool = False,
+    periodic: int | None = None,
+    harmonics=None,
+    rho: float = 0.7,
 ) -> Design:
     """Read FRD files (stacked as plants) and a TOML spec, design, verify on the full measured grid.
 
     Command-line options override the spec file's ``[design]`` table. ``initial``: a stabilising controller
-    to start from (order at most the design order). Raises ``ValidationError`` for bad input, including a
+    to start from (order at most the design order), its channels the data's or mapped by ``map_channels``
+    (controller channel -> data channel, :func:`frdsynth.verify.controller.match_channels`).
+    ``allow_pickle``: read pickle files (:func:`frdsynth.io.frd_files.read_frd`). ``periodic``: also design
+    a learning table for a disturbance of this period (samples; ``harmonics``, ``rho``:
+    :func:`with_periodic_learning`) once the design is verified; the period and harmonics are checked
+    against the data before any design work. Raises ``ValidationError`` for bad input, including a
     ``poles_at_one`` that the data contradict.
     """
-    full = read_frd(frd_files if len(frd_files) > 1 else frd_files[0], Ts=Ts)
+    say = progress or (lambda _line: None)
+    full = read_frd(frd_files if len(frd_files) > 1 else frd_files[0], Ts=Ts, allow_pickle=allow_pickle)
     sf = load_spec(spec_file)
+    if initial is not None:
+        from .verify.controller import match_channels
+
+        initial, note = match_channels(initial, full, map_channels)
+        if note:
+            say(note)
+    if periodic is not None:
+        from .periodic.measured import periodic_harmonics
+
+        plan = periodic_harmonics(full, periodic, harmonics)
+        if plan.off_grid:
+            say(f"note: {plan.off_grid_words()}; their learning check will be unverified")
     order = order if order is not None else sf.options.get("order", 8)
     iterations = sf.options.get("iterations", 2) if iterations is None else iterations
     if design_points is not None and design_points < 1:
@@ -49,10 +72,17 @@ def design_from_files(
     integrator = sf.options.get("integrator", False)
     param = Parametrization(order, full.channel_names, full.Ts, fixed_den=INTEGRATOR if integrator else np.ones(1))
     source = PlantSource.measured(full, files=frd_files)
-    return design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
-                  design_points=design_points or sf.options.get("design_points"), iterations=iterations,
-                  solver=solver or sf.options.get("solver", "ipm"), settings=settings, progress=progress,
-                  initial=initial, settings_extra={"spec_file": str(spec_file)})
+    d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
+               design_points=design_points or sf.options.get("design_points"), iterations=iterations,
+               solver=solver or sf.options.get("solver", "ipm"), settings=settings, progress=progress,
+               initial=initial, settings_extra={"spec_file": str(spec_file)})
+    if periodic is None or not d.verification.passed:
+        return d
+    d = with_periodic_learning(d, periodic, harmonics=harmonics, rho=rho)
+    law = d.controller.rro_learning
+    say(f"periodic learning: {law.harmonics.size} harmonic(s) of {1 / (periodic * d.controller.Ts):.5g} Hz learned "
+        f"(period {periodic} samples)")
+    return d
 
 
 def with_periodic_learning(d: Design, period: int, *, harmonics=None, rho: float = 0.7,

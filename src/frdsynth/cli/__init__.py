@@ -45,6 +45,52 @@ def say(line: str, *, result: bool | None = None) -> None:
     sys.stdout.flush()
 
 
+def conclude(verification, what: str) -> None:
+    """End a command with the exit status of its checks: return when every check passed; raise
+    ``VerificationError`` (exit 1) when one failed, ``UnverifiedError`` (exit 3) when none failed but one
+    could not be decided; the message names ``what`` (e.g. "the design") and the first such check."""
+    if verification.passed:
+        return
+    from ..errors import VerificationError
+    from ..verify import CheckStatus
+
+    bad = verification.failures()[0]
+    if verification.status is CheckStatus.FAILED:
+        raise VerificationError(f"{what} failed verification: {bad.name} ({bad.detail})")
+    raise UnverifiedError(f"{what} could not be verified: {bad.name} ({bad.detail})")
+
+
+allow_pickle_option = click.option(
+    "--allow-pickle", is_flag=True,
+    help="Read .pkl/.pickle FRD files (python-control objects). Unpickling runs code from the file: "
+         "only for files you trust.")
+
+
+def map_channels_option(whose: str):
+    """``--map-channels C=D,...``: the controller channel C acts on the data's channel D."""
+    return click.option(
+        "--map-channels", "map_channels", multiple=True, metavar="CTRL=DATA[,...]",
+        help=f"Apply the {whose} channel CTRL to the data's channel DATA (e.g. vcm=motor), for channels "
+             "named differently; without it the names must agree.")
+
+
+def parse_channel_map(values) -> dict[str, str]:
+    """``("vcm=motor", "pzt=piezo,x=y")`` -> ``{"vcm": "motor", "pzt": "piezo", "x": "y"}``; a malformed
+    pair or a channel named twice is a one-line ``ValidationError``."""
+    out: dict[str, str] = {}
+    targets: set[str] = set()
+    for value in values:
+        for pair in value.split(","):
+            ctrl, sep, data = (v.strip() for v in pair.partition("="))
+            if not (sep and ctrl and data):
+                raise ValidationError(f"--map-channels: {pair.strip()!r} is not CTRL=DATA (e.g. vcm=motor)")
+            if ctrl in out or data in targets:
+                raise ValidationError(f"--map-channels: {pair.strip()!r} maps a channel a second time")
+            out[ctrl] = data
+            targets.add(data)
+    return out
+
+
 class IntAtLeast(click.IntRange):
     """An integer option of at least ``minimum``; anything else is refused with one line such as
     ``--order must be a positive integer (got 0)``. The range shows in ``--help`` (``x>=1``)."""

@@ -1,25 +1,28 @@
 """``frdsynth analyze``: a controller on your own measured FRD, plant by plant (computed by
 :mod:`frdsynth.verify.controller`: margins, and stability by the winding number with the data's pole
 count). Margins of a loop that is not known to be stable are printed, but never called stability margins.
+The exit status is that of the stability checks, as for ``frdsynth design``: 1 when one failed, 3 when
+none failed but one is unverified.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from ..analysis import closed_loop
-from ..controller import Controller
-from ..frd import FRD
-from ..verify import CheckStatus
-from ..verify.controller import PlantAnalysis, analyze_frd, match_channels
-from . import main
+from . import allow_pickle_option, conclude, main, map_channels_option, parse_channel_map
+
+if TYPE_CHECKING:  # imported in the command: the package's modules load NumPy, which --help does not need
+    from ..controller import Controller
+    from ..frd import FRD
+    from ..verify.controller import PlantAnalysis
 
 FORMAT = "frdsynth.analysis/1"
-# words of the table for a loop's stability status
-_WORD = {CheckStatus.PASSED: "stable", CheckStatus.FAILED: "UNSTABLE", CheckStatus.UNVERIFIED: "unverified"}
+# words of the table for a loop's stability status (CheckStatus values)
+_WORD = {"passed": "stable", "failed": "UNSTABLE", "unverified": "unverified"}
 PLOTS = ("loop_bode", "sensitivity", "nyquist")
 # paths checked by the readers and writers (one-line messages of their own); click.Path for shell completion
 _FILE = click.Path()
@@ -41,10 +44,10 @@ def _table(results: list[PlantAnalysis]) -> list[str]:
     for r in results:
         m = r.margins
         fc = "none" if math.isnan(m.crossover_hz) else f"{m.crossover_hz:.0f}"
-        words = ", ".join(_WORD[c.status] for c in r.stability)
-        if r.status is CheckStatus.FAILED:
+        words = ", ".join(_WORD[c.status.value] for c in r.stability)
+        if r.status.value == "failed":
             words += "; loop unstable: these are no stability margins"
-        elif r.status is CheckStatus.UNVERIFIED:
+        elif r.status.value == "unverified":
             words += "; stability unverified: these may be no stability margins"
         lines.append(
             f"{r.plant:<{width}} {fc:>8} {_at(m.phase_margin_deg, m.phase_margin_hz):>14} "
@@ -61,10 +64,11 @@ def _crossings(r: PlantAnalysis) -> str:
 
 
 def _write_plots(out: Path, frd: FRD, controller: Controller, results: list[PlantAnalysis]) -> list[Path]:
+    from ..analysis import closed_loop
     from ..report import figures as F
 
     cl = closed_loop(frd, controller)
-    labels = [r.plant + ("" if r.status is CheckStatus.PASSED else f" ({_WORD[r.status].lower()} loop)")
+    labels = [r.plant + ("" if r.status.value == "passed" else f" ({_WORD[r.status.value].lower()} loop)")
               for r in results]
     L = dict(zip(labels, cl.L))
     figures = {
@@ -84,18 +88,20 @@ def _write_plots(out: Path, frd: FRD, controller: Controller, results: list[Plan
 
 @main.command("analyze")
 @click.option("--frd", "frd_files", multiple=True, required=True, type=_FILE,
-              help="FRD file(s): CSV (one per plant), .npz, .mat, .pkl (python-control); --frd a.csv b.csv ... "
-                   "or repeated.")
+              help="FRD file(s): CSV (one per plant), .npz, .mat, .pkl (python-control, with --allow-pickle); "
+                   "--frd a.csv b.csv ... or repeated.")
 @click.argument("more_frd", nargs=-1, type=_FILE)
+@allow_pickle_option
 @click.option("--controller", "controller_file", required=True, type=_FILE,
               help="The controller: a frdsynth.controller/1 JSON file (any of its forms, any order).")
+@map_channels_option("controller's")
 @click.option("--ts", "Ts", type=float, default=None,
               help="Sampling time in s (default for CSV: the controller's; checked against the files' own Ts).")
 @click.option("--json", "json_path", default=None, type=_FILE,
               help="Write the analysis as JSON (format frdsynth.analysis/1).")
 @click.option("--plots", "plots_dir", default=None, type=click.Path(),
               help="Write loop_bode, sensitivity and nyquist figures (PNG and SVG) into this directory.")
-def analyze_cmd(frd_files, more_frd, controller_file, Ts, json_path, plots_dir):
+def analyze_cmd(frd_files, more_frd, allow_pickle, controller_file, map_channels, Ts, json_path, plots_dir):
     """Margins, |S| peak and closed-loop stability of a controller on measured FRD, per plant.
 
     Margins of the loop with every channel acting, on the measured grid: crossover, PM at the gain
@@ -104,22 +110,26 @@ def analyze_cmd(frd_files, more_frd, controller_file, Ts, json_path, plots_dir):
     gain (±dB) and phase (±deg) variations it allows; the peak of |S|. Stability: the winding number of
     P~ with the plant's own pole count at z = 1 from its data, with every channel acting and with each
     channel alone; stable, UNSTABLE, or unverified when the data cannot decide (the reason is printed).
+    Exit status 1 when a check failed, 3 when none failed but one is unverified.
     """
     from ..io.controller_json import load_controller
     from ..io.files import check_output_dir, check_output_file
     from ..io.frd_files import read_frd
     from ..io.jsonutil import write_json
+    from ..verify import Verification
+    from ..verify.controller import analyze_frd, match_channels
 
     if json_path:
         check_output_file(json_path, "--json")
     if plots_dir:
         check_output_dir(plots_dir, "--plots")
+    channel_map = parse_channel_map(map_channels)
     files = [*frd_files, *more_frd]
     controller = load_controller(controller_file)
     if Ts is None and any(Path(f).suffix.lower() in (".csv", ".txt") for f in files):
         Ts = controller.Ts
-    frd = read_frd(files if len(files) > 1 else files[0], Ts=Ts)
-    controller, note = match_channels(controller, frd)
+    frd = read_frd(files if len(files) > 1 else files[0], Ts=Ts, allow_pickle=allow_pickle)
+    controller, note = match_channels(controller, frd, channel_map)
     if note:
         click.echo(note)
     results = analyze_frd(frd, controller)
@@ -145,3 +155,4 @@ def analyze_cmd(frd_files, more_frd, controller_file, Ts, json_path, plots_dir):
     if plots_dir:
         written = _write_plots(Path(plots_dir), frd, controller, results)
         click.echo(f"wrote {len(written)} figures to {plots_dir} ({', '.join(p.name for p in written)})")
+    conclude(Verification(tuple(c for r in results for c in r.stability)), "the controller")

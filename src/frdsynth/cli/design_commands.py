@@ -7,13 +7,8 @@ from pathlib import Path
 
 import click
 
-from ..errors import FrdsynthError, UnverifiedError, ValidationError, VerificationError
-from ..verify import CheckStatus
-from ..io.controller_json import save_controller
-from ..io.frd_files import write_npz
-from ..io.jsonutil import write_json
-from ..record import DATA_FILE
-from . import IntAtLeast, hdd, main, say
+from ..errors import FrdsynthError, ValidationError
+from . import IntAtLeast, allow_pickle_option, conclude, hdd, main, map_channels_option, parse_channel_map, say
 
 
 def _echo(line: str) -> None:
@@ -35,9 +30,10 @@ def set_aside_stale(out: Path, keep: str | None = None) -> None:
 
 def _write_outputs(out: Path, controller, metrics: dict, verification) -> Path:
     """Print the checks; write controller.json and metrics.json, or, when verification failed or could
-    not decide, controller.unverified.json and metrics.json for inspection, and raise
-    ``VerificationError`` (exit 1: a check failed) or ``UnverifiedError`` (exit 3: no check failed, some
-    could not be decided on independent evidence)."""
+    not decide, controller.unverified.json and metrics.json for inspection; return the controller's path."""
+    from ..io.controller_json import save_controller
+    from ..io.jsonutil import write_json
+
     for c in verification.checks:
         _echo(f"check: {c.status.word:<10s} {c.name}: {c.detail}")
     out.mkdir(parents=True, exist_ok=True)
@@ -45,12 +41,6 @@ def _write_outputs(out: Path, controller, metrics: dict, verification) -> Path:
     save_controller(controller, out / name)
     write_json(out / "metrics.json", metrics)
     set_aside_stale(out, keep=name)
-    if not verification.passed:
-        _echo(f"wrote {out / name} and {out / 'metrics.json'} for inspection")
-        bad = verification.failures()[0]
-        if verification.status is CheckStatus.FAILED:
-            raise VerificationError(f"the design failed verification: {bad.name} ({bad.detail})")
-        raise UnverifiedError(f"the design could not be verified: {bad.name} ({bad.detail})")
     return out / name
 
 
@@ -122,7 +112,13 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     example = simulate_example() if res.sim is not None else None
     metrics = metrics_dict(res, example=example)
     path = _write_outputs(out, res.controller, metrics, res.verification)
-    bench = metrics["extensions"]["benchmark"]
+    if res.sim is not None:
+        _scores_table(metrics["extensions"]["benchmark"], example, res.timing_s["synthesis"])
+    _finish(out, path, report, res.verification)
+
+
+def _scores_table(bench: dict, example, design_time_s: float) -> None:
+    """The closing table of ``hdd design``: per case 3σ(y_c) and max |y_cp| (and without learning)."""
     _echo("")
     learn = bench.get("rro_learning")
     without = [c["three_sigma_pct"] for c in learn["without_learning"]["cases"]] if learn else None
@@ -133,29 +129,32 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
               f"{c['max_abs_ycp_nm']:>13.2f}" + (f" {without[i]:>17.3f}" if without else ""))
     w = bench["worst"]
     _echo(f"worst: 3σ(y_c) = {w['three_sigma_pct']:.3f} % Tp, max|y_cp| = {w['max_abs_ycp_nm']:.2f} nm "
-          f"(example controllers: {example.worst_three_sigma_pct:.2f} % Tp); design time "
-          f"{res.timing_s['synthesis']:.1f} s")
-    _finish(out, path, report)
+          f"(example controllers: {example.worst_three_sigma_pct:.2f} % Tp); design time {design_time_s:.1f} s")
 
 
-def _finish(out: Path, path: Path, report: bool) -> None:
-    _echo(f"wrote {path}")
+def _finish(out: Path, path: Path, report: bool, verification) -> None:
+    """Say what was written, write the report (every design has one: its banner says FAILED or
+    UNVERIFIED when it is not verified), then exit with the verification's status (:func:`conclude`)."""
+    _echo(f"wrote {path}" + ("" if verification.passed else " (not verified: kept for inspection)"))
     _echo(f"wrote {out / 'metrics.json'}")
     if report:
         from ..report.html import render_report
 
         t0 = time.perf_counter()
         _echo(f"wrote {render_report(out)} ({time.perf_counter() - t0:.1f} s)")
+    conclude(verification, "the design")
 
 
 @main.command("design")
 @click.option("--frd", "frd_files", multiple=True, required=True,
-              help="FRD file(s): CSV (one per plant), .npz, .mat, .pkl (python-control); --frd a.csv b.csv ... "
-                   "or repeated.")
+              help="FRD file(s): CSV (one per plant), .npz, .mat, .pkl (python-control, with --allow-pickle); "
+                   "--frd a.csv b.csv ... or repeated.")
 @click.argument("more_frd", nargs=-1)
+@allow_pickle_option
 @click.option("--spec", "spec_file", required=True, help="The TOML specification.")
 @click.option("--ts", "Ts", type=float, default=None,
-              help="Sampling time in s (required for CSV; checked against the file's own Ts otherwise).")
+              help="Sampling time in s (required for CSV, which holds none; checked against the file's own Ts "
+                   "otherwise).")
 @click.option("--order", type=IntAtLeast(1), default=None, help="Controller order p (default: the spec's, else 8).")
 @click.option("--iterations", type=IntAtLeast(0), default=None,
               help="Linearised H2 steps after the initial design (default: the spec's, else 2).")
@@ -163,7 +162,9 @@ def _finish(out: Path, path: Path, report: bool) -> None:
               help="Design on this many of the measured frequencies (default: the spec's design_points, else "
                    "a quarter of them, at least 10); verify on all of them.")
 @click.option("--initial", "initial_file", default=None,
-              help="Start from this stabilising controller (controller JSON; order at most the design order).")
+              help="Start from this stabilising controller (controller JSON; order at most the design order; "
+                   "its channels named as the data's, or mapped with --map-channels).")
+@map_channels_option("--initial controller's")
 @click.option("--out", "out_dir", default="results", show_default=True,
               help="Output directory (created if missing).")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html too.")
@@ -176,36 +177,37 @@ def _finish(out: Path, path: Path, report: bool) -> None:
 @click.option("--rho", type=click.FloatRange(0, 0.95, min_open=True, max_open=True), default=0.7, show_default=True,
               help="With --periodic: the convergence factor per period asked for on every plant and subset.")
 @_solver_opts
-def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, report,
-               periodic, harmonics, rho, solver, verbose):
+def design_cmd(frd_files, more_frd, allow_pickle, spec_file, Ts, order, iterations, design_points, initial_file,
+               map_channels, out_dir, report, periodic, harmonics, rho, solver, verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
     from ..io.controller_json import load_controller
+    from ..io.frd_files import write_npz
     from ..periodic.measured import parse_harmonics
-    from ..workflow import design_from_files, with_periodic_learning
+    from ..record import DATA_FILE
+    from ..workflow import design_from_files
 
     if periodic is None and harmonics is not None:
         raise ValidationError("--harmonics needs --periodic")
     wanted = parse_harmonics(harmonics)
     if order is not None and order < 1:
         raise ValidationError(f"--order must be a positive integer (got {order})")
+    channel_map = parse_channel_map(map_channels)
+    if channel_map and not initial_file:
+        raise ValidationError("--map-channels maps the channels of the --initial controller: give --initial too")
     initial = load_controller(initial_file) if initial_file else None
     out = Path(out_dir)
     try:
         res = design_from_files(list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order,
                                 iterations=iterations, design_points=design_points, solver=solver, progress=_echo,
-                                settings=_settings(verbose), initial=initial)
+                                settings=_settings(verbose), initial=initial, map_channels=channel_map,
+                                allow_pickle=allow_pickle, periodic=periodic, harmonics=wanted, rho=rho)
     except FrdsynthError as exc:
         if not isinstance(exc, ValidationError) and out.is_dir():
             set_aside_stale(out)
         raise
-    if periodic is not None and res.verification.passed:
-        res = with_periodic_learning(res, periodic, harmonics=wanted, rho=rho)
-        law = res.controller.rro_learning
-        _echo(f"periodic learning: {law.harmonics.size} harmonic(s) of {1 / (periodic * res.controller.Ts):.5g} Hz "
-              f"learned (period {periodic} samples)")
     # the measured data beside the record, so that the report (and anyone) can rebuild every figure
     write_npz(res.source.frd, out / DATA_FILE)
     path = _write_outputs(out, res.controller, res.record.as_dict(), res.verification)
-    _finish(out, path, report)
+    _finish(out, path, report, res.verification)

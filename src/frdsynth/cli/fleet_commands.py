@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 
 from ..errors import ValidationError
-from . import _QUIET, IntAtLeast, hdd, main, say
+from . import _QUIET, IntAtLeast, allow_pickle_option, hdd, main, say
 
 _SCHEMES = ("tcp://", "tls://", "ws://", "wss://", "ucx://", "inproc://")
 
@@ -45,10 +45,13 @@ def _fleet_opts(per_unit: str):
 
 @main.command("fleet")
 @click.option("--frd", "frd_files", multiple=True,
-              help="The units' FRD files (CSV: one unit each; .npz/.mat/.pkl may hold several): --frd a.csv b.csv "
-                   "... or repeated.")
+              help="The units' FRD files (CSV: one unit each; .npz/.mat/.pkl may hold several; .pkl with "
+                   "--allow-pickle): --frd a.csv b.csv ... or repeated.")
 @click.argument("more_frd", nargs=-1)
-@click.option("--frd-dir", default=None, help="Every FRD file in this directory instead (sorted by name).")
+@allow_pickle_option
+@click.option("--frd-dir", default=None,
+              help="Every FRD file in this directory instead (sorted by name; .csv, .txt, .npz, .mat: pickles "
+                   "are never read from a directory).")
 @click.option("--spec", "spec_file", required=True, help="The TOML specification (as for 'frdsynth design').")
 @click.option("--ts", "Ts", type=float, default=None, help="Sampling time in s (required for CSV).")
 @click.option("--order", type=IntAtLeast(1), default=None, help="Controller order p (default: the spec's, else 8).")
@@ -58,26 +61,29 @@ def _fleet_opts(per_unit: str):
               help="Design on this many of the measured frequencies (default: the spec's, else a quarter).")
 @click.option("--seed", type=IntAtLeast(0), default=0, show_default=True, help="Seed of the k-medoids clustering.")
 @_fleet_opts("per-unit")
-def fleet_cmd(frd_files, more_frd, frd_dir, spec_file, Ts, order, iterations, design_points, seed, clusters_arg,
-              per_unit, scheduler, workers, report, out_dir):
+def fleet_cmd(frd_files, more_frd, allow_pickle, frd_dir, spec_file, Ts, order, iterations, design_points, seed,
+              clusters_arg, per_unit, scheduler, workers, report, out_dir):
     """Design one controller per cluster of measured units (and per unit), verify each on every member,
     check and score every unit; write results.csv/.parquet, summary.json and report.html."""
     from ..io.files import check_output_dir
-    from ..fleet.measured_fleet import frd_dir_files, measured_fleet
+    from ..fleet.measured_fleet import frd_dir_files, measured_fleet, skipped_pickles_words
     from ..fleet.workflow import parse_clusters
 
     files = list(frd_files) + list(more_frd)
     if frd_dir is not None and files:
         raise ValidationError("give either --frd FILES... or --frd-dir DIR, not both")
     if frd_dir is not None:
-        files = frd_dir_files(frd_dir)
+        files, pickles = frd_dir_files(frd_dir)
+        if pickles:
+            say(f"note: --frd-dir {frd_dir}: {skipped_pickles_words(pickles)}")
     if not files:
         raise ValidationError("no FRD files given (--frd FILES... or --frd-dir DIR)")
     _dask_target(scheduler, workers)
     check_output_dir(out_dir)
     measured_fleet(out_dir, files=files, spec_file=spec_file, Ts=Ts, clusters=parse_clusters(clusters_arg),
                    per_unit=per_unit, order=order, iterations=iterations, design_points=design_points, seed=seed,
-                   scheduler=scheduler, workers=workers, quiet=_quiet(), say=say, report=report)
+                   scheduler=scheduler, workers=workers, quiet=_quiet(), say=say, report=report,
+                   allow_pickle=allow_pickle)
 
 
 @hdd.command("fleet")

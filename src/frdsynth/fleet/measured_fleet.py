@@ -20,37 +20,55 @@ from ..errors import ValidationError
 from .tasks import measured_design, measured_score
 from .workflow import FleetRun, Plan, Unit, check_strategies, run_fleet
 
-SUFFIXES = (".csv", ".txt", ".npz", ".mat", ".pkl", ".pickle")
+SUFFIXES = (".csv", ".txt", ".npz", ".mat")
+# never read from a directory scan: unpickling runs code from the file, and nobody named these files
+PICKLE_SUFFIXES = (".pkl", ".pickle")
 
 
-def frd_dir_files(directory) -> list[Path]:
-    """The FRD files of ``directory`` (suffixes :data:`SUFFIXES`), sorted by name."""
+def frd_dir_files(directory) -> tuple[list[Path], list[Path]]:
+    """The FRD files of ``directory`` (suffixes :data:`SUFFIXES`) and the pickle files left out
+    (:data:`PICKLE_SUFFIXES`), each sorted by name; a directory with none of the former is a one-line
+    ``ValidationError`` (which says why its pickles were not read)."""
     d = Path(directory)
     if not d.is_dir():
         raise ValidationError(f"--frd-dir {d}: not a directory")
-    files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES)
+    entries = sorted(p for p in d.iterdir() if p.is_file())
+    files = [p for p in entries if p.suffix.lower() in SUFFIXES]
+    pickles = [p for p in entries if p.suffix.lower() in PICKLE_SUFFIXES]
     if not files:
-        raise ValidationError(f"--frd-dir {d}: no FRD files ({', '.join(SUFFIXES)})")
-    return files
+        why = f"; {skipped_pickles_words(pickles)}" if pickles else ""
+        raise ValidationError(f"--frd-dir {d}: no FRD files ({', '.join(SUFFIXES)}){why}")
+    return files, pickles
+
+
+def skipped_pickles_words(pickles: list[Path]) -> str:
+    """Why the pickles of a directory scan were not read, and how to read them."""
+    names = ", ".join(p.name for p in pickles[:3]) + (", ..." if len(pickles) > 3 else "")
+    return (f"{len(pickles)} pickle file(s) not read ({names}): a directory scan never unpickles, which runs "
+            "code from the file; name them with --frd and --allow-pickle if you trust them")
 
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def measured_units(files, Ts: float | None):
+def measured_units(files, Ts: float | None, *, allow_pickle: bool = False):
     """Read every file (checking formats, grids and channels as ``frdsynth design`` does): the stacked
-    FRD and one unit payload per plant (``name``, ``file`` absolute, ``plant`` index in it, ``sha256``)."""
+    FRD and one unit payload per plant (``name``, ``file`` absolute, ``plant`` index in it, ``sha256``;
+    ``allow_pickle`` true for a unit of a pickle file, which the workers may then read too). Pickle files
+    need ``allow_pickle``."""
     from ..io.frd_files import read_frd
 
     paths = [Path(f) for f in files]
-    full = read_frd([str(p) for p in paths] if len(paths) > 1 else str(paths[0]), Ts=Ts)
+    full = read_frd([str(p) for p in paths] if len(paths) > 1 else str(paths[0]), Ts=Ts, allow_pickle=allow_pickle)
     payloads = []
     for p in paths:
-        n = read_frd(str(p), Ts=Ts).n_plants
+        n = read_frd(str(p), Ts=Ts, allow_pickle=allow_pickle).n_plants
         digest = _sha256(p)
+        # only pickles carry the key: the payloads (and so the task fingerprints) of other files are unchanged
+        pickled = {"allow_pickle": True} if p.suffix.lower() in PICKLE_SUFFIXES else {}
         for j in range(n):
-            payloads.append({"file": str(p.resolve()), "plant": j, "sha256": digest})
+            payloads.append({"file": str(p.resolve()), "plant": j, "sha256": digest, **pickled})
     names = list(full.plant_names)
     if len(set(names)) != len(names) or any(not n for n in names):
         names = [f"unit{i + 1}" for i in range(len(names))]
@@ -78,6 +96,7 @@ def measured_fleet(
     say: Callable[[str], None] | None = None,
     client=None,
     report: bool = True,
+    allow_pickle: bool = False,
 ) -> FleetRun:
     """Cluster the measured units of ``files``, design per strategy from ``spec_file``, check and score
     every unit, write ``out``. Bad input (files, spec, a pole count the data contradict, more clusters
@@ -88,6 +107,8 @@ def measured_fleet(
     Ts : sampling time in s (required for CSV files).
     order, iterations, design_points, solver : override the spec's ``[design]`` table.
     seed : the k-medoids initialisation.
+    allow_pickle : read the pickle files among ``files`` (on the client and the workers): unpickling runs
+        code from the file.
     """
     from ..io.spec_toml import load_spec
     from ..verify import check_declared, estimate_poles_at_one
@@ -97,7 +118,7 @@ def measured_fleet(
     files = list(files)
     if not files:
         raise ValidationError("no FRD files given (--frd FILES... or --frd-dir DIR)")
-    full, payloads = measured_units(files, Ts)
+    full, payloads = measured_units(files, Ts, allow_pickle=allow_pickle)
     check_strategies(len(payloads), tuple(clusters), per_unit, "units")
     sf = load_spec(spec_file)
     check_declared(sf.spec.poles_at_one, estimate_poles_at_one(full))

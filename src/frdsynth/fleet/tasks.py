@@ -272,7 +272,7 @@ def load_units(units: list[dict], Ts: float | None) -> FRD:
     parts = []
     for u in units:
         if u["file"] not in files:
-            files[u["file"]] = read_frd(u["file"], Ts=Ts)
+            files[u["file"]] = read_frd(u["file"], Ts=Ts, allow_pickle=u.get("allow_pickle", False))
         parts.append(files[u["file"]].select(plants=[u["plant"]]))
     first = parts[0]
     resp = np.concatenate([p.select(channels=first.channel_names).response for p in parts])

@@ -27,7 +27,7 @@ from ..errors import ValidationError
 from ..frd import FRD
 from ..verify.checks import Check, CheckStatus
 from .gains import convergence_factors, least_gain, rho_min
-from .law import LearningLaw
+from .law import MAX_PERIOD, LearningLaw
 
 ON_GRID_RTOL = 1e-6
 
@@ -37,6 +37,31 @@ class PeriodicLearning:
     law: LearningLaw
     check: Check
     extension: dict
+
+
+@dataclass(frozen=True)
+class Harmonics:
+    """The candidate harmonics of a ``period``-sample table on measured data (:func:`periodic_harmonics`):
+    ``numbers`` (H,) int, ``omega`` (H,) rad/s, ``G`` (plants, channels, H) the data there (interpolated
+    between measured points), ``measured`` (H,) bool: the harmonic is a measured frequency."""
+
+    period: int
+    Ts: float
+    numbers: np.ndarray
+    omega: np.ndarray
+    G: np.ndarray
+    measured: np.ndarray
+
+    @property
+    def off_grid(self) -> list[int]:
+        """The harmonics between measured points."""
+        return [int(h) for h, m in zip(self.numbers, self.measured) if not m]
+
+    def off_grid_words(self) -> str:
+        """E.g. "3 harmonic(s) (e.g. 5 at 166.7 Hz) lie between measured points"."""
+        off = self.off_grid
+        return (f"{len(off)} harmonic(s) (e.g. {off[0]} at {off[0] / (self.period * self.Ts):.5g} Hz) lie between "
+                "measured points (measure at f_h = h / (N Ts))") if off else ""
 
 
 def parse_harmonics(text: str | None) -> list[int] | None:
@@ -76,29 +101,47 @@ def _response_at(frd, omega_h):
     return G, on
 
 
-def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: float = 0.7,
-                    rho_max: float = 0.95) -> PeriodicLearning:
-    """Learning law for ``controller`` on the measured ``frd`` (all its plants), period in samples."""
-    if not isinstance(period, (int, np.integer)) or period < 3:
-        raise ValidationError(f"--periodic must be a period of at least 3 samples (got {period})")
-    if not 0 < rho < rho_max < 1:
-        raise ValidationError(f"need 0 < rho ({rho}) < rho_max ({rho_max}) < 1")
+def periodic_harmonics(frd, period: int, harmonics=None) -> Harmonics:
+    """The harmonics a ``period``-sample table learns on the measured ``frd``: ``harmonics`` (numbers,
+    default every one in the measured band) checked against the period (1 .. ceil(period/2) - 1) and the
+    data's band, with the data there. Needs no controller: a bad period or harmonic is refused (one-line
+    ``ValidationError``) before any design work.
+    """
+    if not isinstance(period, (int, np.integer)) or isinstance(period, bool) or not 3 <= period <= MAX_PERIOD:
+        raise ValidationError(f"--periodic must be a period of 3..{MAX_PERIOD} samples (got {period})")
     top = (period + 1) // 2 - 1
     cand = np.arange(1, top + 1) if harmonics is None else np.asarray(harmonics, dtype=int)
     if cand.size and cand.max() > top:
-        raise ValidationError(f"harmonic {int(cand.max())} is above {top}, the highest of a {period}-sample period")
+        raise ValidationError(f"--harmonics: harmonic {int(cand.max())} is above {top}, the highest of a "
+                              f"{period}-sample period (h < period / 2)")
     omega_h = 2 * np.pi * cand / (period * frd.Ts)
     inside = (omega_h >= frd.omega[0] * (1 - ON_GRID_RTOL)) & (omega_h <= frd.omega[-1] * (1 + ON_GRID_RTOL))
+    band = f"{frd.omega[0] / 2 / np.pi:.4g}-{frd.omega[-1] / 2 / np.pi:.4g} Hz"
     if harmonics is not None and not inside.all():
         bad = cand[~inside]
-        raise ValidationError(f"harmonic(s) {', '.join(map(str, bad[:5]))} lie outside the measured band "
-                              f"{frd.omega[0] / 2 / np.pi:.4g}-{frd.omega[-1] / 2 / np.pi:.4g} Hz")
+        raise ValidationError(f"--harmonics: harmonic(s) {', '.join(map(str, bad[:5]))} of a {period}-sample period "
+                              f"lie outside the measured band {band}")
     cand, omega_h = cand[inside], omega_h[inside]
+    base = f"{1 / (period * frd.Ts):.4g} Hz"
     if cand.size == 0:
-        raise ValidationError(f"no harmonic of a {period}-sample period ({1 / (period * frd.Ts):.4g} Hz) lies in the "
-                              "measured band")
+        raise ValidationError(f"--periodic {period}: no harmonic of a {period}-sample period ({base} and its "
+                              f"multiples below {top + 1}) lies in the measured band {band}")
+    if cand.size == 1:  # the sensitivities are evaluated on an FRD, which needs two frequencies
+        raise ValidationError(f"--periodic {period}: only harmonic {int(cand[0])} ({omega_h[0] / 2 / np.pi:.4g} Hz) "
+                              f"of a {period}-sample period lies in the measured band {band}; a learning table "
+                              "needs at least 2 (a longer period has more)")
     G, on = _response_at(frd, omega_h)
-    at_h = FRD(omega_h, G, frd.Ts, frd.plant_names, frd.channel_names)
+    return Harmonics(int(period), frd.Ts, cand, omega_h, G, on)
+
+
+def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: float = 0.7,
+                    rho_max: float = 0.95) -> PeriodicLearning:
+    """Learning law for ``controller`` on the measured ``frd`` (all its plants), period in samples."""
+    if not 0 < rho < rho_max < 1:
+        raise ValidationError(f"need 0 < rho ({rho}) < rho_max ({rho_max}) < 1")
+    plan = periodic_harmonics(frd, period, harmonics)
+    cand, omega_h, on = plan.numbers, plan.omega, plan.measured
+    at_h = FRD(omega_h, plan.G, frd.Ts, frd.plant_names, frd.channel_names)
     # every plant with all actuators and with each actuator subset the spec names (in the data's channel order)
     subsets = {tuple(frd.channel_names)} | {tuple(n for n in frd.channel_names if n in c.actuators)
                                             for c in spec.hinf if c.actuators}
@@ -117,7 +160,7 @@ def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: 
     sel = np.searchsorted(cand, law.harmonics)
     f = convergence_factors(law, S[:, sel]) if sel.size else np.zeros((S.shape[0], 0))
     fmax = float(f.max()) if f.size else 0.0
-    off = [int(h) for h, o in zip(law.harmonics, on[sel]) if not o]
+    off = [int(h) for h, o in zip(law.harmonics, on[sel]) if not o]  # learned ones only
     name = f"periodic learning converges (period {period}, per harmonic, measured FRD, every plant and subset)"
     if not law.harmonics.size:
         check = Check(name, CheckStatus.UNVERIFIED, "no harmonic can be learned with a factor below "

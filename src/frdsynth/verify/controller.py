@@ -52,20 +52,39 @@ class PlantAnalysis:
         }
 
 
-def match_channels(controller: Controller, frd: FRD) -> tuple[Controller, str | None]:
-    """``controller`` with the data's channel names: matched by name when the sets agree, else by order
-    (then the second value says so); a different number of channels or another Ts is a ValidationError."""
+def match_channels(controller: Controller, frd: FRD,
+                   mapping: dict[str, str] | None = None) -> tuple[Controller, str | None]:
+    """``controller`` with the data's channel names, and a note saying how they were mapped (None when
+    the names agree).
+
+    The controller's channels act on the data's channels of the same name; ``mapping`` (controller
+    channel -> data channel, ``--map-channels vcm=motor``) renames them first, and then every channel must
+    be named. Channels are never matched by order: a controller channel ``vcm`` on data whose channel is
+    ``motor`` is a ``ValidationError`` unless mapped, as are another number of channels or another Ts.
+    """
     if abs(controller.Ts - frd.Ts) > 1e-9 * frd.Ts:
         raise ValidationError(f"the controller's Ts {controller.Ts:g} s differs from the data's {frd.Ts:g} s")
+    ours, theirs = ", ".join(controller.channel_names), ", ".join(frd.channel_names)
     if controller.n_channels != frd.n_channels:
-        raise ValidationError(f"the controller has {controller.n_channels} channel(s) "
-                              f"({', '.join(controller.channel_names)}), the data {frd.n_channels} "
-                              f"({', '.join(frd.channel_names)})")
-    if set(controller.channel_names) == set(frd.channel_names):
+        raise ValidationError(f"the controller has {controller.n_channels} channel(s) ({ours}), the data "
+                              f"{frd.n_channels} ({theirs})")
+    mapping = dict(mapping or {})
+    unknown = [c for c in mapping if c not in controller.channel_names]
+    if unknown:
+        raise ValidationError(f"--map-channels: the controller has no channel {unknown[0]!r} (it has {ours})")
+    names = tuple(mapping.get(c, c) for c in controller.channel_names)
+    twice = next((n for n in names if names.count(n) > 1), None)
+    if twice is not None:
+        raise ValidationError(f"--map-channels: two controller channels would act on the channel {twice!r}")
+    if set(names) != set(frd.channel_names):
+        missing = [c for c in names if c not in frd.channel_names]
+        hint = ",".join(f"{c}={d}" for c, d in zip(controller.channel_names, frd.channel_names))
+        raise ValidationError(f"the controller's channel {missing[0]!r} is none of the data's ({theirs}); channels are "
+                              f"matched by name: map them with --map-channels (e.g. {hint}) if that is what you mean")
+    if not mapping:
         return controller, None
-    note = (f"note: controller channels ({', '.join(controller.channel_names)}) taken as the data's "
-            f"({', '.join(frd.channel_names)}) in this order")
-    return replace(controller, channel_names=frd.channel_names), note
+    pairs = ", ".join(f"{c} -> {d}" for c, d in mapping.items())
+    return replace(controller, channel_names=names), f"note: controller channels applied to the data's: {pairs}"
 
 
 def _subsets(channels: tuple[str, ...]) -> tuple[tuple[str, ...], ...]:
