@@ -278,6 +278,26 @@ def test_version_from_the_console_script():
                           "(see 'frdsynth design --help')\n")
 
 
+# what `frdsynth --version` and `--help` must not import: each takes a large part of a second or more (NumPy
+# and SciPy included: the package's modules import them, the commands import those modules when they run)
+HEAVY = ("numpy", "scipy", "matplotlib", "dask", "distributed", "pyarrow", "numba", "h5py", "control", "clarabel")
+
+
+def test_importing_the_cli_imports_no_heavy_module():
+    """The command line imports what a command needs when it runs: ``import frdsynth.cli`` (which
+    ``--version`` and every ``--help`` do) pulls in none of :data:`HEAVY` (a property, not a timing)."""
+    res = subprocess.run([sys.executable, "-X", "importtime", "-c", "import frdsynth.cli"], capture_output=True,
+                         text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    imported = {line.rsplit("|", 1)[1].strip() for line in res.stderr.splitlines() if line.startswith("import time:")}
+    assert "frdsynth.cli.design_commands" in imported and "click" in imported  # the parse is what it claims
+    assert sorted(m for m in imported if m.split(".")[0] in HEAVY) == []
+    # and the package's own names are still there, on first use
+    res = subprocess.run([sys.executable, "-c", "import sys, frdsynth; frdsynth.FRD; print('numpy' in sys.modules)"],
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert res.stdout == "True\n", res.stderr
+
+
 def test_quiet_keeps_results_only(inputs, tmp_path):
     args = ["design", "--frd", inputs["frd"], "--spec", inputs["spec"], "--ts", TS, "--solver", "clarabel",
             "--no-report"]

@@ -15,6 +15,7 @@ import sys
 
 import click
 
+from .. import __version__
 from ..errors import FrdsynthError, UnverifiedError, ValidationError
 
 _QUIET = "frdsynth.quiet"
@@ -186,7 +187,8 @@ def _ignore_more_interrupts() -> None:
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="frdsynth", message="frdsynth %(version)s")
+# the version from the package itself: looking it up in the installed metadata costs a tenth of a second
+@click.version_option(version=__version__, message="frdsynth %(version)s")
 @click.option("--quiet", "-q", is_flag=True,
               help="No progress lines: only results (tables, 'wrote ...' lines) and errors.")
 @click.pass_context
