@@ -13,6 +13,7 @@ from matplotlib.text import Text
 from PIL import Image
 
 from frdsynth.analysis import closed_loop, margins
+from frdsynth.frd import FRD
 from frdsynth.hdd import benchmark_frd, design_grid, example_controller
 from frdsynth.report import figures as F
 from frdsynth.report import markup as M
@@ -35,8 +36,11 @@ def _all_figures(loops) -> dict[str, Figure]:
     panels = [("|S|", "|S| [dB]", dict(zip(names, cl.S)), [("S ≤ 6 dB", *bound)]),
               ("|T|", "|T| [dB]", dict(zip(names, cl.T)), []),
               ("|U_vcm|", "|U_vcm| [dB]", dict(zip(names, cl.U[:, 0])), [("U bound", f, np.full(f.size, 30.0))])]
+    with_std = FRD(frd.omega, frd.response, frd.Ts, frd.plant_names, frd.channel_names,
+                   std=np.abs(frd.response) * np.geomspace(0.01, 2.0, f.size))  # 2σ beyond |G| at the top
     return {
         "plant_bode": F.fig_plant_bode(frd),
+        "plant_bode_std": F.fig_plant_bode(with_std),
         "spectra": F.fig_spectra(f, {f"s{i}": np.abs(cl.S[0]) * (i + 1) for i in range(5)}),
         "time_traces": F.fig_time_traces(np.arange(10.0), {"y_c": np.ones(10), "y_cp": np.ones(10)},
                                          limits={"y_cp": 50}),
@@ -213,6 +217,31 @@ def test_figure_pixels_are_those_of_savefig(figures):
         assert np.array_equal(np.asarray(M.figure_pixels(fig, dpi=dpi)), ref[..., :3])
     png = Image.open(io.BytesIO(__import__("base64").b64decode(M.png_base64(M.figure_pixels(fig, dpi=100), dpi=100))))
     assert png.mode == "RGB" and png.size == (1100, 640)
+
+
+def test_std_band_holds_every_response_within_k_sigma():
+    """The shaded band of the plants: sampled responses within the disk |G' - G| <= k std fall inside its
+    magnitude range and phase half-width, and its edges are reached (the radial and tangent points)."""
+    rng = np.random.default_rng(5)
+    G = np.array([1.0 + 0.5j, -0.2 + 0.1j, 3.0j, 0.05])
+    std = np.array([0.1, 0.2, 0.4, 0.05])  # 2σ: inside, beyond |G|, inside, beyond
+    lower, upper, half = F.std_band(G, std, 2.0)
+    r = 2 * std[:, None] * np.sqrt(rng.uniform(size=(4, 4000)))
+    samples = G[:, None] + r * np.exp(2j * np.pi * rng.uniform(size=(4, 4000)))
+    mag_db = 20 * np.log10(np.abs(samples))
+    dphase = np.degrees(np.abs(np.angle(samples / G[:, None])))
+    assert np.all(mag_db <= upper[:, None] + 1e-9) and np.all(mag_db >= lower[:, None] - 1e-9)
+    assert np.all(dphase <= half[:, None] + 1e-9)
+    inside = 2 * std < np.abs(G)
+    np.testing.assert_allclose(upper, 20 * np.log10(np.abs(G) + 2 * std), rtol=1e-12)
+    np.testing.assert_allclose(lower[inside], 20 * np.log10(np.abs(G[inside]) - 2 * std[inside]), rtol=1e-12)
+    np.testing.assert_allclose(half[inside], np.degrees(np.arcsin(2 * std[inside] / np.abs(G[inside]))), rtol=1e-12)
+    assert np.all(lower[~inside] == -np.inf) and np.all(half[~inside] == 180.0)  # the disk holds 0: any phase
+    # the figure shades one band per plant and channel, on magnitude and phase, and says what it is
+    frd = FRD(2 * np.pi * np.geomspace(1, 400, 50), np.ones((2, 1, 50)) * (1 + 1j), 1e-3, std=0.1 * np.ones((2, 1, 50)))
+    fig = F.fig_plant_bode(frd, sigma=2.0)
+    assert [len(ax.collections) for ax in fig.axes] == [2, 2]
+    assert any("±2σ" in t.get_text() for t in fig.legends[0].get_texts())
 
 
 def test_decimate_keeps_the_extremes_in_order():

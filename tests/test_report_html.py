@@ -30,7 +30,8 @@ from frdsynth.report.html import render_report
 
 CHROMIUM = Path("/usr/bin/chromium")
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flexible_stage"
-GENERIC = ("summary", "verification", "margins", "open-loop", "nyquist", "closed-loop", "controller", "design")
+GENERIC = ("summary", "verification", "margins", "plants", "open-loop", "nyquist", "closed-loop", "controller",
+           "design")
 BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum")
 
 
@@ -90,8 +91,8 @@ def test_benchmark_report_sections(paper):
     assert (d / "report.html").is_file()
     for sid in GENERIC + BENCHMARK:
         assert f'<section id="{sid}">' in page, sid
-    # Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, history
-    assert page.count('src="data:image/png;base64,') == 10
+    # G, Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, history
+    assert page.count('src="data:image/png;base64,') == 11
     assert "IEEJ dual-stage HDD benchmark" in page
     assert "<h3>vcm only</h3>" in page and "<h3>all actuators (vcm + pzt)</h3>" in page
     ext = _record(d)["extensions"]["benchmark"]
@@ -109,7 +110,7 @@ def test_measured_report_sections(measured):
         assert f'<section id="{sid}">' in page, sid
     for sid in BENCHMARK:
         assert f'<section id="{sid}">' not in page, sid
-    assert page.count('src="data:image/png;base64,') == 5  # Bode of L, Nyquist, closed loop, K, history
+    assert page.count('src="data:image/png;base64,') == 6  # G, Bode of L, Nyquist, closed loop, K, history
     rec = _record(d)
     assert f"on the {rec['source']['points']} measured points" in page
     assert "frd.npz" in _section(page, "summary")
@@ -183,6 +184,46 @@ def test_report_is_self_contained(which, request):
     assert all(h.startswith("#") for h in re.findall(r'href="([^"]*)"', page))
 
 
+@pytest.mark.parametrize("which", ["paper", "measured"])
+def test_plants_and_process_sensitivity_on_the_report_grid(which, request):
+    """The plants G themselves and G_j S of every active channel, on the report's grid (the measured points
+    exactly): G_j S is the data's G_j over 1 + sum_k G_k K_k, computed here from the controller file."""
+    from frdsynth.report.data import compute, load_inputs
+
+    d, page = request.getfixturevalue(which)
+    assert "Magnitude and unwrapped phase of every plant and channel" in _section(page, "plants")
+    assert "process sensitivities G_j S" in _section(page, "closed-loop")
+    data = compute(load_inputs(d))
+    K = data.inputs.controller.freq_response(data.frd.omega)
+    K = K[[data.inputs.controller.channel_names.index(c) for c in data.frd.channel_names]]
+    for loop in data.loops:
+        active = [data.frd.channel_index(c) for c in loop.actuators]
+        L = sum(data.frd.response[:, j] * K[j] for j in active)
+        for ch, j in zip(loop.actuators, active):
+            expected = data.frd.response[:, j] / (1 + L)
+            assert np.allclose(data.process_sensitivity(loop, ch), expected, rtol=1e-9, atol=0)
+    if which == "measured":
+        assert np.array_equal(data.frd.omega, np.load(d / "frd.npz")["freq_hz"] * 2 * np.pi)
+
+
+@pytest.mark.parametrize("which", ["paper", "measured"])
+def test_design_section_words(which, request):
+    d, page = request.getfixturevalue(which)
+    rec = _record(d)
+    section = _section(page, "design")
+    # a count is printed as a count, not in the table of seconds
+    timing = section.split("<h3>Timing</h3>", 1)[1]
+    assert [r[0] for r in _rows(timing)] == [k for k in rec["timing_s"] if k != "solves"]
+    assert f"Counts: solves {rec['timing_s']['solves']:.0f}." in timing
+    # the spec's name is its file's stem: the heading names the file instead ("Specification spec")
+    heading = re.search(r"<h3>Specification[^<]*(<code>[^<]*</code>\))?</h3>", section).group(0)
+    spec_file, name = rec["settings"].get("spec_file"), rec["spec"].get("name")
+    assert heading == ("<h3>Specification" + (f" (<code>{htmllib.escape(spec_file)}</code>)" if spec_file else
+                                              f": {name}" if name else "") + "</h3>")
+    # no negative zero anywhere (winding numbers, slopes): a value that rounds to 0 prints as 0
+    assert not re.search(r"−?-0(\.0+)?(?![\d.e])", _text(page))
+
+
 # ---------------------------------------------------------------- designs that are not verified
 
 
@@ -213,6 +254,35 @@ def test_a_design_that_is_not_verified_has_a_red_banner(measured, tmp_path, stat
     row = _rows(_section(page, "verification"))[-1]
     assert row[1] == word
     assert f'<span class="{status}">{word}</span>' in _section(page, "verification")
+
+
+def test_hdd_design_that_is_not_verified_writes_its_report(paper, tmp_path, monkeypatch):
+    """``hdd design`` as ``design``: the report of a design that failed verification is written (its banner
+    says FAILED), then the command exits 1. The design itself is the paper fixture's, replayed."""
+    import importlib
+    from types import SimpleNamespace
+
+    from frdsynth.io.controller_json import load_controller
+    from frdsynth.verify import Check, CheckStatus, Verification
+
+    hd = importlib.import_module("frdsynth.hdd.design")  # the module: frdsynth.hdd exports its function `design`
+    d, _ = paper
+    rec = _record(d)
+    rec["status"] = "failed"
+    rec["verification"].update(status="failed", passed=False)
+    rec["verification"]["checks"][0].update(status="failed", passed=False)
+    failed = Verification((Check(rec["verification"]["checks"][0]["name"], CheckStatus.FAILED, "made up"),))
+    replay = SimpleNamespace(controller=load_controller(d / "controller.json"), verification=failed, sim=None,
+                             timing_s=rec["timing_s"])
+    monkeypatch.setattr(hd, "design", lambda **kw: replay)
+    monkeypatch.setattr(hd, "metrics_dict", lambda res, example=None: rec)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["hdd", "design", "--preset", "paper", "--out", str(out)])
+    assert res.exit_code == 1, res.output
+    assert res.stderr.startswith("frdsynth: error: the design failed verification: ")
+    assert f"wrote {out / 'report.html'}" in res.stdout and not (out / "controller.json").exists()
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert '<div class="banner bad">FAILED: 1 of ' in page and "controller.unverified.json" in page
 
 
 def test_missing_and_malformed_files_name_the_file(measured, tmp_path):
@@ -255,7 +325,7 @@ def test_cli_report_without_metrics(tmp_path):
 # ---------------------------------------------------------------- what it looks like
 
 
-@pytest.mark.parametrize("which,n_figures", [("paper", 10), ("measured", 5)])
+@pytest.mark.parametrize("which,n_figures", [("paper", 11), ("measured", 6)])
 def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     """Every figure of the page: no text cut off or overlapping another, none below 9 pt, the figure
     legends beside the axes (below, or right of the spectra), hiding no curve (the layout is fixed in

@@ -136,6 +136,11 @@ class ReportData:
         return [b for b in self.bounds if b.map == map_name and b.channel == channel
                 and _subset(b.actuators, self.frd.channel_names) == loop.actuators]
 
+    def process_sensitivity(self, loop: Loop, channel: str) -> np.ndarray:
+        """G_j S of ``loop`` for the channel ``channel`` (plants, N): from a disturbance at actuator j's
+        input to the output."""
+        return self.frd.response[:, self.frd.channel_index(channel)] * loop.cl.S
+
     def s_bound_db(self) -> float | None:
         """The tightest constant |S| bound (dB) of the full loop, or None when the spec has none."""
         levels = [b.constant_db for b in self.bounds if b.map == "S" and b.constant_db is not None

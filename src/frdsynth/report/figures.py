@@ -24,6 +24,7 @@ from matplotlib.axis import Ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from matplotlib.ticker import (
     Locator,
     LogLocator,
@@ -369,27 +370,54 @@ def _mag_axis(ax, curves_db, *, include=(), span_db: float = 140.0) -> None:
     ax.set_ylim(lo - pad, hi + pad)
 
 
-def fig_plant_bode(frd, *, title: str = "Plant frequency responses") -> Figure:
+def std_band(H, std, k: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The band of every response within ``k`` standard deviations of ``H`` (a disk of radius k std around
+    each point): its magnitude range in dB, (lower, upper), and its phase half-width in deg (180 where the
+    disk holds 0, which leaves the phase undetermined; the lower magnitude is then -inf)."""
+    H = np.asarray(H)
+    r = k * np.asarray(std, dtype=float)
+    mag = np.abs(H)
+    lower = np.where(r < mag, _db(mag - np.minimum(r, mag)), -np.inf)
+    half = np.where(r < mag, np.degrees(np.arcsin(np.clip(r / np.where(mag > 0, mag, 1.0), 0.0, 1.0))), 180.0)
+    return lower, _db(mag + r), half
+
+
+def fig_plant_bode(frd, *, title: str = "Plant frequency responses", sigma: float = 2.0) -> Figure:
     """Magnitude (dB) and unwrapped phase (deg, in (-360, 0] at the first frequency: a double integrator
-    starts at -180 deg) of every plant and channel of an :class:`frdsynth.FRD`."""
+    starts at -180 deg) of every plant and channel of an :class:`frdsynth.FRD`; when the data carry a
+    ``std``, shaded bands hold every response within ``sigma`` standard deviations (:func:`std_band`)."""
     fig, (ax_m, ax_p), grid = _new(2, size=(9.0, 7.0))
     styles = ["-", "--", ":", "-."]
-    phases = []
+    phases, mags = [], []
     for j, ch in enumerate(frd.channel_names):
         for i, name in enumerate(frd.plant_names):
             h = frd.response[i, j]
             phases.append(unwrapped_phase_deg(h, frd.freq_hz))
-            ax_m.semilogx(frd.freq_hz, _db(h), styles[j % 4], color=_color(i), lw=0.8, label=f"{name} {ch}")
+            mags.append(_db(h))
+            ax_m.semilogx(frd.freq_hz, mags[-1], styles[j % 4], color=_color(i), lw=0.8, label=f"{name} {ch}")
             ax_p.semilogx(frd.freq_hz, phases[-1], styles[j % 4], color=_color(i), lw=0.8)
+            if frd.has_std:
+                lower, upper, half = std_band(h, frd.std[i, j], sigma)
+                ax_m.fill_between(frd.freq_hz, np.maximum(lower, mags[-1] - 200.0), upper, color=_color(i),
+                                  alpha=0.2, lw=0)
+                ax_p.fill_between(frd.freq_hz, phases[-1] - half, phases[-1] + half, color=_color(i), alpha=0.2,
+                                  lw=0)
     _phase_axis(ax_p, phases, critical=False)
+    _mag_axis(ax_m, mags)
+    if frd.has_std:
+        handles, labels = ax_m.get_legend_handles_labels()
+        grid.legend_below(handles + [Patch(color="0.5", alpha=0.3, lw=0)], labels + [f"within ±{sigma:g}σ"],
+                          ncol=min(frd.n_plants * frd.n_channels + 1, 6))
+    else:
+        grid.legend_below(*ax_m.get_legend_handles_labels(), ncol=min(frd.n_plants * frd.n_channels, 6))
     ax_m.set_ylabel("magnitude [dB]")
     ax_p.set_ylabel("phase [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
     _title(ax_m, title)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
-    grid.legend_below(*ax_m.get_legend_handles_labels(), ncol=min(frd.n_plants * frd.n_channels, 6))
     return _finish(fig)
+
 
 
 def fig_spectra(freq_hz, spectra: Mapping[str, np.ndarray], *, title: str = "Amplitude spectra",

@@ -5,9 +5,9 @@ from the record's source (the measured FRD kept in the directory, or the benchma
 the closed loops (:mod:`.data`), draws the figures (:mod:`.figures`, embedded as base64 PNG) and writes
 ``dir/report.html`` atomically. The page loads nothing from outside: inline CSS, no scripts.
 
-Every design gets the generic sections (summary, verification, margins, open loop, Nyquist, closed-loop
-maps with their bounds, controller, settings and iterations); a benchmark design adds its time-domain
-sections (:mod:`.hdd_sections`).
+Every design gets the generic sections (summary, verification, margins, the plants G, open loop, Nyquist,
+closed-loop maps with their bounds and the process sensitivities G_j S, controller, settings and
+iterations); a benchmark design adds its time-domain sections (:mod:`.hdd_sections`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,9 @@ from .data import ReportData, compute, load_inputs
 from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
 REPORT_FILE = "report.html"
+# entries of the record's timing_s that are counts, not seconds (the synthesis counts its solves there)
+_TIMING_COUNTS = ("solves",)
+PLANT_SIGMA = 2.0  # the measured plants' bands: ± this many standard deviations
 # margins compared between the record and the loops recomputed on the same measured points
 _COMPARED = ("crossover_hz", "gain_margin_db", "phase_margin_deg", "disk_margin", "peak_sensitivity_db")
 # evidence of a check shown first, in these words
@@ -76,6 +79,7 @@ def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
         ("summary", "Summary", _summary(data)),
         ("verification", "Verification", _verification(data)),
         ("margins", "Loop margins", _margins(data)),
+        ("plants", "Plants G", _plants(data, dpi=dpi)),
         ("open-loop", "Open loop L = Σ G_j K_j", _open_loop(data, dpi=dpi)),
         ("nyquist", "Nyquist plot of L", _nyquist(data, dpi=dpi)),
         ("closed-loop", "Closed-loop maps |S|, |T|, |U| and the bounds", _closed_loop(data, dpi=dpi)),
@@ -233,6 +237,8 @@ def _evidence_text(key: str, v) -> str | None:
     if isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
         if "radius" in key:
             return f"max {max(v):.6f} of {len(v)}"
+        if "winding" in key:  # whole numbers up to rounding: -1e-9 is 0, and -0.0 prints as 0
+            v = [round(x, 2) + 0.0 for x in v]
         return ", ".join(f"{x:.3g}" for x in v[:9]) + (" …" if len(v) > 9 else "")
     if isinstance(v, float):
         return f"{v:.4g}"
@@ -332,6 +338,17 @@ def _consistency(data: ReportData) -> str:
 # ---------------------------------------------------------------- frequency-response figures
 
 
+def _plants(data: ReportData, *, dpi: int) -> str:
+    frd = data.frd
+    band = (f" Shaded: every response within {PLANT_SIGMA:g} standard deviations of the measurement (a disk of "
+            f"radius {PLANT_SIGMA:g}σ around each point: the magnitude from |G| − {PLANT_SIGMA:g}σ to |G| + "
+            f"{PLANT_SIGMA:g}σ, the phase ± asin({PLANT_SIGMA:g}σ/|G|), all phases where {PLANT_SIGMA:g}σ ≥ |G|)."
+            if frd.has_std else (" The data carry no standard deviation." if data.measured else ""))
+    fig = F.fig_plant_bode(frd, title="plants G per channel", sigma=PLANT_SIGMA)
+    return img(fig, "plants bode", f"Magnitude and unwrapped phase of every plant and channel "
+               f"{escape(_grid_words(data))}; colour: plant, line style: channel.{escape(band)}", dpi=dpi)
+
+
 def _open_loop(data: ReportData, *, dpi: int) -> str:
     names = data.frd.plant_names
     L = dict(zip(names, data.loops[0].cl.L))
@@ -360,10 +377,10 @@ def _nyquist(data: ReportData, *, dpi: int) -> str:
 
 
 def _map_panels(data: ReportData, loop) -> tuple[list, list[str]]:
-    """The panels (S, T, U and Y of the active channels where constrained, ...) of one loop and the names
-    of its constraints without a bound curve in the record."""
+    """The panels (S, T, U and the process sensitivity G S of each active channel, Y where constrained, ...)
+    of one loop and the names of its constraints without a bound curve in the record."""
     names = data.frd.plant_names
-    maps = [("S", None), ("T", None)] + [("U", ch) for ch in loop.actuators]
+    maps = [("S", None), ("T", None)] + [("U", ch) for ch in loop.actuators] + [("GS", ch) for ch in loop.actuators]
     for c in data.record["spec"].get("hinf") or []:
         if not isinstance(c, dict):
             continue
@@ -373,11 +390,14 @@ def _map_panels(data: ReportData, loop) -> tuple[list, list[str]]:
             maps.append(key)
     panels = []
     for map_name, ch in maps:
-        label = f"|{map_name}{'_' + ch if ch else ''}|"
-        bounds = [(b.name + (f" (plants {', '.join(b.plants)})" if b.plants else ""), b.freq_hz, b.bound_db)
-                  for b in data.bounds_on(loop, map_name, ch)]
+        if map_name == "GS":  # no constraint bounds it: the spec's maps are S, T, U and Y
+            label, response, bounds = f"|G_{ch} S|", data.process_sensitivity(loop, ch), []
+        else:
+            label, response = f"|{map_name}{'_' + ch if ch else ''}|", loop.response(map_name, ch)
+            bounds = [(b.name + (f" (plants {', '.join(b.plants)})" if b.plants else ""), b.freq_hz, b.bound_db)
+                      for b in data.bounds_on(loop, map_name, ch)]
         panels.append((f"{label}: {_MAP_WORDS[map_name].format(ch=ch)}", f"{label} [dB]",
-                       dict(zip(names, loop.response(map_name, ch))), bounds))
+                       dict(zip(names, response)), bounds))
     drawn = {b.name for b in data.bounds}
     missing = [c.get("name") for c in data.record["spec"].get("hinf") or [] if isinstance(c, dict)
                and c.get("name") not in drawn and _subset_of(c, data) == loop.actuators]
@@ -388,7 +408,8 @@ def _subset_of(c: dict, data: ReportData) -> tuple[str, ...]:
     return tuple(ch for ch in data.frd.channel_names if c.get("actuators") is None or ch in c["actuators"])
 
 
-_MAP_WORDS = {"S": "d → e", "T": "d → y", "U": "K_{ch} S, d → u_{ch}", "Y": "G_{ch} K_{ch} S, d → output of {ch}"}
+_MAP_WORDS = {"S": "d → e", "T": "d → y", "U": "K_{ch} S, d → u_{ch}", "Y": "G_{ch} K_{ch} S, d → output of {ch}",
+              "GS": "process sensitivity, input disturbance of {ch} → y"}
 
 
 def _closed_loop(data: ReportData, *, dpi: int) -> str:
@@ -402,8 +423,9 @@ def _closed_loop(data: ReportData, *, dpi: int) -> str:
         if missing:
             note += f"; no bound curve in the record for {', '.join(map(str, missing))}"
         out.append(f"<h3>{escape(loop.label)}</h3>" + img(
-            fig, f"closed-loop maps {loop.label}", f"Sensitivity S (d → e), complementary sensitivity T and the "
-            f"controller outputs U_j = K_j S of the loop with {escape(loop.label)}, every plant, "
+            fig, f"closed-loop maps {loop.label}", f"Sensitivity S (d → e), complementary sensitivity T, the "
+            f"controller outputs U_j = K_j S and the process sensitivities G_j S (a disturbance at the input of "
+            f"actuator j → the output) of the loop with {escape(loop.label)}, every plant, "
             f"{escape(_grid_words(data))}; {escape(note)}.", dpi=dpi))
     return "".join(out)
 
@@ -430,7 +452,7 @@ def _design(data: ReportData, *, dpi: int) -> str:
         out.append("<h3>Settings</h3>" + table(["setting", "value"],
                                                 [[escape(str(k)), escape(str(v))] for k, v in settings.items()],
                                                 left=2))
-    out.append(_spec_tables(r["spec"]))
+    out.append(_spec_tables(r["spec"], settings.get("spec_file")))
     out.append(_poles_table(r.get("poles_at_one")))
     out.append(_h2_table(data))
     iters = [it for it in r.get("iterations") or [] if isinstance(it, dict)]
@@ -459,13 +481,20 @@ def _design(data: ReportData, *, dpi: int) -> str:
                        "solver's bound of the linearised problem.", dpi=dpi))
     timing = r.get("timing_s") or {}
     if timing:
-        out.append("<h3>Timing</h3>" + table(["phase", "time [s]"],
-                                              [[escape(str(k)), fmt(v, ".2f")] for k, v in timing.items()]))
+        counts = {k: v for k, v in timing.items() if k in _TIMING_COUNTS and isinstance(v, (int, float))}
+        rows = [[escape(str(k)), fmt(v, ".2f")] for k, v in timing.items() if k not in counts]
+        out.append("<h3>Timing</h3>" + table(["phase", "time [s]"], rows))
+        if counts:
+            out.append("<p class=meta>Counts: " + ", ".join(f"{escape(str(k))} {v:.0f}" for k, v in counts.items())
+                       + ".</p>")
     return "".join(out)
 
 
-def _spec_tables(spec: dict) -> str:
-    out = [f"<h3>Specification {escape(str(spec.get('name', '')))}</h3>"]
+def _spec_tables(spec: dict, spec_file) -> str:
+    # the spec's name is its file's stem ("spec" for spec.toml): the file says more, where there is one
+    origin = f" (<code>{escape(str(spec_file))}</code>)" if spec_file else (
+        f": {escape(str(spec['name']))}" if spec.get("name") else "")
+    out = [f"<h3>Specification{origin}</h3>"]
     rows = [[escape(str(c.get("name", ""))), escape(str(c.get("map", ""))), escape(str(c.get("channel") or "—")),
              escape(_loop_words(c.get("actuators"))), escape(", ".join(c["plants"]) if c.get("plants") else "all")]
             for c in spec.get("hinf") or [] if isinstance(c, dict)]

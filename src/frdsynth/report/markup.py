@@ -46,9 +46,11 @@ def fmt(x, spec: str = ".2f") -> str:
     if math.isinf(x):
         return "∞" if x > 0 else "−∞"
     try:
-        return format(x, spec)
+        text = format(x, spec)
     except ValueError:  # e.g. a float where an integer format was asked for
-        return format(x, "g")
+        text = format(x, "g")
+    # a value that rounds to zero is 0, whatever its sign: "-0.0" reads as a result of its own
+    return text[1:] if text.startswith("-") and not any(c in "123456789" for c in text.split("e")[0]) else text
 
 
 def at(value, hz, spec: str = ".1f") -> str:

@@ -162,8 +162,8 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
               max_phase_step_deg=step, max_data_phase_step_deg=dmax, points_inserted=n_refined)
     pmin = float(np.min(np.abs(P) / np.max(np.abs(P), axis=1, keepdims=True)))
     base = (f"P~ = (1 - z^-1)^{r} (Y + G X) with {r} pole(s) at z = 1 from the data (declared {spec.poles_at_one}); "
-            f"winding numbers {np.round(w, 2).tolist()} on {frd.omega.size} points and {dd.low_omega.size} "
-            f"extrapolated below {frd.freq_hz[0]:.3g} Hz")
+            f"winding numbers [{', '.join(f'{v:g}' for v in np.round(w, 2) + 0.0)}] on {frd.omega.size} points and "
+            f"{dd.low_omega.size} extrapolated below {frd.freq_hz[0]:.3g} Hz")  # + 0.0: -0.0 prints as 0
     if np.any(np.abs(np.round(w)) >= 1) and np.all(np.abs(w - np.round(w)) < 0.1):
         return Check(label, CheckStatus.FAILED, base + ": an unstable closed loop", ev)
     if step > MAX_STEP_DEG:
