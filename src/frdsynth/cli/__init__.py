@@ -16,7 +16,7 @@ import sys
 import click
 
 from .. import __version__
-from ..errors import FrdsynthError, UnverifiedError, ValidationError
+from ..errors import FrdsynthError, UnverifiedError, ValidationError, VerificationError
 
 _QUIET = "frdsynth.quiet"
 _RESULTS = "frdsynth.results"
@@ -52,7 +52,6 @@ def conclude(verification, what: str) -> None:
     could not be decided; the message names ``what`` (e.g. "the design") and the first such check."""
     if verification.passed:
         return
-    from ..errors import VerificationError
     from ..verify import CheckStatus
 
     bad = verification.failures()[0]
