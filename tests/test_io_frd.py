@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy import io as sio
 
+from _matlab_files import write_mat73
 from frdsynth.errors import ValidationError
 from frdsynth.frd import FRD
 from frdsynth.io.frd_files import read_csv, read_frd, read_mat, read_npz, write_csv, write_npz
@@ -198,41 +199,9 @@ def test_mat_v5_one_plant_n_by_channels(tmp_path, frd):
     assert_same(got, frd.select(plants=[0]))
 
 
-def _write_mat73(path, variables: dict) -> None:
-    """A MAT-file as MATLAB's ``save -v7.3`` writes it: HDF5, a 512-byte header, arrays transposed."""
-    with h5py.File(path, "w", userblock_size=512) as f:
-        refs = f.create_group("#refs#")
-        for name, value in variables.items():
-            if isinstance(value, list):  # cell array of char, 1 x n
-                targets = []
-                for i, s in enumerate(value):
-                    ds = refs.create_dataset(f"{name}{i}", data=np.array([[ord(c)] for c in s], dtype=np.uint16))
-                    ds.attrs["MATLAB_class"] = np.bytes_("char")
-                    ds.attrs["MATLAB_int_decode"] = np.int32(2)
-                    targets.append(ds.ref)
-                data = np.array([[r] for r in targets], dtype=h5py.ref_dtype)
-                cls = "cell"
-            else:
-                arr = np.asarray(value)
-                arr = arr.reshape(1, -1) if arr.ndim < 2 else arr  # MATLAB: at least 2-D, vectors are rows
-                if np.iscomplexobj(arr):
-                    data = np.empty(arr.shape, dtype=[("real", "<f8"), ("imag", "<f8")])
-                    data["real"], data["imag"] = arr.real, arr.imag
-                else:
-                    data = arr.astype(float)
-                data = data.T  # HDF5 holds MATLAB's column-major array with the dimensions reversed
-                cls = "double"
-            ds = f.create_dataset(name, data=data)
-            ds.attrs["MATLAB_class"] = np.bytes_(cls)
-    text = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Mon Jan  1 00:00:00 2024 HDF5 schema 1.00 ."
-    header = text.ljust(116, b" ") + b"\0" * 8 + b"\x00\x02" + b"IM"
-    with open(path, "r+b") as fh:
-        fh.write(header.ljust(512, b"\0"))
-
-
 def test_mat_v73_round_trip(tmp_path, frd):
     path = tmp_path / "m73.mat"
-    _write_mat73(path, {"freq_hz": frd.freq_hz, "response": frd.response, "Ts": TS,
+    write_mat73(path, {"freq_hz": frd.freq_hz, "response": frd.response, "Ts": TS,
                         "channel_names": ["vcm", "pzt"], "plant_names": ["p1", "p2"]})
     assert h5py.is_hdf5(path) and path.read_bytes()[:10] == b"MATLAB 7.3"
     got = read_frd(path)
@@ -242,13 +211,13 @@ def test_mat_v73_round_trip(tmp_path, frd):
 
 def test_mat_v73_one_plant_and_errors(tmp_path, frd):
     path = tmp_path / "one73.mat"
-    _write_mat73(path, {"omega": frd.omega, "response": frd.response[1].T})
+    write_mat73(path, {"omega": frd.omega, "response": frd.response[1].T})
     assert_same(read_mat(path, Ts=TS), FRD(frd.omega, frd.response[1:2], TS, ("one73",), ("u1", "u2")))
     bad = tmp_path / "bad73.mat"
-    _write_mat73(bad, {"omega": frd.omega, "response": frd.response[1]})
+    write_mat73(bad, {"omega": frd.omega, "response": frd.response[1]})
     with pytest.raises(ValidationError, match=r"bad73\.mat: field 'response' is 2x40; expected plants x channels x 40"):
         read_mat(bad, Ts=TS)
-    _write_mat73(bad, {"response": frd.response})
+    write_mat73(bad, {"response": frd.response})
     with pytest.raises(ValidationError, match=r"bad73\.mat: missing field 'freq_hz'"):
         read_mat(bad, Ts=TS)
 

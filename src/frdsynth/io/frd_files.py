@@ -36,6 +36,8 @@ MATLAB ``.mat``, v5 (``save -v7``) or v7.3 (``save -v7.3``, HDF5)
     ``N x channels`` (a vector: one plant, one channel); optional ``Ts`` (scalar, s), ``channel_names``,
     ``plant_names`` (cell arrays of char or char rows), ``std`` (the shape of ``response``). Complex v7.3 data is the HDF5 compound
     ``{real, imag}`` MATLAB writes; v7.3 arrays are stored transposed and read back in MATLAB's order.
+    The file is read by :func:`frdsynth.io.matlab.load_mat`, which checks a v5 file's structure before scipy
+    reads it (a corrupt file is an error, never a crash).
 Pickle (``.pkl``, ``.pickle``)
     A python-control ``FrequencyResponseData`` or a list of them (one per plant, one output each).
     Channels are named by the systems' ``input_labels`` (the same for every system), plants by their
@@ -62,7 +64,9 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..frd import FRD
+from .csv_table import read_csv_table
 from .files import check_input_file
+from .matlab import load_mat
 
 __all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write_csv", "write_npz"]
 
@@ -279,50 +283,13 @@ def read_csv(path, *, Ts: float) -> FRD:
     """
     src = str(path)
     Ts = _check_Ts(Ts, "argument Ts")
-    text = _read_text(path)
-    header = None
-    rows: list[list[str]] = []
-    lines: list[int] = []
-    delim = ","
-    for n, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped or stripped.startswith("#"):
-            continue
-        if header is None:
-            if ";" in stripped and "," not in stripped and "\t" not in stripped:
-                raise ValidationError(
-                    f"{src}, line {n}: fields are separated by commas (or tabs); this file seems to use ';' "
-                    "(a European-locale export?)"
-                )
-            delim = "," if "," in stripped or "\t" not in stripped else "\t"
-            header = [h.strip() for h in stripped.split(delim)]
-            header_line = n
-            continue
-        fields = [f.strip() for f in stripped.split(delim)]
-        if len(fields) != len(header):
-            raise ValidationError(
-                f"{src}, line {n}: {len(fields)} values, the header (line {header_line}) has {len(header)} columns"
-            )
-        rows.append(fields)
-        lines.append(n)
-    if header is None:
-        raise ValidationError(f"{src}: no header line (expected e.g. 'freq_hz,vcm_re,vcm_im')")
+    table = read_csv_table(path, example="freq_hz,vcm_re,vcm_im")
+    header, lines = list(table.header), table.lines
     channels = _csv_header(header, src)
-    data = np.empty((len(rows), len(header)))
-    for r, fields in enumerate(rows):
-        for c, value in enumerate(fields):
-            try:
-                v = float(value)
-            except ValueError:
-                raise ValidationError(
-                    f"{src}, line {lines[r]}, column {c + 1} {header[c]!r}: not a number ({value!r})"
-                ) from None
-            if not math.isfinite(v):
-                raise ValidationError(f"{src}, line {lines[r]}, column {c + 1} {header[c]!r}: NaN or inf")
-            data[r, c] = v
+    data = table.values()
     _check_freq_hz(data[:, 0], Ts, src, lambda k: f"line {lines[k]}")
-    resp = np.empty((1, len(channels), len(rows)), dtype=complex)
-    std = np.empty((1, len(channels), len(rows))) if channels[0][3] is not None else None
+    resp = np.empty((1, len(channels), len(lines)), dtype=complex)
+    std = np.empty((1, len(channels), len(lines))) if channels[0][3] is not None else None
     for j, (_, (c1, u1), (c2, u2), cs) in enumerate(channels):
         mag_col = c1 if u1 == "mag" else c2
         resp[0, j] = _to_complex(
@@ -485,76 +452,6 @@ def _mat_response(raw: np.ndarray, n: int, src: str) -> np.ndarray:
     )
 
 
-def _mat_header_problem(path) -> str | None:
-    """Why the file cannot be a MAT-file v4/v5 (scipy's own test indexes past the end of a file of
-    20 to 127 bytes, and of any length it takes text for a version number); None when it may be one."""
-    with open(path, "rb") as fh:
-        head = fh.read(128)
-    if len(head) < 20:
-        return f"{len(head)} bytes, too short for one"
-    if 0 in head[:4]:
-        return None  # v4: no signature, scipy decides
-    if len(head) == 128 and head[126:128] in (b"IM", b"MI"):
-        return None
-    try:
-        text = head.decode("utf-8")
-    except UnicodeDecodeError:  # binary, or a multi-byte character cut at byte 128
-        text = ""
-    if text and all(c.isprintable() or c in "\r\n\t" for c in text):
-        return "no MATLAB header, and it looks like a text file (a CSV file needs the suffix .csv)"
-    return "no MATLAB header (v5 files start with 'MATLAB 5.0 MAT-file', v7.3 files are HDF5)"
-
-
-def _read_mat_v5(path, src: str) -> dict:
-    import struct
-    import zlib
-
-    from scipy import io as sio
-    from scipy.io.matlab import MatReadError
-
-    problem = _mat_header_problem(path)
-    if problem:
-        raise ValidationError(f"{src}: not a readable MAT-file: {problem}")
-    try:
-        return {k: v for k, v in sio.loadmat(path).items() if not k.startswith("__")}
-    except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, EOFError, NotImplementedError,
-            struct.error, zlib.error) as exc:
-        raise ValidationError(f"{src}: not a readable MAT-file ({exc})") from None
-
-
-def _h5_value(f, ds, src: str, name: str):
-    """A v7.3 dataset in MATLAB's dimension order; complex from the {real, imag} compound."""
-    import h5py
-
-    cls = ds.attrs.get("MATLAB_class", b"")
-    cls = cls.decode() if isinstance(cls, bytes) else str(cls)
-    if ds.attrs.get("MATLAB_empty", 0):
-        return np.zeros((0,))
-    data = ds[()]
-    if cls == "cell":
-        return np.array([_h5_value(f, f[ref], src, name) for ref in np.asarray(data).T.reshape(-1)], dtype=object)
-    if data.dtype.names:
-        if set(data.dtype.names) != {"real", "imag"}:
-            raise ValidationError(f"{src}: field {name!r} is a compound that is not MATLAB complex")
-        data = data["real"] + 1j * data["imag"]
-    if data.dtype == h5py.ref_dtype:
-        raise ValidationError(f"{src}: field {name!r} holds references; expected a numeric array")
-    data = np.asarray(data).T
-    if cls == "char":
-        return np.array(["".join(chr(c) for c in row) for row in np.atleast_2d(data)])
-    return data
-
-
-def _read_mat_v73(path, src: str) -> dict:
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return {k: _h5_value(f, f[k], src, k) for k in f if isinstance(f[k], h5py.Dataset)}
-    except OSError as exc:
-        raise ValidationError(f"{src}: not a readable MAT-file v7.3 ({exc})") from None
-
-
 def read_mat(path, *, Ts: float | None = None) -> FRD:
     """Frequency responses from a MATLAB MAT-file, v5 (scipy) or v7.3 (HDF5, via h5py).
 
@@ -566,11 +463,11 @@ def read_mat(path, *, Ts: float | None = None) -> FRD:
     Ts : float, optional
         Sampling time in s; required when the file has none, checked against the file's otherwise.
     """
-    import h5py
-
-    src = str(path)
-    check_input_file(path, "MAT-file")
-    arrays = _read_mat_v73(path, src) if h5py.is_hdf5(path) else _read_mat_v5(path, src)
+    mat = load_mat(path)
+    src, arrays = mat.source, mat.variables
+    for name in ("freq_hz", "omega", "response", "std", "Ts", "channel_names", "plant_names"):
+        if name in mat.unreadable:
+            raise ValidationError(f"{src}: variable {name!r} is {mat.unreadable[name]}, which frdsynth does not read")
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
         raise ValidationError(f"{src}: missing variable 'response' (plants x channels x N)")
@@ -654,20 +551,6 @@ def _format_of(path, fmt: str | None) -> str:
             f"(use .csv, .npz, .mat, .pkl or pass fmt)"
         )
     return _SUFFIX_FORMAT[suffix]
-
-
-def _read_text(path) -> str:
-    check_input_file(path, "CSV file")
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValidationError(f"{path}: not a UTF-8 text file (byte {exc.start}; a binary file?)") from None
-    except OSError as exc:
-        raise ValidationError(f"{path}: cannot read ({exc.strerror})") from None
-    if "\0" in text:
-        raise ValidationError(f"{path}: not a text file (a NUL byte at character {text.index(chr(0)) + 1}; "
-                              "a binary file?)")
-    return text
 
 
 def _refuse_repeats(paths) -> None:
