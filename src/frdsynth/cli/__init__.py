@@ -158,6 +158,7 @@ def _register() -> None:
     # each module adds its commands to `main` or `hdd`
     from . import analyze_commands, design_commands, export_commands, hdd_commands, report_commands  # noqa: F401
     from . import fleet_commands  # noqa: F401
+    from . import identify_commands  # noqa: F401
 
 
 _register()

@@ -4,9 +4,12 @@ before any work (:func:`check_output_dir`, :func:`check_output_file`)."""
 from __future__ import annotations
 
 import errno
+import math
 import os
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import ValidationError
 
@@ -144,3 +147,27 @@ def check_input_file(path, what: str = "file") -> Path:
     if not os.access(p, os.R_OK):
         raise ValidationError(f"{p}: cannot read {what} (permission denied)")
     return p
+
+
+def check_sampling_time(value, src: str, what: str = "field 'Ts'") -> float:
+    """``value`` as a sampling time in s (one positive finite number, also as a 1-element array), else a
+    one-line ``ValidationError``: ``<src>: <what> must be one positive number of seconds (got ...)``."""
+    try:
+        Ts = float(np.asarray(value, dtype=float).reshape(-1)[0]) if np.size(value) == 1 else math.nan
+    except (TypeError, ValueError):
+        Ts = math.nan
+    if not (math.isfinite(Ts) and Ts > 0):
+        raise ValidationError(f"{src}: {what} must be one positive number of seconds (got {value!r})")
+    return Ts
+
+
+def refuse_repeated_files(paths) -> None:
+    """Refuse the same file given twice (by resolved path: also through another relative path or a
+    symbolic link): it would count one unit as two plants."""
+    seen: dict[Path, str] = {}
+    for p in paths:
+        key = Path(p).resolve()
+        if key in seen:
+            again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
+            raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")
+        seen[key] = str(p)

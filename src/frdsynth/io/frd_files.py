@@ -65,7 +65,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..frd import FRD
 from .csv_table import read_csv_table
-from .files import check_input_file
+from .files import check_input_file, check_sampling_time, refuse_repeated_files
 from .matlab import load_mat
 
 __all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write_csv", "write_npz"]
@@ -112,19 +112,9 @@ def _check_freq_hz(freq_hz: np.ndarray, Ts: float, src: str, where: Callable[[in
         )
 
 
-def _check_Ts(value, src: str) -> float:
-    try:
-        Ts = float(np.asarray(value, dtype=float).reshape(-1)[0]) if np.size(value) == 1 else math.nan
-    except (TypeError, ValueError):
-        Ts = math.nan
-    if not (math.isfinite(Ts) and Ts > 0):
-        raise ValidationError(f"{src}: field 'Ts' must be one positive number of seconds (got {value!r})")
-    return Ts
-
-
 def _resolve_Ts(file_Ts: float | None, Ts: float | None, src: str) -> float:
     if Ts is not None:
-        Ts = _check_Ts(Ts, "argument Ts")
+        Ts = check_sampling_time(Ts, "argument Ts")
     if file_Ts is None:
         if Ts is None:
             raise ValidationError(f"{src}: the file holds no sampling time 'Ts'; pass Ts")
@@ -282,7 +272,7 @@ def read_csv(path, *, Ts: float) -> FRD:
         One plant, the file's channels, ``omega = 2 pi freq_hz`` in rad/s.
     """
     src = str(path)
-    Ts = _check_Ts(Ts, "argument Ts")
+    Ts = check_sampling_time(Ts, "argument Ts")
     table = read_csv_table(path, example="freq_hz,vcm_re,vcm_im")
     header, lines = list(table.header), table.lines
     channels = _csv_header(header, src)
@@ -411,7 +401,7 @@ def _std_field(arrays, resp: np.ndarray, src: str, reshape=None) -> np.ndarray |
 
 def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std=None) -> FRD:
     src = str(path)
-    file_Ts = _check_Ts(arrays["Ts"], src) if "Ts" in arrays else None
+    file_Ts = check_sampling_time(arrays["Ts"], src) if "Ts" in arrays else None
     Ts = _resolve_Ts(file_Ts, Ts, src)
     plants = _names(arrays["plant_names"], resp.shape[0], src, "plant_names") if "plant_names" in arrays else None
     channels = (
@@ -495,7 +485,7 @@ def read_pickle(path, *, Ts: float | None = None) -> FRD:
 
 def _from_objects(obj, Ts, src: str) -> FRD:
     if isinstance(obj, FRD):
-        if Ts is not None and not math.isclose(obj.Ts, _check_Ts(Ts, "argument Ts"), rel_tol=1e-12):
+        if Ts is not None and not math.isclose(obj.Ts, check_sampling_time(Ts, "argument Ts"), rel_tol=1e-12):
             raise ValidationError(f"{src}: Ts is {obj.Ts:g} s but Ts = {Ts:g} s was given")
         return obj
     systems = list(obj) if isinstance(obj, (list, tuple)) else [obj]
@@ -551,18 +541,6 @@ def _format_of(path, fmt: str | None) -> str:
             f"(use .csv, .npz, .mat, .pkl or pass fmt)"
         )
     return _SUFFIX_FORMAT[suffix]
-
-
-def _refuse_repeats(paths) -> None:
-    """The same file twice (by resolved path: also through another relative path or a symbolic link)
-    would count one unit as two plants."""
-    seen: dict[Path, str] = {}
-    for p in paths:
-        key = Path(p).resolve()
-        if key in seen:
-            again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
-            raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")
-        seen[key] = str(p)
 
 
 def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
@@ -647,7 +625,7 @@ def read_frd(
     if paths is None:
         frd, src = _from_objects(source, Ts, "python object"), "python object"
     else:
-        _refuse_repeats(paths)
+        refuse_repeated_files(paths)
         readers = {"csv": read_csv, "npz": read_npz, "mat": read_mat, "pickle": read_pickle}
         parts = [(str(p), readers[_format_of(p, fmt)](p, Ts=Ts)) for p in paths]
         frd, src = _stack(parts), ", ".join(s for s, _ in parts)
