@@ -1,4 +1,5 @@
-"""MAT-files v7.3 as MATLAB's ``save -v7.3`` lays them out, written with h5py (the tests have no MATLAB).
+"""MAT-files written by hand for the tests (they have no MATLAB): v7.3 as MATLAB's ``save -v7.3`` lays
+them out, with h5py; v5 element by element (:func:`v5_file`), to make the corrupt files scipy trusts.
 
 The layout (MathWorks' HDF5-based MAT-file, as MATLAB R2019b-R2024a writes it): a 512-byte header in
 the HDF5 user block; one dataset or group per variable with a ``MATLAB_class`` attribute; arrays at least
@@ -12,6 +13,7 @@ dimensions with ``MATLAB_empty`` 1.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 
 import h5py
@@ -106,3 +108,27 @@ def write_mat73(path, variables: dict) -> None:
     header = text.ljust(116, b" ") + b"\0" * 8 + b"\x00\x02" + b"IM"
     with open(path, "r+b") as fh:
         fh.write(header.ljust(512, b"\0"))
+
+
+# ---------------------------------------------------------------------------------------------- v5
+def v5_element(mdtype: int, data: bytes) -> bytes:
+    """A full-format data element, padded to 8 bytes."""
+    return struct.pack("<II", mdtype, len(data)) + data + b"\0" * (-len(data) % 8)
+
+
+def v5_matrix(mclass: int, dims, name: bytes, parts: bytes, *, flags: int = 0) -> bytes:
+    """An miMATRIX element: array flags (class ``mclass``), dimensions, name, then ``parts``."""
+    body = (v5_element(6, struct.pack("<II", mclass | flags, 0)) + v5_element(5, struct.pack(f"<{len(dims)}i", *dims))
+            + v5_element(1, name) + parts)
+    return struct.pack("<II", 14, len(body)) + body
+
+
+def v5_file(*variables: bytes) -> bytes:
+    """A MAT-file v5 (little-endian) holding the given top-level elements."""
+    return b"MATLAB 5.0 MAT-file, written by the tests".ljust(116, b" ") + b"\0" * 8 + b"\x00\x01IM" + b"".join(variables)
+
+
+def v5_double_vector(name: bytes, values, *, data_type: int = 9) -> bytes:
+    """A 1 x n double variable whose data element claims the type code ``data_type`` (9: miDOUBLE)."""
+    data = np.asarray(values, dtype=float).tobytes()
+    return v5_matrix(6, (1, len(values)), name, v5_element(data_type, data))

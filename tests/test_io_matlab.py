@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import io as sio
 
-from _matlab_files import Raw, StructArray, write_mat73
+from _matlab_files import Raw, StructArray, v5_double_vector, v5_element, v5_file, v5_matrix, write_mat73
 from frdsynth.errors import ValidationError
 from frdsynth.io import mat5_check
 from frdsynth.io.frd_files import read_mat
@@ -22,26 +22,6 @@ from frdsynth.io.matlab import MatStruct, load_mat
 VARIABLES = {"u": np.arange(5.0), "z": np.array([1 + 2j, 3.0]), "Ts": 0.02, "name": "op1",
              "s": {"a": 1.5, "label": "text", "names": ["in1", "in2"]},
              "cells": [np.array([1.0, 2.0]), "x"]}
-
-
-def _v5_element(mdtype: int, data: bytes) -> bytes:
-    """A full-format data element, padded to 8 bytes."""
-    return struct.pack("<II", mdtype, len(data)) + data + b"\0" * (-len(data) % 8)
-
-
-def _v5_matrix(mclass: int, dims, name: bytes, parts: bytes, *, flags: int = 0) -> bytes:
-    body = (_v5_element(6, struct.pack("<II", mclass | flags, 0)) + _v5_element(5, struct.pack(f"<{len(dims)}i", *dims))
-            + _v5_element(1, name) + parts)
-    return struct.pack("<II", 14, len(body)) + body
-
-
-def _v5_file(*variables: bytes) -> bytes:
-    return b"MATLAB 5.0 MAT-file, written by the tests".ljust(116, b" ") + b"\0" * 8 + b"\x00\x01IM" + b"".join(variables)
-
-
-def _double_vector(name: bytes, values, *, data_type: int = 9) -> bytes:
-    data = np.asarray(values, dtype=float).tobytes()
-    return _v5_matrix(6, (1, len(values)), name, _v5_element(data_type, data))
 
 
 def _check_values(m) -> None:
@@ -93,10 +73,10 @@ def test_struct_arrays_and_cells_of_structs(tmp_path):
 def test_what_cannot_be_read_is_named_not_loaded(tmp_path):
     """A classdef object (v5: class 17, whose contents only MATLAB defines) and a function handle
     (v7.3) are left unread, named in ``unreadable``; the other variables load; the FRD reader names them."""
-    junk = _v5_element(1, b"MCOS") + _v5_element(1, b"iddata") + b"\xff" * 64
-    body = _v5_element(6, struct.pack("<II", 17, 0)) + _v5_element(1, b"response") + junk
+    junk = v5_element(1, b"MCOS") + v5_element(1, b"iddata") + b"\xff" * 64
+    body = v5_element(6, struct.pack("<II", 17, 0)) + v5_element(1, b"response") + junk
     path = tmp_path / "obj.mat"
-    path.write_bytes(_v5_file(_double_vector(b"freq_hz", [1.0, 2.0]),
+    path.write_bytes(v5_file(v5_double_vector(b"freq_hz", [1.0, 2.0]),
                               struct.pack("<II", 14, len(body)) + body))
     m = load_mat(path)
     assert list(m.variables) == ["freq_hz"]
@@ -117,25 +97,25 @@ def _write(tmp_path, data: bytes):
 
 @pytest.mark.parametrize("data, message", [
     # the data type code of a numeric element outside MATLAB's: scipy 1.17 dereferences a NULL pointer
-    (_v5_file(_double_vector(b"u", [1.0, 2.0], data_type=8)), "numeric data of unknown type 8 at byte 184"),
-    (_v5_file(_double_vector(b"u", [1.0, 2.0], data_type=10_000)), "numeric data of unknown type 10000"),
+    (v5_file(v5_double_vector(b"u", [1.0, 2.0], data_type=8)), "numeric data of unknown type 8 at byte 184"),
+    (v5_file(v5_double_vector(b"u", [1.0, 2.0], data_type=10_000)), "numeric data of unknown type 10000"),
     # dimensions that do not match the data: 10^9 elements announced in 16 bytes
-    (_v5_file(_v5_matrix(6, (1, 10**9), b"u", _v5_element(9, b"\0" * 16))), "numeric data of 16 bytes for 1000000000"),
-    (_v5_file(_v5_matrix(1, (1, 10**9), b"c", b"")), "1000000000 elements in 0 bytes"),
-    (_v5_file(_v5_matrix(6, (1, -2), b"u", _v5_element(9, b"\0" * 16))), r"dimensions \[1, -2\]"),
+    (v5_file(v5_matrix(6, (1, 10**9), b"u", v5_element(9, b"\0" * 16))), "numeric data of 16 bytes for 1000000000"),
+    (v5_file(v5_matrix(1, (1, 10**9), b"c", b"")), "1000000000 elements in 0 bytes"),
+    (v5_file(v5_matrix(6, (1, -2), b"u", v5_element(9, b"\0" * 16))), r"dimensions \[1, -2\]"),
     # struct field names without the NUL byte scipy reads up to (it would read past the buffer)
-    (_v5_file(_v5_matrix(2, (1, 1), b"s", _v5_element(5, struct.pack("<i", 4)) + _v5_element(1, b"abcd")
-                         + _double_vector(b"", [1.0]))), "a field name without its terminating NUL byte"),
-    (_v5_file(_v5_matrix(2, (1, 1), b"s", _v5_element(5, struct.pack("<i", 0)) + _v5_element(1, b""))),
+    (v5_file(v5_matrix(2, (1, 1), b"s", v5_element(5, struct.pack("<i", 4)) + v5_element(1, b"abcd")
+                         + v5_double_vector(b"", [1.0]))), "a field name without its terminating NUL byte"),
+    (v5_file(v5_matrix(2, (1, 1), b"s", v5_element(5, struct.pack("<i", 0)) + v5_element(1, b""))),
      "a field name length of 0"),
     # a tag past the end, a header of another version, bytes left after the last variable
-    (_v5_file(_double_vector(b"u", [1.0, 2.0]))[:-9], "runs past the end of the file"),
-    (_v5_file(_double_vector(b"u", [1.0]))[:124] + b"\x00\x02IM" + b"\0" * 16, "a v7.3 header, but the file holds no HDF5"),
-    (_v5_file(_double_vector(b"u", [1.0])) + b"\1\2\3", "3 bytes after the last variable"),
-    (_v5_file(_double_vector(b"u", [1.0]), _double_vector(b"u", [2.0])), "variable 'u' appears twice"),
+    (v5_file(v5_double_vector(b"u", [1.0, 2.0]))[:-9], "runs past the end of the file"),
+    (v5_file(v5_double_vector(b"u", [1.0]))[:124] + b"\x00\x02IM" + b"\0" * 16, "a v7.3 header, but the file holds no HDF5"),
+    (v5_file(v5_double_vector(b"u", [1.0])) + b"\1\2\3", "3 bytes after the last variable"),
+    (v5_file(v5_double_vector(b"u", [1.0]), v5_double_vector(b"u", [2.0])), "variable 'u' appears twice"),
     # a compressed variable that is cut short, or is no zlib stream
-    (_v5_file(struct.pack("<II", 15, 20) + zlib.compress(_double_vector(b"u", [1.0] * 50))[:20]), "is cut short"),
-    (_v5_file(struct.pack("<II", 15, 8) + b"notzlib!"), "does not decompress"),
+    (v5_file(struct.pack("<II", 15, 20) + zlib.compress(v5_double_vector(b"u", [1.0] * 50))[:20]), "is cut short"),
+    (v5_file(struct.pack("<II", 15, 8) + b"notzlib!"), "does not decompress"),
 ])
 def test_corrupt_v5_files_are_refused_before_scipy_reads_them(tmp_path, data, message):
     path = _write(tmp_path, data)
@@ -145,11 +125,11 @@ def test_corrupt_v5_files_are_refused_before_scipy_reads_them(tmp_path, data, me
 
 
 def test_cells_nested_too_deep_are_refused(tmp_path):
-    inner = _double_vector(b"", [1.0])
+    inner = v5_double_vector(b"", [1.0])
     for _ in range(mat5_check.MAX_DEPTH + 2):
-        inner = _v5_matrix(1, (1, 1), b"", inner)
+        inner = v5_matrix(1, (1, 1), b"", inner)
     with pytest.raises(ValidationError, match=f"nested deeper than {mat5_check.MAX_DEPTH}"):
-        load_mat(_write(tmp_path, _v5_file(inner)))
+        load_mat(_write(tmp_path, v5_file(inner)))
 
 
 def test_a_compressed_variable_larger_than_the_cap_is_refused(tmp_path, monkeypatch):
@@ -162,7 +142,7 @@ def test_a_compressed_variable_larger_than_the_cap_is_refused(tmp_path, monkeypa
 
 def test_the_crafted_file_that_crashes_scipy_is_a_clean_error_in_a_fresh_process(tmp_path):
     """The process survives: exit status 0 and the one-line message (a crash would be -11, SIGSEGV)."""
-    path = _write(tmp_path, _v5_file(_double_vector(b"u", [1.0, 2.0], data_type=8)))
+    path = _write(tmp_path, v5_file(v5_double_vector(b"u", [1.0, 2.0], data_type=8)))
     code = ("import sys\nfrom frdsynth.io.matlab import load_mat\nfrom frdsynth.errors import ValidationError\n"
             f"try:\n    load_mat({str(path)!r})\nexcept ValidationError as e:\n    print(e)\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

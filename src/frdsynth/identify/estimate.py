@@ -191,10 +191,15 @@ def _excited_input(rec: Record) -> str:
     return moving[0]
 
 
-def _common_name(names: list[str]) -> str:
-    """What the records' names share at the start (``op1_vcm``, ``op1_pzt`` -> ``op1``), else the first."""
+def _common_name(records: list[Record]) -> str:
+    """What the records' names share at the start (``op1_vcm``, ``op1_pzt`` -> ``op1``), else the file they
+    all come from (the experiments of one iddata), else the first name."""
+    names = [r.name for r in records]
     prefix = os.path.commonprefix(names).rstrip("_-. ")
-    return prefix if prefix and len(set(names)) > 1 else names[0]
+    if len(set(names)) == 1 or prefix:
+        return prefix or names[0]
+    origins = {r.origin for r in records}
+    return origins.pop() if len(origins) == 1 else names[0]
 
 
 def _unique(names: list[str]) -> list[str]:
@@ -219,7 +224,7 @@ def _groups(records: list[Record], settings: IdentifySettings):
                               f"({', '.join(order)}); give one per input, in the order of --input")
     channel = dict(zip(order, names))
     if settings.merge:
-        plant_name = _common_name([r.name for r in records])
+        plant_name = _common_name(records)
         return order, channel, [(plant_name, {i: by_input[i] for i in order})]
     counts = {i: len(by_input[i]) for i in order}
     if len(set(counts.values())) > 1:
@@ -227,7 +232,7 @@ def _groups(records: list[Record], settings: IdentifySettings):
                             for i in order)
         raise ValidationError(f"the records do not pair up into plants: {listing}; each plant needs one experiment "
                               "per actuator (the k-th of each makes plant k), or --merge")
-    plants = [(_common_name([by_input[i][k].name for i in order]), {i: [by_input[i][k]] for i in order})
+    plants = [(_common_name([by_input[i][k] for i in order]), {i: [by_input[i][k]] for i in order})
               for k in range(counts[order[0]])]
     return order, channel, [(n, g) for n, (_, g) in zip(_unique([p[0] for p in plants]), plants)]
 
@@ -292,6 +297,13 @@ def _estimate_channel(plant: str, channel: str, name: str, recs: list[Record], s
                            coherence=est.coherence, segment=segment, segments=est.count, n_d=est.n_d)
 
 
+def _checked(e: ChannelEstimate) -> ChannelEstimate:
+    if e.freq_hz.size < 2:
+        raise ValidationError(f"{'; '.join(e.sources)}: the excitation of {e.input_name!r} excites "
+                              f"{e.freq_hz.size} frequency bin(s) (an FRD needs at least 2)")
+    return e
+
+
 def _notes(records: list[Record]) -> list[str]:
     return [f"{r.source} holds a reference {r.unused_reference!r} that is not used: if the loop was closed, the "
             f"estimate from Y/U is biased towards -1/K where fed-back noise is comparable to the excitation (give "
@@ -326,7 +338,7 @@ def identify(records: list[Record], settings: IdentifySettings | None = None) ->
                                   "one sampling time")
     order, channel, plants = _groups(records, settings)
     segment = settings.segment or W.default_segment(min(r.n_samples for r in records))
-    estimates = [_estimate_channel(name, channel[i], i, group[i], settings, segment)
+    estimates = [_checked(_estimate_channel(name, channel[i], i, group[i], settings, segment))
                  for name, group in plants for i in order]
     methods = {(e.method, e.period) for e in estimates}
     if len(methods) > 1:

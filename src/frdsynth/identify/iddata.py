@@ -89,7 +89,8 @@ def _period(values, src: str, name: str) -> np.ndarray:
     if arr.dtype.kind not in "biuf":
         raise ValidationError(f"{src}: field {name!r} must be numbers of samples or Inf")
     p = arr.astype(float).reshape(-1)
-    if np.any(np.isnan(p)) or np.any((p != math.inf) & ((p < 2) | (p % 1 != 0))):
+    finite = p[np.isfinite(p)]
+    if np.any(np.isnan(p)) or np.any(p == -math.inf) or np.any((finite < 2) | (finite % 1 != 0)):
         raise ValidationError(f"{src}: field {name!r} must be whole numbers of samples >= 2 or Inf "
                               f"(got {', '.join(f'{v:g}' for v in p)})")
     return p
@@ -187,7 +188,7 @@ def iddata_records(s: MatStruct, *, src: str, stem: str, prefix: str | None, nam
                                                rel_tol=1e-9):
             raise ValidationError(f"{where}: field 'Ts' is {Ts_all[k]:g} s but --ts {Ts:g} was given")
         out.append(Record(where, plant, Ts_all[k], u_all[:, cols], tuple(wanted), y_all[:, out_names.index(output)], output,
-                          None if ref_col is None else u_all[:, ref_col], names.reference, period))
+                          None if ref_col is None else u_all[:, ref_col], names.reference, period, origin=prefix or stem))
     return out
 
 

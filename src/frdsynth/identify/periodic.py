@@ -157,9 +157,11 @@ def periodic_estimate(spectra: list[PeriodSpectra]) -> PeriodicEstimate:
     den = np.sum(U * np.conj(X), axis=0)
     excited = (power >= EXCITED_POWER * power.max()) & (np.abs(den) > 0) if power.max() > 0 else \
         np.zeros(power.size, bool)
-    bins = np.flatnonzero(excited) + 1
-    G = np.sum(Y * np.conj(X), axis=0)[excited] / den[excited]
-    E = Y[:, excited] - G[None, :] * U[:, excited]
-    var = (np.sum(np.abs(E) ** 2, axis=0) / (M - 1)) * np.sum(np.abs(X[:, excited]) ** 2, axis=0) \
-        / np.abs(den[excited]) ** 2
-    return PeriodicEstimate(spectra[0].period, M, bins, G, np.sqrt(var), power, excited)
+    with np.errstate(all="ignore"):
+        G = np.sum(Y * np.conj(X), axis=0) / np.where(excited, den, 1.0)
+        E = Y - G[None, :] * U
+        std = np.sqrt((np.sum(np.abs(E) ** 2, axis=0) / (M - 1)) * np.sum(np.abs(X) ** 2, axis=0)) \
+            / np.abs(np.where(excited, den, 1.0))
+    excited &= np.isfinite(G) & np.isfinite(std)  # signals of extreme scale under- or overflow
+    return PeriodicEstimate(spectra[0].period, M, np.flatnonzero(excited) + 1, G[excited], std[excited], power,
+                            excited)

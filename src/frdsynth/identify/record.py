@@ -19,6 +19,7 @@ __all__ = ["Record", "SignalNames", "signal_vector", "DEFAULT_INPUT", "DEFAULT_O
 
 DEFAULT_INPUT, DEFAULT_OUTPUT, DEFAULT_REFERENCE = "u", "y", "r"
 MIN_SAMPLES = 16
+MAX_ABS = 1e100  # larger samples would overflow the squares and products of their spectra
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,9 @@ class Record:
         not periodic); ``None`` when the file does not say.
     unused_reference : str, optional
         The name of a reference signal the file holds that is not used (the loop may have been closed).
+    origin : str
+        What the record came from, for a name of merged records: the file's stem (the iddata variable's
+        name when a file holds several); default ``name``.
     """
 
     source: str
@@ -61,6 +65,7 @@ class Record:
     reference_name: str | None = None
     period: float | None = None
     unused_reference: str | None = None
+    origin: str = ""
 
     def __post_init__(self) -> None:
         src = self.source
@@ -84,6 +89,11 @@ class Record:
             bad = ~np.isfinite(x)
             if bad.any():
                 raise ValidationError(f"{src}: signal {name!r} contains NaN or inf (sample {int(np.argmax(bad)) + 1})")
+            big = np.abs(x) > MAX_ABS
+            if big.any():
+                k = int(np.argmax(big))
+                raise ValidationError(f"{src}: signal {name!r} reaches {x[k]:.3g} (sample {k + 1}); beyond {MAX_ABS:g} "
+                                      "its spectra would overflow (a corrupt file?)")
         if y.size < MIN_SAMPLES:
             raise ValidationError(f"{src}: {y.size} samples; an identification needs at least {MIN_SAMPLES}")
         if self.period is not None and not (self.period == math.inf or (self.period >= 2 and self.period % 1 == 0)):
@@ -98,6 +108,7 @@ class Record:
         object.__setattr__(self, "y", y)
         object.__setattr__(self, "r", r)
         object.__setattr__(self, "input_names", tuple(self.input_names))
+        object.__setattr__(self, "origin", self.origin or self.name)
 
     @property
     def n_samples(self) -> int:
@@ -111,8 +122,11 @@ class Record:
 def signal_vector(value, src: str, name: str, what: str = "variable") -> np.ndarray:
     """A file's value as one real, finite, non-empty signal vector (n,): a 1-D array, or a 2-D array
     with one row or one column (as MATLAB holds vectors)."""
-    arr = np.asarray(value)
     label = f"{what} {name!r}"
+    try:
+        arr = np.asarray(value)
+    except ValueError:  # ragged nested sequences
+        raise ValidationError(f"{src}: {label} must be one vector of numbers") from None
     if arr.dtype.kind in "USO":
         raise ValidationError(f"{src}: {label} must be numbers (got {'text' if arr.dtype.kind in 'US' else 'a cell or struct'})")
     if arr.dtype.kind == "c":

@@ -142,7 +142,7 @@ def _mat_records(path, names: SignalNames, Ts: float | None) -> list[Record]:
             raise ValidationError(f"{src}: variable {n!r} is {mat.unreadable[n]}, which frdsynth does not read")
     structs = {k: v for k, v in values.items() if isinstance(v, MatStruct)}
     if plain & set(values) or not structs:
-        vectors = {k: v for k, v in values.items() if k != "Ts" and not isinstance(v, MatStruct)}
+        vectors = {k: v for k, v in values.items() if k != "Ts"}
         return [_named_record(lambda n: signal_vector(vectors[n], src, n), set(vectors), src, Path(path).stem,
                               lambda: _file_Ts(values.get("Ts"), src, Ts), names)]
     found = {k: v for k, v in structs.items() if is_iddata(v)}

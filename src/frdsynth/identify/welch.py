@@ -170,10 +170,14 @@ def welch_estimate(s: SegmentSums) -> WelchEstimate:
     power = s.xx / s.count
     excited = (power >= EXCITED_POWER * power.max()) & (np.abs(s.ux) > 0) & (np.abs(s.yx) > 0) \
         if power.max() > 0 else np.zeros(power.size, bool)
-    G = s.yx[excited] / s.ux[excited]
-    ee = np.maximum(s.yy[excited] - 2 * np.real(np.conj(G) * s.yu[excited]) + np.abs(G) ** 2 * s.uu[excited], 0.0)
-    yx2 = np.abs(s.yx[excited]) ** 2
-    coherence = yx2 / (yx2 + ee * s.xx[excited])
     n_d = s.n_eff * (s.count - 1) / s.count
-    std = np.sqrt(ee * s.xx[excited] / n_d) / np.abs(s.ux[excited])
-    return WelchEstimate(s.segment, s.count, n_d, np.flatnonzero(excited) + 1, G, std, coherence, power, excited)
+    with np.errstate(all="ignore"):
+        ux = np.where(excited, s.ux, 1.0)
+        G = s.yx / ux
+        ee = np.maximum(s.yy - 2 * np.real(np.conj(G) * s.yu) + np.abs(G) ** 2 * s.uu, 0.0)
+        yx2 = np.abs(s.yx) ** 2
+        coherence = yx2 / (yx2 + ee * s.xx)
+        std = np.sqrt(ee * s.xx / n_d) / np.abs(ux)
+    excited &= np.isfinite(G) & np.isfinite(std) & np.isfinite(coherence)  # signals of extreme scale
+    return WelchEstimate(s.segment, s.count, n_d, np.flatnonzero(excited) + 1, G[excited], std[excited],
+                         coherence[excited], power, excited)
