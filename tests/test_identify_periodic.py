@@ -10,7 +10,7 @@ from scipy import signal
 
 import _identify_plants as P
 from frdsynth.errors import ValidationError
-from frdsynth.identify import IdentifySettings, identify
+from frdsynth.identify import IdentifySettings, Record, identify
 from frdsynth.identify.excitation import multisine, prbs
 from frdsynth.identify.periodic import find_period
 
@@ -89,3 +89,18 @@ def test_a_period_that_the_input_does_not_repeat_is_refused():
     with pytest.raises(ValidationError, match=r"--period is 200 samples, but 'u' does not repeat with it"):
         identify([rec], IdentifySettings(period=200))
     assert identify([rec], IdentifySettings(periodic=False)).method == "welch"
+
+
+def test_noise_on_a_measured_input_averages_out():
+    """The input is measured with noise of 5 % of its amplitude (its period still shows: what changes
+    from period to period is 0.25 % of its power); G = mean(Y)/mean(U), with both means over the
+    periods, stays within its 3 std of the model."""
+    G = P.plant(damping=0.1)
+    for seed in P.SEEDS:
+        rng = np.random.default_rng(seed)
+        u = np.tile(prbs(255), 6)
+        y = P.simulate(G, u) + 0.02 * rng.standard_normal(u.size)
+        measured = u + 0.05 * rng.standard_normal(u.size)
+        res = identify([Record("sim", "p", P.TS, measured[:, None], ("u",), y)])
+        assert res.estimates[0].period == 255
+        assert np.mean(P.z_scores(res.frd, G) <= P.WITHIN) >= P.SHARE, seed

@@ -278,8 +278,8 @@ def _estimate_channel(plant: str, channel: str, name: str, recs: list[Record], s
     common = dict(plant=plant, channel=channel, input_name=name, sources=tuple(r.source for r in recs),
                   closed_loop=recs[0].r is not None, samples=sum(r.n_samples for r in recs))
     if N is not None:
-        spectra = [P.period_spectra(r.input(name), r.y, _excitation(r, name), period=N, drop=settings.drop_periods,
-                                    src=r.source) for r in recs]
+        spectra = [P.period_spectra(r.input(name), r.y, r.r, period=N, drop=settings.drop_periods, src=r.source)
+                   for r in recs]
         est = P.periodic_estimate(spectra)
         bins_all = np.arange(1, N // 2 + 1)
         return ChannelEstimate(**common, method="periodic", freq_hz_all=bins_all / (N * Ts), power=est.power,

@@ -2,14 +2,17 @@
 whole period, and the estimate averaged over periods with its standard deviation from their spread.
 
 With M whole periods of N samples after the transient ones, U_m, Y_m and X_m are the DFTs of period m
-of the input, the output and the excitation (the reference r in a closed loop, the input u in open loop)
-on the bins k = 1 ... floor(N/2) (f_k = k / (N Ts) Hz; DC dropped, at most Nyquist). The estimate is
+of the input, the output and the excitation on the bins k = 1 ... floor(N/2) (f_k = k / (N Ts) Hz; DC
+dropped, at most Nyquist); the excitation is the reference r in a closed loop, and in open loop the
+input's periodic part, the mean of U_m over the record's periods. The estimate is
 
     G = sum_m Y_m conj(X_m) / sum_m U_m conj(X_m),
 
-which is mean(Y)/mean(U) when the excitation repeats exactly (every X_m the same), and, in a closed loop,
-the ratio of the parts of y and u locked to r: noise fed back through the controller is in U_m and
-Y_m alike and averages out of both, where a ratio Y/U would keep it. Its standard deviation is that of
+which is mean(Y)/mean(U) whenever X repeats exactly (always in open loop; in a closed loop r does), the
+ratio of the parts of y and u that are locked to the excitation: noise on a measured input, or fed back
+through the controller, is in U_m and Y_m alike and averages out of both, where a ratio of Y_m to U_m
+(or their cross-spectrum over |U_m|^2) would keep it. (Records pooled by ``--merge`` keep their own X,
+so that experiments whose excitations differ in phase still add up.) Its standard deviation is that of
 the mean of the per-period estimates G_m, std(G_m)/sqrt(M) with the sample std (M - 1 degrees of
 freedom), computed from the residuals E_m = Y_m - G U_m:
 
@@ -80,7 +83,7 @@ class PeriodSpectra:
     dropped : int
         Transient periods dropped at the start.
     U, Y, X : (M, floor(N/2)) complex
-        Input, output and excitation (r, or u in open loop) per period.
+        Input, output and excitation (r, or in open loop the mean of U over the periods) per period.
     """
 
     period: int
@@ -95,7 +98,8 @@ class PeriodSpectra:
 
 
 def period_spectra(u, y, x, *, period: int, drop: int, src: str) -> PeriodSpectra:
-    """Cut the record into whole periods, drop the first ``drop``, transform the rest.
+    """Cut the record into whole periods, drop the first ``drop``, transform the rest; ``x`` is the
+    excitation (the reference r), or None for the periodic part of ``u`` (open loop).
 
     Raises
     ------
@@ -115,7 +119,9 @@ def period_spectra(u, y, x, *, period: int, drop: int, src: str) -> PeriodSpectr
 
     def dft(s):
         return np.fft.rfft(np.asarray(s, dtype=float)[start:stop].reshape(used, period), axis=1)[:, 1:k + 1]
-    return PeriodSpectra(period, drop, dft(u), dft(y), dft(x))
+    U = dft(u)
+    X = np.broadcast_to(U.mean(axis=0), U.shape) if x is None else dft(x)
+    return PeriodSpectra(period, drop, U, dft(y), X)
 
 
 @dataclass(frozen=True)
