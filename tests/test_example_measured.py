@@ -7,36 +7,25 @@ then check the result independently of the package's own verification.
   with the designed controller is stable by eigenvalues.
 """
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from _examples import EXAMPLES, load_example
 from frdsynth.analysis import closed_loop
 from frdsynth.cli import main
 from frdsynth.io.controller_json import load_controller
 from frdsynth.io.frd_files import read_frd
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flexible_stage"
+EXAMPLE = EXAMPLES / "flexible_stage"
 FILES = sorted(EXAMPLE.glob("unit*.csv"))
 S_BOUND_DB = 6.0  # spec.toml, [[hinf]] "|S| <= 6 dB"
 
 
 def _make_data():
-    name = "flexible_stage_make_data"
-    if name not in sys.modules:  # dataclasses need their module registered while it executes
-        spec = importlib.util.spec_from_file_location(name, EXAMPLE / "make_data.py")
-        sys.modules[name] = importlib.util.module_from_spec(spec)
-        keep, sys.dont_write_bytecode = sys.dont_write_bytecode, True  # no __pycache__ in examples/
-        try:
-            spec.loader.exec_module(sys.modules[name])
-        finally:
-            sys.dont_write_bytecode = keep
-    return sys.modules[name]
+    return load_example("flexible_stage", "make_data.py")
 
 
 @pytest.fixture(scope="module", params=["ipm", "clarabel"])

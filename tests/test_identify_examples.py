@@ -5,35 +5,22 @@ for; ``frdsynth design --frd`` reads the identified FRD with its std."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 import _identify_plants as P
+from _examples import EXAMPLES, load_example
 from frdsynth.cli import main
 from frdsynth.identify import SignalNames, read_records
 from frdsynth.io.frd_files import read_frd, write_npz
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 LAB = sorted((EXAMPLES / "lab_plant").glob("op*.mat"))
 SERVO = EXAMPLES / "closed_loop" / "servo.mat"
 
 
 def _generator(example: str):
-    name = f"{example}_make_records"
-    if name not in sys.modules:  # dataclasses need their module registered while it executes
-        spec = importlib.util.spec_from_file_location(name, EXAMPLES / example / "make_records.py")
-        sys.modules[name] = importlib.util.module_from_spec(spec)
-        keep, sys.dont_write_bytecode = sys.dont_write_bytecode, True  # no __pycache__ in examples/
-        try:
-            spec.loader.exec_module(sys.modules[name])
-        finally:
-            sys.dont_write_bytecode = keep
-    return sys.modules[name]
+    return load_example(example, "make_records.py")
 
 
 def _identify(tmp_path, *args) -> tuple:

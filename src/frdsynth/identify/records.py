@@ -18,14 +18,13 @@ The signal names are options (``inputs``, ``output``, ``reference``); every malf
 from __future__ import annotations
 
 import math
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ValidationError
 from ..io.csv_table import read_csv_table
-from ..io.files import check_input_file, check_sampling_time, refuse_repeated_files
+from ..io.files import check_sampling_time, load_npz, refuse_repeated_files
 from ..io.matlab import MatStruct, load_mat
 from .iddata import iddata_records, is_iddata
 from .record import DEFAULT_INPUT, DEFAULT_OUTPUT, DEFAULT_REFERENCE, Record, SignalNames, signal_vector
@@ -117,18 +116,7 @@ def _csv_record(path, names: SignalNames, Ts: float | None) -> Record:
 
 def _npz_record(path, names: SignalNames, Ts: float | None) -> Record:
     src = str(path)
-    check_input_file(path, "NumPy .npz archive")
-    if not zipfile.is_zipfile(path):
-        raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except ValueError as exc:
-        if "pickle" in str(exc):
-            raise ValidationError(f"{src}: holds object arrays; store signals as numeric arrays") from None
-        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError) as exc:
-        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
+    arrays = load_npz(path, objects="store signals as numeric arrays")
     return _named_record(lambda n: signal_vector(arrays[n], src, n), set(arrays) - {"Ts"}, src, Path(path).stem,
                          lambda: _file_Ts(arrays.get("Ts"), src, Ts), names)
 

@@ -7,6 +7,7 @@ import errno
 import math
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -171,3 +172,24 @@ def refuse_repeated_files(paths) -> None:
             again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
             raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")
         seen[key] = str(p)
+
+
+def load_npz(path, *, objects: str) -> dict[str, np.ndarray]:
+    """The arrays of a NumPy ``.npz`` archive, never unpickling (``allow_pickle=False``); a file that is
+    not one is a one-line ``ValidationError``. ``objects`` says what to store instead of the object
+    arrays that would need unpickling (e.g. "store names as string arrays")."""
+    src = str(path)
+    check_input_file(path, "NumPy .npz archive")
+    if not zipfile.is_zipfile(path):
+        raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except FileNotFoundError:
+        raise ValidationError(f"{src}: no such file") from None
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise ValidationError(f"{src}: holds object arrays; {objects}") from None
+        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError) as exc:
+        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None

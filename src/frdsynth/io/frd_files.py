@@ -56,7 +56,6 @@ import math
 import os
 import pickle
 import re
-import zipfile
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -65,7 +64,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..frd import FRD
 from .csv_table import read_csv_table
-from .files import check_input_file, check_sampling_time, refuse_repeated_files
+from .files import check_input_file, check_sampling_time, load_npz, refuse_repeated_files
 from .matlab import load_mat
 
 __all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write_csv", "write_npz"]
@@ -352,20 +351,7 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
         Sampling time in s; required when the file has none, checked against the file's otherwise.
     """
     src = str(path)
-    check_input_file(path, "NumPy .npz archive")
-    if not zipfile.is_zipfile(path):
-        raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except FileNotFoundError:
-        raise ValidationError(f"{src}: no such file") from None
-    except ValueError as exc:
-        if "pickle" in str(exc):
-            raise ValidationError(f"{src}: holds object arrays; store names as string arrays") from None
-        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise ValidationError(f"{src}: not a readable .npz archive ({exc})") from None
+    arrays = load_npz(path, objects="store names as string arrays")
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
         raise ValidationError(f"{src}: missing field 'response' (plants, channels, N) complex")
