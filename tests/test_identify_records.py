@@ -181,6 +181,8 @@ def test_one_experiment_per_actuator_makes_a_miso_frd(tmp_path):
     with pytest.raises(ValidationError, match=r"the records do not pair up into plants: 2 excite u_vcm .*; 1 excite "
                                               r"u_pzt .*one experiment per actuator"):
         identify(read_records(files[:3], names=names))
+    with pytest.raises(ValidationError, match=r"no record excites the input 'u_pzt' \(each --input is an actuator"):
+        identify(read_records(files[:1], names=names), IdentifySettings(inputs=names.inputs))
     both = tmp_path / "both.npz"
     np.savez(both, y=np.ones(600), u_vcm=np.arange(600.0), u_pzt=np.sin(np.arange(600.0)), Ts=P.TS)
     with pytest.raises(ValidationError, match=r"both\.npz: inputs 'u_vcm' and 'u_pzt' both vary .* one experiment "

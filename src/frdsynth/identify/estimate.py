@@ -197,7 +197,7 @@ def _common_name(records: list[Record]) -> str:
     names = [r.name for r in records]
     prefix = os.path.commonprefix(names).rstrip("_-. ")
     if len(set(names)) == 1 or prefix:
-        return prefix or names[0]
+        return names[0] if len(set(names)) == 1 else prefix
     origins = {r.origin for r in records}
     return origins.pop() if len(origins) == 1 else names[0]
 
@@ -217,7 +217,11 @@ def _groups(records: list[Record], settings: IdentifySettings):
     by_input: dict[str, list[Record]] = {}
     for rec in records:
         by_input.setdefault(_excited_input(rec), []).append(rec)
-    order = [n for n in settings.inputs if n in by_input] if settings.inputs else list(by_input)
+    idle = [n for n in settings.inputs or () if n not in by_input]
+    if idle:
+        raise ValidationError(f"no record excites the input {idle[0]!r} (each --input is an actuator: give the "
+                              "records of its experiments, or leave it out)")
+    order = list(settings.inputs) if settings.inputs else list(by_input)
     names = settings.channels or tuple(order)
     if len(names) != len(order):
         raise ValidationError(f"{len(names)} --channel name(s) for {len(order)} excited input(s) "
