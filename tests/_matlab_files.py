@@ -125,7 +125,8 @@ def v5_matrix(mclass: int, dims, name: bytes, parts: bytes, *, flags: int = 0) -
 
 def v5_file(*variables: bytes) -> bytes:
     """A MAT-file v5 (little-endian) holding the given top-level elements."""
-    return b"MATLAB 5.0 MAT-file, written by the tests".ljust(116, b" ") + b"\0" * 8 + b"\x00\x01IM" + b"".join(variables)
+    header = b"MATLAB 5.0 MAT-file, written by the tests".ljust(116, b" ") + b"\0" * 8 + b"\x00\x01IM"
+    return header + b"".join(variables)
 
 
 def v5_double_vector(name: bytes, values, *, data_type: int = 9) -> bytes:

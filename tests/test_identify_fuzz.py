@@ -89,8 +89,10 @@ _BAD_CONTENTS = [
     ({"u": np.ones((4, 63, 2)), "y": Y, "Ts": P.TS}, "variable 'u' is a 3-D array"),
     ({"u": U + 1j, "y": Y, "Ts": P.TS}, "variable 'u' is complex; a time-domain signal is real"),
     ({"u": U, "y": np.zeros(0), "Ts": P.TS}, "variable 'y' is empty"),
-    ({"u": U, "y": np.where(np.arange(Y.size) == 4, np.nan, Y), "Ts": P.TS}, "variable 'y' contains NaN or inf (sample 5)"),
-    ({"u": np.where(np.arange(U.size) == 0, np.inf, U), "y": Y, "Ts": P.TS}, "variable 'u' contains NaN or inf (sample 1)"),
+    ({"u": U, "y": np.where(np.arange(Y.size) == 4, np.nan, Y), "Ts": P.TS},
+     "variable 'y' contains NaN or inf (sample 5)"),
+    ({"u": np.where(np.arange(U.size) == 0, np.inf, U), "y": Y, "Ts": P.TS},
+     "variable 'u' contains NaN or inf (sample 1)"),
     ({"u": U, "y": Y[:-1], "Ts": P.TS}, "'u' has 252 samples and 'y' 251; every signal needs one value per sample"),
     ({"u": U, "y": Y, "Ts": "fast"}, "variable 'Ts' must be one positive number of seconds"),
     ({"u": U, "y": Y, "Ts": -0.01}, "variable 'Ts' must be one positive number of seconds"),
@@ -112,14 +114,18 @@ def test_wrong_contents_are_named(tmp_path, fmt, variables, message):
 
 @pytest.mark.parametrize("variables, message", [
     ({"u": {"a": 1.0}, "y": Y, "Ts": P.TS}, "variable 'u' must be numbers (got a cell or struct)"),
-    ({"u": np.array([U, "x"], dtype=object), "y": Y, "Ts": P.TS}, "variable 'u' must be numbers (got a cell or struct)"),
-    ({"d": {"OutputData": "text", "InputData": U[:, None], "Ts": P.TS}}, "field 'OutputData' must be numbers (got text)"),
-    ({"d": {"OutputData": Y[:, None], "InputData": U[:, None], "Ts": P.TS, "InputName": np.array(["a", "b"], dtype=object)}},
+    ({"u": np.array([U, "x"], dtype=object), "y": Y, "Ts": P.TS},
+     "variable 'u' must be numbers (got a cell or struct)"),
+    ({"d": {"OutputData": "text", "InputData": U[:, None], "Ts": P.TS}},
+     "field 'OutputData' must be numbers (got text)"),
+    ({"d": {"OutputData": Y[:, None], "InputData": U[:, None], "Ts": P.TS,
+            "InputName": np.array(["a", "b"], dtype=object)}},
      "field 'InputName' names 2 channels, the data have 1"),
     ({"d": {"OutputData": Y[:, None], "InputData": U[:, None], "Ts": P.TS, "Period": 1.5}},
      "field 'Period' must be whole numbers of samples >= 2 or Inf (got 1.5)"),
     ({"d": {"OutputData": Y[:, None], "InputData": U[:, None], "Ts": 0.0}}, "field 'Ts' must be one positive number"),
-    ({"d": {"OutputData": Y[:, None], "InputData": U[:-3, None], "Ts": P.TS}}, "OutputData has 252 samples and InputData 249"),
+    ({"d": {"OutputData": Y[:, None], "InputData": U[:-3, None], "Ts": P.TS}},
+     "OutputData has 252 samples and InputData 249"),
 ])
 def test_wrong_mat_contents_are_named(tmp_path, variables, message):
     path = _write(tmp_path, "mat5", variables)

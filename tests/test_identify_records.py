@@ -61,7 +61,7 @@ def test_every_format_gives_the_same_record(tmp_path, signals):
 @pytest.mark.parametrize("make, match", [
     (lambda p, u, y: _csv(p / "x.csv", {"u": u, "y": y}),
      r"x\.csv: a CSV file holds no sampling time: give --ts \(s\), or a time column 't' \(s\)"),
-    (lambda p, u, y: _csv(p / "x.csv", {"t": np.r_[0, np.cumsum(np.full(u.size - 1, P.TS) * (1 + 0.1 * (np.arange(u.size - 1) == 9)))],
+    (lambda p, u, y: _csv(p / "x.csv", {"t": np.r_[0, np.cumsum(P.TS * (1 + 0.1 * (np.arange(u.size - 1) == 9)))],
                                         "u": u, "y": y}),
      r"x\.csv, line 13: column 't' is not uniformly spaced in time"),
     (lambda p, u, y: np.savez(p / "x.npz", u=u, Ts=P.TS) or p / "x.npz",

@@ -110,7 +110,8 @@ def _write(tmp_path, data: bytes):
      "a field name length of 0"),
     # a tag past the end, a header of another version, bytes left after the last variable
     (v5_file(v5_double_vector(b"u", [1.0, 2.0]))[:-9], "runs past the end of the file"),
-    (v5_file(v5_double_vector(b"u", [1.0]))[:124] + b"\x00\x02IM" + b"\0" * 16, "a v7.3 header, but the file holds no HDF5"),
+    (v5_file(v5_double_vector(b"u", [1.0]))[:124] + b"\x00\x02IM" + b"\0" * 16,
+     "a v7.3 header, but the file holds no HDF5"),
     (v5_file(v5_double_vector(b"u", [1.0])) + b"\1\2\3", "3 bytes after the last variable"),
     (v5_file(v5_double_vector(b"u", [1.0]), v5_double_vector(b"u", [2.0])), "variable 'u' appears twice"),
     # a compressed variable that is cut short, or is no zlib stream

@@ -68,7 +68,7 @@ def _matrix(value, src: str, name: str, width: int | None) -> np.ndarray:
         if arr.dtype.kind in "biuf" and arr.ndim == 1:
             arr = arr[:, None]
         else:
-            return signal_vector(value, src, name, "field")[:, None]  # its one-line message
+            return signal_vector(value, src, name, "field")[:, None]  # its message for text, cells, 3-D
     if width is not None and arr.shape[1] != width and arr.shape[0] == width:
         arr = arr.T
     if arr.size == 0:
@@ -163,20 +163,8 @@ def iddata_records(s: MatStruct, *, src: str, stem: str, prefix: str | None, nam
         in_names = _names_of(f.get("InputName"), u_all.shape[1], "u", where, "InputName")
         if y_all.shape[0] != u_all.shape[0]:
             raise ValidationError(f"{where}: OutputData has {y_all.shape[0]} samples and InputData {u_all.shape[0]}")
-        if names.output is None and len(out_names) > 1:
-            raise ValidationError(f"{where}: {len(out_names)} outputs ({', '.join(out_names)}): choose one with "
-                                  "--output")
-        output = names.output or out_names[0]
-        if output not in out_names:
-            raise ValidationError(f"{where}: no output {output!r} (OutputName: {', '.join(out_names)})")
-        wanted = list(names.inputs or [n for n in in_names if n != names.reference])
-        for n in wanted + ([names.reference] if names.reference else []):
-            if n not in in_names:
-                raise ValidationError(f"{where}: no input {n!r} (InputName: {', '.join(in_names)})")
-        if names.reference in wanted:
-            raise ValidationError(f"{where}: {names.reference!r} is named both as an input and as the reference")
+        output, wanted, ref_col = _columns(in_names, out_names, names, where)
         cols = [in_names.index(n) for n in wanted]
-        ref_col = in_names.index(names.reference) if names.reference else None
         period = _common_period(periods[k], [ref_col] if ref_col is not None else cols)
         if count == 1:
             plant = prefix or stem
@@ -187,9 +175,27 @@ def iddata_records(s: MatStruct, *, src: str, stem: str, prefix: str | None, nam
         if Ts is not None and not math.isclose(Ts_all[k], check_sampling_time(Ts, "--ts", "the sampling time"),
                                                rel_tol=1e-9):
             raise ValidationError(f"{where}: field 'Ts' is {Ts_all[k]:g} s but --ts {Ts:g} was given")
-        out.append(Record(where, plant, Ts_all[k], u_all[:, cols], tuple(wanted), y_all[:, out_names.index(output)], output,
-                          None if ref_col is None else u_all[:, ref_col], names.reference, period, origin=prefix or stem))
+        out.append(Record(where, plant, Ts_all[k], u_all[:, cols], tuple(wanted), y_all[:, out_names.index(output)],
+                          output, None if ref_col is None else u_all[:, ref_col], names.reference, period,
+                          origin=prefix or stem))
     return out
+
+
+def _columns(in_names: list[str], out_names: list[str], names: SignalNames, where: str):
+    """(the output's name, the input columns' names, the reference's column or None) asked for by
+    ``names`` among an experiment's InputName and OutputName."""
+    if names.output is None and len(out_names) > 1:
+        raise ValidationError(f"{where}: {len(out_names)} outputs ({', '.join(out_names)}): choose one with --output")
+    output = names.output or out_names[0]
+    if output not in out_names:
+        raise ValidationError(f"{where}: no output {output!r} (OutputName: {', '.join(out_names)})")
+    wanted = list(names.inputs or [n for n in in_names if n != names.reference])
+    for n in wanted + ([names.reference] if names.reference else []):
+        if n not in in_names:
+            raise ValidationError(f"{where}: no input {n!r} (InputName: {', '.join(in_names)})")
+    if names.reference in wanted:
+        raise ValidationError(f"{where}: {names.reference!r} is named both as an input and as the reference")
+    return output, wanted, in_names.index(names.reference) if names.reference else None
 
 
 def _cells(value) -> list:

@@ -128,7 +128,8 @@ def signal_vector(value, src: str, name: str, what: str = "variable") -> np.ndar
     except ValueError:  # ragged nested sequences
         raise ValidationError(f"{src}: {label} must be one vector of numbers") from None
     if arr.dtype.kind in "USO":
-        raise ValidationError(f"{src}: {label} must be numbers (got {'text' if arr.dtype.kind in 'US' else 'a cell or struct'})")
+        got = "text" if arr.dtype.kind in "US" else "a cell or struct"
+        raise ValidationError(f"{src}: {label} must be numbers (got {got})")
     if arr.dtype.kind == "c":
         raise ValidationError(f"{src}: {label} is complex; a time-domain signal is real")
     if arr.dtype.kind not in "biuf":

@@ -35,16 +35,16 @@ _TIME_COLUMNS = ("t", "time")
 _TIME_STEP_RTOL = 0.01  # a time column's steps may differ from their mean by 1 % (printing rounds them)
 
 
-def _file_Ts(value, src: str, Ts: float | None, what: str = "variable 'Ts'") -> float:
+def _file_Ts(value, src: str, Ts: float | None) -> float:
     """The sampling time: the file's (``value``, None when it has none) checked against ``Ts`` (--ts)."""
     given = None if Ts is None else check_sampling_time(Ts, "--ts", "the sampling time")
     if value is None:
         if given is None:
             raise ValidationError(f"{src}: holds no sampling time (a scalar 'Ts' in s); give --ts")
         return given
-    own = check_sampling_time(value, src, what)
+    own = check_sampling_time(value, src, "variable 'Ts'")
     if given is not None and not math.isclose(own, given, rel_tol=1e-9):
-        raise ValidationError(f"{src}: {what} is {own:g} s but --ts {given:g} was given")
+        raise ValidationError(f"{src}: variable 'Ts' is {own:g} s but --ts {given:g} was given")
     return own
 
 

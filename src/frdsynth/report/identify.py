@@ -30,9 +30,9 @@ PHASE_TRACK = 0.25
 
 
 def banded_phase_deg(G, informative) -> np.ndarray:
-    """The phase of ``G`` (N,) in deg, unwrapped across the ``informative`` points; a point whose phase is unknown takes the branch nearest the last informative one,
-    so that noise there does not carry the curve away by multiples of 360 deg. The first point lies in
-    (-360, 0]."""
+    """The phase of ``G`` (N,) in deg, unwrapped across the ``informative`` points; a point whose phase is
+    unknown takes the branch nearest the last informative one, so that noise there does not carry the
+    curve away by multiples of 360 deg. The first point lies in (-360, 0]."""
     wrapped = np.degrees(np.angle(G))
     out = np.empty_like(wrapped)
     ref = None
@@ -178,7 +178,8 @@ def _settings_table(result) -> str:
 def _page(result, records, *, dpi: int, now: datetime) -> str:
     frd = result.frd
     parts = [f"<h2>Estimates</h2>{_estimates_table(result)}",
-             "<p class=meta>std: the standard deviation of the complex value (E|Ĝ − G|² = std²); periodic: from the "
+             "<p class=meta>std: the standard deviation of the complex value (E|Ĝ − G|² = std²); periodic: from "
+             "the "
              "period-to-period spread, std(G_m)/√M with M − 1 degrees of freedom; Welch: from the coherence, "
              "|Ĝ| √(1 − γ²)/(|γ| √n_d).</p>"]
     if result.notes:
