@@ -10,7 +10,7 @@ import pytest
 from scipy import io as sio
 
 import _identify_plants as P
-from _matlab_files import write_mat73
+from _matlab_files import Raw, write_mat73
 from frdsynth.errors import ValidationError
 from frdsynth.identify import IdentifySettings, SignalNames, identify, read_records
 from frdsynth.identify.excitation import prbs
@@ -146,6 +146,11 @@ def test_iddata_time_units_outputs_and_what_is_not_one(tmp_path, signals):
     assert str(info.value) == (f"{tmp_path / 'other.mat'}: variable 's' is a struct with the fields time, values, not "
                                "an iddata export (OutputData, InputData, Ts, Period, InputName, OutputName, "
                                "ExperimentName, ...); or save vectors 'u', 'y' and a scalar 'Ts'")
+    write_mat73(tmp_path / "object.mat", {"data": Raw("iddata", np.zeros((1, 6), dtype=np.uint32))})
+    with pytest.raises(ValidationError, match=r"object\.mat: variable 'data' is of MATLAB class 'iddata', which "
+                                              r"frdsynth does not read \(an iddata object: save it as a struct, "
+                                              r"s = get\(data\); save file\.mat s"):
+        read_records([tmp_path / "object.mat"])
     sio.savemat(tmp_path / "fd.mat", {"d": _iddata(y[:, None], u[:, None], Domain="Frequency")})
     with pytest.raises(ValidationError, match="a Frequency-domain iddata"):
         read_records([tmp_path / "fd.mat"])

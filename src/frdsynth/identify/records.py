@@ -129,6 +129,10 @@ def _mat_records(path, names: SignalNames, Ts: float | None) -> list[Record]:
         if n in mat.unreadable:
             raise ValidationError(f"{src}: variable {n!r} is {mat.unreadable[n]}, which frdsynth does not read")
     structs = {k: v for k, v in values.items() if isinstance(v, MatStruct)}
+    if not (plain & set(values) or structs) and mat.unreadable:
+        k, what = next(iter(mat.unreadable.items()))
+        raise ValidationError(f"{src}: variable {k!r} is {what}, which frdsynth does not read (an iddata object: save "
+                              f"it as a struct, s = get({k}); save file.mat s; or save vectors 'u', 'y' and 'Ts')")
     if plain & set(values) or not structs:
         vectors = {k: v for k, v in values.items() if k != "Ts"}
         return [_named_record(lambda n: signal_vector(vectors[n], src, n), set(vectors), src, Path(path).stem,
