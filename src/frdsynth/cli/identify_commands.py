@@ -77,7 +77,7 @@ def identify_cmd(files, inputs, output, reference, Ts, period, no_period, drop_p
     records = read_records(files, names=SignalNames(tuple(inputs) or None, output, reference), Ts=Ts)
     result = identify(records, settings)
     for e in result.estimates:
-        say(_describe(e, result.frd.Ts))
+        say(_describe(e, result.frd.Ts), result=True)
     for note in result.notes:
         say(f"note: {note}")
     frd = result.frd
