@@ -4,9 +4,15 @@ before any work (:func:`check_output_dir`, :func:`check_output_file`)."""
 from __future__ import annotations
 
 import errno
+import math
 import os
+import struct
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import ValidationError
 
@@ -144,3 +150,98 @@ def check_input_file(path, what: str = "file") -> Path:
     if not os.access(p, os.R_OK):
         raise ValidationError(f"{p}: cannot read {what} (permission denied)")
     return p
+
+
+def seconds(value) -> float:
+    """``value`` as one positive finite number (a scalar or a one-element real array), else NaN."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        return math.nan
+    if arr.dtype.kind not in "iuf" or arr.size != 1:  # no bool, complex, string or object
+        return math.nan
+    Ts = float(arr.reshape(-1)[0])
+    return Ts if math.isfinite(Ts) and Ts > 0 else math.nan
+
+
+def brief(value) -> str:
+    """A value for a one-line message: an array by its shape and type, a scalar as itself."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        if value.size != 1:
+            return f"an array of shape {value.shape}, dtype {value.dtype}"
+        value = value.reshape(-1)[0].item()  # -1.0, not np.float64(-1.0)
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def check_sampling_time(value, src: str, what: str = "field 'Ts'") -> float:
+    """``value`` as a sampling time in s (one positive finite number, also as a 1-element array), else a
+    one-line ``ValidationError``: ``<src>: <what> must be one positive number of seconds (got ...)``."""
+    Ts = seconds(value)
+    if math.isnan(Ts):
+        raise ValidationError(f"{src}: {what} must be one positive number of seconds (got {brief(value)})")
+    return Ts
+
+
+def given_sampling_time(value) -> float:
+    """The sampling time the caller gives (``--ts``, ``Ts=``), in seconds; one line when it is not one."""
+    Ts = seconds(value)
+    if math.isnan(Ts):
+        raise ValidationError(f"--ts (Ts) must be one positive number of seconds (got {brief(value)})")
+    return Ts
+
+
+def refuse_repeated_files(paths) -> None:
+    """Refuse the same file given twice (by resolved path: also through another relative path or a
+    symbolic link): it would count one unit as two plants."""
+    seen: dict[Path, str] = {}
+    for p in paths:
+        key = Path(p).resolve()
+        if key in seen:
+            again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
+            raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")
+        seen[key] = str(p)
+
+
+def load_npz(path, *, objects: str, max_bytes: int = 2**30, what: str = "a file here") -> dict[str, np.ndarray]:
+    """The arrays of a NumPy ``.npz`` archive, never unpickling (``allow_pickle=False``); a file that is
+    not one (corrupt, truncated, of a zip flavour zipfile does not read, an array header declaring more
+    than the memory) is a one-line ``ValidationError``, and so is an archive whose members would unpack to
+    more than ``max_bytes`` (a zip bomb: zipfile never unpacks more than a member's declared size).
+    ``objects`` says what to store instead of the object arrays that would need unpickling (e.g. "store
+    names as string arrays"); ``what`` names the kind of file in the size message ("an FRD file")."""
+    src = str(path)
+    check_input_file(path, "NumPy .npz archive")
+    if not zipfile.is_zipfile(path):
+        raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
+    try:
+        # our own handle: NumPy leaves its file open when the archive is corrupt
+        with open(path, "rb") as fh:
+            with zipfile.ZipFile(fh) as z:
+                total = sum(info.file_size for info in z.infolist())
+            if total > max_bytes:
+                raise ValidationError(f"{src}: its arrays would unpack to {total} bytes, more than the {max_bytes} "
+                                      f"bytes ({max_bytes / 2**30:.3g} GiB) {what} may hold")
+            fh.seek(0)
+            with np.load(fh, allow_pickle=False) as npz:
+                return {k: npz[k] for k in npz.files}
+    except ValidationError:
+        raise
+    except FileNotFoundError:
+        raise ValidationError(f"{src}: no such file") from None
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise ValidationError(f"{src}: holds object arrays; {objects}") from None
+        raise ValidationError(f"{src}: not a readable .npz archive ({first_line(exc)})") from None
+    except MemoryError:  # an array header declaring more than the memory (the data is never that long)
+        raise ValidationError(f"{src}: not a readable .npz archive (an array declares a shape too large to "
+                              "hold)") from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError, NotImplementedError, RuntimeError, zlib.error,
+            struct.error, OverflowError) as exc:
+        raise ValidationError(f"{src}: not a readable .npz archive ({first_line(exc)})") from None
+
+
+def first_line(exc: BaseException) -> str:
+    """An exception's message on one line (at most 200 characters)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:197] + "..."

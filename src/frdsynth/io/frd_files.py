@@ -36,6 +36,8 @@ MATLAB ``.mat``, v5 (``save -v7``) or v7.3 (``save -v7.3``, HDF5)
     ``N x channels`` (a vector: one plant, one channel); optional ``Ts`` (scalar, s), ``channel_names``,
     ``plant_names`` (cell arrays of char or char rows), ``std`` (the shape of ``response``). Complex v7.3 data is the HDF5 compound
     ``{real, imag}`` MATLAB writes; v7.3 arrays are stored transposed and read back in MATLAB's order.
+    The file is read by :func:`frdsynth.io.matlab.load_mat`, which checks a v5 file's structure before scipy
+    reads it (a corrupt file is an error, never a crash).
 Pickle (``.pkl``, ``.pickle``)
     A python-control ``FrequencyResponseData`` or a list of them (one per plant, one output each).
     Channels are named by the systems' ``input_labels`` (the same for every system), plants by their
@@ -55,9 +57,6 @@ import math
 import os
 import pickle
 import re
-import struct
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -65,7 +64,10 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..frd import FRD
-from .files import check_input_file
+from .csv_table import read_csv_table
+from .files import (check_input_file, check_sampling_time, first_line, given_sampling_time, load_npz,
+                    refuse_repeated_files)
+from .matlab import load_mat
 
 __all__ = ["read_frd", "read_csv", "read_npz", "read_mat", "read_pickle", "write_csv", "write_npz"]
 
@@ -117,47 +119,9 @@ def _check_freq_hz(freq_hz: np.ndarray, Ts: float, src: str, where: Callable[[in
         )
 
 
-def _seconds(value) -> float:
-    """``value`` as one positive finite number (a scalar or a one-element real array), else NaN."""
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError):  # ragged nesting
-        return math.nan
-    if arr.dtype.kind not in "iuf" or arr.size != 1:  # no bool, complex, string or object
-        return math.nan
-    Ts = float(arr.reshape(-1)[0])
-    return Ts if math.isfinite(Ts) and Ts > 0 else math.nan
-
-
-def _check_Ts(value, src: str) -> float:
-    """The field ``Ts`` of the file ``src``, in seconds."""
-    Ts = _seconds(value)
-    if math.isnan(Ts):
-        raise ValidationError(f"{src}: field 'Ts' must be one positive number of seconds (got {_brief(value)})")
-    return Ts
-
-
-def _brief(value) -> str:
-    """A value for a one-line message: an array by its shape and type, a scalar as itself."""
-    if isinstance(value, (np.ndarray, np.generic)):
-        if value.size != 1:
-            return f"an array of shape {value.shape}, dtype {value.dtype}"
-        value = value.reshape(-1)[0].item()  # -1.0, not np.float64(-1.0)
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _given_Ts(value) -> float:
-    """The sampling time given by the caller (``--ts``, ``Ts=``), in seconds."""
-    Ts = _seconds(value)
-    if math.isnan(Ts):
-        raise ValidationError(f"--ts (Ts) must be one positive number of seconds (got {_brief(value)})")
-    return Ts
-
-
 def _resolve_Ts(file_Ts: float | None, Ts: float | None, src: str) -> float:
     if Ts is not None:
-        Ts = _given_Ts(Ts)
+        Ts = given_sampling_time(Ts)
     if file_Ts is None:
         if Ts is None:
             raise ValidationError(f"{src}: the file holds no sampling time (field 'Ts'): {_TS_FROM}")
@@ -322,51 +286,14 @@ def read_csv(path, *, Ts: float) -> FRD:
     src = str(path)
     if Ts is None:
         raise ValidationError(f"{src}: a CSV file holds no sampling time: {_TS_FROM}")
-    Ts = _given_Ts(Ts)
-    text = _read_text(path)
-    header = None
-    rows: list[list[str]] = []
-    lines: list[int] = []
-    delim = ","
-    for n, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped or stripped.startswith("#"):
-            continue
-        if header is None:
-            if ";" in stripped and "," not in stripped and "\t" not in stripped:
-                raise ValidationError(
-                    f"{src}, line {n}: fields are separated by commas (or tabs); this file seems to use ';' "
-                    "(a European-locale export?)"
-                )
-            delim = "," if "," in stripped or "\t" not in stripped else "\t"
-            header = [h.strip() for h in stripped.split(delim)]
-            header_line = n
-            continue
-        fields = [f.strip() for f in stripped.split(delim)]
-        if len(fields) != len(header):
-            raise ValidationError(
-                f"{src}, line {n}: {len(fields)} values, the header (line {header_line}) has {len(header)} columns"
-            )
-        rows.append(fields)
-        lines.append(n)
-    if header is None:
-        raise ValidationError(f"{src}: no header line (expected e.g. 'freq_hz,vcm_re,vcm_im')")
+    Ts = given_sampling_time(Ts)
+    table = read_csv_table(path, example="freq_hz,vcm_re,vcm_im")
+    header, lines = list(table.header), table.lines
     channels = _csv_header(header, src)
-    data = np.empty((len(rows), len(header)))
-    for r, fields in enumerate(rows):
-        for c, value in enumerate(fields):
-            try:
-                v = float(value)
-            except ValueError:
-                raise ValidationError(
-                    f"{src}, line {lines[r]}, column {c + 1} {header[c]!r}: not a number ({value!r})"
-                ) from None
-            if not math.isfinite(v):
-                raise ValidationError(f"{src}, line {lines[r]}, column {c + 1} {header[c]!r}: NaN or inf")
-            data[r, c] = v
+    data = table.values()
     _check_freq_hz(data[:, 0], Ts, src, lambda k: f"line {lines[k]}")
-    resp = np.empty((1, len(channels), len(rows)), dtype=complex)
-    std = np.empty((1, len(channels), len(rows))) if channels[0][3] is not None else None
+    resp = np.empty((1, len(channels), len(lines)), dtype=complex)
+    std = np.empty((1, len(channels), len(lines))) if channels[0][3] is not None else None
     for j, (_, (c1, u1), (c2, u2), cs) in enumerate(channels):
         mag_col = c1 if u1.startswith("mag") else c2
         resp[0, j] = _to_complex(
@@ -439,29 +366,7 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
         Sampling time in s; required when the file has none, checked against the file's otherwise.
     """
     src = str(path)
-    check_input_file(path, "NumPy .npz archive")
-    if not zipfile.is_zipfile(path):
-        raise ValidationError(f"{src}: not a NumPy .npz archive (numpy.savez writes a zip file; this is not one)")
-    try:
-        # our own handle: NumPy leaves its file open when the archive is corrupt
-        with open(path, "rb") as fh:
-            _check_npz_size(fh, src)
-            with np.load(fh, allow_pickle=False) as npz:
-                arrays = {k: npz[k] for k in npz.files}
-    except ValidationError:
-        raise
-    except FileNotFoundError:
-        raise ValidationError(f"{src}: no such file") from None
-    except ValueError as exc:
-        if "pickle" in str(exc):
-            raise ValidationError(f"{src}: holds object arrays; store names as string arrays") from None
-        raise ValidationError(f"{src}: not a readable .npz archive ({_first_line(exc)})") from None
-    except MemoryError:  # an array header declaring more than the memory (the data is never that long)
-        raise ValidationError(f"{src}: not a readable .npz archive (an array declares a shape too large to "
-                              "hold)") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError, NotImplementedError, zlib.error, struct.error,
-            OverflowError) as exc:  # corrupt, truncated, or of a zip flavour zipfile does not read
-        raise ValidationError(f"{src}: not a readable .npz archive ({_first_line(exc)})") from None
+    arrays = load_npz(path, objects="store names as string arrays", max_bytes=NPZ_MAX_BYTES, what="an FRD file")
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
         raise ValidationError(f"{src}: missing field 'response' (plants, channels, N) complex")
@@ -475,17 +380,6 @@ def read_npz(path, *, Ts: float | None = None) -> FRD:
     resp = _response_check(resp, src)
     std = _std_field(arrays, resp, src, reshape=lambda a: a[None, None, :] if a.ndim == 1 else a)
     return _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std)
-
-
-def _check_npz_size(fh, src: str) -> None:
-    """Refuse an archive whose members would unpack to more than :data:`NPZ_MAX_BYTES` (a zip bomb)
-    before any is read: zipfile never unpacks more than a member's declared size."""
-    with zipfile.ZipFile(fh) as z:
-        total = sum(info.file_size for info in z.infolist())
-    fh.seek(0)
-    if total > NPZ_MAX_BYTES:
-        raise ValidationError(f"{src}: its arrays would unpack to {total} bytes, more than the {NPZ_MAX_BYTES} bytes "
-                              f"({NPZ_MAX_BYTES / 2**30:.3g} GiB) an FRD file may hold")
 
 
 def _std_field(arrays, resp: np.ndarray, src: str, reshape=None) -> np.ndarray | None:
@@ -508,7 +402,7 @@ def _std_field(arrays, resp: np.ndarray, src: str, reshape=None) -> np.ndarray |
 
 def _from_arrays(arrays, freq_hz, freq_field, resp, Ts, path, std=None) -> FRD:
     src = str(path)
-    file_Ts = _check_Ts(arrays["Ts"], src) if "Ts" in arrays else None
+    file_Ts = check_sampling_time(arrays["Ts"], src) if "Ts" in arrays else None
     Ts = _resolve_Ts(file_Ts, Ts, src)
     plants = _names(arrays["plant_names"], resp.shape[0], src, "plant_names") if "plant_names" in arrays else None
     channels = (
@@ -549,76 +443,6 @@ def _mat_response(raw: np.ndarray, n: int, src: str) -> np.ndarray:
     )
 
 
-def _mat_header_problem(path) -> str | None:
-    """Why the file cannot be a MAT-file v4/v5 (scipy's own test indexes past the end of a file of
-    20 to 127 bytes, and of any length it takes text for a version number); None when it may be one."""
-    with open(path, "rb") as fh:
-        head = fh.read(128)
-    if len(head) < 20:
-        return f"{len(head)} bytes, too short for one"
-    if 0 in head[:4]:
-        return None  # v4: no signature, scipy decides
-    if len(head) == 128 and head[126:128] in (b"IM", b"MI"):
-        return None
-    try:
-        text = head.decode("utf-8")
-    except UnicodeDecodeError:  # binary, or a multi-byte character cut at byte 128
-        text = ""
-    if text and all(c.isprintable() or c in "\r\n\t" for c in text):
-        return "no MATLAB header, and it looks like a text file (a CSV file needs the suffix .csv)"
-    return "no MATLAB header (v5 files start with 'MATLAB 5.0 MAT-file', v7.3 files are HDF5)"
-
-
-def _read_mat_v5(path, src: str) -> dict:
-    import struct
-    import zlib
-
-    from scipy import io as sio
-    from scipy.io.matlab import MatReadError
-
-    problem = _mat_header_problem(path)
-    if problem:
-        raise ValidationError(f"{src}: not a readable MAT-file: {problem}")
-    try:
-        return {k: v for k, v in sio.loadmat(path).items() if not k.startswith("__")}
-    except (MatReadError, ValueError, TypeError, OSError, IndexError, KeyError, EOFError, NotImplementedError,
-            struct.error, zlib.error) as exc:
-        raise ValidationError(f"{src}: not a readable MAT-file ({exc})") from None
-
-
-def _h5_value(f, ds, src: str, name: str):
-    """A v7.3 dataset in MATLAB's dimension order; complex from the {real, imag} compound."""
-    import h5py
-
-    cls = ds.attrs.get("MATLAB_class", b"")
-    cls = cls.decode() if isinstance(cls, bytes) else str(cls)
-    if ds.attrs.get("MATLAB_empty", 0):
-        return np.zeros((0,))
-    data = ds[()]
-    if cls == "cell":
-        return np.array([_h5_value(f, f[ref], src, name) for ref in np.asarray(data).T.reshape(-1)], dtype=object)
-    if data.dtype.names:
-        if set(data.dtype.names) != {"real", "imag"}:
-            raise ValidationError(f"{src}: field {name!r} is a compound that is not MATLAB complex")
-        data = data["real"] + 1j * data["imag"]
-    if data.dtype == h5py.ref_dtype:
-        raise ValidationError(f"{src}: field {name!r} holds references; expected a numeric array")
-    data = np.asarray(data).T
-    if cls == "char":
-        return np.array(["".join(chr(c) for c in row) for row in np.atleast_2d(data)])
-    return data
-
-
-def _read_mat_v73(path, src: str) -> dict:
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return {k: _h5_value(f, f[k], src, k) for k in f if isinstance(f[k], h5py.Dataset)}
-    except OSError as exc:
-        raise ValidationError(f"{src}: not a readable MAT-file v7.3 ({exc})") from None
-
-
 def read_mat(path, *, Ts: float | None = None) -> FRD:
     """Frequency responses from a MATLAB MAT-file, v5 (scipy) or v7.3 (HDF5, via h5py).
 
@@ -630,11 +454,11 @@ def read_mat(path, *, Ts: float | None = None) -> FRD:
     Ts : float, optional
         Sampling time in s; required when the file has none, checked against the file's otherwise.
     """
-    import h5py
-
-    src = str(path)
-    check_input_file(path, "MAT-file")
-    arrays = _read_mat_v73(path, src) if h5py.is_hdf5(path) else _read_mat_v5(path, src)
+    mat = load_mat(path)
+    src, arrays = mat.source, mat.variables
+    for name in ("freq_hz", "omega", "response", "std", "Ts", "channel_names", "plant_names"):
+        if name in mat.unreadable:
+            raise ValidationError(f"{src}: variable {name!r} is {mat.unreadable[name]}, which frdsynth does not read")
     freq_hz, freq_field = _freq_from_arrays(arrays, src)
     if "response" not in arrays:
         raise ValidationError(f"{src}: missing variable 'response' (plants x channels x N)")
@@ -664,19 +488,13 @@ def read_pickle(path, *, Ts: float | None = None, allow_pickle: bool = False) ->
         with open(path, "rb") as fh:
             obj = pickle.load(fh)
     except Exception as exc:  # noqa: BLE001 - unpickling runs the file's code, which may raise anything
-        raise ValidationError(f"{src}: not a readable pickle ({type(exc).__name__}: {_first_line(exc)})") from None
+        raise ValidationError(f"{src}: not a readable pickle ({type(exc).__name__}: {first_line(exc)})") from None
     return _from_objects(obj, Ts, src)
-
-
-def _first_line(exc: BaseException) -> str:
-    """An exception's message on one line (at most 200 characters)."""
-    text = " ".join(str(exc).split())
-    return text if len(text) <= 200 else text[:197] + "..."
 
 
 def _from_objects(obj, Ts, src: str) -> FRD:
     if isinstance(obj, FRD):
-        if Ts is not None and not math.isclose(obj.Ts, _given_Ts(Ts), rel_tol=1e-12):
+        if Ts is not None and not math.isclose(obj.Ts, given_sampling_time(Ts), rel_tol=1e-12):
             raise ValidationError(f"{src}: Ts is {obj.Ts:g} s but Ts = {Ts:g} s was given")
         return obj
     systems = list(obj) if isinstance(obj, (list, tuple)) else [obj]
@@ -699,7 +517,7 @@ def _from_objects(obj, Ts, src: str) -> FRD:
     except ValidationError as exc:
         raise ValidationError(f"{src}: {exc}") from None
     except (TypeError, ValueError, AttributeError) as exc:  # objects that only look like python-control's
-        raise ValidationError(f"{src}: not python-control FrequencyResponseData ({_first_line(exc)})") from None
+        raise ValidationError(f"{src}: not python-control FrequencyResponseData ({first_line(exc)})") from None
 
 
 def _channel_labels(system) -> tuple[str, ...]:
@@ -736,32 +554,6 @@ def _format_of(path, fmt: str | None) -> str:
             f"(use .csv, .npz, .mat, .pkl or pass fmt)"
         )
     return _SUFFIX_FORMAT[suffix]
-
-
-def _read_text(path) -> str:
-    check_input_file(path, "CSV file")
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValidationError(f"{path}: not a UTF-8 text file (byte {exc.start}; a binary file?)") from None
-    except OSError as exc:
-        raise ValidationError(f"{path}: cannot read ({exc.strerror})") from None
-    if "\0" in text:
-        raise ValidationError(f"{path}: not a text file (a NUL byte at character {text.index(chr(0)) + 1}; "
-                              "a binary file?)")
-    return text
-
-
-def _refuse_repeats(paths) -> None:
-    """The same file twice (by resolved path: also through another relative path or a symbolic link)
-    would count one unit as two plants."""
-    seen: dict[Path, str] = {}
-    for p in paths:
-        key = Path(p).resolve()
-        if key in seen:
-            again = "" if str(p) == seen[key] else f" (as {seen[key]} and {p})"
-            raise ValidationError(f"{p}: the same file is given twice{again}; each plant's data once")
-        seen[key] = str(p)
 
 
 def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
@@ -851,7 +643,7 @@ def read_frd(
     if paths is None:
         frd, src = _from_objects(source, Ts, "python object"), "python object"
     else:
-        _refuse_repeats(paths)
+        refuse_repeated_files(paths)
         readers = {"csv": read_csv, "npz": read_npz, "mat": read_mat,
                    "pickle": lambda p, Ts: read_pickle(p, Ts=Ts, allow_pickle=allow_pickle)}
         parts = [(str(p), readers[_format_of(p, fmt)](p, Ts=Ts)) for p in paths]
