@@ -78,7 +78,8 @@ def test_pole_count_undetermined_when_the_data_cannot_tell(tmp_path):
 
     om = 2 * np.pi * np.geomspace(5.0, P.NYQUIST_HZ, 300)
     est = estimate_poles_at_one(FRD(om, (1j * om) ** -1.5, P.TS))
-    assert est.count() is None and "no low-order model fits" in est.reason(), est.reason()
+    assert est.count() is None and ("no low-order model fits" in est.reason() or "fit comparably" in est.reason()), \
+        est.reason()
     # two low-frequency points only
     files = P.write_units(tmp_path / "few", 2, np.concatenate([[5.0, 7.0], np.linspace(100, P.NYQUIST_HZ, 300)]))
     est = estimate_poles_at_one(read_frd(files, Ts=P.TS))

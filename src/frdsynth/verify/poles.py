@@ -14,12 +14,14 @@ measurement is a real zero's worth of phase there) are fitted to G by least squa
 residuals. A corner below half the lowest measured frequency is not allowed: the
 data cannot see it, and with it any count could pass for another (a pole at 0 with a zero just above it
 looks like no pole). The residuals are relative (|log G - log M_r|), weighted by the data's relative
-standard deviation std/|G| where the data carry one (:attr:`frdsynth.frd.FRD.std`), else by the noise
-read from the data (the scatter of the second differences of log G over the lowest points), at least
-``NOISE_FLOOR``, so that the fit is judged against the noise. The count is the r whose fit is good
-(root-mean-square residual within ``ACCEPT`` noise standard deviations) and clearly better than every
-other count's (by ``DISTINCT`` times, and by more than the noise); otherwise the data cannot tell, and the
-estimate says why. Every plant must agree.
+standard deviation std/|G| where the data carry one (:attr:`frdsynth.frd.FRD.std`), at least
+``NOISE_FLOOR``, so that the fit is judged against the noise (without a std the best model's own residual
+stands for it). The count is the r whose fit is acceptable (root-mean-square residual within ``ACCEPT``
+noise standard deviations, or ``ACCEPT_REL`` relative without a std: the models are approximate, a mode
+above the span leaves its tail in it) and clearly better than every other count's (by ``DISTINCT``
+times, and by more than the noise); for r >= 1, also than r - 1 poles with a corner down to
+``CORNER_BELOW`` times the lowest frequency (the slope must persist, not be a corner just below the data).
+Otherwise the data cannot tell, and the estimate says why. Every plant must agree.
 
 P = Y + sum_j G_j X_j has the poles of every acting channel, so the count of a loop is the largest count
 of its channels (the VCM's 2 for the benchmark's dual-stage and VCM-only loops alike).
@@ -39,7 +41,11 @@ MIN_POINTS = 4
 MIN_RATIO = 2.0  # the fitted points must span at least this frequency ratio
 MAX_COUNT = 3
 CORNER_MIN = 0.5  # corners of a model at least this times the lowest measured frequency
-ACCEPT = 3.0  # a fit is good when its rms residual is within this many noise standard deviations
+CORNER_BELOW = 0.1  # ... and, for the check that a count's slope persists, one fewer with a corner this low
+# a fit is acceptable within this many noise standard deviations: the first-order models are approximate
+# (a mode above the span still leaves its tail there), the decision rests on the counts' contrast
+ACCEPT = 25.0
+ACCEPT_REL = 0.15  # ... and, without a std, within this relative error
 DISTINCT = 3.0  # the next best count's rms residual must be this many times the best one's, and above 1
 NOISE_FLOOR = 1e-3  # relative noise assumed at least (model data: the low-order models' own misfit)
 
@@ -109,33 +115,29 @@ class _Fit:
     phase_deg: float  # of the model's c R(s) s^-r as omega -> 0
 
 
-def _fit_count(omega: np.ndarray, G: np.ndarray, rel_std: np.ndarray, r: int) -> _Fit:
+def _fit_count(omega: np.ndarray, G: np.ndarray, rel_std: np.ndarray, r: int, *,
+               corner_min: float = CORNER_MIN) -> _Fit:
     """The best model c (1 + a_z s) / (s^r (1 + a_p s)) over the given points (module docstring; the delay
     of a measurement there is a real zero's worth of phase, e^(-s tau) ~ 1 - s tau, so a zero of either sign
     stands for it). Linear least squares in (c, c a_z, a_p) on G s^r (1 + a_p s) = c (1 + a_z s), weighted
-    by 1/|c (1 + a_z s)| (two Sanathanan-Koerner passes) so that the residual is relative, with each of
-    the pole and the zero also tried absent; time constants beyond what the data can see
-    (|a| > 1/(``CORNER_MIN`` omega_min)) are not allowed."""
+    by 1/|c (1 + a_z s)| (Sanathanan-Koerner passes) so that the residual is relative, with each of the
+    pole and the zero also tried absent; a time constant beyond what the data can see
+    (|a| > 1/(``corner_min`` omega_min)) is held at that limit."""
     s = 1j * omega
     Gs = G * s**r
     w = 1.0 / rel_std
-    tmax = 1.0 / (CORNER_MIN * omega[0])
+    tmax = 1.0 / (corner_min * omega[0])
     best = None
     for use_p in (True, False):
         for use_z in (True, False):
-            cols = [-np.ones_like(s)] + ([-s] if use_z else []) + ([Gs * s] if use_p else [])
-            A = np.stack(cols, axis=1)
-            wt = np.ones(omega.size)
-            for _ in range(3):
-                Aw, bw = A * wt[:, None], -Gs * wt
-                x = np.linalg.lstsq(np.concatenate([Aw.real, Aw.imag]), np.concatenate([bw.real, bw.imag]),
-                                    rcond=None)[0]
-                c = x[0]
-                az = x[1] / c if use_z and c != 0 else 0.0
-                ap = x[-1] if use_p else 0.0
-                num = c * (1 + az * s)
-                wt = w / np.maximum(np.abs(num), 1e-300)
-            if c == 0 or abs(az) > tmax or abs(ap) > tmax:
+            fixed: dict = {}  # a time constant held at the limit
+            for _ in range(3):  # at most: free, then the pole and/or the zero held
+                c, az, ap = _solve(Gs, s, w, use_p and "p" not in fixed, use_z and "z" not in fixed, fixed)
+                over = {k: v for k, v in (("p", ap), ("z", az)) if abs(v) > tmax * (1 + 1e-9) and k not in fixed}
+                if not over:
+                    break
+                fixed.update({k: np.sign(v) * tmax for k, v in over.items()})
+            if c == 0 or max(abs(az), abs(ap)) > tmax * (1 + 1e-6):
                 continue
             e = np.log(G) - (np.log(c + 0j) + np.log(1 + az * s) - np.log(1 + ap * s) - r * np.log(s))
             e = e.real + 1j * (np.mod(e.imag + np.pi, 2 * np.pi) - np.pi)
@@ -151,29 +153,39 @@ def _fit_count(omega: np.ndarray, G: np.ndarray, rel_std: np.ndarray, r: int) ->
     return _Fit(r, rms, slope, (phase + 180.0) % 360.0 - 180.0)
 
 
-def _decide(fits: list[_Fit]) -> tuple[int | None, str]:
-    """The count the fits (residuals in noise standard deviations) determine, or None and why."""
+def _solve(Gs, s, w, free_p: bool, free_z: bool, fixed: dict) -> tuple[float, float, float]:
+    """(c, a_z, a_p) of G s^r (1 + a_p s) = c (1 + a_z s) by weighted linear least squares, the free ones
+    fitted and those in ``fixed`` held."""
+    ap_f, az_f = fixed.get("p", 0.0), fixed.get("z", 0.0)
+    # unknowns: c, [c a_z], [a_p];  G s^r (1 + ap_f s) = c (1 + az_f s) + [c a_z s] - [a_p G s^r s]
+    cols = [-(1 + az_f * s)] + ([-s] if free_z else []) + ([Gs * s] if free_p else [])
+    A = np.stack(cols, axis=1)
+    rhs = -Gs * (1 + ap_f * s)
+    wt = w.copy()
+    c = az = ap = 0.0
+    for _ in range(3):
+        Aw, bw = A * wt[:, None], rhs * wt
+        x = np.linalg.lstsq(np.concatenate([Aw.real, Aw.imag]), np.concatenate([bw.real, bw.imag]), rcond=None)[0]
+        c = x[0]
+        az = (x[1] / c if c != 0 else 0.0) if free_z else az_f
+        ap = x[-1] if free_p else ap_f
+        wt = w / np.maximum(np.abs(c * (1 + az * s)), 1e-300)
+    return c, az, ap
+
+
+def _decide(fits: list[_Fit], accept: float, with_std: bool) -> tuple[int | None, str]:
+    """The count the fits determine (residuals in noise standard deviations ``with_std``, else in units
+    of ``NOISE_FLOOR``), or None and why."""
     order = sorted(fits, key=lambda f: f.rms)
     b, nxt = order[0], order[1]
-    unit = " noise standard deviations"
-    if b.rms > ACCEPT:
+    unit = " noise standard deviations" if with_std else f" x {NOISE_FLOOR:g} (relative)"
+    if b.rms > accept:
         return None, (f"no low-order model fits the lowest frequencies within the noise (best: {b.count} pole(s) at "
                       f"z = 1, rms residual {b.rms:.3g}{unit})")
     if nxt.rms < DISTINCT * max(b.rms, 1.0):
         return None, (f"{b.count} and {nxt.count} pole(s) at z = 1 fit comparably (rms residual {b.rms:.3g} and "
                       f"{nxt.rms:.3g}{unit})")
     return b.count, ""
-
-
-def _noise(G: np.ndarray) -> float:
-    """The relative noise of G (n,) read from the data: the robust scatter of the second differences of
-    log G (a smooth response has almost none; complex white noise of relative size sigma gives |d2| with
-    E|d2|^2 = 6 sigma^2, a Rayleigh variable of median 1.1774 sqrt(3) sigma), at least ``NOISE_FLOOR``."""
-    if G.shape[-1] < 3:
-        return NOISE_FLOOR
-    d2 = np.diff(np.log(G), n=2, axis=-1)
-    d2 = d2.real + 1j * (np.mod(d2.imag + np.pi, 2 * np.pi) - np.pi)
-    return max(float(np.median(np.abs(d2)) / (1.1774 * np.sqrt(3.0))), NOISE_FLOOR)
 
 
 def _channel(frd: FRD, j: int) -> ChannelPoles:
@@ -191,15 +203,25 @@ def _channel(frd: FRD, j: int) -> ChannelPoles:
         G = frd.response[:, j, idx]
         if np.any(G == 0):
             return ChannelPoles(name, None, (), (), int(idx.size), "the response is zero at the lowest frequencies")
+        # residuals in noise standard deviations (with a std), else in units of NOISE_FLOOR: then the best
+        # model's own residual stands for the noise (the contrast decides, ACCEPT_REL bounds the misfit)
         if frd.std is not None:
-            rel = np.maximum(frd.std[:, j, idx] / np.abs(G), NOISE_FLOOR)
+            rel, accept = np.maximum(frd.std[:, j, idx] / np.abs(G), NOISE_FLOOR), ACCEPT
         else:
-            low = frd.response[:, j, : max(idx.size, 12)]
-            rel = np.stack([np.full(idx.size, _noise(low[i])) for i in range(frd.n_plants)])
+            rel, accept = np.full(G.shape, NOISE_FLOOR), ACCEPT_REL / NOISE_FLOOR
         counts, slopes, phases, reasons = [], [], [], []
         for i in range(frd.n_plants):
             fits = [_fit_count(om, G[i], rel[i], r) for r in range(MAX_COUNT + 1)]
-            r, why = _decide(fits)
+            r, why = _decide(fits, accept, frd.std is not None)
+            if r:
+                # r poles at z = 1 need the slope to persist: one fewer with a corner just below the data
+                # (which they cannot see) must not explain them as well
+                below = _fit_count(om, G[i], rel[i], r - 1, corner_min=CORNER_BELOW)
+                best_rms = min(f.rms for f in fits)
+                if below.rms < DISTINCT * max(best_rms, 1.0):
+                    r, why = None, (f"{below.count + 1} pole(s) at z = 1, or {below.count} and a corner below "
+                                    f"{frd.freq_hz[0]:.3g} Hz the data do not reach (rms residual {best_rms:.3g} and "
+                                    f"{below.rms:.3g})")
             best = min(fits, key=lambda f: f.rms)
             slopes.append(best.slope)
             phases.append(best.phase_deg)
@@ -213,7 +235,7 @@ def _channel(frd: FRD, j: int) -> ChannelPoles:
             return ChannelPoles(name, counts[0], tuple(slopes), tuple(phases), int(idx.size))
         reason = next(r for r in reasons if r)
         if "no low-order model fits" not in reason:
-            break  # a decade the models fit but cannot tell apart: a shorter span will not tell either
+            break  # a span the models fit but cannot tell apart: a shorter span would tell less
     return ChannelPoles(name, None, tuple(slopes) if idx.size >= MIN_POINTS else (),
                         tuple(phases) if idx.size >= MIN_POINTS else (), int(idx.size), reason)
 
