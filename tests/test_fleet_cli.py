@@ -5,6 +5,7 @@ and bad input refused in one line (exit 2) before any cluster starts."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -68,12 +69,12 @@ def test_hdd_fleet_on_an_existing_scheduler(tmp_path):
 @pytest.fixture
 def no_dask(monkeypatch):
     """Starting a cluster is a test failure: bad input must be refused before."""
-    import frdsynth.fleet.workflow as W
+    import frdsynth.fleet.runner as R
 
     def fail(*args, **kwargs):
         raise AssertionError("a Dask cluster was started before the input was checked")
 
-    monkeypatch.setattr(W, "Cluster", fail)
+    monkeypatch.setattr(R, "Cluster", fail)
 
 
 def _one_line(args) -> str:
@@ -139,7 +140,8 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
             "1,2", *TINY_CLI, "--workers", "2", "--out", str(out), "--no-report"]
     # a shell that starts the tests in the background (no job control) makes SIGINT ignored, and the ignored
     # disposition is inherited: give the child Ctrl-C back, as a terminal would
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    # its own process group, which Ctrl-C at a terminal signals as a whole: the command and its Dask workers
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None and not any((out / "tasks").rglob("*.json")):
@@ -149,7 +151,7 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     for _ in range(20):
         if proc.poll() is not None:
             break
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)
         try:
             stdout, stderr = proc.communicate(timeout=1.0)
         except subprocess.TimeoutExpired:
@@ -158,6 +160,8 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
         stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, (stdout, stderr)
     assert stderr.splitlines()[-1] == "frdsynth: interrupted"
+    # the one line, not the workers' tracebacks or Dask's logs of the shutdown
+    assert "Traceback" not in stderr and "distributed." not in stderr, stderr
     assert "rerun the same command to resume" in stdout
     assert not (out / "results.csv").exists() and not (out / "summary.json").exists()
     stored = [json.loads(p.read_text()) for p in (out / "tasks").rglob("*.json")]

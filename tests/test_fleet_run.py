@@ -23,9 +23,10 @@ from frdsynth.fleet.runner import Cluster
 from frdsynth.fleet.store import fingerprint, read_result, task_path, write_result
 from frdsynth.fleet.workflow import cluster_units
 
-SUMMARY_KEYS = {"drives", "scheduler", "strategies"}
-STRATEGY_KEYS = {"name", "clusters", "designs", "mean_three_sigma_pct", "p95_three_sigma_pct",
-                 "worst_three_sigma_pct", "all_stable", "design_time_s"}
+SUMMARY_KEYS = {"drives", "scheduler", "status", "strategies"}
+STRATEGY_KEYS = {"name", "kind", "clusters", "designs", "mean_three_sigma_pct", "p95_three_sigma_pct",
+                 "worst_three_sigma_pct", "all_stable", "learning_converges_fraction", "design_time_s", "failures",
+                 "unserved", "status"}
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +94,8 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     assert set(t["strategy"]) == {"clusters-1", "clusters-2", "per-drive"}
     assert all(t["stable_dsa"]) and all(t["stable_vcm_only"])
     assert finite(t["three_sigma_pct"]) and finite(t["max_abs_ycp_nm"])
+    # no controller here has an RRO-learning table: its columns are empty
+    assert set(t["learning_converges"]) == set(t["learning_radius_dsa"]) == {None}
     per = [i for i, s in enumerate(t["strategy"]) if s == "per-drive"]
     assert all(t["clusters"][i] is None and t["cluster"][i] is None for i in per)
     # every controller the rows name exists, with its record
@@ -112,13 +115,15 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     assert bool(others) == (len(ext["design_members"]) < 4)
     # summary.json: exact keys
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary) == SUMMARY_KEYS and summary["drives"] == 4
+    assert set(summary) == SUMMARY_KEYS and summary["drives"] == 4 and summary["status"] == "passed"
     assert summary["scheduler"] == client.scheduler.address
     assert [s["name"] for s in summary["strategies"]] == ["clusters-1", "clusters-2", "per-drive"]
     for s in summary["strategies"]:
-        assert set(s) == STRATEGY_KEYS and s["all_stable"] is True
+        assert set(s) == STRATEGY_KEYS and s["all_stable"] is True and s["status"] == "passed"
+        assert s["failures"] == [] and s["unserved"] == [] and s["learning_converges_fraction"] is None
         assert s["mean_three_sigma_pct"] <= s["p95_three_sigma_pct"] <= s["worst_three_sigma_pct"]
     assert [s["clusters"] for s in summary["strategies"]] == [1, 2, None]
+    assert [s["kind"] for s in summary["strategies"]] == ["clusters", "clusters", "per-unit"]
     assert [s["designs"] for s in summary["strategies"]] == [1, 2, 4]
     html = (out / "report.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and html.count("data:image/png;base64,") >= 4

@@ -39,6 +39,8 @@ from ..frd import FRD
 
 DEFAULT_BAND_HZ = (100.0, 10000.0)
 KINDS = ("chordal", "relative")
+TITLES = {"chordal": "chordal distance (the pointwise quantity of the nu-gap), largest over the band",
+          "relative": "largest relative response difference over the band"}
 _TILE_ELEMENTS = 1 << 16  # pairs x values per tile: small temporaries that stay in cache
 
 
@@ -150,3 +152,12 @@ def cross_distance(frd_a: FRD, frd_b: FRD, *, band_hz=DEFAULT_BAND_HZ, kind: str
         raise ValidationError(
             f"the two FRDs have different channels: {frd_a.channel_names} and {frd_b.channel_names}")
     return np.sqrt(_squared(_Units(frd_a, band_hz, scale), _Units(frd_b, band_hz, scale), kind))
+
+
+def describe(kind: str, band_hz, grid_points: int) -> dict:
+    """The distance as the fleet's files name it: ``name`` (the kind, e.g. ``"chordal"``), ``title``
+    (words for captions), ``band_hz`` and the number of grid points it was taken on."""
+    if kind not in KINDS:
+        raise ValidationError(f"unknown distance kind {kind!r} ({' or '.join(KINDS)})")
+    return {"name": kind, "title": TITLES[kind], "band_hz": [float(b) for b in band_hz],
+            "grid_points": int(grid_points)}

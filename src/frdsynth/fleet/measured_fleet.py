@@ -78,6 +78,7 @@ def measured_fleet(
     say: Callable[[str], None] | None = None,
     client=None,
     report: bool = True,
+    retry: bool | None = None,
 ) -> FleetRun:
     """Cluster the measured units of ``files``, design per strategy from ``spec_file``, check and score
     every unit, write ``out``. Bad input (files, spec, a pole count the data contradict, more clusters
@@ -88,10 +89,11 @@ def measured_fleet(
     Ts : sampling time in s (required for CSV files).
     order, iterations, design_points, solver : override the spec's ``[design]`` table.
     seed : the k-medoids initialisation.
+    scheduler, workers, quiet, say, client, report, retry : as :func:`.workflow.run_fleet`.
     """
     from ..io.spec_toml import load_spec
     from ..verify import check_declared, estimate_poles_at_one
-    from .distance import distance_matrix
+    from .distance import describe, distance_matrix
 
     say = say or (lambda _line: None)
     files = list(files)
@@ -116,7 +118,6 @@ def measured_fleet(
         design_inputs={**spec_in, "settings": settings}, score_inputs={**spec_in, "Ts": full.Ts, "channels": list(full.channel_names)},
         unit_key="unit_data",
         describe={"spec": str(spec_path), "settings": settings,
-                  "distance": {"name": "largest relative response difference", "band_hz": list(band),
-                               "grid_points": int(full.omega.size)}})
+                  "distance": describe("chordal", band, full.omega.size)})
     return run_fleet(out, plan, scheduler=scheduler, workers=workers, quiet=quiet, say=say, client=client,
-                     report=report)
+                     report=report, retry=retry)

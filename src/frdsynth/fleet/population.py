@@ -230,6 +230,12 @@ def _parse_actuator(d, channel: str, n_modes: int) -> Actuator:
     return Actuator(d["gain"], *arrays)
 
 
+def is_id(name) -> bool:
+    """True when ``name`` can be a drive's (or a strategy's) id: 1-64 letters, digits, '-', '_' or '.', not
+    starting with a symbol (safe as a file name)."""
+    return isinstance(name, str) and bool(_ID.match(name))
+
+
 def save_drive(drive: Drive, path) -> None:
     """Write ``drive`` as ``frdsynth.drive/1`` JSON to ``path``, atomically."""
     atomic_write_text(path, json.dumps(drive.to_dict(), indent=1) + "\n")

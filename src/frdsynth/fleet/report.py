@@ -167,8 +167,10 @@ def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None)
     ids = clusters["units"]
     xy = np.asarray(clusters["embedding"], dtype=float).reshape(-1, 2)
     cl = clusters["strategies"]
-    sections = [
-        ("strategies", "Strategies", _strategies_table(summary, hdd)),
+    sections = [("strategies", "Strategies", _strategies_table(summary, hdd))]
+    if any(s["failures"] or s["unserved"] for s in strategies):
+        sections.append(("failures", "Failures", _failures(summary)))
+    sections += [
         ("distribution", "Distribution of 3σ per strategy",
          img(fig_distributions(_scores(rows), xlabel=xlabel), "histogram and ECDF of the score",
              f"{escape(xlabel)} of every unit scored, per strategy (units whose design is not verified or whose "
@@ -184,13 +186,13 @@ def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None)
         sections.append(("clusters", "Clusters", _clusters_html(out, cl, ids, dpi=dpi)))
         sections.append(("embedding", "2-D embedding of the distances",
                          img(fig_embedding(xy, pick), "embedding of the units",
-                             f"Classical multidimensional scaling of the distance matrix "
-                             f"({escape(str((clusters.get('distance') or {}).get('name', '')))}), coloured by the "
-                             f"clusters of {escape(pick['name'])}; stars: medoids.", dpi=dpi)))
+                             f"Classical multidimensional scaling of the matrix of {_distance_words(clusters)}, "
+                             f"coloured by the clusters of {escape(pick['name'])}; stars: medoids.", dpi=dpi)))
     elif len(ids) > 1:
         sections.append(("embedding", "2-D embedding of the distances",
                          img(fig_embedding(xy, None), "embedding of the units",
-                             "Classical multidimensional scaling of the distance matrix.", dpi=dpi)))
+                             f"Classical multidimensional scaling of the matrix of {_distance_words(clusters)}.",
+                             dpi=dpi)))
     nav = "".join(f'<a href="#{sid}">{escape(title)}</a>' for sid, title, _ in sections)
     body = "".join(f'<section id="{sid}"><h2>{escape(title)}</h2>{html}</section>' for sid, title, html in sections)
     stamp = (now or datetime.now(UTC)).strftime("%Y-%m-%d %H:%M UTC")
@@ -206,23 +208,51 @@ def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None)
     return path
 
 
+def _distance_words(clusters: dict) -> str:
+    """``the chordal distances (chordal distance (...), 100-25200 Hz, 220 points)`` from clusters.json."""
+    d = clusters.get("distance") or {}
+    band = d.get("band_hz") or []
+    where = f", {fmt(band[0], 'g')}-{fmt(band[1], 'g')} Hz" if len(band) == 2 else ""
+    return (f"the {escape(str(d.get('name', '')))} distances ({escape(str(d.get('title', '')))}{where}, "
+            f"{fmt(d.get('grid_points'), 'd')} grid points)")
+
+
 def _banner(summary: dict) -> str:
-    bad = [s["name"] for s in summary["strategies"] if not s["all_stable"]]
+    bad = [s["name"] for s in summary["strategies"] if s.get("status") != "passed"]
     if not bad:
-        return ('<div class="banner ok">Every strategy\'s designs are verified and every unit is proven stable '
-                "with its controller.</div>")
-    return (f'<div class="banner bad">NOT ALL STABLE: {escape(", ".join(bad))}: a design is not verified or a '
-            "unit is not proven stable with its controller (see the rows of results.csv).</div>")
+        return ('<div class="banner ok">Every strategy\'s designs are verified and every unit is served: proven '
+                "stable with its controller (and its table converging).</div>")
+    return (f'<div class="banner bad">NOT ALL SERVED: {escape(", ".join(bad))}: a design is not verified, or a '
+            "unit is not proven stable with its controller or its table diverges (see Failures).</div>")
+
+
+def _failures(summary: dict) -> str:
+    """Each design that is not verified with its one-line reason; the units not served per strategy."""
+    rows = [[escape(s["name"]), escape(f["design"].split("/", 1)[-1]), status(f["status"]), escape(f["reason"])]
+            for s in summary["strategies"] for f in s["failures"]]
+    out = table(["strategy", "group", "design", "reason"], rows, left={0, 1, 3}) if rows else ""
+    for s in summary["strategies"]:
+        if s["unserved"]:
+            out += (f"<p><b>{escape(s['name'])}</b>: {len(s['unserved'])} of {summary['drives']} unit(s) not served: "
+                    f"{escape(', '.join(s['unserved']))}</p>")
+    return out + ("<p class=meta>A design that is not verified (failed a check, could not be decided, or could not "
+                  "be computed: error) serves none of its units; a unit of a verified design is not served when it is "
+                  "not proven stable with it (both actuators and the PZT failed) or its table diverges. A rerun "
+                  "retries designs the solver failed on (all failed ones with --retry-failed).</p>")
 
 
 def _strategies_table(summary: dict, hdd: bool) -> str:
-    head = ["strategy", "clusters", "designs", "mean 3σ", "p95 3σ", "worst 3σ", "all stable", "design time [s]"]
+    head = ["strategy", "clusters", "designs", "mean 3σ", "p95 3σ", "worst 3σ", "all stable", "learning converges",
+            "design time [s]", "status"]
     rows = []
     for s in summary["strategies"]:
         ok = '<span class="passed">yes</span>' if s["all_stable"] else '<span class="failed">NO</span>'
-        rows.append([escape(s["name"]), fmt(s["clusters"], "d"), fmt(s["designs"], "d"),
-                     fmt(s["mean_three_sigma_pct"]), fmt(s["p95_three_sigma_pct"]), fmt(s["worst_three_sigma_pct"]),
-                     ok, fmt(s["design_time_s"], ".1f")])
+        frac = s.get("learning_converges_fraction")
+        rows.append([escape(s["name"]) + (" (given controller)" if s.get("kind") == "check" else ""),
+                     fmt(s["clusters"], "d"), fmt(s["designs"], "d"), fmt(s["mean_three_sigma_pct"]),
+                     fmt(s["p95_three_sigma_pct"]), fmt(s["worst_three_sigma_pct"]), ok,
+                     "–" if frac is None else f"{100 * frac:.1f} %", fmt(s["design_time_s"], ".1f"),
+                     status(s.get("status", "—"))])
     unit = "% of the track pitch (benchmark simulation on each drive's own model)" if hdd else \
         "% of the unattenuated disturbances' 3σ (the spec's objective on each unit's measured points)"
     return (table(head, rows) + f"<p class=meta>3σ in {unit}; worst is empty when a unit was not scored. "

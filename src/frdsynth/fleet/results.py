@@ -20,15 +20,27 @@ One row per unit and strategy, columns exactly :data:`COLUMNS`:
                      unverified, or the design not verified)
 ``stable_vcm_only``  the same with the PZT failed (measured: the channel ``vcm`` alone; empty when the data
                      have no such channel beside others)
+``learning_converges`` a controller with an RRO-learning table: true when the table converges on the drive
+                     both with both actuators and with the PZT failed (the spectral radius of the exact
+                     per-revolution map of loop state and table below 1), false when it diverges in either
+                     mode or a loop is unstable; empty without a table
+``learning_radius_dsa``, ``learning_radius_vcm_only`` that spectral radius per mode; empty without a table or
+                     when that mode's loop is unstable
 
 In the CSV an empty field is a missing value; booleans are ``True``/``False``. The Parquet file has the
 same columns, typed (strings, nullable int64, float64, bool).
 
-``summary.json``: ``{"drives": N, "scheduler": ADDRESS or "local", "strategies": [...]}`` with, per
-strategy, ``name``, ``clusters`` (null for per-unit designs), ``designs``, ``mean_three_sigma_pct`` and
-``p95_three_sigma_pct`` (over the units scored), ``worst_three_sigma_pct`` (null when a unit was not
-scored: its worst is unbounded), ``all_stable`` (every unit proven stable, both ways where applicable,
-with a verified design) and ``design_time_s`` (the sum of its design tasks' wall times, s).
+``summary.json``: ``{"drives": N, "scheduler": ADDRESS or "local", "status": S, "strategies": [...]}`` with,
+per strategy, ``name``, ``kind`` (``clusters``, ``per-unit`` or ``check``: a given controller, no design),
+``clusters`` (null but for clusterings), ``designs``, ``mean_three_sigma_pct`` and ``p95_three_sigma_pct``
+(over the units scored), ``worst_three_sigma_pct`` (null when a unit was not scored: its worst is
+unbounded), ``all_stable`` (every unit proven stable, both ways where applicable, with a verified design),
+``learning_converges_fraction`` (the fraction of units on which the table converges; null without tables),
+``design_time_s`` (the sum of its design tasks' wall times, s), ``failures`` (per design that is not
+verified: ``design`` (its key, ``clusters-4/2``), ``status`` (``failed``, ``unverified`` or ``error``: not
+computed) and ``reason``, one line), ``unserved`` (the units not proven stable with their controller or
+whose table diverges) and ``status``: ``passed`` (every unit served), ``unverified`` (nothing failed, but a
+design could not be verified) or ``failed``. The top-level ``status`` is the worst of the strategies'.
 """
 
 from __future__ import annotations
@@ -43,7 +55,10 @@ from ..io.files import atomic_write_bytes, atomic_write_text
 from ..io.jsonutil import write_json
 
 COLUMNS = ("drive", "strategy", "clusters", "cluster", "controller", "three_sigma_pct", "max_abs_ycp_nm",
-           "stable_dsa", "stable_vcm_only")
+           "stable_dsa", "stable_vcm_only", "learning_converges", "learning_radius_dsa", "learning_radius_vcm_only")
+_TYPES = {"clusters": "int", "cluster": "int", "three_sigma_pct": "float", "max_abs_ycp_nm": "float",
+          "stable_dsa": "bool", "stable_vcm_only": "bool", "learning_converges": "bool",
+          "learning_radius_dsa": "float", "learning_radius_vcm_only": "float"}  # the rest: strings
 RESULTS_CSV = "results.csv"
 RESULTS_PARQUET = "results.parquet"
 SUMMARY = "summary.json"
@@ -57,68 +72,102 @@ def _cell(v) -> str:
     return str(v)
 
 
-def write_results(root, rows: list[dict]) -> None:
-    """Write ``root/results.csv`` and ``root/results.parquet`` (atomically) from the rows."""
+def csv_text(rows: list[dict], columns) -> str:
+    """The rows as CSV text with a header (empty cells for missing values, booleans True/False)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([_cell(r[c]) for c in columns])
+    return buf.getvalue()
+
+
+def parquet_bytes(rows: list[dict], columns, types: dict) -> bytes:
+    """The rows as a Parquet file: ``types`` maps a column to "int", "float" or "bool" (nullable int64,
+    float64, bool); the others are strings."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    arrow = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_()}
+    table = pa.table({c: pa.array([r[c] for r in rows], type=arrow.get(types.get(c), pa.string())) for c in columns})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return sink.getvalue().to_pybytes()
+
+
+def read_csv_rows(path, columns, types: dict) -> list[dict]:
+    """The rows of a CSV file written by :func:`csv_text`, typed as ``types`` says (None for empty cells)."""
+    convert = {"int": int, "float": float, "bool": lambda s: s == "True"}
+
+    def typed(col: str, s: str):
+        return None if s == "" else convert.get(types.get(col), str)(s)
+
+    with open(path, newline="", encoding="utf-8") as fh:
+        return [{c: typed(c, r[c]) for c in columns} for r in csv.DictReader(fh)]
+
+
+def write_results(root, rows: list[dict]) -> None:
+    """Write ``root/results.csv`` and ``root/results.parquet`` (atomically) from the rows."""
     from pathlib import Path
 
     root = Path(root)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
-    for r in rows:
-        w.writerow([_cell(r[c]) for c in COLUMNS])
-    atomic_write_text(root / RESULTS_CSV, buf.getvalue())
-    types = {"drive": pa.string(), "strategy": pa.string(), "clusters": pa.int64(), "cluster": pa.int64(),
-             "controller": pa.string(), "three_sigma_pct": pa.float64(), "max_abs_ycp_nm": pa.float64(),
-             "stable_dsa": pa.bool_(), "stable_vcm_only": pa.bool_()}
-    table = pa.table({c: pa.array([r[c] for r in rows], type=types[c]) for c in COLUMNS})
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink)
-    atomic_write_bytes(root / RESULTS_PARQUET, sink.getvalue().to_pybytes())
+    atomic_write_text(root / RESULTS_CSV, csv_text(rows, COLUMNS))
+    atomic_write_bytes(root / RESULTS_PARQUET, parquet_bytes(rows, COLUMNS, _TYPES))
 
 
 def read_results_csv(path) -> list[dict]:
     """The rows of a ``results.csv`` with typed values (None for empty cells)."""
-    def typed(col: str, s: str):
-        if s == "":
-            return None
-        if col in ("clusters", "cluster"):
-            return int(s)
-        if col in ("three_sigma_pct", "max_abs_ycp_nm"):
-            return float(s)
-        if col in ("stable_dsa", "stable_vcm_only"):
-            return s == "True"
-        return s
-
-    with open(path, newline="", encoding="utf-8") as fh:
-        return [{c: typed(c, r[c]) for c in COLUMNS} for r in csv.DictReader(fh)]
+    return read_csv_rows(path, COLUMNS, _TYPES)
 
 
-def strategy_summary(name: str, clusters: int | None, rows: list[dict], designs: list[dict]) -> dict:
+def served(row: dict) -> bool:
+    """A unit is served by its strategy's controller when it is proven stable with it (both ways where
+    applicable; a design that is not verified leaves its units unproven) and its table, if any, converges."""
+    return (row["stable_dsa"] is True and row["stable_vcm_only"] is not False
+            and row.get("learning_converges") is not False)
+
+
+def strategy_summary(name: str, kind: str, clusters: int | None, rows: list[dict], designs: dict) -> dict:
     """One entry of ``summary.json``'s ``strategies`` (module docstring): ``rows`` of this strategy,
-    ``designs`` its design tasks' results."""
+    ``designs`` its design tasks' results by task key (``design/<strategy>/<group>``)."""
     scores = np.array([r["three_sigma_pct"] for r in rows if r["three_sigma_pct"] is not None], dtype=float)
     every = scores.size == len(rows) and len(rows) > 0
-    verified = all(d["status"] == "verified" for d in designs)
+    learning = [r["learning_converges"] for r in rows if r.get("learning_converges") is not None]
+    failures = [{"design": key.removeprefix("design/"), "status": d["status"], "reason": d.get("message") or ""}
+                for key, d in designs.items() if d["status"] != "verified"]
+    unserved = [r for r in rows if not served(r)]
+    if not failures and not unserved and rows:
+        status = "passed"
+    elif (all(f["status"] == "unverified" for f in failures)
+          and all(str(r["controller"]).endswith("controller.unverified.json") for r in unserved)):
+        status = "unverified"  # nothing failed: the only units not served are those of designs not decided
+    else:
+        status = "failed"
     return {
-        "name": name, "clusters": clusters, "designs": len(designs),
+        "name": name, "kind": kind, "clusters": clusters, "designs": len(designs),
         "mean_three_sigma_pct": float(scores.mean()) if scores.size else None,
         "p95_three_sigma_pct": float(np.percentile(scores, 95)) if scores.size else None,
         "worst_three_sigma_pct": float(scores.max()) if every else None,
         # a measured unit's vcm-only stability is empty (not applicable) when the data have no vcm channel
-        "all_stable": bool(verified and rows and all(r["stable_dsa"] is True for r in rows)
+        "all_stable": bool(not failures and rows and all(r["stable_dsa"] is True for r in rows)
                            and all(r["stable_vcm_only"] is not False for r in rows)),
-        "design_time_s": float(sum(d.get("design_time_s") or 0.0 for d in designs)),
+        "learning_converges_fraction": float(np.mean(learning)) if learning else None,
+        "design_time_s": float(sum(d.get("design_time_s") or 0.0 for d in designs.values())),
+        "failures": failures, "unserved": [r["drive"] for r in unserved], "status": status,
     }
+
+
+def overall_status(strategies: list[dict]) -> str:
+    """The worst status of the strategies: failed, else unverified, else passed."""
+    statuses = {s["status"] for s in strategies}
+    return next((s for s in ("failed", "unverified") if s in statuses), "passed")
 
 
 def write_summary(root, *, drives: int, scheduler: str, strategies: list[dict]) -> dict:
     """Write ``root/summary.json`` (atomically) and return its content."""
     from pathlib import Path
 
-    doc = {"drives": int(drives), "scheduler": scheduler, "strategies": strategies}
+    doc = {"drives": int(drives), "scheduler": scheduler, "status": overall_status(strategies),
+           "strategies": strategies}
     write_json(Path(root) / SUMMARY, doc)
     return doc

@@ -14,7 +14,8 @@
 * Failures: a worker that dies (killed, out of memory) is restarted by its nanny and the scheduler
   reschedules the tasks it held, on any worker; an exception inside a task is retried twice, then the
   run stops with a one-line error naming the task (the finished results stay stored).
-* Ctrl-C: the client cancels what is left and leaves; every stored file is complete (atomic writes) and
+* Ctrl-C: the local cluster's workers ignore it (:mod:`._worker`: it reaches the whole process group at a
+  terminal); the client cancels what is left and leaves; every stored file is complete (atomic writes) and
   the outputs computed from all results are written only when every task is done, so the directory is
   consistent and a rerun resumes.
 * Progress: a tqdm bar on stderr (tasks done / to do, rate, ETA), off with ``quiet``.
@@ -26,10 +27,11 @@ import logging
 import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 from ..errors import FrdsynthError
-from .store import TaskStore, write_result
+from .store import TASKS_DIR, TaskStore, write_result
 
 RETRIES = 2
 
@@ -115,8 +117,10 @@ class Cluster:
         # per worker process: one thread for the kernels and BLAS (the workers are the parallelism)
         env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                "MKL_NUM_THREADS": "1"}
+        # logs below CRITICAL are Dask's own account of what the runner reports in one line (a task's failure,
+        # a worker restarted), or of its shutdown after a Ctrl-C (connections closed mid-transfer)
         self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                    silence_logs=logging.ERROR, env=env)
+                                    silence_logs=logging.CRITICAL, env=env, preload=[f"{__package__}._worker"])
         self.client = Client(self.cluster)
         return self
 
@@ -142,10 +146,12 @@ def stored(root, tasks: list[Task]) -> dict:
 
 
 def run(client, root, tasks: list[Task], *, done: dict | None = None, quiet: bool = False,
-        desc: str = "fleet tasks") -> RunStats:
+        desc: str = "fleet tasks", window: int | None = None) -> RunStats:
     """Run ``tasks`` (dependencies before dependents in the list) on ``client``'s cluster, skipping
     those stored as finished under ``root`` (``done``: their results when already read, :func:`stored`);
-    return every task's result. ``client`` may be None when every task is finished.
+    return every task's result. ``client`` may be None when every task is finished. ``window``: at most
+    this many tasks submitted and not yet finished at a time (the next ones follow as they finish, in
+    order), so that the scheduler holds a window of a long list rather than all of it; None: all at once.
 
     Raises
     ------
@@ -159,20 +165,29 @@ def run(client, root, tasks: list[Task], *, done: dict | None = None, quiet: boo
     root_s = str(root)
     results: dict = dict(stored(root, tasks) if done is None else done)
     skipped = len(results)
-    futures: dict = {}
-    for t in tasks:
-        if t.key in results:
-            continue
-        args = [results[d] if d in results else futures[d] for d in t.deps]
-        futures[t.key] = client.submit(execute, root_s, t.key, t.fingerprint, t.fn, t.inputs, *args,
-                                       key=f"{t.key}@{t.fingerprint}", retries=RETRIES, pure=False)
-    if not futures:
+    todo = [t for t in tasks if t.key not in results]
+    if not todo:
         return RunStats(results, skipped, 0, time.perf_counter() - t0)
-    keys = {f.key: k for k, f in futures.items()}
-    bar = tqdm(total=len(futures), desc=desc, unit="task", disable=quiet, smoothing=0.1,
-               dynamic_ncols=True)
+    futures: dict = {}  # submitted, by task key
+    keys: dict = {}  # future key -> task key
+    pending = iter(todo)
+
+    def submit() -> object | None:
+        t = next(pending, None)
+        if t is None:
+            return None
+        args = [results[d] if d in results else futures[d] for d in t.deps]
+        fut = client.submit(execute, root_s, t.key, t.fingerprint, t.fn, t.inputs, *args,
+                            key=f"{t.key}@{t.fingerprint}", retries=RETRIES, pure=False)
+        futures[t.key] = fut
+        keys[fut.key] = t.key
+        return fut
+
+    first = [f for f in (submit() for _ in range(len(todo) if window is None else max(1, window))) if f is not None]
+    bar = tqdm(total=len(todo), desc=desc, unit="task", disable=quiet, smoothing=0.1, dynamic_ncols=True)
+    queue = as_completed(first)
     try:
-        for fut in as_completed(list(futures.values())):
+        for fut in queue:
             key = keys[fut.key]
             if fut.status != "finished":
                 exc = fut.exception()
@@ -181,9 +196,49 @@ def run(client, root, tasks: list[Task], *, done: dict | None = None, quiet: boo
             results[key] = fut.result()
             fut.release()
             bar.update(1)
+            nxt = submit()
+            if nxt is not None:
+                queue.add(nxt)
     except BaseException:
         client.cancel([f for f in futures.values() if not f.done()])
         raise
     finally:
         bar.close()
-    return RunStats(results, skipped, len(futures), time.perf_counter() - t0)
+    return RunStats(results, skipped, len(todo), time.perf_counter() - t0)
+
+def run_tasks(root, tasks: list[Task], *, done: dict | None = None, scheduler: str | None = None,
+              workers: int | None = None, client=None, quiet: bool = False, say: Callable[[str], None] | None = None,
+              desc: str = "fleet tasks", window: int | None = None) -> tuple[RunStats, str]:
+    """:func:`run` on a cluster: ``client`` when given, else a :class:`Cluster` (``scheduler``, ``workers``)
+    started only when a task is left to do and shut down afterwards. Returns the stats and the scheduler's
+    address (``"local"`` for a local cluster). On Ctrl-C: one note through ``say`` that the finished tasks
+    are stored, a second Ctrl-C ignored during the clean-up, then ``KeyboardInterrupt``."""
+    say = say or (lambda _line: None)
+    done = stored(root, tasks) if done is None else done
+    cluster = None if client is not None or len(done) == len(tasks) else Cluster(scheduler=scheduler, workers=workers)
+    address = scheduler or "local"
+    previous = None  # the SIGINT handler while the clean-up after a Ctrl-C runs
+    try:
+        if cluster is not None:
+            client = cluster.__enter__().client
+            say(f"dask: {'local cluster' if scheduler is None else scheduler}, {cluster.n_workers()} worker(s)")
+        elif client is not None:
+            address = client.scheduler.address
+        stats = run(client, root, tasks, done=done, quiet=quiet, desc=desc, window=window)
+    except KeyboardInterrupt:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():  # a second Ctrl-C must not cut the clean-up short
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        say(f"note: interrupted; the finished tasks are stored in {Path(root) / TASKS_DIR}: rerun the same command "
+            "to resume")
+        raise
+    finally:
+        if cluster is not None:
+            cluster.__exit__(None, None, None)
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, previous)
+    return stats, address

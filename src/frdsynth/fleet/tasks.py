@@ -53,22 +53,24 @@ class HddFleetPreset:
     ~40 s for 9 plants): order 16, 3 H2 steps, :func:`frdsynth.hdd.presets.preset_grid` of 200 points (200
     equally spaced up to 25.2 kHz and 20 log-spaced below the first). Measured on the 2-core machine: a
     one-drive design 2.7 s idle, 5-6 s while other work shares the cores (benchmark case 1 alone: 3 sigma
-    6.8 % Tp), a 9-drive design 11.5-20 s; scoring a drive 0.3-0.7 s more (2 s in a fresh process)."""
+    6.8 % Tp), a 9-drive design 11.5-20 s; scoring a drive 0.3-0.7 s more (2 s in a fresh process).
+    ``solver``: the conic solver backend (``ipm`` or ``clarabel``)."""
 
     spec: str = "best"
     order: int = 16
     points: int = 200
     iterations: int = 3
+    solver: str = "ipm"
 
     def as_dict(self) -> dict:
-        return {"spec": self.spec, "order": self.order, "points": self.points, "iterations": self.iterations}
+        return {"spec": self.spec, "order": self.order, "points": self.points, "iterations": self.iterations,
+                "solver": self.solver}
 
 
 FLEET_PRESET = HddFleetPreset()
 
 
 def _none(_controller) -> list:
-    # stability of the other members is checked once, by the group's eigenvalue check
     return []
 
 
@@ -109,8 +111,8 @@ def _design_error(root, inputs: dict, exc: Exception, t0: float) -> dict:
     _clear(out, ERROR)
     if (out / "metrics.json").exists():
         (out / "metrics.json").unlink()
-    return {"status": "error", "controller": None, "metrics": None, "message": message,
-            "design_time_s": time.perf_counter() - t0}
+    return {"status": "error", "controller": None, "metrics": None, "message": f"{type(exc).__name__}: {message}",
+            "error": type(exc).__name__, "design_time_s": time.perf_counter() - t0}
 
 
 def _fleet_ext(inputs: dict, design_ids: list, member_ids: list) -> dict:
@@ -125,7 +127,8 @@ def _row(inputs: dict, design: dict) -> dict:
     vcm = ch is None or ("vcm" in ch and len(ch) > 1)
     return {"drive": inputs["unit"], "strategy": inputs["strategy"], "clusters": inputs["clusters"],
             "cluster": inputs["cluster"], "controller": design["controller"], "three_sigma_pct": None,
-            "max_abs_ycp_nm": None, "stable_dsa": False, "stable_vcm_only": False if vcm else None}
+            "max_abs_ycp_nm": None, "stable_dsa": False, "stable_vcm_only": False if vcm else None,
+            "learning_converges": None, "learning_radius_dsa": None, "learning_radius_vcm_only": None}
 
 
 def _failing(theta, spec, param, frd: FRD, radii=None) -> list[int]:
@@ -194,6 +197,18 @@ def eigenvalue_checks(controller, drives) -> list[Check]:
     return checks
 
 
+def verify_on_drives(theta, spec, param, drives: list, frd: FRD, *, design_omega=None,
+                     eigenvalues: bool = True) -> Verification:
+    """The checks of a benchmark-fleet design on ``drives`` (``frd``: their model's FRD on a dense grid):
+    H-infinity bounds on that grid, refined on the model where it cannot resolve a bound, and
+    (``eigenvalues``) the closed-loop eigenvalues of their state-space models, DSA and VCM only."""
+    from .population import drive_frd
+
+    return verify_design(theta, spec, param, frd=frd, design_omega=design_omega,
+                         state_space_check=(lambda K: eigenvalue_checks(K, drives)) if eigenvalues else _none,
+                         oracle=lambda om: drive_frd(drives, om))
+
+
 def hdd_design(root, inputs: dict) -> dict:
     """Design one controller for a group of drives (module docstring; :func:`_grow` when members beyond
     the design members fail a check).
@@ -221,12 +236,14 @@ def hdd_design(root, inputs: dict) -> dict:
             drive_frd(drives, omega), model=lambda om: drive_frd(drives, om),
             state_space_check=lambda K: eigenvalue_checks(K, members))
         d = design(source, spec, param, spectra=lambda om: disturbance_spectra(om, drives), design_omega=omega,
-                   iterations=s["iterations"], settings_extra={"preset": f"fleet ({s['spec']})", "points": s["points"]})
+                   iterations=s["iterations"], solver=s["solver"],
+                   settings_extra={"preset": f"fleet ({s['spec']})", "points": s["points"]})
         if not others:
             return d, d.verification, []
         ofrd = drive_frd(others, d.verify_frd.omega)
-        extra = verify_design(d.synthesis.theta, spec, param, frd=ofrd, design_omega=d.synthesis.design_omega,
-                              state_space_check=_none, oracle=lambda om: drive_frd(others, om))
+        # their stability: the group's eigenvalue checks, which cover every member
+        extra = verify_on_drives(d.synthesis.theta, spec, param, others, ofrd, design_omega=d.synthesis.design_omega,
+                                 eigenvalues=False)
         # the members' pole radii (DSA, VCM only) from the group's eigenvalue checks
         radii = np.max([c.evidence["pole_radius"] for c in d.verification.checks
                         if c.evidence.get("evidence") == "state-space model"], axis=0)
@@ -239,26 +256,31 @@ def hdd_design(root, inputs: dict) -> dict:
 
 
 def hdd_score(root, inputs: dict, design: dict) -> dict:
-    """One drive with its strategy's controller: stability by the eigenvalues of its slow-rate closed
-    loop (DSA and VCM only), then the benchmark's time-domain score on its own model.
+    """One drive with its strategy's controller (:func:`frdsynth.fleet.check.check_drive`): stability by
+    the eigenvalues of its slow-rate closed loop (DSA and VCM only), the table's convergence when the
+    controller has one, then the benchmark's time-domain score on its own model.
 
     ``inputs``: ``unit`` (the drive id), ``drive`` (its dictionary), ``strategy``, ``clusters``,
     ``cluster``; ``design``: the result of the design task.
     """
-    from ..hdd.simulate import simulate
-    from .population import Drive
-
     row = _row(inputs, design)
     if design["status"] != "verified":
         return row
-    drive = Drive.from_dict(inputs["drive"])
-    K = load_controller(Path(root) / design["controller"])
-    row["stable_dsa"] = pole_radius(K, drive, vcm_only=False) < 1.0
-    row["stable_vcm_only"] = pole_radius(K, drive, vcm_only=True) < 1.0
-    if row["stable_dsa"]:
-        c = simulate(K, cases=[drive]).cases[0]
-        row["three_sigma_pct"] = c.three_sigma_pct
-        row["max_abs_ycp_nm"] = c.max_abs_ycp_nm
+    return _checked(root, row, inputs)
+
+
+def hdd_check(root, inputs: dict) -> dict:
+    """One drive with a given controller (a check strategy: nothing designed); as :func:`hdd_score`, with
+    ``inputs["controller"]`` the controller file relative to ``root``."""
+    return _checked(root, _row(inputs, {"controller": inputs["controller"]}), inputs)
+
+
+def _checked(root, row: dict, inputs: dict) -> dict:
+    from .check import check_drive
+    from .population import Drive
+
+    K = load_controller(Path(root) / row["controller"])
+    row.update(check_drive(K, Drive.from_dict(inputs["drive"])).row())
     return row
 
 
@@ -279,6 +301,68 @@ def load_units(units: list[dict], Ts: float | None) -> FRD:
     return FRD(first.omega, resp, first.Ts, tuple(u["name"] for u in units), first.channel_names)
 
 
+@dataclass(frozen=True)
+class MeasuredSettings:
+    """A measured fleet's design settings, resolved as ``frdsynth design`` resolves them: the task's
+    ``settings`` (``Ts``, ``order``, ``iterations``, ``design_points``, ``solver``; None: the spec's, else
+    the defaults) over the spec file's ``[design]`` table. ``sf``: the loaded spec file."""
+
+    sf: object
+    Ts: float | None
+    order: int
+    iterations: int
+    integrator: bool
+    design_points: int | None
+    solver: str
+
+    @classmethod
+    def of(cls, inputs: dict) -> "MeasuredSettings":
+        from ..io.spec_toml import load_spec
+
+        s = inputs["settings"]
+        sf = load_spec(inputs["spec"])
+        opt = sf.options
+        return cls(sf, s["Ts"], s["order"] or opt.get("order", 8),
+                   opt.get("iterations", 2) if s["iterations"] is None else s["iterations"],
+                   bool(opt.get("integrator", False)), s["design_points"] or opt.get("design_points"),
+                   s["solver"] or opt.get("solver", "ipm"))
+
+    def param(self, frd: FRD) -> Parametrization:
+        return Parametrization(self.order, frd.channel_names, frd.Ts,
+                               fixed_den=INTEGRATOR if self.integrator else np.ones(1))
+
+
+def verify_on_units(theta, spec, param, frd: FRD, design_omega=None) -> Verification:
+    """The checks of a measured design on units it may not have seen (``frd``): H-infinity bounds on all
+    their measured points and the winding number with their own pole count at z = 1."""
+    return verify_design(theta, spec, param, frd=frd, design_omega=design_omega, poles=estimate_poles_at_one(frd))
+
+
+def measured_attempt(root, inputs: dict, ms: MeasuredSettings, units: list, others: list):
+    """Design on the measured ``units`` (:func:`load_units` dictionaries; ``inputs``: ``out``, ``spec``,
+    ``strategy``, ``cluster``), verify, check the ``others`` too: (design, verification with the others'
+    checks, the others that fail worst first). The design's data are written beside it (``frd.npz``)."""
+    from ..io.frd_files import write_npz
+    from ..record import DATA_FILE
+
+    full = load_units(units, ms.Ts)
+    param = ms.param(full)
+    source = PlantSource.measured(full, files=sorted({u["file"] for u in units}),
+                                  description=f"{full.n_plants} measured unit(s) of {inputs['strategy']}, "
+                                              f"group {inputs['cluster']}")
+    sf = ms.sf
+    d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
+               design_points=ms.design_points, iterations=ms.iterations, solver=ms.solver,
+               settings_extra={"spec_file": inputs["spec"]})
+    write_npz(full, Path(root) / inputs["out"] / DATA_FILE)
+    if not others:
+        return d, d.verification, []
+    rest = load_units(others, ms.Ts)
+    extra = verify_on_units(d.synthesis.theta, sf.spec, param, rest, d.synthesis.design_omega)
+    worst = _failing(d.synthesis.theta, sf.spec, param, rest)
+    return d, _combined(d.verification, extra, len(others)), worst
+
+
 def measured_design(root, inputs: dict) -> dict:
     """Design one controller for a group of measured units from the spec file (:func:`_grow` when
     members beyond the design members fail a check).
@@ -288,38 +372,10 @@ def measured_design(root, inputs: dict) -> dict:
     ``iterations``, ``design_points``, ``solver``; None: the spec's, else the defaults of
     ``frdsynth design``).
     """
-    from ..io.frd_files import write_npz
-    from ..io.spec_toml import load_spec
-    from ..record import DATA_FILE
-
     t0 = time.perf_counter()
-    s = inputs["settings"]
-    sf = load_spec(inputs["spec"])
-    opt = sf.options
-    order = s["order"] or opt.get("order", 8)
-    iterations = opt.get("iterations", 2) if s["iterations"] is None else s["iterations"]
-    integrator = opt.get("integrator", False)
-
-    def attempt(units: list, others: list):
-        full = load_units(units, s["Ts"])
-        param = Parametrization(order, full.channel_names, full.Ts,
-                                fixed_den=INTEGRATOR if integrator else np.ones(1))
-        source = PlantSource.measured(full, files=sorted({u["file"] for u in units}),
-                                      description=f"{full.n_plants} measured unit(s) of {inputs['strategy']}, "
-                                                  f"group {inputs['cluster']}")
-        d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
-                   design_points=s["design_points"] or opt.get("design_points"), iterations=iterations,
-                   solver=s["solver"] or opt.get("solver", "ipm"), settings_extra={"spec_file": inputs["spec"]})
-        write_npz(full, Path(root) / inputs["out"] / DATA_FILE)
-        if not others:
-            return d, d.verification, []
-        rest = load_units(others, s["Ts"])
-        extra = verify_design(d.synthesis.theta, sf.spec, param, frd=rest, design_omega=d.synthesis.design_omega,
-                              poles=estimate_poles_at_one(rest))
-        worst = _failing(d.synthesis.theta, sf.spec, param, rest)
-        return d, _combined(d.verification, extra, len(others)), worst
-
-    return _grow(root, inputs, inputs["members"], inputs["design_members"], attempt, lambda u: u["name"], t0)
+    ms = MeasuredSettings.of(inputs)
+    return _grow(root, inputs, inputs["members"], inputs["design_members"],
+                 lambda units, others: measured_attempt(root, inputs, ms, units, others), lambda u: u["name"], t0)
 
 
 def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
@@ -343,27 +399,32 @@ def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
 
 
 def measured_score(root, inputs: dict, design: dict) -> dict:
-    """One measured unit with its strategy's controller: stability by the winding number with the unit's
-    own pole count at z = 1 (every channel acting; ``stable_vcm_only`` the channel ``vcm`` alone when the
-    data have it beside others, else empty), True only when passed (failed or unverified: False), and
-    :func:`objective_pct` as ``three_sigma_pct``; ``max_abs_ycp_nm`` stays empty (no stroke measured).
+    """One measured unit with its strategy's controller (:func:`measured_row`).
 
     ``inputs``: ``unit`` (name), ``unit_data`` (:func:`load_units` dictionary), ``spec``, ``Ts``,
     ``channels`` (the data's), ``strategy``, ``clusters``, ``cluster``.
     """
-    from ..io.spec_toml import load_spec
-    from ..verify.controller import analyze_frd
-
     row = _row(inputs, design)
     if design["status"] != "verified":
         return row
     frd = load_units([inputs["unit_data"]], inputs["Ts"])
-    K = load_controller(Path(root) / design["controller"])
+    return measured_row(row, load_controller(Path(root) / design["controller"]), frd, inputs["spec"])
+
+
+def measured_row(row: dict, K, frd: FRD, spec_file) -> dict:
+    """``row`` with the measured unit ``frd`` checked and scored with ``K``: stability by the winding number
+    with the unit's own pole count at z = 1 (every channel acting; ``stable_vcm_only`` the channel ``vcm``
+    alone when the data have it beside others, else empty), True only when passed (failed or unverified:
+    False), and :func:`objective_pct` of the spec as ``three_sigma_pct``; ``max_abs_ycp_nm`` stays empty
+    (no stroke measured)."""
+    from ..io.spec_toml import load_spec
+    from ..verify.controller import analyze_frd
+
     a = analyze_frd(frd, K)[0]
     by_subset = dict(zip(a.subsets, a.stability))
     row["stable_dsa"] = a.stability[0].status is CheckStatus.PASSED
     vcm = by_subset.get(("vcm",)) if frd.n_channels > 1 else None
     row["stable_vcm_only"] = None if vcm is None else vcm.status is CheckStatus.PASSED
-    sf = load_spec(inputs["spec"])
+    sf = load_spec(spec_file)
     row["three_sigma_pct"] = objective_pct(frd, K, sf.spec, sf.spectra(frd.omega, 1))
     return row

@@ -35,7 +35,7 @@ from ..errors import ValidationError
 from ..io.files import atomic_write_text
 from ..io.jsonutil import json_safe
 from . import results as R
-from .runner import Cluster, RunStats, Task, run, stored
+from .runner import RunStats, Task, run_tasks, stored
 from .store import fingerprint
 
 MANIFEST = "fleet.json"
@@ -62,7 +62,9 @@ class Plan:
     (``"per-drive"``, ``"per-unit"``) or None; ``design_fn``/``score_fn``: task functions
     (:mod:`.tasks`); ``design_inputs``/``score_inputs``: JSON-ready inputs common to all their tasks;
     ``unit_key``: the key under which a unit's payload goes into its score task's inputs;
-    ``describe``: settings for ``fleet.json`` (the distance, the preset, ...)."""
+    ``describe``: settings for ``fleet.json`` (the distance, the preset, ...); ``checks``: the check
+    strategies, given controllers scored on every unit without a design, as (name, controller file
+    relative to the fleet directory, its sha256), with ``check_fn`` their score function."""
 
     kind: str
     units: list[Unit]
@@ -77,6 +79,8 @@ class Plan:
     unit_key: str
     describe: dict = field(default_factory=dict)
     max_members: int = MAX_MEMBERS
+    checks: tuple[tuple[str, str, str], ...] = ()
+    check_fn: Callable | None = None
 
 
 @dataclass(frozen=True)
@@ -107,9 +111,10 @@ def parse_clusters(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(out)))
 
 
-def check_strategies(n_units: int, clusters: tuple[int, ...], per_unit: bool, what: str = "units") -> None:
+def check_strategies(n_units: int, clusters: tuple[int, ...], per_unit: bool, what: str = "units",
+                     checks: int = 0) -> None:
     """Refuse an empty plan or more clusters than units (one line, before any work)."""
-    if not clusters and not per_unit:
+    if not clusters and not per_unit and not checks:
         raise ValidationError("nothing to do: give --clusters K,... and/or the per-unit strategy")
     too_many = [k for k in clusters if k > n_units]
     if too_many:
@@ -146,7 +151,8 @@ def _fingerprints(plan: Plan) -> tuple[str, str]:
     """(the units', the whole run's) fingerprints."""
     units_fp = fingerprint({"kind": plan.kind, "units": [[u.id, u.payload] for u in plan.units]})
     run_fp = fingerprint({"units": units_fp, "seed": plan.seed, "clusters": plan.clusters, "per_unit": plan.per_unit,
-                          "design": plan.design_inputs, "score": plan.score_inputs, "max": plan.max_members})
+                          "design": plan.design_inputs, "score": plan.score_inputs, "max": plan.max_members,
+                          "checks": [list(c) for c in plan.checks]})
     return units_fp, run_fp
 
 
@@ -181,16 +187,22 @@ def _prepare_dir(out: Path, plan: Plan, say) -> None:
     _write_json(out / MANIFEST, {
         "format": FORMAT, "kind": plan.kind, "units": len(plan.units), "unit_ids": [u.id for u in plan.units],
         "seed": plan.seed, "clusters": list(plan.clusters), "per_unit": plan.per_unit,
+        "checks": [{"name": n, "controller": c, "sha256": h} for n, c, h in plan.checks],
+        # measured units: where each unit's data are (a drive's are its file in DIR/drives)
+        **({"unit_data": [u.payload for u in plan.units]} if plan.kind == "measured" else {}),
         "max_members": plan.max_members, "settings": plan.describe, "units_fingerprint": units_fp,
         "run_fingerprint": run_fp})
 
 
-def _tasks(plan: Plan, clusterings: list[dict]) -> tuple[list[Task], list[tuple[str, int | None, list[str], list[str]]]]:
-    """Design tasks, then score tasks; and per strategy (name, K, design keys, score keys)."""
+Strategy = tuple[str, str, int | None, list[str], list[str]]  # name, kind, K, design keys, score keys
+
+
+def _tasks(plan: Plan, clusterings: list[dict]) -> tuple[list[Task], list[Strategy]]:
+    """Design tasks, then score tasks; and per strategy (name, kind, K, design keys, score keys)."""
     units = plan.units
     designs: list[Task] = []
     scores: list[Task] = []
-    strategies = []
+    strategies: list[Strategy] = []
     dname = plan.design_fn.__name__
     sname = plan.score_fn.__name__
 
@@ -202,28 +214,60 @@ def _tasks(plan: Plan, clusterings: list[dict]) -> tuple[list[Task], list[tuple[
         designs.append(t)
         return t
 
-    def add_score(strategy: str, k, group, i: int, design: Task) -> Task:
+    def add_score(strategy: str, k, group, i: int, design: Task | None, extra: dict | None = None) -> Task:
         inputs = {"unit": units[i].id, plan.unit_key: units[i].payload, "strategy": strategy, "clusters": k,
-                  "cluster": group, **plan.score_inputs}
-        t = Task(f"score/{strategy}/{units[i].id}",
-                 fingerprint({"fn": sname, "inputs": inputs, "design": design.fingerprint}), plan.score_fn,
-                 inputs, (design.key,))
+                  "cluster": group, **plan.score_inputs, **(extra or {})}
+        if design is None:  # a check strategy: the given controller, no design
+            t = Task(f"score/{strategy}/{units[i].id}", fingerprint({"fn": plan.check_fn.__name__, "inputs": inputs}),
+                     plan.check_fn, inputs)
+        else:
+            t = Task(f"score/{strategy}/{units[i].id}",
+                     fingerprint({"fn": sname, "inputs": inputs, "design": design.fingerprint}), plan.score_fn,
+                     inputs, (design.key,))
         scores.append(t)
         return t
 
     for c in clusterings:
         dts = [add_design(c["name"], g["cluster"], g["members"], g["design_members"]) for g in c["groups"]]
         sts = [add_score(c["name"], c["clusters"], lab, i, dts[lab]) for i, lab in enumerate(c["labels"])]
-        strategies.append((c["name"], c["clusters"], [t.key for t in dts], [t.key for t in sts]))
+        strategies.append((c["name"], "clusters", c["clusters"], [t.key for t in dts], [t.key for t in sts]))
     if plan.per_unit:
         dts = [add_design(plan.per_unit, u.id, [i], [i]) for i, u in enumerate(units)]
         sts = [add_score(plan.per_unit, None, None, i, dts[i]) for i in range(len(units))]
-        strategies.append((plan.per_unit, None, [t.key for t in dts], [t.key for t in sts]))
+        strategies.append((plan.per_unit, "per-unit", None, [t.key for t in dts], [t.key for t in sts]))
+    for name, controller, digest in plan.checks:
+        sts = [add_score(name, None, None, i, None, {"controller": controller, "controller_sha256": digest})
+               for i in range(len(units))]
+        strategies.append((name, "check", None, [], [t.key for t in sts]))
     return designs + scores, strategies
 
 
+def retry_failed(tasks: list[Task], done: dict, policy: bool | None) -> list[str]:
+    """Drop from ``done`` (stored results) the design tasks to run again and every task that depends on
+    one; return the design keys. ``policy``: True, every stored design that is not verified (failed,
+    unverified, not computed); None (the default), those that could not be computed because the solver
+    failed (an iteration limit may not recur); False, none. A design whose inputs changed is not in
+    ``done`` at all: it runs again anyway."""
+    if policy is False:
+        return []
+    again: set[str] = set()
+    designs = []
+    for t in tasks:  # dependencies come first
+        r = done.get(t.key)
+        if t.key.startswith("design/") and r is not None and r.get("status") != "verified":
+            if policy or r.get("error") == "SolverError":
+                again.add(t.key)
+                designs.append(t.key)
+        elif any(d in again for d in t.deps):
+            again.add(t.key)
+    for key in again:
+        done.pop(key, None)
+    return designs
+
+
 def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | None = None, quiet: bool = False,
-              say: Callable[[str], None] | None = None, client=None, report: bool = True) -> FleetRun:
+              say: Callable[[str], None] | None = None, client=None, report: bool = True,
+              retry: bool | None = None) -> FleetRun:
     """Cluster, design, verify and score the fleet of ``plan`` into the directory ``out``.
 
     Parameters
@@ -233,6 +277,8 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
         instead of either (tests); ``summary.json`` then names its scheduler's address.
     quiet : no progress bar.
     say : progress and result lines (e.g. the CLI's ``say``).
+    retry : run again the stored designs that are not verified (:func:`retry_failed`): True all of them,
+        None (default) those the solver failed on, False none.
     """
     say = say or (lambda _line: None)
     out = Path(out)
@@ -249,44 +295,23 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     for c in clusterings:
         say(f"{c['name']}: cluster sizes {', '.join(str(s) for s in c['sizes'])} (k-medoids loss {c['loss']:.4g})")
     tasks, strategies = _tasks(plan, clusterings)
-    n_designs = sum(len(s[2]) for s in strategies)
+    n_designs = sum(len(s[3]) for s in strategies)
     say(f"fleet: {len(plan.units)} units, strategies {', '.join(s[0] for s in strategies)}: {n_designs} designs "
         f"and {len(tasks) - n_designs} scores")
     done = stored(out, tasks)
-    # nothing left to do: no cluster to start
-    cluster = None if client is not None or len(done) == len(tasks) else Cluster(scheduler=scheduler, workers=workers)
-    address = scheduler or "local"
-    previous = None  # the SIGINT handler while the clean-up after a Ctrl-C runs
-    try:
-        if cluster is not None:
-            client = cluster.__enter__().client
-            say(f"dask: {'local cluster' if scheduler is None else scheduler}, {cluster.n_workers()} worker(s)")
-        elif client is not None:
-            address = client.scheduler.address
-        stats = run(client, out, tasks, done=done, quiet=quiet)
-    except KeyboardInterrupt:
-        import signal
-        import threading
-
-        if threading.current_thread() is threading.main_thread():  # a second Ctrl-C must not cut the clean-up short
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        say(f"note: interrupted; the finished tasks are stored in {out / 'tasks'}: rerun the same command to resume")
-        raise
-    finally:
-        if cluster is not None:
-            cluster.__exit__(None, None, None)
-        if previous is not None:
-            import signal
-
-            signal.signal(signal.SIGINT, previous)
+    again = retry_failed(tasks, done, retry)
+    if again:
+        say(f"note: running again {len(again)} design(s) that failed earlier: {', '.join(k[7:] for k in again)}")
+    stats, address = run_tasks(out, tasks, done=done, scheduler=scheduler, workers=workers, client=client,
+                               quiet=quiet, say=say)
     if stats.skipped:
         say(f"note: resumed: skipped {stats.skipped} of {len(tasks)} tasks finished earlier, ran {stats.ran}")
     rows = []
     entries = []
-    for name, k, dkeys, skeys in strategies:
+    for name, kind, k, dkeys, skeys in strategies:
         srows = [stats.results[key] for key in skeys]
         rows.extend(srows)
-        entries.append(R.strategy_summary(name, k, srows, [stats.results[key] for key in dkeys]))
+        entries.append(R.strategy_summary(name, kind, k, srows, {key: stats.results[key] for key in dkeys}))
     R.write_results(out, rows)
     summary = R.write_summary(out, drives=len(plan.units), scheduler=address, strategies=entries)
     path = out / "report.html"
@@ -308,6 +333,22 @@ def _closing(out: Path, summary: dict, stats: RunStats, wall_s: float, say, repo
     for s in summary["strategies"]:
         say(f"{s['name']:<14} {s['designs']:>7} {_fmt(s['mean_three_sigma_pct']):>8} {_fmt(s['p95_three_sigma_pct']):>8} "
             f"{_fmt(s['worst_three_sigma_pct']):>9} {'all' if s['all_stable'] else 'NO':>6} {s['design_time_s']:>9.1f}")
+    for line in failure_lines(summary):
+        say(line)
     say(f"{summary['drives']} units in {wall_s:.1f} s ({stats.ran} tasks run, {stats.skipped} skipped)")
     for name in (R.RESULTS_CSV, R.RESULTS_PARQUET, R.SUMMARY) + (("report.html",) if report else ()):
         say(f"wrote {out / name}")
+
+
+def failure_lines(summary: dict, *, shown: int = 10) -> list[str]:
+    """One line per design that is not verified (its reason) and per strategy with units not served."""
+    lines = []
+    for s in summary["strategies"]:
+        for f in s["failures"]:
+            lines.append(f"{s['name']} design {f['design'].split('/', 1)[-1]}: {f['status']}: {f['reason']}")
+        bad = s["unserved"]
+        if bad:
+            more = f" and {len(bad) - shown} more" if len(bad) > shown else ""
+            lines.append(f"{s['name']}: {len(bad)} of {summary['drives']} unit(s) not served (design not verified, "
+                         f"unstable, or the table diverges): {', '.join(bad[:shown])}{more}")
+    return lines
