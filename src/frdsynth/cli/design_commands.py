@@ -95,9 +95,15 @@ def _settings(verbose: bool):
 @click.option("--rho-max", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=None,
               help="With --rro-learning: the largest convergence factor per revolution accepted on any case "
                    "and mode (default 0.995).")
+@click.option("--population", "population_drives", type=IntAtLeast(0), default=100, show_default=True,
+              help="Check the controller on this many drives of the fleet's population model (stability both ways, "
+                   "the learning's convergence on all, the score on the first 20) for the record and the report's "
+                   "Population section; 0: no check. It does not change the exit status.")
+@click.option("--population-seed", type=IntAtLeast(0), default=1, show_default=True,
+              help="The seed of that population (drive k depends on (seed, k) only).")
 @_solver_opts
 def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir, report, rro_learning, rho_max,
-               solver, verbose):
+               population_drives, population_seed, solver, verbose):
     """Design one controller for the 9 benchmark cases, verify, simulate and write the results."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
@@ -120,7 +126,18 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
             set_aside_stale(out)
         raise
     example = simulate_example() if res.sim is not None else None
-    metrics = metrics_dict(res, example=example)
+    population = None
+    if population_drives:
+        from dataclasses import replace
+
+        from ..fleet.check import DEFAULT_SCORED, check_population
+
+        pc = check_population(res.controller, drives=population_drives, seed=population_seed,
+                              scored=min(DEFAULT_SCORED, population_drives), progress=_echo)
+        population = pc.as_dict()
+        t = res.timing_s
+        res = replace(res, timing_s={**t, "population": pc.elapsed_s, "total": t["total"] + pc.elapsed_s})
+    metrics = metrics_dict(res, example=example, population=population)
     path = _write_outputs(out, res.controller, metrics, res.verification)
     bench = metrics["extensions"]["benchmark"]
     _echo("")
@@ -175,12 +192,29 @@ def _finish(out: Path, path: Path, report: bool) -> None:
               help="With --periodic: the harmonics to learn, e.g. 1-20,25 (default: all in the measured band).")
 @click.option("--rho", type=click.FloatRange(0, 0.95, min_open=True, max_open=True), default=0.7, show_default=True,
               help="With --periodic: the convergence factor per period asked for on every plant and subset.")
+@click.option("--leave-one-out", is_flag=True,
+              help="Also, for each unit, design on all the others and verify on the one left out (H-infinity bounds "
+                   "on its measured points, the winding number): how often a held-out unit passes goes into the "
+                   "record and the report (it does not change the exit status). The folds run on Dask.")
+@click.option("--workers", type=IntAtLeast(1), default=None,
+              help="With --leave-one-out: worker processes of the local Dask cluster (default: one per core).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="With --leave-one-out: run the folds on an existing Dask cluster (e.g. tcp://host:8786); --out "
+                   "must be on a file system its workers share.")
 @_solver_opts
 def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_points, initial_file, out_dir, report,
-               periodic, harmonics, rho, solver, verbose):
+               periodic, harmonics, rho, leave_one_out, workers, scheduler, solver, verbose):
     """Design a controller from measured frequency responses (no benchmark involved)."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
+    if not leave_one_out and (workers is not None or scheduler is not None):
+        raise ValidationError("--workers and --scheduler run the folds of --leave-one-out: give --leave-one-out")
+    if leave_one_out:
+        from .fleet_commands import dask_target
+
+        dask_target(scheduler, workers)
+        if initial_file is not None:
+            raise ValidationError("--leave-one-out designs every fold from its own start: it does not take --initial")
     from ..io.controller_json import load_controller
     from ..periodic.measured import parse_harmonics
     from ..workflow import design_from_files, with_periodic_learning
@@ -205,7 +239,27 @@ def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_poi
         law = res.controller.rro_learning
         _echo(f"periodic learning: {law.harmonics.size} harmonic(s) of {1 / (periodic * res.controller.Ts):.5g} Hz "
               f"learned (period {periodic} samples)")
+    if leave_one_out:
+        res = _with_leave_one_out(res, out, list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order,
+                                  iterations=iterations, design_points=design_points, solver=solver, workers=workers,
+                                  scheduler=scheduler)
     # the measured data beside the record, so that the report (and anyone) can rebuild every figure
     write_npz(res.source.frd, out / DATA_FILE)
     path = _write_outputs(out, res.controller, res.record.as_dict(), res.verification)
     _finish(out, path, report)
+
+
+def _with_leave_one_out(res, out: Path, files: list, spec_file, **options):
+    """The design with the leave-one-out folds' block (:mod:`frdsynth.fleet.leave_one_out`) in its record."""
+    from dataclasses import replace
+
+    from ..fleet.leave_one_out import leave_one_out, summary_lines
+    from .fleet_commands import quiet
+
+    block = leave_one_out(out, files, spec_file, quiet=quiet(), say=_echo, **options)
+    for line in summary_lines(block):
+        say(line, result=True)
+    rec = res.record
+    record = replace(rec, extensions={**rec.extensions, "leave_one_out": block},
+                     timing_s={**rec.timing_s, "leave_one_out": block["elapsed_s"]})
+    return replace(res, record=record)

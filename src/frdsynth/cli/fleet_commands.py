@@ -11,12 +11,12 @@ from . import _QUIET, IntAtLeast, hdd, main, say
 _SCHEMES = ("tcp://", "tls://", "ws://", "wss://", "ucx://", "inproc://")
 
 
-def _quiet() -> bool:
+def quiet() -> bool:
     ctx = click.get_current_context(silent=True)
     return bool(ctx is not None and ctx.meta.get(_QUIET))
 
 
-def _dask_target(scheduler: str | None, workers: int | None) -> None:
+def dask_target(scheduler: str | None, workers: int | None) -> None:
     if scheduler is not None and not scheduler.startswith(_SCHEMES):
         raise ValidationError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as "
                               "tcp://host:8786")
@@ -117,12 +117,12 @@ def fleet_cmd(frd_files, more_frd, frd_dir, spec_file, Ts, order, iterations, de
         files = frd_dir_files(frd_dir)
     if not files:
         raise ValidationError("no FRD files given (--frd FILES... or --frd-dir DIR)")
-    _dask_target(scheduler, workers)
+    dask_target(scheduler, workers)
     check_output_dir(out_dir)
     run = measured_fleet(out_dir, files=files, spec_file=spec_file, Ts=Ts,
                          clusters=parse_clusters("1,4,16" if clusters_arg is None else clusters_arg),
                          per_unit=per_unit, order=order, iterations=iterations, design_points=design_points,
-                         solver=solver, seed=seed, scheduler=scheduler, workers=workers, quiet=_quiet(), say=say,
+                         solver=solver, seed=seed, scheduler=scheduler, workers=workers, quiet=quiet(), say=say,
                          report=report, retry=retry)
     _finish_status(run, out_dir)
 
@@ -159,7 +159,7 @@ def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, clusters
     from ..fleet.tasks import FLEET_PRESET
     from ..fleet.workflow import parse_clusters
 
-    _dask_target(scheduler, workers)
+    dask_target(scheduler, workers)
     check_output_dir(out_dir)
     for c in controllers:
         check_input_file(c, "controller file")
@@ -167,7 +167,7 @@ def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, clusters
     preset = replace(FLEET_PRESET, **{k: v for k, v in given.items() if v is not None})
     clusters = parse_clusters(clusters_arg if clusters_arg is not None else "" if controllers else "1,4,16")
     run = hdd_fleet(out_dir, drives=drives, seed=seed, clusters=clusters, per_drive=per_unit, preset=preset,
-                    order=order, controllers=controllers, scheduler=scheduler, workers=workers, quiet=_quiet(),
+                    order=order, controllers=controllers, scheduler=scheduler, workers=workers, quiet=quiet(),
                     say=say, report=report, retry=retry)
     _finish_status(run, out_dir)
 
@@ -204,12 +204,12 @@ def assign_cmd(units, fleet_dir, out_dir, strategy, held_out, tries, redesign, w
     from ..io.files import check_input_file, check_output_dir
     from ..fleet.assign import assign_units
 
-    _dask_target(scheduler, workers)
+    dask_target(scheduler, workers)
     check_output_dir(out_dir)
     for u in units:
         check_input_file(u, "unit file")
     run = assign_units(fleet_dir, out_dir, units, strategy=strategy, held_out=held_out, tries=tries,
-                       redesign=redesign, scheduler=scheduler, workers=workers, quiet=_quiet(), say=say)
+                       redesign=redesign, scheduler=scheduler, workers=workers, quiet=quiet(), say=say)
     if run.summary["refused"]:
         refused = [r["unit"] for r in run.rows if r["status"] == "refused"]
         raise VerificationError(f"{len(refused)} of {len(run.rows)} unit(s) refused: no verified controller "

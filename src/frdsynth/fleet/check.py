@@ -14,14 +14,15 @@ Per drive (:func:`check_drive`):
   unstable or whose table diverges is never scored.
 
 :func:`check_population` runs it on the first drives of a seeded population (the default check of every
-benchmark design's report); its record is :meth:`PopulationCheck.as_dict`. Everything here computes in
-the calling process and prints nothing.
+benchmark design's report: stability on all of them, the learning and the score, each a few hundred times
+the cost of the eigenvalues, on the first :data:`DEFAULT_SCORED`); its record is
+:meth:`PopulationCheck.as_dict`. Everything here computes in the calling process and prints nothing.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -30,8 +31,10 @@ from ..errors import ValidationError
 
 DEFAULT_DRIVES = 100
 DEFAULT_SEED = 1
-# the simulation is ~15x a drive's stability and learning checks: scoring all 100 drives would add ~35 s to a
-# ~100 s benchmark design on the 2-core machine, the first 20 add ~7 s
+# measured on the shared 2-core machine: a drive's eigenvalues (both loops) 0.025 s, its score 0.33 s, the
+# `learning` preset's 192-harmonic table's lifted radius (both loops) 0.6 s. Everything on 100 drives would
+# add ~35 s to the ~100 s `best` design and ~95 s to the ~70 s `learning` one; stability on 100 with the
+# score and the learning on the first 20 adds 8 s and ~20 s.
 DEFAULT_SCORED = 20
 WORST_SHOWN = 5
 FORMAT = "frdsynth.population-check/1"
@@ -43,14 +46,15 @@ class DriveCheck:
 
     ``pole_radius_dsa``, ``pole_radius_vcm_only``: largest closed-loop eigenvalue radius (stable: < 1);
     ``learning_radius_dsa``, ``learning_radius_vcm_only``: the table's lifted radius (converges: < 1), None
-    without a table or when that mode's loop is unstable; ``has_learning``: the controller has a table;
-    ``three_sigma_pct`` (% Tp), ``max_abs_ycp_nm`` (nm): the score, None when not scored.
+    without a table, when the learning was not checked or when that mode's loop is unstable;
+    ``learning_checked``: the controller has a table and it was checked; ``three_sigma_pct`` (% Tp),
+    ``max_abs_ycp_nm`` (nm): the score, None when not scored.
     """
 
     drive: str
     pole_radius_dsa: float
     pole_radius_vcm_only: float
-    has_learning: bool
+    learning_checked: bool
     learning_radius_dsa: float | None = None
     learning_radius_vcm_only: float | None = None
     three_sigma_pct: float | None = None
@@ -67,8 +71,8 @@ class DriveCheck:
     @property
     def learning_converges(self) -> bool | None:
         """True when the table converges in both modes, False when it diverges in one (or a loop is
-        unstable), None without a table."""
-        if not self.has_learning:
+        unstable), None without a table or when it was not checked."""
+        if not self.learning_checked:
             return None
         radii = (self.learning_radius_dsa, self.learning_radius_vcm_only)
         return all(r is not None and r < 1.0 for r in radii)
@@ -85,30 +89,29 @@ class DriveCheck:
                 "pole_radius_vcm_only": self.pole_radius_vcm_only, **self.row()}
 
 
-def check_drive(controller: Controller, drive, *, score: bool = True) -> DriveCheck:
-    """Stability, learning convergence and (``score``) the benchmark score of ``controller`` on ``drive``
-    (a :class:`frdsynth.fleet.population.Drive` or a benchmark case); module docstring."""
+def check_drive(controller: Controller, drive, *, full: bool = True) -> DriveCheck:
+    """Stability and (``full``) the learning's convergence and the benchmark score of ``controller`` on
+    ``drive`` (a :class:`frdsynth.fleet.population.Drive` or a benchmark case); module docstring."""
     from ..hdd.rro_learning import lifted_radius
     from ..hdd.simulate import simulate
     from ..hdd.stability import slow_closed_loop
 
     poles = {v: slow_closed_loop(controller, drive, vcm_only=v).pole_radius() for v in (False, True)}
-    law = controller.rro_learning
-    learn = {v: lifted_radius(controller, drive, vcm_only=v) if law is not None and poles[v] < 1.0 else None
+    learns = full and controller.rro_learning is not None
+    learn = {v: lifted_radius(controller, drive, vcm_only=v) if learns and poles[v] < 1.0 else None
              for v in (False, True)}
-    c = DriveCheck(drive.name, poles[False], poles[True], law is not None, learn[False], learn[True])
-    dsa_learns = law is None or (learn[False] is not None and learn[False] < 1.0)
-    if score and c.stable_dsa and dsa_learns:
+    c = DriveCheck(drive.name, poles[False], poles[True], learns, learn[False], learn[True])
+    dsa_learns = not learns or (learn[False] is not None and learn[False] < 1.0)
+    if full and c.stable_dsa and dsa_learns:
         r = simulate(controller, cases=[drive]).cases[0]
-        c = DriveCheck(c.drive, c.pole_radius_dsa, c.pole_radius_vcm_only, c.has_learning, c.learning_radius_dsa,
-                       c.learning_radius_vcm_only, r.three_sigma_pct, r.max_abs_ycp_nm)
+        c = replace(c, three_sigma_pct=r.three_sigma_pct, max_abs_ycp_nm=r.max_abs_ycp_nm)
     return c
 
 
 @dataclass(frozen=True)
 class PopulationCheck:
-    """A controller on the first ``len(checks)`` drives of population ``seed``; the first ``scored`` of
-    them scored; ``elapsed_s`` the wall time of the check (s)."""
+    """A controller on the first ``len(checks)`` drives of population ``seed``; the learning and the score
+    checked on the first ``scored`` of them; ``elapsed_s`` the wall time of the check (s)."""
 
     seed: int
     checks: tuple[DriveCheck, ...]
@@ -132,7 +135,7 @@ class PopulationCheck:
         both = [c.stable_dsa and c.stable_vcm_only for c in self.checks]
         return {
             "format": FORMAT, "seed": self.seed, "drives": len(self.checks), "scored_drives": self.scored,
-            "elapsed_s": self.elapsed_s, "population_model": "frdsynth.fleet.population.PopulationModel()",
+            "elapsed_s": self.elapsed_s, "population_model": _model(),
             "fraction_stable_dsa": self.fraction("stable_dsa"), "fraction_stable_vcm_only": self.fraction("stable_vcm_only"),
             "fraction_stable": float(np.mean(both)) if both else None,
             "fraction_learning_converges": self.fraction("learning_converges"),
@@ -146,15 +149,23 @@ class PopulationCheck:
         }
 
 
+def _model() -> dict:
+    """The population model's parameters (the default model: what :func:`check_population` draws from)."""
+    from .population import PopulationModel
+
+    return {"name": "frdsynth.fleet.population.PopulationModel", **asdict(PopulationModel())}
+
+
 def check_population(controller: Controller, *, drives: int = DEFAULT_DRIVES, seed: int = DEFAULT_SEED,
                      scored: int = DEFAULT_SCORED, progress=None) -> PopulationCheck:
     """:func:`check_drive` on drives ``drive-0000`` .. of population ``seed``
-    (:func:`frdsynth.fleet.population.generate`), the first ``scored`` of them scored too.
+    (:func:`frdsynth.fleet.population.generate`): stability on all, the learning and the score on the
+    first ``scored``.
 
     Parameters
     ----------
     drives : the number of drives (>= 1).
-    scored : how many of them (the first) get the time-domain score (0 .. drives).
+    scored : how many of them (the first) get the learning check and the time-domain score (0 .. drives).
     progress : optional callback for one line when done.
     """
     from .._threads import one_blas_thread
@@ -167,7 +178,7 @@ def check_population(controller: Controller, *, drives: int = DEFAULT_DRIVES, se
     t0 = time.perf_counter()
     # thousands of small eigenvalue problems and matrix exponentials: BLAS threads only spin against each other
     with one_blas_thread():
-        checks = tuple(check_drive(controller, d, score=k < scored) for k, d in enumerate(generate(drives, seed)))
+        checks = tuple(check_drive(controller, d, full=k < scored) for k, d in enumerate(generate(drives, seed)))
     out = PopulationCheck(int(seed), checks, int(scored), time.perf_counter() - t0)
     if progress is not None:
         progress(f"population: {drives} drives of seed {seed} in {out.elapsed_s:.1f} s: "

@@ -338,10 +338,10 @@ def verify_on_units(theta, spec, param, frd: FRD, design_omega=None) -> Verifica
     return verify_design(theta, spec, param, frd=frd, design_omega=design_omega, poles=estimate_poles_at_one(frd))
 
 
-def measured_attempt(root, inputs: dict, ms: MeasuredSettings, units: list, others: list):
-    """Design on the measured ``units`` (:func:`load_units` dictionaries; ``inputs``: ``out``, ``spec``,
-    ``strategy``, ``cluster``), verify, check the ``others`` too: (design, verification with the others'
-    checks, the others that fail worst first). The design's data are written beside it (``frd.npz``)."""
+def measured_fit(root, inputs: dict, ms: MeasuredSettings, units: list):
+    """Design and verify on the measured ``units`` (:func:`load_units` dictionaries; ``inputs``: ``out``,
+    ``spec``, ``strategy``, ``cluster``): (design, parametrisation). The design's data are written beside
+    it (``frd.npz``)."""
     from ..io.frd_files import write_npz
     from ..record import DATA_FILE
 
@@ -355,11 +355,19 @@ def measured_attempt(root, inputs: dict, ms: MeasuredSettings, units: list, othe
                design_points=ms.design_points, iterations=ms.iterations, solver=ms.solver,
                settings_extra={"spec_file": inputs["spec"]})
     write_npz(full, Path(root) / inputs["out"] / DATA_FILE)
+    return d, param
+
+
+def measured_attempt(root, inputs: dict, ms: MeasuredSettings, units: list, others: list):
+    """:func:`measured_fit` on ``units``, then the checks on the ``others`` too: (design, verification with
+    the others' checks, the others that fail, worst first)."""
+    d, param = measured_fit(root, inputs, ms, units)
     if not others:
         return d, d.verification, []
     rest = load_units(others, ms.Ts)
-    extra = verify_on_units(d.synthesis.theta, sf.spec, param, rest, d.synthesis.design_omega)
-    worst = _failing(d.synthesis.theta, sf.spec, param, rest)
+    spec = ms.sf.spec
+    extra = verify_on_units(d.synthesis.theta, spec, param, rest, d.synthesis.design_omega)
+    worst = _failing(d.synthesis.theta, spec, param, rest)
     return d, _combined(d.verification, extra, len(others)), worst
 
 
@@ -396,6 +404,40 @@ def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
     num = sum(float(ev.term_values(theta, t)[0]) for t in spec.objective)
     den = sum(float(ev.h2_factor * (np.abs(ev.spectrum(t)[0]) ** 2 @ ev.trap)) for t in spec.objective)
     return 100.0 * float(np.sqrt(num / den)) if den > 0 else None
+
+
+def measured_fold(root, inputs: dict) -> dict:
+    """One fold of a leave-one-out check (:mod:`.leave_one_out`): design on ``inputs["train"]`` (unit
+    dictionaries, :func:`load_units`) with the settings of :func:`measured_design`, then verify on the unit
+    left out, ``inputs["held_out"]``, with the checks of every design (:func:`verify_on_units`).
+
+    Returns ``held_out`` (its name), ``passed`` (the design verified on its own units and every check on the
+    held-out unit passed), ``status`` (the held-out checks': passed, failed, unverified; ``error`` when no
+    design could be computed), ``reason`` (one line, empty when passed), ``checks`` (the held-out checks)
+    and ``design`` (the design's result, as :func:`measured_design`'s).
+    """
+    t0 = time.perf_counter()
+    ms = MeasuredSettings.of(inputs)
+    name = inputs["held_out"]["name"]
+    try:
+        d, param = measured_fit(root, inputs, ms, inputs["train"])
+    except FrdsynthError as exc:
+        info = _design_error(root, inputs, exc, t0)
+        return {"held_out": name, "passed": False, "status": "error", "reason": info["message"], "checks": [],
+                "design": info}
+    held = load_units([inputs["held_out"]], ms.Ts)
+    # none of its points was designed on: all are independent evidence
+    hv = verify_on_units(d.synthesis.theta, ms.sf.spec, param, held)
+    info = _write_design(root, inputs, d, d.verification, t0=t0,
+                         fleet={**_fleet_ext(inputs, [u["name"] for u in inputs["train"]],
+                                             [u["name"] for u in inputs["train"]]), "held_out": name})
+    bad = hv.failures()
+    if info["status"] != "verified":
+        reason = f"the design on the other units is {info['status']}: {info['message']}"
+    else:
+        reason = f"{bad[0].name}: {bad[0].detail}" if bad else ""
+    return {"held_out": name, "passed": info["status"] == "verified" and hv.passed, "status": hv.status.value,
+            "reason": reason, "checks": [c.as_dict() for c in hv.checks], "design": info}
 
 
 def measured_score(root, inputs: dict, design: dict) -> dict:

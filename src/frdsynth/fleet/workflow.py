@@ -316,7 +316,7 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     summary = R.write_summary(out, drives=len(plan.units), scheduler=address, strategies=entries)
     path = out / "report.html"
     if report:
-        from .report import render_fleet_report
+        from ..report.fleet import render_fleet_report
 
         path = render_fleet_report(out)
     _closing(out, summary, stats, time.perf_counter() - t0, say, report)

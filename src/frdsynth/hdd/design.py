@@ -241,10 +241,13 @@ def benchmark_extension(d: BenchmarkDesign, *, example: SimResult | None = None)
     return out
 
 
-def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None) -> dict:
-    """The metrics.json content: the design record with the benchmark extension."""
-    rec = replace(d.design.record, timing_s={k: float(v) for k, v in d.timing_s.items()},
-                  extensions={"benchmark": benchmark_extension(d, example=example)})
+def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None, population: dict | None = None) -> dict:
+    """The metrics.json content: the design record with the benchmark extension (and ``population``, the
+    controller checked on a population of drives, e.g. :meth:`frdsynth.fleet.check.PopulationCheck.as_dict`)."""
+    ext = {"benchmark": benchmark_extension(d, example=example)}
+    if population is not None:
+        ext["population"] = population
+    rec = replace(d.design.record, timing_s={k: float(v) for k, v in d.timing_s.items()}, extensions=ext)
     return rec.as_dict()
 
 

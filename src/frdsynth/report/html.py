@@ -24,6 +24,7 @@ from .. import __version__
 from ..io.files import atomic_write_text
 from . import figures as F
 from .data import ReportData, compute, load_inputs
+from .extensions import extension_sections
 from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
 REPORT_FILE = "report.html"
@@ -86,6 +87,7 @@ def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
 
         sections[1:1] = [("benchmark-summary", "Benchmark scores", hdd_sections.summary(data))]
         sections += hdd_sections.sections(data, dpi=dpi)
+    sections += extension_sections(data.record, dpi=dpi)
     sections.append(("design", "Design settings and iterations", _design(data, dpi=dpi)))
     nav = "".join(f'<a href="#{sid}">{escape(title)}</a>' for sid, title, _ in sections)
     body = "".join(f'<section id="{sid}"><h2>{escape(title)}</h2>{html}</section>'

@@ -1,4 +1,4 @@
-"""The fleet's self-contained HTML report, ``DIR/report.html``.
+"""The fleet's self-contained HTML report, ``DIR/report.html`` (:mod:`frdsynth.fleet`).
 
 Built from the fleet directory's own files (``summary.json``, ``results.csv``, ``clusters.json``,
 ``fleet.json``), so ``render_fleet_report(DIR)`` rebuilds it at any time. Sections: the strategies'
@@ -19,9 +19,9 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ValidationError
+from ..fleet import results as R
 from ..io.files import atomic_write_text
-from ..report.markup import CSS, fmt, img, status, table
-from . import results as R
+from .markup import CSS, fmt, img, status, table
 
 REPORT_FILE = "report.html"
 MIN_FONT_PT = 9.0
