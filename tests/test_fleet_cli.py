@@ -14,7 +14,7 @@ import time
 import pytest
 from click.testing import CliRunner
 
-from _fleet_shared import TINY_CLI, csv_rows, local_client, write_stage_units
+from _fleet_shared import STAGE_SPEC, TINY_CLI, csv_rows, local_client, write_stage_units
 from frdsynth.cli import main
 from frdsynth.fleet.results import COLUMNS
 
@@ -171,3 +171,55 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     assert (f"note: resumed: skipped {len(stored)} of {total} tasks finished earlier, ran {total - len(stored)}"
             in res.stdout)
     assert len(csv_rows(out / "results.csv")) == 1 + 2 * n
+
+
+def test_a_failed_design_is_loud_and_retried_on_request(tmp_path, monkeypatch):
+    files, _ = write_stage_units(tmp_path, monkeypatch)
+    spec = tmp_path / "infeasible.toml"  # |S| <= -3 dB everywhere: no controller meets it
+    spec.write_text(STAGE_SPEC.format(poles=2).replace("bound_db = 6", "bound_db = -3"))
+    out = tmp_path / "out"
+    args = ["-q", "fleet", "--frd", *files[:3], "--spec", spec, "--ts", "1e-4", "--clusters", "1", "--workers", "1",
+            "--out", out]
+    res = _run(args)
+    assert res.exit_code == 1, (res.stdout, res.stderr)
+    # the reason, on one line in the console, in summary.json and in the report
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("clusters-1 design 0: error: "))
+    assert "InfeasibleError" in line and "'|S| <= 6 dB'" in line
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    (s,) = summary["strategies"]
+    assert s["status"] == "failed" and s["unserved"] == ["u1", "u2", "u3"]
+    assert s["failures"] == [{"design": "clusters-1/0", "status": "error", "reason": line.split(": error: ", 1)[1]}]
+    assert "InfeasibleError" in (out / "designs/clusters-1/0/error.txt").read_text()
+    html = (out / "report.html").read_text()
+    assert "NOT ALL SERVED" in html and 'id="failures"' in html and "InfeasibleError" in html
+    assert res.stderr.startswith("frdsynth: error: 1 of 1 strategies do not serve every unit")
+    # an infeasible specification stays infeasible: a rerun does not retry it unless asked
+    again = _run(args)
+    assert again.exit_code == 1 and "note: resumed: skipped 4 of 4 tasks" in again.stdout
+    forced = _run([*args, "--retry-failed"])
+    assert forced.exit_code == 1 and "note: running again 1 design(s) that failed earlier: clusters-1/0" in forced.stdout
+    assert "note: resumed: skipped 0 of 4 tasks" not in forced.stdout
+
+
+def test_stored_solver_failures_are_retried_by_default():
+    from frdsynth.fleet.runner import Task
+    from frdsynth.fleet.workflow import retry_failed
+
+    tasks = [Task("design/clusters-1/0", "a", len, {}), Task("design/clusters-1/1", "b", len, {}),
+             Task("score/clusters-1/u1", "c", len, {}, ("design/clusters-1/0",)),
+             Task("score/clusters-1/u2", "d", len, {}, ("design/clusters-1/1",))]
+
+    def stored():
+        return {"design/clusters-1/0": {"status": "error", "error": "SolverError", "message": "iteration limit"},
+                "design/clusters-1/1": {"status": "failed", "message": "Hinf S ..."},
+                "score/clusters-1/u1": {"drive": "u1"}, "score/clusters-1/u2": {"drive": "u2"}}
+
+    done = stored()
+    assert retry_failed(tasks, done, None) == ["design/clusters-1/0"]  # the solver error, and its unit's score
+    assert set(done) == {"design/clusters-1/1", "score/clusters-1/u2"}
+    done = stored()
+    assert retry_failed(tasks, done, True) == ["design/clusters-1/0", "design/clusters-1/1"]
+    assert done == {}
+    done = stored()
+    assert retry_failed(tasks, done, False) == [] and done == stored()

@@ -215,6 +215,9 @@ def design_cmd(frd_files, more_frd, spec_file, Ts, order, iterations, design_poi
         dask_target(scheduler, workers)
         if initial_file is not None:
             raise ValidationError("--leave-one-out designs every fold from its own start: it does not take --initial")
+        from ..fleet.leave_one_out import check_units
+
+        check_units(list(frd_files) + list(more_frd), Ts)
     from ..io.controller_json import load_controller
     from ..periodic.measured import parse_harmonics
     from ..workflow import design_from_files, with_periodic_learning

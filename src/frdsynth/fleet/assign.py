@@ -346,14 +346,14 @@ def assign_units(fleet_dir, out, files=(), *, strategy: str | None = None, held_
         raise ValidationError(f"--tries must be a positive integer (got {tries!r})")
     fleet = load_fleet(fleet_dir, strategy)
     files = list(files)
+    if not files and not held_out:
+        raise ValidationError("no units to assign: give UNIT files (or --held-out N for a benchmark fleet)")
     if fleet.kind == "hdd":
         units = drive_units(fleet, files, held_out=held_out)
     elif held_out:
         raise ValidationError("--held-out draws drives of a benchmark fleet's population; this fleet is measured")
     else:
         units = measured_units(fleet, files)
-    if not units.ids:
-        raise ValidationError("no units to assign: give UNIT files (or --held-out N for a benchmark fleet)")
     if len(set(units.ids)) != len(units.ids):
         dup = next(i for i in units.ids if units.ids.count(i) > 1)
         raise ValidationError(f"two units are named {dup!r}: each unit needs its own id")

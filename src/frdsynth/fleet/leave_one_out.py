@@ -33,6 +33,17 @@ from .tasks import measured_fold
 DIRECTORY = "leave-one-out"
 
 
+def check_units(files, Ts: float | None):
+    """The units of ``files`` (:func:`frdsynth.fleet.measured_fleet.measured_units`), refused in one line
+    when there are fewer than 2."""
+    from .measured_fleet import measured_units
+
+    full, payloads = measured_units(files, Ts)
+    if len(payloads) < 2:
+        raise ValidationError(f"--leave-one-out needs at least 2 units (plants); the FRD files hold {len(payloads)}")
+    return full, payloads
+
+
 def leave_one_out(out, files, spec_file, *, Ts: float | None = None, order: int | None = None,
                   iterations: int | None = None, design_points: int | None = None, solver: str | None = None,
                   scheduler: str | None = None, workers: int | None = None, client=None, quiet: bool = False,
@@ -47,13 +58,9 @@ def leave_one_out(out, files, spec_file, *, Ts: float | None = None, order: int 
     order, iterations, design_points, solver : as for the design (None: the spec's, else the defaults).
     scheduler, workers, client, quiet, say : as :func:`frdsynth.fleet.workflow.run_fleet`.
     """
-    from .measured_fleet import measured_units
-
     say = say or (lambda _line: None)
     t0 = time.perf_counter()
-    full, payloads = measured_units(files, Ts)
-    if len(payloads) < 2:
-        raise ValidationError("--leave-one-out needs at least 2 units (plants) in the FRD files")
+    full, payloads = check_units(files, Ts)
     spec = Path(spec_file).resolve()
     common = {"spec": str(spec), "spec_sha256": hashlib.sha256(spec.read_bytes()).hexdigest(),
               "settings": {"Ts": full.Ts, "order": order, "iterations": iterations, "design_points": design_points,
