@@ -2,6 +2,7 @@
 
     python benchmarks/bench_fleet.py [--drives 200] [--seed 1] [--clusters 1,2,4,8] [--scale-drives 24]
                                      [--out /tmp/bench_fleet] [--parts 1,2,3] [--keep]
+                                     [--batched N [--batch 100] [--batched-clusters 4] [--sample 40] [--samples 3]]
 
 1. Per-task cost and memory: one per-drive design (fleet preset), one 9-member cluster design, one score,
    each in a fresh process (wall time, peak resident memory; the import alone for reference), and the
@@ -12,6 +13,9 @@
    2 workers: wall time, drives per minute, and per strategy mean / p95 / worst 3 sigma(y_c) (the README's
    population table).
 4. On paper, from the measured costs: 10,000 and 1,000,000 drives.
+5. ``--batched N``: the batched path (:mod:`frdsynth.fleet.batched`) end to end on N drives, one clustering
+   strategy from CLARA samples, batches of ``--batch`` drives, 2 workers: wall time, each task's own time,
+   the cost per drive in the batches; then the paper estimates of the batched path from those costs.
 
 Nothing here is a test; the numbers depend on the machine and on what else runs on it.
 """
@@ -147,6 +151,39 @@ def paper(costs: dict, sched: dict, one_worker: dict, n_strategies: int) -> list
     return lines
 
 
+def batched(n: int, k: int, batch: int, sample: int, samples: int, out: Path, seed: int) -> dict:
+    from frdsynth.fleet.batched import batched_fleet
+
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    run = batched_fleet(out, drives=n, seed=seed, clusters=k, batch=batch, sample_size=sample, samples=samples,
+                        workers=2, quiet=False, say=print)
+    return {"wall_s": time.perf_counter() - t0, "summary": run.summary}
+
+
+def paper_batched(b: dict, sched: dict | None, batch_size: int = 1000) -> list[str]:
+    """10,000 and 1,000,000 drives on the batched path, from the measured per-drive cost in the batches
+    (a drive's assignment, eigenvalues and score on a warm worker) and the cluster designs' costs."""
+    s = b["summary"]
+    c = s["costs"]
+    per_drive = c["per_drive_s"]
+    designs = sum(c["design_task_s"])
+    kb = (sched or {}).get("kb_per_task", 7.0)
+    lines = [f"measured ({s['drives']} drives, {s['strategy']}, batches of {s['batch']}, 2 workers, shared machine): "
+             f"{per_drive:.3f} s per drive in the batches, {len(c['design_task_s'])} cluster designs "
+             f"{designs:.0f} s in all ({max(c['design_task_s']):.0f} s the longest), sampling {c['sampling_s']:.1f} s, "
+             f"wall {b['wall_s']:.0f} s"]
+    for n in (10_000, 1_000_000):
+        tasks = -(-n // batch_size) + len(c["design_task_s"])
+        cpu_h = (n * per_drive + designs) / 3600
+        lines.append(f"{n:>9,} drives, one clustering, batches of {batch_size}: {cpu_h:,.1f} core-hours "
+                     f"({cpu_h:,.0f} single-thread workers for an hour), {tasks:,} tasks ({tasks * kb / 1024:,.1f} MB "
+                     f"in the scheduler), {-(-n // batch_size):,} Parquet parts of {batch_size} rows; the cluster "
+                     f"designs, {designs / 3600:.2f} core-hours, run first and bound the wall time from below "
+                     f"({max(c['design_task_s']) / 60:.1f} min)")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--drives", type=int, default=200)
@@ -157,6 +194,11 @@ def main() -> None:
     ap.add_argument("--parts", default="1,2,3", help="Which of parts 1-3 to run (4 runs from what is known).")
     ap.add_argument("--keep", action="store_true",
                     help="Part 3 resumes in its directory (finished tasks of the same inputs are reused).")
+    ap.add_argument("--batched", type=int, default=0, help="Part 5: the batched path on this many drives.")
+    ap.add_argument("--batch", type=int, default=100, help="Part 5: drives per batch task.")
+    ap.add_argument("--batched-clusters", type=int, default=4, help="Part 5: clusters.")
+    ap.add_argument("--sample", type=int, default=40, help="Part 5: drives per CLARA sample.")
+    ap.add_argument("--samples", type=int, default=3, help="Part 5: CLARA samples.")
     a = ap.parse_args()
     clusters = tuple(int(k) for k in a.clusters.split(","))
     parts = {int(x) for x in a.parts.split(",") if x}
@@ -171,10 +213,18 @@ def main() -> None:
         part2(results, a.scale_drives, root, a.seed)
     if 3 in parts:
         part3(results, a.drives, a.clusters, clusters, root, a.seed, keep=a.keep)
+    if a.batched:
+        print(f"5. the batched path: {a.batched} drives, clusters-{a.batched_clusters}, batches of {a.batch}", flush=True)
+        results["batched"] = batched(a.batched, a.batched_clusters, a.batch, a.sample, a.samples, root / "batched",
+                                     a.seed)
     saved.write_text(json.dumps(results, indent=1, default=str) + "\n")
     if {"tasks", "scheduler", "throughput"} <= set(results):
         print("4. on paper", flush=True)
         for line in paper(results["tasks"], results["scheduler"], results["throughput"][0], len(clusters) + 1):
+            print("  " + line)
+    if "batched" in results:
+        print("4b. on paper, the batched path", flush=True)
+        for line in paper_batched(results["batched"], results.get("scheduler")):
             print("  " + line)
     print(f"wrote {saved}")
 

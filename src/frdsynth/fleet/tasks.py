@@ -18,7 +18,11 @@ could not be decided; a design that could not be computed at all (infeasible, so
 ``error.txt``. Files of an earlier run there that would contradict this one are removed.
 
 A score (``hdd_score``, ``measured_score``) is one row of ``results.csv``. A unit whose strategy's
-design is not verified is not scored: ``stable_*`` false, scores empty, never a success.
+design is not verified is not scored: ``stable_*`` false, scores empty, never a success. ``hdd_check``
+scores a drive with a given controller (a check strategy, no design); ``measured_fold`` is one fold of a
+leave-one-out check (:mod:`.leave_one_out`). A design's result records the exception's class of a design
+that could not be computed (``error``), so that a rerun can retry solver failures
+(:func:`frdsynth.fleet.workflow.retry_failed`).
 """
 
 from __future__ import annotations

@@ -6,7 +6,9 @@ the same clusters), and written to ``DIR/clusters.json``. Per strategy ``cluster
 clustered into K groups by k-medoids (:func:`frdsynth.fleet.cluster.cluster`); each group's controller is
 designed on at most ``max_members`` of its members (:func:`frdsynth.fleet.cluster.design_members`: the
 medoid and the members that span the group) and verified on all of them. The per-unit strategy designs
-one controller per unit. Every unit is then scored with its strategy's controller.
+one controller per unit; a check strategy designs nothing and scores a given controller. Every unit is then
+scored with its strategy's controller. A stored design that is not verified is run again when asked
+(:func:`retry_failed`); the summary names every failure and every unit not served (:mod:`.results`).
 
 Directory (every file written atomically; a rerun of the same command resumes)::
 
@@ -301,7 +303,7 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     done = stored(out, tasks)
     again = retry_failed(tasks, done, retry)
     if again:
-        say(f"note: running again {len(again)} design(s) that failed earlier: {', '.join(k[7:] for k in again)}")
+        say(f"note: running again {len(again)} design(s) that failed earlier: {', '.join(k.removeprefix('design/') for k in again)}")
     stats, address = run_tasks(out, tasks, done=done, scheduler=scheduler, workers=workers, client=client,
                                quiet=quiet, say=say)
     if stats.skipped:
