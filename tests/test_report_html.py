@@ -31,7 +31,7 @@ from frdsynth.report.html import render_report
 CHROMIUM = Path("/usr/bin/chromium")
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flexible_stage"
 GENERIC = ("summary", "verification", "margins", "open-loop", "nyquist", "closed-loop", "controller", "design")
-BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum")
+BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum", "population")
 
 
 def _run(args) -> None:
@@ -90,8 +90,9 @@ def test_benchmark_report_sections(paper):
     assert (d / "report.html").is_file()
     for sid in GENERIC + BENCHMARK:
         assert f'<section id="{sid}">' in page, sid
-    # Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, history
-    assert page.count('src="data:image/png;base64,') == 10
+    # Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, the population's
+    # scores, history
+    assert page.count('src="data:image/png;base64,') == 11
     assert "IEEJ dual-stage HDD benchmark" in page
     assert "<h3>vcm only</h3>" in page and "<h3>all actuators (vcm + pzt)</h3>" in page
     ext = _record(d)["extensions"]["benchmark"]
