@@ -79,7 +79,8 @@ def test_assign_serves_redesigns_and_refuses(fleet, tmp_path, dask):
         assert r["stable_dsa"] is r["stable_vcm_only"] is True and r["three_sigma_pct"] > 0
         if r["status"] == "served":
             assert r["controller"] == f"clusters/clusters-2/{r['cluster']}/controller.json"
-            assert (out / r["controller"]).read_bytes() == (fleet / f"designs/clusters-2/{r['cluster']}/controller.json").read_bytes()
+            original = fleet / f"designs/clusters-2/{r['cluster']}/controller.json"
+            assert (out / r["controller"]).read_bytes() == original.read_bytes()
             assert tried[uid][-1]["verdict"] == "passed"
         else:  # every cluster tried failed on it, nearest first: it runs its own verified design
             assert r["controller"] == f"designs/{uid}/controller.json"

@@ -62,7 +62,8 @@ def test_batched_path_end_to_end(tmp_path):
     for r, d in list(zip(rows, drives))[::7]:  # the cluster's controller, checked on its own
         Kc = load_controller(out / r["controller"])
         assert r["controller"] == f"designs/clusters-{K}/{r['cluster']}/controller.json"
-        assert r["stable_dsa"] == (pole_radius(Kc, d) < 1) and r["stable_vcm_only"] == (pole_radius(Kc, d, vcm_only=True) < 1)
+        assert r["stable_dsa"] == (pole_radius(Kc, d) < 1)
+        assert r["stable_vcm_only"] == (pole_radius(Kc, d, vcm_only=True) < 1)
     summary = json.loads((out / "summary.json").read_text())
     assert summary == again.summary | {"costs": summary["costs"]} and summary["drives"] == N
     assert summary["cluster_sizes"] == np.bincount([r["cluster"] for r in rows], minlength=K).tolist()

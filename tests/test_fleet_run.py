@@ -127,6 +127,9 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     assert [s["designs"] for s in summary["strategies"]] == [1, 2, 4]
     html = (out / "report.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and html.count("data:image/png;base64,") >= 4
+    # the distance by its name, in the manifest and the report's caption
+    assert json.loads((out / "fleet.json").read_text())["settings"]["distance"]["name"] == "chordal"
+    assert "the chordal distances (chordal distance" in html
     assert json.loads((out / "clusters.json").read_text())["strategies"][1]["clusters"] == 2
     # the store: one complete result per task, no temporary file left
     files = [p for p in (out / "tasks").rglob("*") if p.is_file()]

@@ -174,7 +174,8 @@ def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, clusters
 
 @click.command("assign")
 @click.argument("units", nargs=-1, metavar="UNIT...")
-@click.option("--fleet", "fleet_dir", required=True, help="The fleet directory (of 'frdsynth fleet' or 'frdsynth hdd fleet').")
+@click.option("--fleet", "fleet_dir", required=True,
+              help="The fleet directory (of 'frdsynth fleet' or 'frdsynth hdd fleet').")
 @click.option("--out", "out_dir", required=True,
               help="Output directory (created if missing; a rerun of the same command resumes there).")
 @click.option("--strategy", default=None, metavar="clusters-K",

@@ -162,6 +162,9 @@ def drive_units(fleet: FleetView, files, *, held_out: int = 0) -> NewUnits:
 
 def _fleet_unit_data(fleet: FleetView, name: str) -> dict:
     """A measured fleet member's data (file, plant, sha256), checked unchanged."""
+    if "unit_data" not in fleet.manifest:
+        raise ValidationError(f"--fleet {fleet.root}: its fleet.json does not say where its units' data are (an "
+                              "earlier frdsynth wrote it): rerun the fleet command there, which reuses its tasks")
     payload = fleet.manifest["unit_data"][fleet.manifest["unit_ids"].index(name)]
     try:
         digest = hashlib.sha256(Path(payload["file"]).read_bytes()).hexdigest()

@@ -136,7 +136,8 @@ class PopulationCheck:
         return {
             "format": FORMAT, "seed": self.seed, "drives": len(self.checks), "scored_drives": self.scored,
             "elapsed_s": self.elapsed_s, "population_model": _model(),
-            "fraction_stable_dsa": self.fraction("stable_dsa"), "fraction_stable_vcm_only": self.fraction("stable_vcm_only"),
+            "fraction_stable_dsa": self.fraction("stable_dsa"),
+            "fraction_stable_vcm_only": self.fraction("stable_vcm_only"),
             "fraction_stable": float(np.mean(both)) if both else None,
             "fraction_learning_converges": self.fraction("learning_converges"),
             "three_sigma_pct": {"mean": float(scores.mean()) if scores.size else None,

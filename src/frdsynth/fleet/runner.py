@@ -206,6 +206,7 @@ def run(client, root, tasks: list[Task], *, done: dict | None = None, quiet: boo
         bar.close()
     return RunStats(results, skipped, len(todo), time.perf_counter() - t0)
 
+
 def run_tasks(root, tasks: list[Task], *, done: dict | None = None, scheduler: str | None = None,
               workers: int | None = None, client=None, quiet: bool = False, say: Callable[[str], None] | None = None,
               desc: str = "fleet tasks", window: int | None = None) -> tuple[RunStats, str]:

@@ -303,7 +303,8 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     done = stored(out, tasks)
     again = retry_failed(tasks, done, retry)
     if again:
-        say(f"note: running again {len(again)} design(s) that failed earlier: {', '.join(k.removeprefix('design/') for k in again)}")
+        names = ", ".join(k.removeprefix("design/") for k in again)
+        say(f"note: running again {len(again)} design(s) that failed earlier: {names}")
     stats, address = run_tasks(out, tasks, done=done, scheduler=scheduler, workers=workers, client=client,
                                quiet=quiet, say=say)
     if stats.skipped:
