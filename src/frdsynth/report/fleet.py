@@ -2,7 +2,8 @@
 
 Built from the fleet directory's own files (``summary.json``, ``results.csv``, ``clusters.json``,
 ``fleet.json``), so ``render_fleet_report(DIR)`` rebuilds it at any time. Sections: the strategies'
-figures (a table), the distribution of 3 sigma per strategy (histogram and empirical CDF), performance
+figures (a table), the failures (each design not verified with its reason, the units not served), the
+distribution of 3 sigma per strategy (histogram and empirical CDF), performance
 against the number of designs, the clusters (sizes, medoids, design members) and a 2-D embedding of the
 distances (classical MDS) coloured by cluster. The page uses the design report's style sheet and
 building blocks (:mod:`frdsynth.report.markup`): inline CSS, figures as base64 PNG, no scripts.
