@@ -28,7 +28,6 @@ rerun of the same command skips the units already assigned)::
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from dataclasses import dataclass
@@ -40,11 +39,11 @@ import numpy as np
 from ..errors import ValidationError
 from ..frd import FRD
 from ..io.controller_json import load_controller
-from ..io.files import atomic_write_bytes, atomic_write_text
+from ..io.files import atomic_write_text
 from ..io.jsonutil import write_json
 from .results import csv_text, read_csv_rows
 from .runner import Task, run_tasks
-from .store import fingerprint
+from .store import copy_file, file_sha256, fingerprint
 
 ASSIGNMENTS = "assignments.csv"
 SUMMARY = "summary.json"
@@ -167,7 +166,7 @@ def _fleet_unit_data(fleet: FleetView, name: str) -> dict:
                               "earlier frdsynth wrote it): rerun the fleet command there, which reuses its tasks")
     payload = fleet.manifest["unit_data"][fleet.manifest["unit_ids"].index(name)]
     try:
-        digest = hashlib.sha256(Path(payload["file"]).read_bytes()).hexdigest()
+        digest = file_sha256(payload["file"])
     except OSError as exc:
         raise ValidationError(f"the fleet's unit {name}: cannot read {payload['file']} ({exc.strerror})") from None
     if digest != payload["sha256"]:
@@ -317,13 +316,9 @@ def _copy_controllers(fleet: FleetView, out: Path) -> dict[int, tuple[str, str]]
     per cluster."""
     copies = {}
     for g in fleet.groups:
-        if g.controller is None:
-            continue
-        data = (fleet.root / g.controller).read_bytes()
-        rel = f"clusters/{fleet.strategy['name']}/{g.cluster}/controller.json"
-        if not ((out / rel).exists() and (out / rel).read_bytes() == data):
-            atomic_write_bytes(out / rel, data)
-        copies[g.cluster] = (rel, hashlib.sha256(data).hexdigest())
+        if g.controller is not None:
+            rel = f"clusters/{fleet.strategy['name']}/{g.cluster}/controller.json"
+            copies[g.cluster] = (rel, copy_file(fleet.root / g.controller, out / rel))
     return copies
 
 
@@ -402,7 +397,7 @@ def _task_inputs(fleet: FleetView, frd: FRD) -> tuple[Callable, dict]:
         return hdd_assign, {"unit_key": "drive", "inputs": {"settings": settings["preset"], "vcm_only": True}}
     spec = Path(settings["spec"])
     try:
-        digest = hashlib.sha256(spec.read_bytes()).hexdigest()
+        digest = file_sha256(spec)
     except OSError as exc:
         raise ValidationError(f"the fleet's specification {spec}: cannot read ({exc.strerror})") from None
     ch = frd.channel_names

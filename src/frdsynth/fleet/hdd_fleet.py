@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import ValidationError
+from .store import copy_file, file_sha256
 from .tasks import FLEET_PRESET, HddFleetPreset, hdd_check, hdd_design, hdd_score
 from .workflow import MAX_MEMBERS, FleetRun, Plan, Unit, check_dir, check_strategies, run_fleet
 
@@ -97,22 +98,7 @@ def hdd_plan(*, drives: int, seed: int, clusters: tuple[int, ...], per_drive: bo
 
 def _checks(controllers) -> tuple[tuple[str, str, str], ...]:
     """(name, the copy's path relative to the fleet directory, the file's sha256) per checked controller."""
-    import hashlib
-
-    return tuple((name, f"{CONTROLLERS_DIR}/{name}.json", hashlib.sha256(Path(path).read_bytes()).hexdigest())
-                 for name, path in controllers)
-
-
-def _copy_controllers(out: Path, controllers) -> None:
-    """Copy each checked controller file to ``out/controllers/<name>.json`` (atomically, when it differs):
-    the fleet directory holds what it checked."""
-    from ..io.files import atomic_write_bytes
-
-    for name, path in controllers:
-        data = Path(path).read_bytes()
-        target = out / CONTROLLERS_DIR / f"{name}.json"
-        if not (target.exists() and target.read_bytes() == data):
-            atomic_write_bytes(target, data)
+    return tuple((name, f"{CONTROLLERS_DIR}/{name}.json", file_sha256(path)) for name, path in controllers)
 
 
 def hdd_fleet(
@@ -156,7 +142,8 @@ def hdd_fleet(
                                 max_members=max_members, checks=_checks(given))
     check_dir(out, plan)
     out.mkdir(parents=True, exist_ok=True)
-    _copy_controllers(out, given)
+    for name, path in given:  # the fleet directory holds what it checked
+        copy_file(path, out / CONTROLLERS_DIR / f"{name}.json")
     n = write_drives(out, population)
     say(f"population: {drives} drives of seed {seed}, {n} drive file(s) written to {out / 'drives'}")
     return run_fleet(out, plan, scheduler=scheduler, workers=workers, quiet=quiet, say=say, client=client,

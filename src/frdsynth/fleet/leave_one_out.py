@@ -20,14 +20,13 @@ The design record gets the extension ``leave_one_out`` (:func:`leave_one_out`'s 
 
 from __future__ import annotations
 
-import hashlib
 import time
 from pathlib import Path
 from typing import Callable
 
 from ..errors import ValidationError
 from .runner import Task, run_tasks
-from .store import fingerprint
+from .store import file_sha256, fingerprint
 from .tasks import measured_fold
 
 DIRECTORY = "leave-one-out"
@@ -62,7 +61,7 @@ def leave_one_out(out, files, spec_file, *, Ts: float | None = None, order: int 
     t0 = time.perf_counter()
     full, payloads = check_units(files, Ts)
     spec = Path(spec_file).resolve()
-    common = {"spec": str(spec), "spec_sha256": hashlib.sha256(spec.read_bytes()).hexdigest(),
+    common = {"spec": str(spec), "spec_sha256": file_sha256(spec),
               "settings": {"Ts": full.Ts, "order": order, "iterations": iterations, "design_points": design_points,
                            "solver": solver}}
     root = Path(out) / DIRECTORY

@@ -12,11 +12,11 @@ score is :func:`frdsynth.fleet.tasks.objective_pct`, the stability the winding n
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Callable
 
 from ..errors import ValidationError
+from .store import file_sha256
 from .tasks import measured_design, measured_score
 from .workflow import FleetRun, Plan, Unit, check_strategies, run_fleet
 
@@ -34,10 +34,6 @@ def frd_dir_files(directory) -> list[Path]:
     return files
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def measured_units(files, Ts: float | None):
     """Read every file (checking formats, grids and channels as ``frdsynth design`` does): the stacked
     FRD and one unit payload per plant (``name``, ``file`` absolute, ``plant`` index in it, ``sha256``)."""
@@ -48,7 +44,7 @@ def measured_units(files, Ts: float | None):
     payloads = []
     for p in paths:
         n = read_frd(str(p), Ts=Ts).n_plants
-        digest = _sha256(p)
+        digest = file_sha256(p)
         for j in range(n):
             payloads.append({"file": str(p.resolve()), "plant": j, "sha256": digest})
     names = list(full.plant_names)
@@ -111,7 +107,7 @@ def measured_fleet(
         f"channels {', '.join(full.channel_names)}")
     settings = {"Ts": full.Ts, "order": order, "iterations": iterations, "design_points": design_points,
                 "solver": solver}
-    spec_in = {"spec": str(spec_path), "spec_sha256": _sha256(spec_path)}
+    spec_in = {"spec": str(spec_path), "spec_sha256": file_sha256(spec_path)}
     plan = Plan(
         kind="measured", units=[Unit(p["name"], p) for p in payloads], D=D, clusters=tuple(clusters),
         per_unit="per-unit" if per_unit else None, seed=seed, design_fn=measured_design, score_fn=measured_score,

@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 
 from ..errors import ValidationError
-from ..io.files import atomic_write_text
+from ..io.files import atomic_write_bytes, atomic_write_text
 from ..io.jsonutil import json_safe
 
 FORMAT = "frdsynth.fleet.task/1"
@@ -33,6 +33,21 @@ def fingerprint(inputs) -> str:
     ``repr``): equal inputs give equal fingerprints in every process and on every machine."""
     text = json.dumps(json_safe(inputs), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
+
+
+def file_sha256(path) -> str:
+    """The sha256 (hex) of a file's bytes: what a task's inputs name a file by, so that its result is
+    stale when the file changes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def copy_file(src, dst) -> str:
+    """Copy ``src`` to ``dst`` atomically unless ``dst`` already holds the same bytes; return their sha256."""
+    data = Path(src).read_bytes()
+    dst = Path(dst)
+    if not (dst.exists() and dst.read_bytes() == data):
+        atomic_write_bytes(dst, data)
+    return hashlib.sha256(data).hexdigest()
 
 
 def _check_key(key: str) -> str:
