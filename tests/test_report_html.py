@@ -32,7 +32,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flexible_stage"
 GENERIC = ("summary", "verification", "margins", "plants", "open-loop", "nyquist", "closed-loop", "controller",
            "design")
-BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum")
+BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum", "population")
 
 
 def _run(args) -> None:
@@ -91,8 +91,9 @@ def test_benchmark_report_sections(paper):
     assert (d / "report.html").is_file()
     for sid in GENERIC + BENCHMARK:
         assert f'<section id="{sid}">' in page, sid
-    # G, Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, history
-    assert page.count('src="data:image/png;base64,') == 11
+    # G, Bode of L, Nyquist, closed loops of the full loop and VCM only, K, scores, 2 traces, spectrum, the
+    # population's scores, history
+    assert page.count('src="data:image/png;base64,') == 12
     assert "IEEJ dual-stage HDD benchmark" in page
     assert "<h3>vcm only</h3>" in page and "<h3>all actuators (vcm + pzt)</h3>" in page
     ext = _record(d)["extensions"]["benchmark"]
@@ -279,7 +280,7 @@ def test_hdd_design_that_is_not_verified_writes_its_report(paper, tmp_path, monk
     replay = SimpleNamespace(controller=load_controller(d / "controller.json"), verification=failed, sim=None,
                              timing_s=rec["timing_s"])
     monkeypatch.setattr(hd, "design", lambda **kw: replay)
-    monkeypatch.setattr(hd, "metrics_dict", lambda res, example=None: rec)
+    monkeypatch.setattr(hd, "metrics_dict", lambda res, **kw: rec)
     out = tmp_path / "out"
     res = CliRunner().invoke(main, ["hdd", "design", "--preset", "paper", "--out", str(out)])
     assert res.exit_code == 1, res.output

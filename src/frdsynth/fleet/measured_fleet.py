@@ -12,11 +12,11 @@ score is :func:`frdsynth.fleet.tasks.objective_pct`, the stability the winding n
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Callable
 
 from ..errors import ValidationError
+from .store import file_sha256
 from .tasks import measured_design, measured_score
 from .workflow import FleetRun, Plan, Unit, check_strategies, run_fleet
 
@@ -48,10 +48,6 @@ def skipped_pickles_words(pickles: list[Path]) -> str:
             "code from the file; name them with --frd and --allow-pickle if you trust them")
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def measured_units(files, Ts: float | None, *, allow_pickle: bool = False):
     """Read every file (checking formats, grids and channels as ``frdsynth design`` does): the stacked
     FRD and one unit payload per plant (``name``, ``file`` absolute, ``plant`` index in it, ``sha256``;
@@ -64,7 +60,7 @@ def measured_units(files, Ts: float | None, *, allow_pickle: bool = False):
     payloads = []
     for p in paths:
         n = read_frd(str(p), Ts=Ts, allow_pickle=allow_pickle).n_plants
-        digest = _sha256(p)
+        digest = file_sha256(p)
         # only pickles carry the key: the payloads (and so the task fingerprints) of other files are unchanged
         pickled = {"allow_pickle": True} if p.suffix.lower() in PICKLE_SUFFIXES else {}
         for j in range(n):
@@ -97,6 +93,7 @@ def measured_fleet(
     client=None,
     report: bool = True,
     allow_pickle: bool = False,
+    retry: bool | None = None,
 ) -> FleetRun:
     """Cluster the measured units of ``files``, design per strategy from ``spec_file``, check and score
     every unit, write ``out``. Bad input (files, spec, a pole count the data contradict, more clusters
@@ -107,12 +104,13 @@ def measured_fleet(
     Ts : sampling time in s (required for CSV files).
     order, iterations, design_points, solver : override the spec's ``[design]`` table.
     seed : the k-medoids initialisation.
+    scheduler, workers, quiet, say, client, report, retry : as :func:`.workflow.run_fleet`.
     allow_pickle : read the pickle files among ``files`` (on the client and the workers): unpickling runs
         code from the file.
     """
     from ..io.spec_toml import load_spec
     from ..verify import check_declared, estimate_poles_at_one
-    from .distance import distance_matrix
+    from .distance import describe, distance_matrix
 
     say = say or (lambda _line: None)
     files = list(files)
@@ -130,14 +128,13 @@ def measured_fleet(
         f"channels {', '.join(full.channel_names)}")
     settings = {"Ts": full.Ts, "order": order, "iterations": iterations, "design_points": design_points,
                 "solver": solver}
-    spec_in = {"spec": str(spec_path), "spec_sha256": _sha256(spec_path)}
+    spec_in = {"spec": str(spec_path), "spec_sha256": file_sha256(spec_path)}
     plan = Plan(
         kind="measured", units=[Unit(p["name"], p) for p in payloads], D=D, clusters=tuple(clusters),
         per_unit="per-unit" if per_unit else None, seed=seed, design_fn=measured_design, score_fn=measured_score,
         design_inputs={**spec_in, "settings": settings}, score_inputs={**spec_in, "Ts": full.Ts, "channels": list(full.channel_names)},
         unit_key="unit_data",
         describe={"spec": str(spec_path), "settings": settings,
-                  "distance": {"name": "largest relative response difference", "band_hz": list(band),
-                               "grid_points": int(full.omega.size)}})
+                  "distance": describe("chordal", band, full.omega.size)})
     return run_fleet(out, plan, scheduler=scheduler, workers=workers, quiet=quiet, say=say, client=client,
-                     report=report)
+                     report=report, retry=retry)
