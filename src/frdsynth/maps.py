@@ -91,6 +91,7 @@ class Evaluator:
         self.delta = (1 - self.zi) ** spec.poles_at_one
         self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
         self.k_sigma = spec.k_sigma(frd)
+        self.h2_index = np.arange(self.l) if spec.h2_plants is None else np.array(spec.h2_plants, dtype=int)
         # radii of the disks of uncertainty of G~ (l, n, N), or None without uncertainty
         self.rho = (self.k_sigma * frd.std * np.abs(self.delta)[None, None, :]) if self.k_sigma > 0 else None
         self.trap = trapezoid_weights(omega)
@@ -226,7 +227,7 @@ class Evaluator:
     def objective_at(self, theta: np.ndarray) -> float:
         """The true objective (not the convex bound): the plant-averaged H2 terms plus, per H-infinity
         objective, its scale times its squared largest level."""
-        h2 = sum(self.term_values(theta, t).mean() for t in self.spec.objective)
+        h2 = sum(self.term_values(theta, t)[self.h2_index].mean() for t in self.spec.objective)
         return float(h2 + sum(c.scale * float(self.level(theta, c).max()) ** 2 for c in self.spec.hinf_objective))
 
     def numerator_channels(self, m: str, channel, A: tuple[int, ...]) -> tuple[int, ...]:
@@ -288,12 +289,12 @@ class Evaluator:
             i, k = np.unravel_index(np.argmax(M), M.shape)
             out.append(GroupValue(c.name, "hinf", float(M[i, k]), 1.0, float(f[k]), int(i)))
         for h in self.spec.h2:
-            v = sum(self.term_values(theta, t) for t in h.terms)
+            v = sum(self.term_values(theta, t) for t in h.terms)[self.h2_index]
             if h.mode == "average":
                 out.append(GroupValue(h.name, "h2", float(v.mean()), h.bound))
             else:
                 i = int(np.argmax(v))
-                out.append(GroupValue(h.name, "h2", float(v[i]), h.bound, plant=i))
+                out.append(GroupValue(h.name, "h2", float(v[i]), h.bound, plant=int(self.h2_index[i])))
         return out
 
     def reference_P(self, reference: "Reference | None", A: tuple[int, ...], m: str = "S") -> np.ndarray:

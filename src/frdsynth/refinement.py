@@ -105,6 +105,18 @@ class Refinement:
         idx = np.searchsorted(self.dense.frd.omega, dd.frd.omega)
         return tuple(k[idx] for k in kappa)
 
+    def peaks(self, theta: np.ndarray, level: float) -> np.ndarray:
+        """Dense-grid indices of the local maxima (per plant and constraint) of ``theta``'s levels that
+        reach ``level``: where the next solution's peaks between the design points will be."""
+        out = []
+        for M in self.dense.hinf_values(theta):
+            if M.shape[1] < 3:
+                continue
+            mid = M[:, 1:-1]
+            top = (mid >= level) & (mid >= M[:, :-2]) & (mid >= M[:, 2:])
+            out.append(np.flatnonzero(top.any(axis=0)) + 1)
+        return np.unique(np.concatenate(out)) if out else np.zeros(0, int)
+
     def extend(self, dd: DesignData, bad: np.ndarray, spec: Spec) -> tuple[DesignData, np.ndarray]:
         """The design data with one new frequency per run of consecutive violating dense points (its
         middle), at most ``max_new``; returns it and the new frequencies (rad/s)."""
@@ -133,3 +145,51 @@ def pick(omega_dense: np.ndarray, bad: np.ndarray, omega_design: np.ndarray, max
     if picks.size > max_new:
         picks = picks[np.linspace(0, picks.size - 1, max_new).round().astype(int)]
     return picks
+
+
+class WorkingSet:
+    """The H-infinity cones one step solves with: most of a group's cones are far from their bound at the
+    solution (at N = 10000, two thirds of the paper problem's 540 000 cones), and every point can be
+    checked afterwards at little cost. A group's cones are kept where the reference controller's level is
+    at least ``level`` (and at their ``width`` neighbours on either side), and at every ``stride``-th point
+    (a sparse cover); after
+    a solve, the design points where the solution breaks a bound or the Re-condition are activated and the
+    step is solved again (:meth:`add`), as the refinement does on the dense grid. Points the refinement
+    adds are active. The H2 terms keep every point (no re-quadrature)."""
+
+    def __init__(self, dd: DesignData, reference, *, level: float, stride: int, width: int) -> None:
+        self.omega = dd.frd.omega.copy()
+        self.masks_ = []
+        for M in dd.hinf_values(reference.theta, reference.param):
+            hot = M >= level
+            m = hot.copy()
+            for d in range(1, width + 1):
+                m[:, d:] |= hot[:, :-d]
+                m[:, :-d] |= hot[:, d:]
+            m[:, ::stride] = True
+            self.masks_.append(m)
+
+    def masks(self, dd: DesignData) -> tuple[np.ndarray, ...]:
+        """The active cones (l, N) per H-infinity constraint on ``dd``'s grid (new points active)."""
+        i = np.clip(np.searchsorted(self.omega, dd.frd.omega), 0, self.omega.size - 1)
+        known = self.omega[i] == dd.frd.omega
+        return tuple(np.where(known[None, :], m[:, i], True) for m in self.masks_)
+
+    def add(self, dd: DesignData, index: np.ndarray) -> int:
+        """Activate every group's cones at the design points ``index`` of ``dd`` (and their neighbours);
+        returns how many cones were newly activated."""
+        if index.size == 0:
+            return 0
+        pts = np.unique(np.clip(np.concatenate([index - 1, index, index + 1]), 0, dd.N - 1))
+        om = dd.frd.omega[pts]
+        j = np.searchsorted(self.omega, om)
+        known = (j < self.omega.size) & (self.omega[np.minimum(j, self.omega.size - 1)] == om)
+        added = 0
+        for m in self.masks_:
+            jj = j[known]
+            added += int((~m[:, jj]).sum())
+            m[:, jj] = True
+        return added
+
+    def count(self, dd: DesignData) -> int:
+        return int(sum(m.sum() for m in self.masks(dd)))

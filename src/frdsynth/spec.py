@@ -217,6 +217,8 @@ class Spec:
     objective : H2 terms whose plant-averaged sum is minimised.
     h2 : H2 constraints.
     hinf_objective : H-infinity objectives: their scaled squared peaks are added to the objective.
+    h2_plants : the plants (indices) the H2 terms (objective and constraints) average over; None: all. The
+        others then enter the H-infinity constraints only (e.g. plants added for robustness).
     poles_at_one : number r of known plant poles at z = 1 (the VCM's rigid body: 2); every numerator and
         P are multiplied by (1 - z^-1)^r (METHOD section 3).
     margin : relative strictness margin eps: |W N| <= (1 - eps) Re(P conj(Pc))/|Pc|.
@@ -236,6 +238,7 @@ class Spec:
     name: str = "custom"
     hinf_objective: tuple[HinfObjective, ...] = ()
     uncertainty_sigma: float | None = None
+    h2_plants: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hinf", tuple(self.hinf))
@@ -251,6 +254,11 @@ class Spec:
             raise ValidationError("dc_floor must be positive")
         if not (0 <= self.margin < 1):
             raise ValidationError("margin must lie in [0, 1)")
+        if self.h2_plants is not None:
+            pl = tuple(int(i) for i in self.h2_plants)
+            if not pl or len(set(pl)) != len(pl) or min(pl) < 0:
+                raise ValidationError("h2_plants must be distinct non-negative plant indices")
+            object.__setattr__(self, "h2_plants", pl)
         if not self.hinf and not self.hinf_objective:
             raise ValidationError(
                 "the specification needs at least one H-infinity constraint or objective (they guarantee "
@@ -275,6 +283,8 @@ class Spec:
                         f"{what}: unknown channel {c!r}; the data has {', '.join(frd.channel_names)}"
                     )
 
+        if self.h2_plants is not None and max(self.h2_plants) >= frd.n_plants:
+            raise ValidationError(f"h2_plants: plant index out of range (the data has {frd.n_plants} plants)")
         for c in self.hinf + self.hinf_objective:
             chk_channels(c.name, c.channel, c.actuators)
             if c.plants is not None and any(not 0 <= i < frd.n_plants for i in c.plants):

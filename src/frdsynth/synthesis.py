@@ -24,8 +24,8 @@ from .parametrization import Parametrization
 from .maps import Evaluator, GroupValue, Reference
 from .problem.assemble import DesignData, GroupForm
 from .problem.cones import ConicProblem
-from .refinement import Refinement
-from .solvers.base import Solution, SolverSettings, get_backend
+from .refinement import Refinement, WorkingSet
+from .solvers.base import Solution, SolverSettings, Status, get_backend
 from .spec import Spec
 from .start import initial_solution
 from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
@@ -75,6 +75,21 @@ class SynthesisResult:
 
 
 DENSE_MAX = 60000
+# the working set of the H-infinity cones (refinement.WorkingSet), used when the reference sits on its bounds
+# (largest level at least WS_ACTIVE of the bound, every H2 step after the first): cones kept where its level
+# reaches WS_LEVEL (and a WS_WIDTH-th of the grid on either side), and at every WS_STRIDE-th point (at most
+# WS_COVER points a plant: a sparse cover). Lower levels kept most of the grid: above crossover |S| stays
+# within a factor 2 of its bound nearly everywhere
+WS_ACTIVE = 0.98
+WS_LEVEL = 0.9
+WS_STRIDE = 8
+WS_COVER = 256
+WS_WIDTH = 300
+# the solver's tolerances before the last H2 step (the next linearisation moves further than 1e-6)
+LOOSE_TOL = 1e-6
+# a problem the structured solver cannot finish goes to Clarabel up to this size (Clarabel's direct KKT
+# factorisation took 4.3 GB at 150 000 cones, METHOD section 9)
+FALLBACK_MAX_CONES = 100_000
 
 
 def diagnose_infeasibility(problem: ConicProblem, sol: Solution, freq_hz: np.ndarray, plant_names) -> str:
@@ -116,12 +131,13 @@ def synthesize(
     oracle: Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]] | None = None,
     refine_factor: int = 20,
     dense_omega: np.ndarray | None = None,
-    max_refine: int = 8,
+    max_refine: int = 16,
     max_new: int = 60,
     center_rounds: int = 1,
     initial: Controller | None = None,
     poles: PoleEstimate | None = None,
     oracle_is_model: bool = True,
+    working_set: bool = True,
 ) -> SynthesisResult:
     """Design K = X/Y for all plants of ``frd`` (see the module docstring).
 
@@ -144,6 +160,9 @@ def synthesize(
     oracle_is_model : the oracle answers at any frequency (a model); then the dense grid is also refined
         where a narrow peak between its points could cross a bound. False for measured data (the oracle
         knows only the measured frequencies).
+    working_set : solve every linearised step with the H-infinity cones near their bounds only, then check
+        every point and re-solve with the ones the solution breaks (:class:`frdsynth.refinement.WorkingSet`);
+        ``max_refine`` bounds these rounds and the refinement's together.
     initial : a stabilising controller to start from instead of the plain-form K_0 (order at most
         ``param.order``, the design's fixed factors included); phase 1 takes it within the bounds
         (:mod:`frdsynth.start`).
@@ -160,7 +179,7 @@ def synthesize(
     poles = poles or estimate_poles_at_one(frd)
     check_declared(spec.poles_at_one, poles)
     run = _Run(frd, spec, param, spectra or {}, settings or SolverSettings(), solver, progress, oracle,
-               refine_factor, dense_omega, max_refine, max_new, poles, oracle_is_model)
+               refine_factor, dense_omega, max_refine, max_new, poles, oracle_is_model, working_set)
     theta = run.initial(center_rounds, initial)
     theta = run.h2_steps(theta, iterations, rel_tol)
     return run.result(theta)
@@ -171,7 +190,7 @@ class _Run:
     oracle, the solver and the iteration history. One method per phase."""
 
     def __init__(self, frd, spec, param, spectra, settings, solver, progress, oracle, refine_factor, dense_omega,
-                 max_refine, max_new, poles, oracle_is_model):
+                 max_refine, max_new, poles, oracle_is_model, working_set):
         self.t_start = time.perf_counter()
         self.spec, self.param, self.settings, self.oracle = spec, param, settings, oracle
         self.plant_names = frd.plant_names
@@ -179,10 +198,13 @@ class _Run:
         self.backend = get_backend(solver)
         self.dd = DesignData(frd, spec, param, dict(spectra))
         self.max_refine = max_refine
+        self.working_set = working_set
+        self.loose = replace(settings, tol_gap=max(settings.tol_gap, LOOSE_TOL), tol_feas=max(settings.tol_feas, LOOSE_TOL))
         self.poles = poles
         self.history: list[IterationRecord] = []
         self.solver_time = 0.0  # every solve: the recorded steps, and the starts and refinement rounds
         self.solves = 0
+        self.fallbacks = 0
         self.assemble_time = 0.0  # problem assembly and refinement checks of every solve
         self.refinement: Refinement | None = None
         if oracle is not None:
@@ -202,38 +224,69 @@ class _Run:
 
     # ------------------------------------------------------------ one convex problem
     def solve_step(self, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
-                   hinf_relax=None, refine=True, spec: Spec | None = None, phase1=None, objective_weight=1.0):
+                   hinf_relax=None, refine=True, spec: Spec | None = None, phase1=None, objective_weight=1.0,
+                   settings: SolverSettings | None = None):
         """Solve one convex problem; with a model oracle (and ``refine``), add the dense-grid frequencies
         where the solution breaks a bound or the Re-condition and solve again (cutting planes).
         ``hinf_relax``: one factor per H-infinity constraint (its bound times it); ``phase1``: constraint
         index -> epigraph variable (:mod:`frdsynth.start`; ``hinf_relax`` holds their current levels);
-        ``spec``: another specification on the same grid (diagnostic problems). The solution's theta is
-        the controller's (the epigraph variables dropped)."""
+        ``spec``: another specification on the same grid (diagnostic problems); ``settings``: the solver's
+        for this step (default the run's). The solution's theta is the controller's (the epigraph variables
+        dropped)."""
         ta_total = ts_total = 0.0
         its = 0
-        derate = (self.refinement is not None and spec is None and reference is not None
-                  and reference.param is self.param)
-        kappa = self.refinement.kappa(reference, self.spec.margin) if derate else None
+        own = spec is None and reference is not None and reference.param is self.param
+        kappa = self.refinement.kappa(reference, self.spec.margin) if own and self.refinement is not None else None
+        # (not for feasibility problems: their interior-point solution is a centre, of whichever cones are in)
+        ws = (WorkingSet(self.dd, reference, level=WS_LEVEL, stride=max(WS_STRIDE, self.dd.N // WS_COVER),
+                         width=max(1, self.dd.N // WS_WIDTH))
+              if own and self.working_set and with_objective and self._on_its_bounds(reference) else None)
+        n = len(self.spec.hinf)
+        relax = hinf_relax or (1.0,) * n
+        full = None
         for rnd in range(self.max_refine + 1):
             t0 = time.perf_counter()
             dd = self.dd if spec is None else DesignData(self.dd.frd, spec, self.dd.param, self.dd.spectra)
             forms = None
-            if kappa is not None:
-                relax = hinf_relax or (1.0,) * len(self.spec.hinf)
+            if kappa is not None or ws is not None:
+                kap = self.refinement.at_design(kappa, dd) if kappa is not None else (None,) * n
+                act = ws.masks(dd) if ws is not None else (None,) * n
                 # (no derating of phase 1's epigraph groups: their levels are above the bound anyway)
-                forms = tuple(GroupForm(relax=r, kappa=None if phase1 and i in phase1 else k)
-                              for i, (r, k) in enumerate(zip(relax, self.refinement.at_design(kappa, dd))))
+                forms = tuple(GroupForm(relax=r, kappa=None if phase1 and i in phase1 else k, active=a)
+                              for i, (r, k, a) in enumerate(zip(relax, kap, act)))
             prob = dd.problem(reference, with_objective=with_objective, with_h2_constraints=with_h2_constraints,
                               hinf_relax=None if phase1 or forms else hinf_relax, forms=forms, phase1=phase1,
                               objective_weight=objective_weight)
             ta_total += time.perf_counter() - t0
-            sol = self.backend.solve(prob, self.settings)
+            # a warm start where the solution is near a known point: the previous round's (the same problem with a
+            # few cones more), or the reference (the H2 steps' solutions move little once they converge: the
+            # paper preset's second step took 25 IPM iterations from it, 58 cold). Not for a feasibility
+            # problem, whose interior-point solution is the centre the start would bias.
+            start = None
+            if with_objective and rnd > 0 and full is not None and full.size == prob.n_theta:
+                start = full
+            elif with_objective and rnd == 0 and own and prob.n_theta == reference.theta.size:
+                start = reference.theta
+            sol = self._solve(prob, settings or self.settings, start)
+            full = sol.theta
             sol = replace(sol, theta=sol.theta[: dd.nt])
             ts_total += sol.solve_time_s
             self.solver_time += sol.solve_time_s
             self.solves += 1
             its += sol.iterations
-            if not sol.status.ok or self.refinement is None or not refine or rnd == self.max_refine:
+            if not sol.status.ok or rnd == self.max_refine:
+                break
+            if ws is not None:
+                # the working set first: design points whose cones were left out and that the solution breaks
+                t0 = time.perf_counter()
+                k_dd = self.refinement.at_design(kappa, dd) if kappa is not None else None
+                missed = ws.add(dd, dd.violations(sol.theta, reference, dd.param, hinf_relax, k_dd))
+                ta_total += time.perf_counter() - t0
+                if missed:
+                    self.say(f"    working set: +{missed} cones the solution breaks, now {ws.count(dd)} H-infinity "
+                             f"cones of {dd.l * dd.N * n}")
+                    continue
+            if self.refinement is None or not refine:
                 break
             t0 = time.perf_counter()
             bad = self.refinement.violations(sol.theta, reference, self.dd.param, hinf_relax,
@@ -265,12 +318,37 @@ class _Run:
                  f"{prob.n_cones} cones  | {worst}")
         return rec
 
+    def _on_its_bounds(self, reference: Reference) -> bool:
+        """Whether the reference sits on its H-infinity bounds (an H2 step's solution): then the next
+        solution's active points are near its own, and the working set predicts them; K_0, inside its
+        bounds, moves too far in the first step."""
+        return max(self.dd.group_values(reference.theta)[i].worst for i in range(len(self.spec.hinf))) \
+            >= WS_ACTIVE * (1 - self.spec.margin) if self.spec.hinf else False
+
+    def _solve(self, prob: ConicProblem, settings: SolverSettings, start) -> Solution:
+        """One solve by the run's backend; where the structured solver stalls or runs out of iterations on a
+        problem Clarabel can hold (``FALLBACK_MAX_CONES``), Clarabel solves it (and the record says so)."""
+        sol = self.backend.solve(prob, settings, start=start)
+        if (self.backend.name == "ipm" and sol.status in (Status.NUMERICAL_ERROR, Status.MAX_ITERATIONS)
+                and prob.n_cones <= FALLBACK_MAX_CONES):
+            why = "stalled" if sol.info.extra.get("stalled") else sol.status.value
+            other = get_backend("clarabel").solve(prob, settings)
+            self.say(f"    note: solver 'ipm' {why} after {sol.iterations} iterations; Clarabel: {other.status.value} "
+                     f"in {other.iterations} iterations")
+            self.fallbacks += 1
+            self.solver_time += sol.solve_time_s
+            return replace(other, iterations=other.iterations + sol.iterations,
+                           solve_time_s=other.solve_time_s + sol.solve_time_s)
+        return sol
+
     def fail(self, sol: Solution, prob: ConicProblem, what: str):
         if sol.status.infeasible:
             raise InfeasibleError(
                 f"{what} is infeasible: " + diagnose_infeasibility(prob, sol, self.dd.frd.freq_hz, self.plant_names))
-        raise SolverError(f"{what}: solver '{sol.solver}' stopped with status '{sol.status.value}' "
-                          f"after {sol.iterations} iterations")
+        hint = " (try --solver clarabel)" if sol.solver == "ipm" else ""
+        stall = " (its residuals stopped falling)" if sol.info.extra.get("stalled") else ""
+        raise SolverError(f"{what}: solver '{sol.solver}' stopped with status '{sol.status.value}'{stall} "
+                          f"after {sol.iterations} iterations{hint}")
 
     # ------------------------------------------------------------ 1. K_0
     def initial(self, center_rounds: int, initial: Controller | None) -> np.ndarray:
@@ -332,8 +410,10 @@ class _Run:
 
     # ------------------------------------------------------------ 2. linearised H2 steps
     def h2_steps(self, theta: np.ndarray, iterations: int, rel_tol: float) -> np.ndarray:
-        for _ in range(iterations):
-            sol, prob, ta = self.solve_step(Reference(self.param, theta))
+        for step in range(iterations):
+            # the outer iteration needs no 1e-9 before its last step: the next linearisation moves further
+            last = step == iterations - 1
+            sol, prob, ta = self.solve_step(Reference(self.param, theta), settings=None if last else self.loose)
             if not sol.status.ok:
                 if self.spec.h2:
                     self._diagnose_h2(theta)
@@ -351,7 +431,7 @@ class _Run:
     def result(self, theta: np.ndarray) -> SynthesisResult:
         h = self.history
         timing = {"total": time.perf_counter() - self.t_start, "solve": self.solver_time, "solves": self.solves,
-                  "assemble": self.assemble_time}
+                  "fallbacks": self.fallbacks, "assemble": self.assemble_time}
         return SynthesisResult(self.param.controller(theta), theta, tuple(h), self.spec, self.param, timing,
                                design_omega=self.dd.frd.omega,
                                refined_points=0 if self.refinement is None else self.refinement.added,

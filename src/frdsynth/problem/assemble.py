@@ -190,7 +190,8 @@ class DesignData(Evaluator):
         soc = [self._hinf_block(c, form, Pc(self.subset(c.actuators), c.map), reference, nbt,
                                 None if form.epigraph is None else epis[form.epigraph]) for c, form in groups]
         soc += [self._low_block(A, reference, nbt) for A in self.hinf_subsets()]
-        base = np.tile(self.h2_factor * self.trap, self.l)  # trapezoid weights per cone of an H2 block
+        l2 = self.h2_index.size
+        base = np.tile(self.h2_factor * self.trap, l2)  # trapezoid weights per cone of an H2 block
         n_gamma = 0
         c_gamma_parts = []
         h2_rows: list[tuple] = []
@@ -205,7 +206,7 @@ class DesignData(Evaluator):
                     soc.append(blk)
                     rows.append(blk.gamma_index)
                     if hc is None:
-                        c_gamma_parts.append((blk.gamma_index, objective_weight * base / self.l))
+                        c_gamma_parts.append((blk.gamma_index, objective_weight * base / l2))
                 if hc is not None:
                     h2_rows.append((hc, rows))
         c_gamma = np.zeros(n_gamma)
@@ -344,9 +345,11 @@ class DesignData(Evaluator):
         denominator P~): gamma b >= sum_t |F_t|^2, i.e. ||(2 F_1, ..., 2 F_T, a gamma - c b)||
         <= a gamma + c b, dimension 2 + 2T, its slacks numbered from ``gamma_offset``. Equivalent to one
         cone and slack per term (the terms of a sum carry the same weights), with fewer cones and slacks."""
-        l, N = self.l, self.N
+        pl = self.h2_index  # the plants the H2 terms are about (Spec.h2_plants)
+        l, N = pl.size, self.N
         A = self.subset(terms[0].actuators)
         P0, Pb = self.P_blocks(A, nbt)
+        P0, Pb, pc = P0[pl], Pb[pl], pc[pl]
         inv_pc = 1.0 / pc
         T = len(terms)
         d = 2 + 2 * T
@@ -356,7 +359,8 @@ class DesignData(Evaluator):
         dd2 = np.zeros((l, N))
         for i, term in enumerate(terms):
             N0, Nb = self.N_blocks(term.map, term.channel, A, nbt)
-            D = self.spectrum(term)
+            N0, Nb = N0[pl], Nb[pl]
+            D = self.spectrum(term)[pl]
             Fs = D / np.abs(pc)  # F' = D N / |Pc|
             F0 = Fs * N0
             h[..., 1 + 2 * i] = 2 * np.real(F0)
@@ -367,7 +371,7 @@ class DesignData(Evaluator):
             C[..., 2 + 2 * i, :] = 1j * FC
             # balance the rotated cone at the reference: |F'| there is |D N/Pc| ~ |D M|
             M_ref = 1.0 if reference is None else np.abs(
-                self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))
+                self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))[pl]
             mag2 = mag2 + (D * M_ref) ** 2
             dd2 = dd2 + D**2
         est = mag2 + 1e-6 * mag2.max(initial=0.0) + 1e-12 * dd2 + 1e-300
@@ -389,7 +393,7 @@ class DesignData(Evaluator):
             np.ascontiguousarray(h.reshape(-1, d)),
             gamma_index=gamma_offset + np.arange(l * N),
             g=np.ascontiguousarray(g.reshape(-1, d)),
-            plant=np.repeat(np.arange(l), N), freq_index=freq_tag,
+            plant=np.repeat(pl, N), freq_index=freq_tag,
             poly=self._poly(self.zi, freq_tag, C.reshape(-1, d, nbt)),
         )
 
@@ -409,8 +413,9 @@ class DesignData(Evaluator):
 
     def _h2_constraint_block(self, hc, rows: list[np.ndarray], base: np.ndarray, n_gamma: int,
                              ntt: int) -> LinearBlock:
-        """The H2 bound as linear rows over its slacks: the plant average (one row) or each plant."""
-        l = self.l
+        """The H2 bound as linear rows over its slacks: the plant average (one row) or each plant (of the
+        plants the H2 terms are about)."""
+        l = self.h2_index.size
         idx = np.concatenate(rows)
         w = np.tile(base, len(rows))
         plant = np.tile(np.repeat(np.arange(l), self.N), len(rows))

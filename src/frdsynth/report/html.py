@@ -29,7 +29,7 @@ from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
 REPORT_FILE = "report.html"
 # entries of the record's timing_s that are counts, not seconds (the synthesis counts its solves there)
-_TIMING_COUNTS = ("solves",)
+_TIMING_COUNTS = ("solves", "fallbacks")
 PLANT_SIGMA = 2.0  # the measured plants' bands: ± this many standard deviations
 # margins compared between the record and the loops recomputed on the same measured points
 _COMPARED = ("crossover_hz", "gain_margin_db", "phase_margin_deg", "disk_margin", "peak_sensitivity_db")

@@ -111,9 +111,13 @@ class Solution:
 
 
 class Backend(Protocol):
+    """``solve(problem, settings, start=theta)``: ``start`` is a point of the problem's theta (e.g. the
+    previous solution of a nearly identical problem) the backend may start from; a backend without warm
+    starts ignores it."""
+
     name: str
 
-    def solve(self, problem: ConicProblem, settings: SolverSettings) -> Solution: ...
+    def solve(self, problem: ConicProblem, settings: SolverSettings, *, start: np.ndarray | None = None) -> Solution: ...
 
 
 # name -> "module:attribute"; imported on first use so that availability costs nothing at import time.

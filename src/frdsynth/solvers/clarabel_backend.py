@@ -32,7 +32,8 @@ def _status(native) -> Status:
 class ClarabelBackend:
     name = "clarabel"
 
-    def solve(self, problem: ConicProblem, settings: SolverSettings) -> Solution:
+    def solve(self, problem: ConicProblem, settings: SolverSettings, *, start: np.ndarray | None = None) -> Solution:
+        # Clarabel's Python interface takes no starting point: ``start`` is ignored
         import clarabel
 
         scaled, scaling = equilibrate(problem)
