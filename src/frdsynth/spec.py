@@ -1,4 +1,5 @@
-"""Declarative design specifications: H-infinity constraints, H2 objective and H2 constraints.
+"""Declarative design specifications: H-infinity constraints, the objective (H2 terms and H-infinity
+objectives) and H2 constraints.
 
 Closed-loop maps (METHOD section 2), for a plant G = [G_1 .. G_n] and K = X/Y, P = Y + sum_j G_j X_j:
 
@@ -162,6 +163,12 @@ class HinfObjective:
     def label(self) -> str:
         return self.name
 
+    def stability_only(self) -> HinfConstraint:
+        """This objective's loop as a constraint of zero weight: no bound, only the Re-condition of its
+        cones (the stability of its loop), for the problems that leave the objective out (the start)."""
+        return HinfConstraint(self.map, Weight.constant(0.0), channel=self.channel, actuators=self.actuators,
+                              plants=self.plants, name=f"{self.name}: stability of its loop")
+
 
 @dataclass(frozen=True)
 class H2Term:
@@ -216,7 +223,8 @@ class Spec:
     hinf : H-infinity constraints.
     objective : H2 terms whose plant-averaged sum is minimised.
     h2 : H2 constraints.
-    hinf_objective : H-infinity objectives: their scaled squared peaks are added to the objective.
+    hinf_objective : H-infinity objectives: their scaled squared peaks are added to the objective (a
+        weighted sum with the H2 terms; with no constraint, their loops alone are kept stable).
     poles_at_one : number r of known plant poles at z = 1 (the VCM's rigid body: 2); every numerator and
         P are multiplied by (1 - z^-1)^r (METHOD section 3).
     margin : relative strictness margin eps: |W N| <= (1 - eps) Re(P conj(Pc))/|Pc|.
@@ -251,11 +259,17 @@ class Spec:
             raise ValidationError("dc_floor must be positive")
         if not (0 <= self.margin < 1):
             raise ValidationError("margin must lie in [0, 1)")
-        if not self.hinf and not self.hinf_objective:
+        if not any(c.map != "L" for c in self.hinf + self.hinf_objective):
             raise ValidationError(
-                "the specification needs at least one H-infinity constraint or objective (they guarantee "
-                "stability)"
+                "the specification needs at least one H-infinity constraint or objective on S, T, U or Y (they "
+                "guarantee stability; a loop-gain bound L keeps no loop stable)"
             )
+
+    @property
+    def objective_loops(self) -> tuple[HinfConstraint, ...]:
+        """The loops of the H-infinity objectives as stability-only constraints
+        (:meth:`HinfObjective.stability_only`); a loop-gain objective (map L) names no loop."""
+        return tuple(c.stability_only() for c in self.hinf_objective if c.map != "L")
 
     def k_sigma(self, frd: FRD) -> float:
         """The k of the disks of uncertainty on ``frd``: ``uncertainty_sigma``, by default 2 when the data

@@ -192,7 +192,8 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                 continue
             lv = cand.levels(theta)
             wc = 0.0 if r_eff == 0 else om[item[0]]
-            key = (0.0, -wc, max(lv)) if max(lv) < 1 - 2 * eps else (max(lv), 0.0, 0.0)
+            top = max(lv, default=0.0)  # no constraint (H-infinity objectives only): every start meets them
+            key = (0.0, -wc, top) if top < 1 - 2 * eps else (top, 0.0, 0.0)
             found.append((key, (j, family), Start(theta, lv, f"{label} on channel {ch}")))
     if not found:
         raise InfeasibleError("no stabilising start was found: neither the plain form of the H-infinity constraints "

@@ -1,6 +1,7 @@
 """The iterated convex program (METHOD section 8, the paper's Algorithm 1).
 
-1. K_0 from the plain form (Pc = 1) of the H-infinity constraints (the paper's nominal controller).
+1. K_0 from the plain form (Pc = 1) of the H-infinity constraints (the paper's nominal controller), with
+   the Re-condition of the H-infinity objectives' loops.
 2. Linearise at K_k, solve the phase-aligned SOCP, K_{k+1} := its solution; stop after ``iterations``
    steps or when the true objective decreases by less than ``rel_tol``.
 
@@ -310,9 +311,11 @@ class _Run:
 
     def _diagnose_h2(self, theta: np.ndarray) -> None:
         """Name an H2 constraint that cannot be met: minimise its own value from K_0 (two linearised
-        steps, the other H2 constraints dropped); if even that stays above its bound, raise."""
+        steps, the other H2 constraints and the H-infinity objectives dropped, their loops kept stable); if
+        even that stays above its bound, raise."""
         for hc in self.spec.h2:
-            trial = replace(self.spec, objective=tuple(hc.terms), h2=())
+            trial = replace(self.spec, objective=tuple(hc.terms), h2=(),
+                            hinf=self.spec.hinf + self.spec.objective_loops, hinf_objective=())
             ref = theta
             best = np.inf
             for _ in range(2):

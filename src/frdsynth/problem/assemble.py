@@ -159,7 +159,8 @@ class DesignData(Evaluator):
         ``forms``: one :class:`GroupForm` per H-infinity constraint instead (relaxation, derating,
         working set); ``phase1``: constraint index -> :class:`Epigraph`: those constraints in epigraph
         form, their epigraph variables minimised (weight / current each). With ``with_objective`` the
-        spec's H-infinity objectives are epigraph variables too, weighted by their scale. The decision
+        spec's H-infinity objectives are epigraph variables too, weighted by their scale; without it, their
+        loops' Re-condition alone (``Spec.objective_loops``). The decision
         vector is (controller theta, epigraph variables); ``ConicProblem.theta_names`` names them.
         ``objective_weight`` multiplies the spec's objective (phase 1 keeps it small beside its levels)."""
         if forms is None:
@@ -178,6 +179,9 @@ class DesignData(Evaluator):
                 groups.append((c, GroupForm(epigraph=len(epis))))
                 epis.append(Epigraph(f"t:{c.name}", objective_weight * c.scale, cur,
                                      cap=cur if self.rho is not None else None))
+        else:
+            # without the objective its loops must still stay stable (a spec may have no constraint at all)
+            groups += [(c, GroupForm()) for c in self.spec.objective_loops]
         nbt = self.nb + len(epis)
         Pc_cache: dict = {}
 
