@@ -55,6 +55,23 @@ class GroupValue:
 
 
 @dataclass(frozen=True)
+class ObjectiveLevel:
+    """An H-infinity objective at a controller: its ``level``, the largest |W M| over its plants and the
+    grid, reached at ``where_hz`` for the plant named ``plant``; it adds :attr:`value` = ``scale`` * level^2
+    to the objective."""
+
+    name: str
+    level: float
+    where_hz: float
+    plant: str
+    scale: float
+
+    @property
+    def value(self) -> float:
+        return self.scale * self.level**2
+
+
+@dataclass(frozen=True)
 class Reference:
     """A linearisation point: the controller ``param.controller(theta)``, evaluated on any grid."""
 
@@ -227,7 +244,17 @@ class Evaluator:
         """The true objective (not the convex bound): the plant-averaged H2 terms plus, per H-infinity
         objective, its scale times its squared largest level."""
         h2 = sum(self.term_values(theta, t).mean() for t in self.spec.objective)
-        return float(h2 + sum(c.scale * float(self.level(theta, c).max()) ** 2 for c in self.spec.hinf_objective))
+        return float(h2 + sum(v.value for v in self.objective_levels(theta)))
+
+    def objective_levels(self, theta: np.ndarray) -> list[ObjectiveLevel]:
+        """Every H-infinity objective's largest level on the grid, and where (:class:`ObjectiveLevel`)."""
+        out = []
+        for c in self.spec.hinf_objective:
+            M = self.level(theta, c)
+            i, k = np.unravel_index(np.argmax(M), M.shape)
+            out.append(ObjectiveLevel(c.name, float(M[i, k]), float(self.frd.freq_hz[k]), self.frd.plant_names[i],
+                                      c.scale))
+        return out
 
     def numerator_channels(self, m: str, channel, A: tuple[int, ...]) -> tuple[int, ...]:
         """The acting channels whose G_j is in the numerator of map ``m`` (T: all of A; Y_j, L_j: j)."""

@@ -5,9 +5,9 @@
 2. Linearise at K_k, solve the phase-aligned SOCP, K_{k+1} := its solution; stop after ``iterations``
    steps or when the true objective decreases by less than ``rel_tol``.
 
-The true objective cannot increase from one step to the next: the previous controller is feasible for
-the next problem with a convex objective equal to its true objective, and the convex objective bounds the
-true one from above (METHOD section 5).
+The true objective (H2 terms and H-infinity objectives) cannot increase from one step to the next: the
+previous controller is feasible for the next problem with a convex objective equal to its true objective,
+and the convex objective bounds the true one from above (METHOD section 5).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from .controller import Controller
 from .errors import InfeasibleError, SolverError, ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
-from .maps import Evaluator, GroupValue, Reference
+from .maps import Evaluator, GroupValue, ObjectiveLevel, Reference
 from .problem.assemble import DesignData, GroupForm
 from .problem.cones import ConicProblem
 from .refinement import Refinement
@@ -35,7 +35,8 @@ from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
 @dataclass(frozen=True)
 class IterationRecord:
     """One solve: ``kind`` "initial" or "h2"; ``bound`` the convex objective; ``objective`` the true
-    objective at the new controller; ``groups`` every constraint group's value there."""
+    objective at the new controller; ``groups`` every constraint group's value there; ``levels`` every
+    H-infinity objective's level there (the design grid's)."""
 
     index: int
     kind: str
@@ -51,6 +52,7 @@ class IterationRecord:
     theta: np.ndarray
     note: str = ""
     residuals: dict = field(default_factory=dict)
+    levels: tuple[ObjectiveLevel, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -255,11 +257,14 @@ class _Run:
         dd = self.dd
         obj = dd.objective_at(sol.theta)
         groups = tuple(dd.group_values(sol.theta))
+        levels = tuple(dd.objective_levels(sol.theta))
         res_ = sol.info.residuals()
         rec = IterationRecord(len(self.history), kind, sol.status.value, sol.objective, obj, groups,
-                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_)
+                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_,
+                              levels)
         self.history.append(rec)
-        worst = ", ".join(f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups)
+        worst = ", ".join([f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups]
+                          + [f"{v.name} {v.level:.4g} at {v.where_hz:.4g} Hz" for v in levels])
         resid = " (residuals " + ", ".join(f"{v:.1e}" for v in res_.values()) + ")" if res_ else ""
         self.say(f"[{rec.index}] {kind:7s} objective {obj:.5g} (bound {sol.objective:.5g})  "
                  f"{sol.iterations} IPM iterations{resid}, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "
