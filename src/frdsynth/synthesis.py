@@ -7,7 +7,8 @@
 
 The true objective (H2 terms and H-infinity objectives) cannot increase from one step to the next: the
 previous controller is feasible for the next problem with a convex objective equal to its true objective,
-and the convex objective bounds the true one from above (METHOD section 5).
+and the convex objective bounds the true one from above (METHOD section 5); a step whose solution would
+raise it (the solver's inaccuracy) is not taken.
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ class SynthesisResult:
 
 
 DENSE_MAX = 60000
+RISE_TOL = 1e-6  # a step that raises the true objective by more than this fraction is not taken
 
 
 def diagnose_infeasibility(problem: ConicProblem, sol: Solution, freq_hz: np.ndarray, plant_names) -> str:
@@ -347,6 +349,14 @@ class _Run:
                     self._diagnose_h2(theta)
                 self.fail(sol, prob, f"H2 step {len(self.history)}")
             prev = self.history[-1].objective
+            # From the second step on the previous controller is feasible with its own objective, so only the
+            # solver's inaccuracy can raise the true objective (seen where a level falls far below the solver's
+            # tolerances, near 1e-5): keep the better controller (both on the grid as refined so far).
+            after, before = self.dd.objective_at(sol.theta), self.dd.objective_at(theta)
+            if len(self.history) >= 2 and after > before * (1 + RISE_TOL):
+                self.say(f"step {len(self.history)}: the solver's controller raises the objective from {before:.5g} "
+                         f"to {after:.5g}: keeping the previous one; stop")
+                break
             rec = self.record("h2", sol, prob, ta)
             theta = sol.theta
             # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
