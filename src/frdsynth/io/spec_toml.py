@@ -23,9 +23,16 @@ bound_db = 6              # |M| <= 6 dB everywhere; or a list of [freq_hz, dB] b
 [spectra.d_in]            # disturbance spectra (design units), by name
 flat = 0.5                # white: |D| = 0.5;  or tf = { num = [...], den = [...] } (continuous, |D(jw)|)
 
-[[objective]]             # minimise the plant average of the sum of scale * ||M D||_2^2
+[[objective]]             # minimise the plant average of the sum of scale * ||M D||_2^2 ...
 map = "S"
 spectrum = "d_in"
+scale = 1.0
+
+[[objective]]             # ... plus scale * ||W M||_inf^2, the largest level over the plants
+norm = "inf"              # (default "2": an H2 term as above)
+map = "U"
+channel = "vcm"
+bound_db = 20             # optional, as in [[hinf]]: W = 1/bound; default W = 1
 scale = 1.0
 
 [[h2]]                    # sum of terms <= bound (variance), plant average or each plant
@@ -51,11 +58,13 @@ from ..errors import ValidationError
 from .files import read_text
 from .jsonutil import as_float
 from ..frd import Spectrum
-from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
+from ..spec import H2Constraint, H2Term, HinfConstraint, HinfObjective, Spec, Weight
 
 _DESIGN_KEYS = {"order", "iterations", "poles_at_one", "integrator", "margin", "design_points", "solver", "dc_floor",
                 "uncertainty_sigma", "phase_resolution"}
-_HINF_KEYS = {"map", "channel", "actuators", "bound_db", "weight_db", "weight_tf", "plants", "name"}
+_WEIGHT_KEYS = ("bound_db", "weight_db", "weight_tf")
+_HINF_KEYS = {"map", "channel", "actuators", "plants", "name", *_WEIGHT_KEYS}
+_HINF_OBJECTIVE_KEYS = _HINF_KEYS | {"norm", "scale"}
 _TERM_KEYS = {"map", "channel", "actuators", "spectrum", "scale"}
 _H2_KEYS = {"terms", "bound", "three_sigma_max", "mode", "name"}
 _SPECTRUM_KEYS = {"flat", "tf"}
@@ -171,15 +180,73 @@ def _str_list(v, src, where, key):
     return tuple(v)
 
 
-def _term(d, src, where) -> H2Term:
-    _check_keys(d, _TERM_KEYS, src, where)
+def _term(d, src, where, *, keys=_TERM_KEYS) -> H2Term:
+    _check_keys(d, keys, src, where)
     if "map" not in d or "spectrum" not in d:
         raise _err(src, where, "a term needs 'map' and 'spectrum'")
+    fields = {"map": _text(d, "map", src, where), "spectrum": _text(d, "spectrum", src, where),
+              "channel": _text(d, "channel", src, where),
+              "actuators": _str_list(d.get("actuators"), src, where, "actuators"),
+              "scale": _number(d.get("scale", 1.0), src, where, "scale", positive=True)}
     try:
-        return H2Term(_text(d, "map", src, where), _text(d, "spectrum", src, where),
-                      channel=_text(d, "channel", src, where),
-                      actuators=_str_list(d.get("actuators"), src, where, "actuators"),
-                      scale=_number(d.get("scale", 1.0), src, where, "scale", positive=True))
+        return H2Term(**fields)
+    except ValidationError as exc:
+        raise _err(src, where, str(exc)) from None
+
+
+def _weight(d: dict, src, where, *, required: bool) -> Weight:
+    """The weight of an H-infinity entry: one of ``bound_db``, ``weight_db``, ``weight_tf`` (or, when not
+    ``required``, none: W = 1)."""
+    given = [k for k in _WEIGHT_KEYS if k in d]
+    if len(given) > 1 or (required and not given):
+        raise _err(src, where, f"give {'exactly' if required else 'at most'} one of 'bound_db', 'weight_db', "
+                   "'weight_tf'")
+    if not given:
+        return Weight.constant(1.0)
+    k = given[0]
+    if k != "weight_tf":
+        return _db_weight(d[k], src, where, k, inverse=(k == "bound_db"))
+    num, den, Ts = _tf(d[k], src, where, k)
+    try:
+        return Weight.tf(num, den, Ts=Ts)
+    except ValidationError as exc:
+        raise _err(src, where, str(exc)) from None
+
+
+def _group_fields(d: dict, src, where, *, weight_required: bool) -> dict:
+    """The fields an H-infinity constraint and objective share, checked one by one (each error names the
+    key); the closed-loop map and its channel are checked by the dataclass."""
+    plants = d.get("plants")
+    if plants is not None and (not isinstance(plants, list) or
+                               not all(isinstance(p, int) and not isinstance(p, bool) and p >= 1 for p in plants)):
+        raise _err(src, where, "'plants' must be a list of plant numbers (1-based)")
+    return {"map": _text(d, "map", src, where, required=True),
+            "weight": _weight(d, src, where, required=weight_required),
+            "channel": _text(d, "channel", src, where),
+            "actuators": _str_list(d.get("actuators"), src, where, "actuators"),
+            "plants": None if plants is None else tuple(p - 1 for p in plants),
+            "name": _text(d, "name", src, where) or ""}
+
+
+def _norm(d, src, where) -> str:
+    """An ``[[objective]]`` entry's norm: "2" (an H2 term, the default) or "inf" (an H-infinity objective)."""
+    if not isinstance(d, dict):
+        raise _err(src, where, "expected a table")
+    v = d.get("norm", "2")
+    if isinstance(v, str) and v in ("2", "inf"):
+        return v
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and v in (2, math.inf):
+        return "2" if v == 2 else "inf"
+    raise _err(src, where, f"'norm' must be \"2\" (an H2 term, the default) or \"inf\" (an H-infinity objective), "
+               f"got {v!r}")
+
+
+def _hinf_objective(d: dict, src, where) -> HinfObjective:
+    _check_keys(d, _HINF_OBJECTIVE_KEYS, src, where)
+    fields = _group_fields(d, src, where, weight_required=False)
+    scale = _number(d.get("scale", 1.0), src, where, "scale", positive=True)
+    try:
+        return HinfObjective(**fields, scale=scale)
     except ValidationError as exc:
         raise _err(src, where, str(exc)) from None
 
@@ -193,28 +260,22 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
     for i, d in enumerate(_list(data, "hinf", src)):
         where = f"[[hinf]] #{i + 1}"
         _check_keys(d, _HINF_KEYS, src, where)
-        given = [k for k in ("bound_db", "weight_db", "weight_tf") if k in d]
-        if len(given) != 1:
-            raise _err(src, where, "give exactly one of 'bound_db', 'weight_db', 'weight_tf'")
-        k = given[0]
-        if k == "weight_tf":
-            num, den, Ts = _tf(d[k], src, where, k)
-            w = Weight.tf(num, den, Ts=Ts)
-        else:
-            w = _db_weight(d[k], src, where, k, inverse=(k == "bound_db"))
-        map_name = _text(d, "map", src, where, required=True)
-        plants = d.get("plants")
-        if plants is not None and (not isinstance(plants, list) or
-                                   not all(isinstance(p, int) and not isinstance(p, bool) and p >= 1 for p in plants)):
-            raise _err(src, where, "'plants' must be a list of plant numbers (1-based)")
+        fields = _group_fields(d, src, where, weight_required=True)
         try:
-            hinf.append(HinfConstraint(map_name, w, channel=_text(d, "channel", src, where),
-                                       actuators=_str_list(d.get("actuators"), src, where, "actuators"),
-                                       plants=None if plants is None else tuple(p - 1 for p in plants),
-                                       name=_text(d, "name", src, where) or ""))
+            hinf.append(HinfConstraint(**fields))
         except ValidationError as exc:
             raise _err(src, where, str(exc)) from None
-    objective = [_term(d, src, f"[[objective]] #{i + 1}") for i, d in enumerate(_list(data, "objective", src))]
+    objective, hinf_objective = [], []
+    for i, d in enumerate(_list(data, "objective", src)):
+        where = f"[[objective]] #{i + 1}"
+        if _norm(d, src, where) == "inf":
+            hinf_objective.append(_hinf_objective(d, src, where))
+            continue
+        stray = sorted(set(d) & (_HINF_OBJECTIVE_KEYS - _TERM_KEYS - {"norm"}))
+        if stray:
+            raise _err(src, where, f"{stray[0]!r} belongs to an H-infinity objective (norm = \"inf\"); an H2 term "
+                       f"(norm = \"2\", the default) takes {', '.join(sorted(_TERM_KEYS))}")
+        objective.append(_term(d, src, where, keys=_TERM_KEYS | {"norm"}))
     h2 = []
     for i, d in enumerate(_list(data, "h2", src)):
         where = f"[[h2]] #{i + 1}"
@@ -279,7 +340,7 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
         kw["uncertainty_sigma"] = v
     try:
         spec = Spec(tuple(hinf), tuple(objective), tuple(h2), poles_at_one=opts.get("poles_at_one", 0),
-                    name=Path(src).stem, **kw)
+                    name=Path(src).stem, hinf_objective=tuple(hinf_objective), **kw)
     except ValidationError as exc:
         raise _err(src, "specification", str(exc)) from None
     return SpecFile(spec, opts, spectra_defs)
