@@ -303,11 +303,12 @@ def design(
 
 
 def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametrization, spectra: Spectra) -> list:
-    """Per plant: margins (on the verification grid), the H-infinity levels there, the H2 terms on the
-    design grid."""
+    """Per plant: margins (on the verification grid), the H-infinity constraints' and objectives' levels
+    there, the H2 terms on the design grid."""
     cl = closed_loop(vfrd, res.controller)
     ev = Evaluator(vfrd, replace(spec, objective=(), h2=()), param, {})
     levels = ev.hinf_values(res.theta)
+    objective_levels = [ev.level(res.theta, c) for c in spec.hinf_objective]
     terms = list(spec.objective) + [t for h in spec.h2 for t in h.terms]
     values = {}
     if terms:
@@ -320,21 +321,32 @@ def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametr
     out = []
     f = vfrd.freq_hz
     for i, name in enumerate(vfrd.plant_names):
-        hinf = {}
-        for c, M in zip(spec.hinf, levels):
-            k = int(np.argmax(M[i]))
-            hinf[c.name] = {"level": float(M[i, k]), "freq_hz": float(f[k])}
-        out.append({"plant": name, **loop_margins(cl.L[i], vfrd.omega).as_dict(), "hinf": hinf,
+        out.append({"plant": name, **loop_margins(cl.L[i], vfrd.omega).as_dict(),
+                    "hinf": _peaks(spec.hinf, levels, i, f),
+                    "hinf_objective": _peaks(spec.hinf_objective, objective_levels, i, f),
                     "h2_terms": {k: float(v[i]) for k, v in values.items()}})
     return out
+
+
+def _peaks(groups, levels, i: int, freq_hz: np.ndarray) -> dict:
+    """{name: {level, freq_hz}}: every group's largest |W M| (levels (plants, N) each) for plant ``i``."""
+    out = {}
+    for c, M in zip(groups, levels):
+        k = int(np.argmax(M[i]))
+        out[c.name] = {"level": float(M[i, k]), "freq_hz": float(freq_hz[k])}
+    return out
+
+
+def _group_summary(c) -> dict:
+    return {"name": c.name, "map": c.map, "channel": c.channel, "actuators": list(c.actuators) if c.actuators else None,
+            "plants": list(c.plants) if c.plants is not None else None}
 
 
 def spec_summary(spec: Spec) -> dict:
     return {
         "name": spec.name, "poles_at_one": spec.poles_at_one, "margin": spec.margin,
-        "hinf": [{"name": c.name, "map": c.map, "channel": c.channel,
-                  "actuators": list(c.actuators) if c.actuators else None,
-                  "plants": list(c.plants) if c.plants is not None else None} for c in spec.hinf],
+        "hinf": [_group_summary(c) for c in spec.hinf],
+        "hinf_objective": [{**_group_summary(c), "scale": c.scale} for c in spec.hinf_objective],
         "objective": [t.label for t in spec.objective],
         "h2": [{"name": h.name, "bound": h.bound, "mode": h.mode, "terms": [t.label for t in h.terms]}
                for h in spec.h2],
@@ -364,6 +376,8 @@ def iterations_json(res: SynthesisResult) -> list[dict]:
          "assemble_time_s": float(r.assemble_time_s), "cones": int(r.cones), "solver": r.solver, "note": r.note,
          "residuals": r.residuals,
          "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
-                    for g in r.groups]}
+                    for g in r.groups],
+         "levels": [{"name": v.name, "level": v.level, "freq_hz": v.where_hz, "plant": v.plant, "scale": v.scale}
+                    for v in r.levels]}
         for r in res.history
     ]

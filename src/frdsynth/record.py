@@ -11,7 +11,8 @@ schema is versioned by ``format``; a reader refuses another major version. Top-l
                       ``frd.npz``, or null when the source is a model the report can rebuild)
 ``settings``          order, iterations, design and verification grid sizes, solver, fixed integrator,
                       margin, poles_at_one, how K_0 was found
-``spec``              ``hinf``: [{name, map, channel, actuators, plants}], ``objective``: [labels],
+``spec``              ``hinf``: [{name, map, channel, actuators, plants}], ``hinf_objective``: [{name, map,
+                      channel, actuators, plants, scale}], ``objective``: [labels of the H2 terms],
                       ``h2``: [{name, bound, mode, terms}]
 ``hinf_bounds``       per H-infinity constraint its bound 1/|W| in dB on a log grid: {name, map, channel,
                       actuators, freq_hz: [...], bound_db: [...]} (null where unbounded)
@@ -19,10 +20,13 @@ schema is versioned by ``format``; a reader refuses another major version. Top-l
 ``plants``            per plant: ``plant``, the margins of :meth:`frdsynth.analysis.Margins.as_dict`
                       (crossover, GM and PM with frequencies, all crossings, disk margin, peak |S|),
                       ``hinf``: {constraint name: {level, freq_hz}} on the verification grid,
+                      ``hinf_objective``: {objective name: {level, freq_hz}} there too,
                       ``h2_terms``: {term label: value} (variances in design units) on the design grid
 ``iterations``        per solve: index, kind, status, objective, bound, IPM iterations, times, cones,
-                      residuals, note, groups [{name, kind, worst, limit}]
-``objective_history`` the true objective after each solve
+                      residuals, note, groups [{name, kind, worst, limit}], levels of the H-infinity
+                      objectives on the design grid [{name, level, freq_hz, plant, scale}]
+``objective_history`` the true objective after each solve: the plant-averaged H2 terms plus every
+                      H-infinity objective's scale * level^2
 ``verification``      {status, passed, checks: [{name, status, passed, detail, evidence}]}
 ``timing_s``          synthesis, solve, assemble, verify, analysis, total (s)
 ``extensions``        per plant source, e.g. ``benchmark``: the time-domain scores {cases, worst, example,

@@ -279,9 +279,10 @@ def record_bounds(record: dict, path: Path) -> tuple[Bound, ...]:
 
 
 def loop_subsets(record: dict, channels: tuple[str, ...]) -> list[tuple[str, ...]]:
-    """All channels first, then every other actuator subset the spec's H-infinity constraints name."""
+    """All channels first, then every other actuator subset the spec's H-infinity constraints and
+    objectives name."""
     out = [channels]
-    for c in record["spec"].get("hinf") or []:
+    for c in (record["spec"].get("hinf") or []) + (record["spec"].get("hinf_objective") or []):
         acts = c.get("actuators") if isinstance(c, dict) else None
         sub = _subset(acts, channels)
         if sub and sub not in out:

@@ -146,12 +146,19 @@ def _banner(data: ReportData) -> str:
 
 def _summary(data: ReportData) -> str:
     return "".join([_banner(data), "<h3>H∞ constraints: worst level over the plants</h3>", _hinf_table(data),
-                    "<h3>Worst loop margins over the plants</h3>", _worst_margins(data),
+                    _objective_table(data), "<h3>Worst loop margins over the plants</h3>", _worst_margins(data),
                     "<h3>Plant source and settings</h3>", _source(data)])
 
 
 def _loop_words(actuators) -> str:
     return "all actuators" if not actuators else " + ".join(actuators) + " only"
+
+
+def _plant_words(plants) -> str:
+    """A group's plants (indices from 0 in the record) numbered as in the spec file (from 1), or "all"."""
+    if not plants:
+        return "all"
+    return ", ".join(str(p + 1) if isinstance(p, int) and not isinstance(p, bool) else str(p) for p in plants)
 
 
 def _hinf_table(data: ReportData) -> str:
@@ -162,14 +169,12 @@ def _hinf_table(data: ReportData) -> str:
         if not isinstance(c, dict):
             continue
         name = c.get("name")
-        levels = [(p["hinf"][name], p["plant"]) for p in data.record["plants"]
-                  if isinstance(p.get("hinf"), dict) and isinstance(p["hinf"].get(name), dict)]
-        lvl, plant = max(levels, key=lambda v: v[0].get("level") or -math.inf, default=({}, "—"))
+        lvl, plant = _worst_level(data, "hinf", name)
         level = lvl.get("level")
         db = -20 * math.log10(level) if isinstance(level, (int, float)) and level > 0 else None
         mp = escape(str(c.get("map", ""))) + (f"<sub>{escape(str(c['channel']))}</sub>" if c.get("channel") else "")
         rows.append([escape(str(name)), mp, escape(_loop_words(c.get("actuators"))),
-                     escape(", ".join(c["plants"])) if c.get("plants") else "all", fmt(level, ".4f"),
+                     escape(_plant_words(c.get("plants"))), fmt(level, ".4f"),
                      fmt(db, ".2f"), escape(str(plant)), fmt(lvl.get("freq_hz"), ".0f"),
                      status(status_of.get(name, ""))])
     if not rows:
@@ -179,6 +184,38 @@ def _hinf_table(data: ReportData) -> str:
         "<p class=meta>max over frequency of |W M| (the map over its bound; ≤ 1 meets the constraint) on the "
         "verification grid, for the worst plant, and how far below the bound that is; check: the "
         "verification's status of the constraint.</p>")
+
+
+def _worst_level(data: ReportData, key: str, name) -> tuple[dict, str]:
+    """The record's largest level of group ``name`` over the plants (``plants[i][key][name]``: {level,
+    freq_hz}) and that plant's name."""
+    levels = [(p[key][name], p["plant"]) for p in data.record["plants"]
+              if isinstance(p.get(key), dict) and isinstance(p[key].get(name), dict)]
+    return max(levels, key=lambda v: v[0].get("level") or -math.inf, default=({}, "—"))
+
+
+def _objective_table(data: ReportData) -> str:
+    """Per H-infinity objective: the largest max |W M| over the plants (record, verification grid)."""
+    rows = []
+    for c in data.record["spec"].get("hinf_objective") or []:
+        if not isinstance(c, dict):
+            continue
+        lvl, plant = _worst_level(data, "hinf_objective", c.get("name"))
+        level = lvl.get("level")
+        db = 20 * math.log10(level) if isinstance(level, (int, float)) and level > 0 else None
+        rows.append([escape(str(c.get("name", ""))), escape(_map_words(c)), escape(_loop_words(c.get("actuators"))),
+                     fmt(c.get("scale"), "g"), fmt(level, ".4f"), fmt(db, ".2f"), escape(str(plant)),
+                     fmt(lvl.get("freq_hz"), ".0f")])
+    if not rows:
+        return ""
+    return ("<h3>H∞ objectives: worst level over the plants</h3>"
+            + table(["objective", "map", "loop", "scale", "worst max |W M|", "[dB]", "plant", "at [Hz]"], rows, left=3)
+            + "<p class=meta>max over frequency of |W M| on the verification grid, for the worst plant; the design "
+              "minimised scale · (its largest level on the design grid)² (no bound: no check).</p>")
+
+
+def _map_words(c: dict) -> str:
+    return str(c.get("map", "")) + (f"_{c['channel']}" if c.get("channel") else "")
 
 
 def _worst_margins(data: ReportData) -> str:
@@ -383,7 +420,7 @@ def _map_panels(data: ReportData, loop) -> tuple[list, list[str]]:
     of one loop and the names of its constraints without a bound curve in the record."""
     names = data.frd.plant_names
     maps = [("S", None), ("T", None)] + [("U", ch) for ch in loop.actuators] + [("GS", ch) for ch in loop.actuators]
-    for c in data.record["spec"].get("hinf") or []:
+    for c in (data.record["spec"].get("hinf") or []) + (data.record["spec"].get("hinf_objective") or []):
         if not isinstance(c, dict):
             continue
         key = (c.get("map"), c.get("channel"))
@@ -396,7 +433,7 @@ def _map_panels(data: ReportData, loop) -> tuple[list, list[str]]:
             label, response, bounds = f"|G_{ch} S|", data.process_sensitivity(loop, ch), []
         else:
             label, response = f"|{map_name}{'_' + ch if ch else ''}|", loop.response(map_name, ch)
-            bounds = [(b.name + (f" (plants {', '.join(b.plants)})" if b.plants else ""), b.freq_hz, b.bound_db)
+            bounds = [(b.name + (f" (plants {_plant_words(b.plants)})" if b.plants else ""), b.freq_hz, b.bound_db)
                       for b in data.bounds_on(loop, map_name, ch)]
         panels.append((f"{label}: {_MAP_WORDS[map_name].format(ch=ch)}", f"{label} [dB]",
                        dict(zip(names, response)), bounds))
@@ -458,19 +495,24 @@ def _design(data: ReportData, *, dpi: int) -> str:
     out.append(_poles_table(r.get("poles_at_one")))
     out.append(_h2_table(data))
     iters = [it for it in r.get("iterations") or [] if isinstance(it, dict)]
+    with_levels = bool(r["spec"].get("hinf_objective"))
     if iters:
         rows = []
         for it in iters:
             groups = "; ".join(f"{escape(str(g.get('name', '')))}: {fmt(g.get('worst'), '.3g')} / "
                                f"{fmt(g.get('limit'), '.3g')}" for g in it.get("groups") or [] if isinstance(g, dict))
+            levels = "; ".join(f"{escape(str(v.get('name', '')))}: {fmt(v.get('level'), '.4g')} at "
+                               f"{fmt(v.get('freq_hz'), '.4g')} Hz ({escape(str(v.get('plant', '')))})"
+                               for v in it.get("levels") or [] if isinstance(v, dict))
             rows.append([fmt(it.get("index"), "d"), escape(str(it.get("kind", ""))),
                          escape(str(it.get("status", "—"))), fmt(it.get("objective"), ".6g"),
                          fmt(it.get("bound"), ".6g"), fmt(it.get("ipm_iterations"), "d"),
                          fmt(it.get("assemble_time_s"), ".2f"), fmt(it.get("solve_time_s"), ".2f"),
-                         fmt(it.get("cones"), "d"), groups, escape(str(it.get("note") or ""))])
-        out.append("<h3>Iterations</h3>" + table(
-            ["#", "kind", "status", "objective", "bound", "IPM iterations", "assemble [s]", "solve [s]",
-             "cones", "groups: worst / limit", "note"], rows, left={1, 2, 9, 10}))
+                         fmt(it.get("cones"), "d"), groups] + ([levels] if with_levels else [])
+                        + [escape(str(it.get("note") or ""))])
+        header = ["#", "kind", "status", "objective", "bound", "IPM iterations", "assemble [s]", "solve [s]",
+                  "cones", "groups: worst / limit"] + (["H∞ objectives: max |W M|"] if with_levels else []) + ["note"]
+        out.append("<h3>Iterations</h3>" + table(header, rows, left={1, 2} | set(range(9, len(header)))))
     history = [v for v in r.get("objective_history") or [] if isinstance(v, (int, float)) and not isinstance(v, bool)]
     if history:
         bounds = None
@@ -478,8 +520,11 @@ def _design(data: ReportData, *, dpi: int) -> str:
             # the initial controller's solve is a feasibility problem: its "bound" is no bound of the objective
             bounds = [it.get("bound") if it.get("kind") != "initial" and isinstance(it.get("bound"), (int, float))
                       else math.nan for it in iters]
+        what = ("the plant-averaged H2 terms plus scale · (largest level)² of every H∞ objective, a weighted sum"
+                if with_levels and r["spec"].get("objective") else
+                "scale · (largest level)² of every H∞ objective" if with_levels else "the plant-averaged H2 terms")
         out.append(img(F.fig_iterations(history, bounds=bounds), "objective history",
-                       "The true objective after each solve (iteration 0: the initial controller) and the "
+                       f"The true objective ({what}) after each solve (iteration 0: the initial controller) and the "
                        "solver's bound of the linearised problem.", dpi=dpi))
     timing = r.get("timing_s") or {}
     if timing:
@@ -498,12 +543,19 @@ def _spec_tables(spec: dict, spec_file) -> str:
         f": {escape(str(spec['name']))}" if spec.get("name") else "")
     out = [f"<h3>Specification{origin}</h3>"]
     rows = [[escape(str(c.get("name", ""))), escape(str(c.get("map", ""))), escape(str(c.get("channel") or "—")),
-             escape(_loop_words(c.get("actuators"))), escape(", ".join(c["plants"]) if c.get("plants") else "all")]
+             escape(_loop_words(c.get("actuators"))), escape(_plant_words(c.get("plants")))]
             for c in spec.get("hinf") or [] if isinstance(c, dict)]
     if rows:
         out.append(table(["H∞ constraint", "map", "channel", "loop", "plants"], rows, left=5))
+    rows = [[escape(str(c.get("name", ""))), escape(str(c.get("map", ""))), escape(str(c.get("channel") or "—")),
+             escape(_loop_words(c.get("actuators"))), escape(_plant_words(c.get("plants"))), fmt(c.get("scale"), "g")]
+            for c in spec.get("hinf_objective") or [] if isinstance(c, dict)]
+    if rows:
+        out.append(table(["H∞ objective: minimise scale · ‖W M‖∞²", "map", "channel", "loop", "plants", "scale"],
+                         rows, left=5))
     if spec.get("objective"):
-        out.append(f"<p>Objective: the H2 terms {escape(', '.join(map(str, spec['objective'])))}.</p>")
+        plus = " plus the H∞ objectives (a weighted sum)" if rows else ""
+        out.append(f"<p>Objective: the H2 terms {escape(', '.join(map(str, spec['objective'])))}{plus}.</p>")
     rows = [[escape(str(h.get("name", ""))), fmt(h.get("bound"), ".6g"), escape(str(h.get("mode", ""))),
              escape(", ".join(map(str, h.get("terms") or [])))] for h in spec.get("h2") or [] if isinstance(h, dict)]
     if rows:
