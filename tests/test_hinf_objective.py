@@ -287,6 +287,14 @@ def test_toml_bad_objective_entries_in_one_line(entry, message):
     assert text.startswith("bad.toml: [[objective]] #2: ") or text.startswith("bad.toml: specification: "), text
 
 
+def test_toml_rel_tol():
+    """``[design] rel_tol``: the stopping rule (an H-infinity objective's level can fall slowly for tens of
+    steps before it falls fast, so 0 takes every step)."""
+    assert parse_spec({"design": {"rel_tol": 0}, "hinf": [{"map": "S", "bound_db": 6}]}).options["rel_tol"] == 0
+    with pytest.raises(ValidationError, match=r"^s.toml: \[design\]: 'rel_tol' must be a non-negative number"):
+        parse_spec({"design": {"rel_tol": -1e-3}, "hinf": [{"map": "S", "bound_db": 6}]}, src="s.toml")
+
+
 def test_toml_objective_without_h_infinity_groups_is_refused():
     with pytest.raises(ValidationError, match="needs at least one H-infinity constraint or objective"):
         parse_spec({"objective": [{"map": "S", "spectrum": "d"}]}, src="s.toml")
@@ -296,7 +304,8 @@ def test_toml_objective_without_h_infinity_groups_is_refused():
 CLI_SPEC = """
 [design]
 order = 1
-iterations = 30
+iterations = 20
+rel_tol = 0
 
 [[hinf]]
 name = "W1 S"
@@ -312,9 +321,9 @@ name = "peak U"
 
 
 def test_cli_design_writes_the_levels(tmp_path):
-    """``frdsynth design`` with measured files (400 points, a quarter designed on): exit 0, verified, and the
-    record and report carry the objective: spec, per-iteration levels, the history (the squared level: no H2
-    term) and the level per plant on all measured points."""
+    """``frdsynth design`` with measured files (400 points, a quarter designed on): exit 0, verified, every
+    step taken (rel_tol = 0), and the record and report carry the objective: spec, per-iteration levels, the
+    history (the squared level: no H2 term) and the level per plant on all measured points."""
     f = _freq_hz(400)
     frd = _frd(f)
     files = []
@@ -333,7 +342,7 @@ def test_cli_design_writes_the_levels(tmp_path):
     rec = json.loads((out / "metrics.json").read_text())
     assert rec["status"] == "verified"
     assert rec["spec"]["hinf_objective"][0]["name"] == "peak U"
-    assert len(rec["iterations"]) >= 3
+    assert rec["settings"]["rel_tol"] == 0 and len(rec["iterations"]) == 21
     for it, value in zip(rec["iterations"], rec["objective_history"]):
         (lv,) = it["levels"]
         assert set(lv) == {"name", "level", "freq_hz", "plant", "scale"}

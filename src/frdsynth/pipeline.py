@@ -27,7 +27,7 @@ from .maps import Evaluator
 from .record import DATA_FILE, DesignRecord
 from .solvers.base import SolverSettings
 from .spec import Spec
-from .synthesis import SynthesisResult, synthesize
+from .synthesis import REL_TOL, SynthesisResult, synthesize
 from .verify import Check, Verification, check_declared, estimate_poles_at_one, verify_design
 from .verify.winding import resolution_constraints
 
@@ -199,6 +199,7 @@ def design(
     design_omega: np.ndarray | None = None,
     design_points: int | None = None,
     iterations: int = 2,
+    rel_tol: float = REL_TOL,
     solver: str = "ipm",
     settings: SolverSettings | None = None,
     progress: Callable[[str], None] | None = None,
@@ -214,6 +215,8 @@ def design(
     design_omega : (model sources) the design grid, rad/s; default the source's own grid.
     design_points : (measured sources) design on this many of the measured points; default
         :func:`default_design_points`. The rest are the verification's independent evidence.
+    rel_tol : stop the H2 steps when one lowers the true objective by less than this fraction (0: take
+        every step; an H-infinity objective's level can fall slowly for tens of steps before it falls fast).
     initial : a stabilising controller to start from.
     settings_extra : more entries for the record's ``settings`` (e.g. the preset's name).
     phase_resolution : (measured sources) add the loop-gain bounds that let the verification confirm
@@ -258,9 +261,9 @@ def design(
         f"{frd.omega.size} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies, "
         f"order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
         f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
-    res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, solver=solver,
-                     progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega, initial=initial,
-                     poles=poles, oracle_is_model=source.is_model)
+    res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, rel_tol=rel_tol,
+                     solver=solver, progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega,
+                     initial=initial, poles=poles, oracle_is_model=source.is_model)
     t_syn = time.perf_counter() - t0
     t1 = time.perf_counter()
     if source.is_model:
@@ -285,8 +288,8 @@ def design(
     timing = dict(res.timing_s)
     timing.update(synthesis=t_syn, verify=t_ver, analysis=t_an, total=time.perf_counter() - t0)
     settings_d = {
-        **(settings_extra or {}), "order": param.order, "iterations": iterations, "solver": solver,
-        "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
+        **(settings_extra or {}), "order": param.order, "iterations": iterations, "rel_tol": rel_tol,
+        "solver": solver, "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
         "source_points": int(full.omega.size), "verify_points": int(vfrd.omega.size),
         "fixed_integrator": bool(param.fixed_den.size > 1), "margin": spec.margin,
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",

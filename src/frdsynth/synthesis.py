@@ -80,6 +80,7 @@ class SynthesisResult:
 
 DENSE_MAX = 60000
 RISE_TOL = 1e-6  # a step that raises the true objective by more than this fraction is not taken
+REL_TOL = 1e-3  # the default stopping rule: a step that lowers the true objective by less than this fraction
 
 
 def diagnose_infeasibility(problem: ConicProblem, sol: Solution, freq_hz: np.ndarray, plant_names) -> str:
@@ -114,7 +115,7 @@ def synthesize(
     *,
     spectra: dict[str, Spectrum] | None = None,
     iterations: int = 2,
-    rel_tol: float = 1e-3,
+    rel_tol: float = REL_TOL,
     solver: str = "ipm",
     settings: SolverSettings | None = None,
     progress: Callable[[str], None] | None = None,

@@ -17,6 +17,7 @@ from .io.spec_toml import load_spec
 from .parametrization import INTEGRATOR, Parametrization
 from .pipeline import Design, PlantSource, default_design_points, design, subsample
 from .solvers.base import SolverSettings
+from .synthesis import REL_TOL
 
 __all__ = ["design_from_files", "default_design_points", "subsample", "with_periodic_learning"]
 
@@ -74,6 +75,7 @@ def design_from_files(
     source = PlantSource.measured(full, files=frd_files)
     d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
                design_points=design_points or sf.options.get("design_points"), iterations=iterations,
+               rel_tol=sf.options.get("rel_tol", REL_TOL),
                solver=solver or sf.options.get("solver", "ipm"), settings=settings, progress=progress,
                initial=initial, settings_extra={"spec_file": str(spec_file)},
                phase_resolution=sf.options.get("phase_resolution", True))

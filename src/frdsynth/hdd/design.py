@@ -20,7 +20,7 @@ from ..parametrization import INTEGRATOR, Parametrization
 from ..pipeline import Design, PlantSource
 from ..pipeline import design as pipeline_design
 from ..solvers.base import SolverSettings
-from ..synthesis import SynthesisResult
+from ..synthesis import REL_TOL, SynthesisResult
 from ..verify import Check, Verification
 from . import params as P
 from .analyze import analyze
@@ -133,8 +133,10 @@ def design(
     t0 = time.perf_counter()
     pre = get_preset(preset)
     spec = pre.spec
+    rel_tol = REL_TOL
     if spec_file is not None:
         sf = load_spec(spec_file)
+        rel_tol = sf.options.get("rel_tol", rel_tol)
         spec = sf.spec if sf.spec.poles_at_one else replace(sf.spec, poles_at_one=2)
         order = order or sf.options.get("order")
         iterations = iterations if iterations is not None else sf.options.get("iterations")
@@ -151,7 +153,7 @@ def design(
     say(f"benchmark: preset {pre.name}, {points} points (+{omega.size - points} below "
         f"{omega[omega.size - points] / (2 * np.pi):.0f} Hz), integrator {'yes' if integrator else 'no'}")
     d = pipeline_design(benchmark_source(omega), spec, param, spectra=disturbance_spectra, design_omega=omega,
-                        iterations=iterations, solver=solver, settings=settings, progress=say,
+                        iterations=iterations, rel_tol=rel_tol, solver=solver, settings=settings, progress=say,
                         settings_extra={"preset": pre.name, "points": points})
     # the eigenvalue checks of the verification hold the pole radii per case (DSA, then VCM only)
     radii = [c.evidence["pole_radius"] for c in d.verification.checks

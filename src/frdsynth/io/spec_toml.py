@@ -4,6 +4,7 @@
 [design]                  # all optional
 order = 12                # p
 iterations = 3            # H2 steps after K_0
+rel_tol = 1e-3            # stop when a step lowers the objective by less than this fraction (0: never)
 poles_at_one = 2          # known plant poles at z = 1 (rigid body)
 integrator = false        # fixed (1 - z^-1) in Y
 margin = 1e-3             # relative strictness margin
@@ -61,7 +62,7 @@ from ..frd import Spectrum
 from ..spec import H2Constraint, H2Term, HinfConstraint, HinfObjective, Spec, Weight
 
 _DESIGN_KEYS = {"order", "iterations", "poles_at_one", "integrator", "margin", "design_points", "solver", "dc_floor",
-                "uncertainty_sigma", "phase_resolution"}
+                "uncertainty_sigma", "phase_resolution", "rel_tol"}
 _WEIGHT_KEYS = ("bound_db", "weight_db", "weight_tf")
 _HINF_KEYS = {"map", "channel", "actuators", "plants", "name", *_WEIGHT_KEYS}
 _HINF_OBJECTIVE_KEYS = _HINF_KEYS | {"norm", "scale"}
@@ -328,6 +329,10 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             opts[key] = design[key]
     if "solver" in design:
         opts["solver"] = _text(design, "solver", src, "[design]")
+    if "rel_tol" in design:
+        opts["rel_tol"] = _number(design["rel_tol"], src, "[design]", "rel_tol")
+        if opts["rel_tol"] < 0:
+            raise _err(src, "[design]", "'rel_tol' must be a non-negative number (0: every step is taken)")
     kw = {}
     if "margin" in design:
         kw["margin"] = _number(design["margin"], src, "[design]", "margin")
