@@ -217,8 +217,9 @@ def test_design_section_words(which, request):
     section = _section(page, "design")
     # a count is printed as a count, not in the table of seconds
     timing = section.split("<h3>Timing</h3>", 1)[1]
-    assert [r[0] for r in _rows(timing)] == [k for k in rec["timing_s"] if k != "solves"]
-    assert f"Counts: solves {rec['timing_s']['solves']:.0f}." in timing
+    counts = ("solves", "fallbacks")
+    assert [r[0] for r in _rows(timing)] == [k for k in rec["timing_s"] if k not in counts]
+    assert f"Counts: solves {rec['timing_s']['solves']:.0f}, fallbacks {rec['timing_s']['fallbacks']:.0f}." in timing
     # the spec's name is its file's stem: the heading names the file instead ("Specification spec")
     heading = re.search(r"<h3>Specification[^<]*(<code>[^<]*</code>\))?</h3>", section).group(0)
     spec_file, name = rec["settings"].get("spec_file"), rec["spec"].get("name")

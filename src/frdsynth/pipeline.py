@@ -27,7 +27,7 @@ from .maps import Evaluator
 from .record import DATA_FILE, DesignRecord
 from .solvers.base import SolverSettings
 from .spec import Spec
-from .synthesis import SynthesisResult, synthesize
+from .synthesis import REL_TOL, SynthesisResult, synthesize
 from .verify import Check, Verification, check_declared, estimate_poles_at_one, verify_design
 from .verify.winding import resolution_constraints
 
@@ -199,6 +199,7 @@ def design(
     design_omega: np.ndarray | None = None,
     design_points: int | None = None,
     iterations: int = 2,
+    rel_tol: float = REL_TOL,
     solver: str = "ipm",
     settings: SolverSettings | None = None,
     progress: Callable[[str], None] | None = None,
@@ -214,6 +215,8 @@ def design(
     design_omega : (model sources) the design grid, rad/s; default the source's own grid.
     design_points : (measured sources) design on this many of the measured points; default
         :func:`default_design_points`. The rest are the verification's independent evidence.
+    rel_tol : stop the H2 steps when one lowers the true objective by less than this fraction (0: take
+        every step; an H-infinity objective's level can fall slowly for tens of steps before it falls fast).
     initial : a stabilising controller to start from.
     settings_extra : more entries for the record's ``settings`` (e.g. the preset's name).
     phase_resolution : (measured sources) add the loop-gain bounds that let the verification confirm
@@ -258,9 +261,9 @@ def design(
         f"{frd.omega.size} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies, "
         f"order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
         f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
-    res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, solver=solver,
-                     progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega, initial=initial,
-                     poles=poles, oracle_is_model=source.is_model)
+    res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, rel_tol=rel_tol,
+                     solver=solver, progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega,
+                     initial=initial, poles=poles, oracle_is_model=source.is_model)
     t_syn = time.perf_counter() - t0
     t1 = time.perf_counter()
     if source.is_model:
@@ -285,8 +288,8 @@ def design(
     timing = dict(res.timing_s)
     timing.update(synthesis=t_syn, verify=t_ver, analysis=t_an, total=time.perf_counter() - t0)
     settings_d = {
-        **(settings_extra or {}), "order": param.order, "iterations": iterations, "solver": solver,
-        "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
+        **(settings_extra or {}), "order": param.order, "iterations": iterations, "rel_tol": rel_tol,
+        "solver": solver, "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
         "source_points": int(full.omega.size), "verify_points": int(vfrd.omega.size),
         "fixed_integrator": bool(param.fixed_den.size > 1), "margin": spec.margin,
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
@@ -303,11 +306,12 @@ def design(
 
 
 def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametrization, spectra: Spectra) -> list:
-    """Per plant: margins (on the verification grid), the H-infinity levels there, the H2 terms on the
-    design grid."""
+    """Per plant: margins (on the verification grid), the H-infinity constraints' and objectives' levels
+    there, the H2 terms on the design grid."""
     cl = closed_loop(vfrd, res.controller)
     ev = Evaluator(vfrd, replace(spec, objective=(), h2=()), param, {})
     levels = ev.hinf_values(res.theta)
+    objective_levels = [ev.level(res.theta, c) for c in spec.hinf_objective]
     terms = list(spec.objective) + [t for h in spec.h2 for t in h.terms]
     values = {}
     if terms:
@@ -320,21 +324,32 @@ def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametr
     out = []
     f = vfrd.freq_hz
     for i, name in enumerate(vfrd.plant_names):
-        hinf = {}
-        for c, M in zip(spec.hinf, levels):
-            k = int(np.argmax(M[i]))
-            hinf[c.name] = {"level": float(M[i, k]), "freq_hz": float(f[k])}
-        out.append({"plant": name, **loop_margins(cl.L[i], vfrd.omega).as_dict(), "hinf": hinf,
+        out.append({"plant": name, **loop_margins(cl.L[i], vfrd.omega).as_dict(),
+                    "hinf": _peaks(spec.hinf, levels, i, f),
+                    "hinf_objective": _peaks(spec.hinf_objective, objective_levels, i, f),
                     "h2_terms": {k: float(v[i]) for k, v in values.items()}})
     return out
+
+
+def _peaks(groups, levels, i: int, freq_hz: np.ndarray) -> dict:
+    """{name: {level, freq_hz}}: every group's largest |W M| (levels (plants, N) each) for plant ``i``."""
+    out = {}
+    for c, M in zip(groups, levels):
+        k = int(np.argmax(M[i]))
+        out[c.name] = {"level": float(M[i, k]), "freq_hz": float(freq_hz[k])}
+    return out
+
+
+def _group_summary(c) -> dict:
+    return {"name": c.name, "map": c.map, "channel": c.channel, "actuators": list(c.actuators) if c.actuators else None,
+            "plants": list(c.plants) if c.plants is not None else None}
 
 
 def spec_summary(spec: Spec) -> dict:
     return {
         "name": spec.name, "poles_at_one": spec.poles_at_one, "margin": spec.margin,
-        "hinf": [{"name": c.name, "map": c.map, "channel": c.channel,
-                  "actuators": list(c.actuators) if c.actuators else None,
-                  "plants": list(c.plants) if c.plants is not None else None} for c in spec.hinf],
+        "hinf": [_group_summary(c) for c in spec.hinf],
+        "hinf_objective": [{**_group_summary(c), "scale": c.scale} for c in spec.hinf_objective],
         "objective": [t.label for t in spec.objective],
         "h2": [{"name": h.name, "bound": h.bound, "mode": h.mode, "terms": [t.label for t in h.terms]}
                for h in spec.h2],
@@ -364,6 +379,8 @@ def iterations_json(res: SynthesisResult) -> list[dict]:
          "assemble_time_s": float(r.assemble_time_s), "cones": int(r.cones), "solver": r.solver, "note": r.note,
          "residuals": r.residuals,
          "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
-                    for g in r.groups]}
+                    for g in r.groups],
+         "levels": [{"name": v.name, "level": v.level, "freq_hz": v.where_hz, "plant": v.plant, "scale": v.scale}
+                    for v in r.levels]}
         for r in res.history
     ]

@@ -1,12 +1,14 @@
 """The iterated convex program (METHOD section 8, the paper's Algorithm 1).
 
-1. K_0 from the plain form (Pc = 1) of the H-infinity constraints (the paper's nominal controller).
+1. K_0 from the plain form (Pc = 1) of the H-infinity constraints (the paper's nominal controller), with
+   the Re-condition of the H-infinity objectives' loops.
 2. Linearise at K_k, solve the phase-aligned SOCP, K_{k+1} := its solution; stop after ``iterations``
    steps or when the true objective decreases by less than ``rel_tol``.
 
-The true objective cannot increase from one step to the next: the previous controller is feasible for
-the next problem with a convex objective equal to its true objective, and the convex objective bounds the
-true one from above (METHOD section 5).
+The true objective (H2 terms and H-infinity objectives) cannot increase from one step to the next: the
+previous controller is feasible for the next problem with a convex objective equal to its true objective,
+and the convex objective bounds the true one from above (METHOD section 5); a step whose solution would
+raise it (the solver's inaccuracy) is not taken.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from .controller import Controller
 from .errors import InfeasibleError, SolverError, ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
-from .maps import Evaluator, GroupValue, Reference
+from .maps import Evaluator, GroupValue, ObjectiveLevel, Reference
 from .problem.assemble import DesignData, GroupForm
 from .problem.cones import ConicProblem
 from .refinement import Refinement, WorkingSet
@@ -34,7 +36,8 @@ from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
 @dataclass(frozen=True)
 class IterationRecord:
     """One solve: ``kind`` "initial" or "h2"; ``bound`` the convex objective; ``objective`` the true
-    objective at the new controller; ``groups`` every constraint group's value there."""
+    objective at the new controller; ``groups`` every constraint group's value there; ``levels`` every
+    H-infinity objective's level there (the design grid's)."""
 
     index: int
     kind: str
@@ -50,6 +53,7 @@ class IterationRecord:
     theta: np.ndarray
     note: str = ""
     residuals: dict = field(default_factory=dict)
+    levels: tuple[ObjectiveLevel, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,8 @@ LOOSE_TOL = 1e-6
 # a problem the structured solver cannot finish goes to Clarabel up to this size (Clarabel's direct KKT
 # factorisation took 4.3 GB at 150 000 cones, METHOD section 9)
 FALLBACK_MAX_CONES = 100_000
+RISE_TOL = 1e-5  # (the steps before the last solve to 1e-6) a step that raises the true objective by more than this fraction is not taken
+REL_TOL = 1e-3  # the default stopping rule: a step that lowers the true objective by less than this fraction
 
 
 def diagnose_infeasibility(problem: ConicProblem, sol: Solution, freq_hz: np.ndarray, plant_names) -> str:
@@ -124,7 +130,7 @@ def synthesize(
     *,
     spectra: dict[str, Spectrum] | None = None,
     iterations: int = 2,
-    rel_tol: float = 1e-3,
+    rel_tol: float = REL_TOL,
     solver: str = "ipm",
     settings: SolverSettings | None = None,
     progress: Callable[[str], None] | None = None,
@@ -307,11 +313,14 @@ class _Run:
         dd = self.dd
         obj = dd.objective_at(sol.theta)
         groups = tuple(dd.group_values(sol.theta))
+        levels = tuple(dd.objective_levels(sol.theta))
         res_ = sol.info.residuals()
         rec = IterationRecord(len(self.history), kind, sol.status.value, sol.objective, obj, groups,
-                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_)
+                              sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_,
+                              levels)
         self.history.append(rec)
-        worst = ", ".join(f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups)
+        worst = ", ".join([f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups]
+                          + [f"{v.name} {v.level:.4g} at {v.where_hz:.4g} Hz" for v in levels])
         resid = " (residuals " + ", ".join(f"{v:.1e}" for v in res_.values()) + ")" if res_ else ""
         self.say(f"[{rec.index}] {kind:7s} objective {obj:.5g} (bound {sol.objective:.5g})  "
                  f"{sol.iterations} IPM iterations{resid}, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "
@@ -388,9 +397,11 @@ class _Run:
 
     def _diagnose_h2(self, theta: np.ndarray) -> None:
         """Name an H2 constraint that cannot be met: minimise its own value from K_0 (two linearised
-        steps, the other H2 constraints dropped); if even that stays above its bound, raise."""
+        steps, the other H2 constraints and the H-infinity objectives dropped, their loops kept stable); if
+        even that stays above its bound, raise."""
         for hc in self.spec.h2:
-            trial = replace(self.spec, objective=tuple(hc.terms), h2=())
+            trial = replace(self.spec, objective=tuple(hc.terms), h2=(),
+                            hinf=self.spec.hinf + self.spec.objective_loops, hinf_objective=())
             ref = theta
             best = np.inf
             for _ in range(2):
@@ -419,6 +430,14 @@ class _Run:
                     self._diagnose_h2(theta)
                 self.fail(sol, prob, f"H2 step {len(self.history)}")
             prev = self.history[-1].objective
+            # From the second step on the previous controller is feasible with its own objective, so only the
+            # solver's inaccuracy can raise the true objective (seen where a level falls far below the solver's
+            # tolerances, near 1e-5): keep the better controller (both on the grid as refined so far).
+            after, before = self.dd.objective_at(sol.theta), self.dd.objective_at(theta)
+            if len(self.history) >= 2 and after > before * (1 + RISE_TOL):
+                self.say(f"step {len(self.history)}: the solver's controller raises the objective from {before:.5g} "
+                         f"to {after:.5g}: keeping the previous one; stop")
+                break
             rec = self.record("h2", sol, prob, ta)
             theta = sol.theta
             # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
