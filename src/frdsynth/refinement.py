@@ -32,6 +32,7 @@ from .spec import Spec
 from .verify.bounds import LEVEL_FLOOR, MAX_STEP_RAD, parabola_peaks, refine_on_model
 
 Oracle = Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]]
+KAPPA_SAFETY = 0.01
 
 
 class Refinement:
@@ -92,9 +93,11 @@ class Refinement:
             k = np.minimum(k, rise)
             k[1:] = np.minimum(k[1:], rise[:-1])
             k[:-1] = np.minimum(k[:-1], rise[1:])
-            # intervals whose samples are far below the bound cannot hide a peak above it (as the check)
+            # intervals whose samples are far below the bound cannot hide a peak above it (as the check); where
+            # the estimate derates, a little more, for the new solution's own phase steps (a few per cent
+            # larger than the reference's at most, cos(dphi/2) moves by less than a per cent then)
             top = level.max(axis=0)
-            k = np.where(top >= LEVEL_FLOOR, k, 1.0)
+            k = np.where((top >= LEVEL_FLOOR) & (k < 1.0), k * (1 - KAPPA_SAFETY), 1.0)
             out.append(np.minimum(1.0, np.maximum(k, top / (1 - margin) * (1 + 1e-9))))
         return tuple(out)
 
