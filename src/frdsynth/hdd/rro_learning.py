@@ -89,12 +89,13 @@ class LearningDesign:
 
 
 def design_learning(controller: Controller, *, rho_max: float = DEFAULT_RHO_MAX, harmonics=HARMONICS,
-                    cases=None, focus: float = FOCUS) -> LearningDesign:
+                    cases=None, focus: float = FOCUS, population=()) -> LearningDesign:
     """Learning gains for ``controller`` from the exact FRD of the cases (default all 9).
 
     The benchmark scores the worst case, so the per-harmonic cost weighs case i by
     (V_i / max V)^focus, V_i the predicted variance of the sampled position without learning (``focus``
-    0: the plain average)."""
+    0: the plain average). ``population``: more plant units (drives) on which the table must converge too,
+    both modes: the cases are the corners of a spread, and a drive's S moves between and beyond them."""
     for c in resolve_cases(cases):
         for vcm_only in (False, True):
             rad = slow_closed_loop(controller, c, vcm_only=vcm_only).pole_radius()
@@ -109,7 +110,10 @@ def design_learning(controller: Controller, *, rho_max: float = DEFAULT_RHO_MAX,
     amp2 = np.full(om.size, RRO_COEF2_NM2)
     V = predicted_variance(replace(controller, rro_learning=None), cases)
     weights = (V / V.max()) ** focus
-    law, choices = design_gains(harmonics, np.vstack([S_dsa, S_vcm]), S_dsa, T2, sigma2, amp2,
+    conv = [S_dsa, S_vcm]
+    if population:
+        conv += list(sensitivities(controller, om, list(population)))
+    law, choices = design_gains(harmonics, np.vstack(conv), S_dsa, T2, sigma2, amp2,
                                 period=P.SECTORS, window=WINDOW, rho_max=rho_max, weights=weights)
     sel = np.searchsorted(np.asarray(harmonics), law.harmonics)
     return LearningDesign(law, tuple(choices), convergence_factors(law, S_dsa[:, sel]),
