@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from .._threads import one_blas_thread
 from . import params as P
 from .params import Case
 
@@ -54,6 +55,11 @@ class ModalPlant:
         n = self.n_states
         Ad = np.zeros((n, n))
         Bd = np.zeros((n, 1))
+        with one_blas_thread():  # 3 x 3 exponentials: BLAS threads made each 250 times slower on a busy machine
+            self._c2d_modes(T, Ad, Bd)
+        return Ad, Bd, C
+
+    def _c2d_modes(self, T: float, Ad: np.ndarray, Bd: np.ndarray) -> None:
         for i, (w, z, b) in enumerate(zip(self.w, self.zeta, self.b)):
             # balanced coordinates (velocity / w) keep the exponential's norm near w T
             sc = w if w > 0 else 1.0
@@ -66,7 +72,6 @@ class ModalPlant:
             s = slice(2 * i, 2 * i + 2)
             Ad[s, s] = E[:2, :2]
             Bd[s] = b * E[:2, 2:]
-        return Ad, Bd, C
 
     def freq_response(self, omega) -> np.ndarray:
         """G(j omega), shape like ``omega`` (rad/s)."""

@@ -20,6 +20,7 @@ from ..errors import UnstableError, ValidationError
 from ..periodic.law import LiftedLoop, run_table
 from . import params as P
 from .disturbances import builtin_rro, check_rro, df_filter_ss, df_noise, dp_signal
+from .._threads import one_blas_thread
 from .lti import simulate_blocked
 from .params import TEMPERATURES, Case, PlantUnit, resolve_cases
 from .plants import ModalPlant
@@ -128,6 +129,13 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
         When a case's slow-rate closed loop has an eigenvalue on or outside the unit circle, or, with RRO
         learning, when the table diverges (the exact per-revolution map's spectral radius is not below 1).
     """
+    # the run is many products of a few dozen rows and a short recursion: BLAS threads only contend
+    # (the 9 cases took 5.4-6.5 s with them, 1.5-2.2 s without, on the 2-core machine while busy)
+    with one_blas_thread():
+        return _simulate(controller, cases, rro, keep_traces, learning)
+
+
+def _simulate(controller: Controller, cases, rro, keep_traces: bool, learning: bool) -> SimResult:
     cs = resolve_cases(cases)
     source = "builtin" if rro is None else "array"
     rro = builtin_rro() if rro is None else check_rro(rro)
