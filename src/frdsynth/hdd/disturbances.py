@@ -10,12 +10,13 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
+from scipy.linalg import block_diag, expm
 
 from ..errors import ValidationError
 from ..io.files import read_text
 from ..frd import Spectrum
 from . import params as P
+from .lti import simulate_blocked
 from .params import resolve_cases
 
 
@@ -24,12 +25,37 @@ def noise(seed: int, n: int = P.N_FAST) -> np.ndarray:
     return np.random.RandomState(seed).random_sample(n) - 0.5
 
 
+def _tf2ss(num, den):
+    """Controllable canonical form of a strictly proper num/den (powers of s): (A, B, C).
+
+    The same realisation as ``scipy.signal.tf2ss`` (first state row holds -den[1:]/den[0]); a
+    feed-through term, if the tf is only proper, is dropped (the benchmark's filters are strictly
+    proper except D_f's, whose feed-through the ZOH model discards anyway)."""
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    num, den = num / den[0], den / den[0]
+    n = den.size - 1
+    num = np.concatenate([np.zeros(n + 1 - num.size), num])
+    d = num[0]
+    A = np.zeros((n, n))
+    A[0] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    C = (num[1:] - d * den[1:]).reshape(1, n)
+    return A, B, C
+
+
 def _zoh_tf(num_s, den_s, T):
     """ZOH discretisation of a strictly proper or proper continuous tf, feed-through discarded:
-    (b, a) in z^-1 of C x[n] with x[n+1] = A_d x[n] + B_d u[n]."""
-    A, B, C, _ = signal.tf2ss(num_s, den_s)
-    Ad, Bd, Cd, _, _ = signal.cont2discrete((A, B, C, np.zeros((1, 1))), T, method="zoh")
-    return Ad, Bd, Cd
+    (A_d, B_d, C) of y[n] = C x[n], x[n+1] = A_d x[n] + B_d u[n] (exponential of the augmented
+    matrix [[A, B], [0, 0]] T)."""
+    A, B, C = _tf2ss(num_s, den_s)
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * T)
+    return E[:n, :n], E[:n, n:], C
 
 
 def df_filter_ss():
@@ -64,11 +90,18 @@ def df_noise() -> np.ndarray:
 
 @lru_cache(maxsize=1)
 def dp_signal() -> np.ndarray:
-    """d_p(n), n = 0..N_FAST-1, in m: the sum of the 13 filtered noise streams (seeds 2..14)."""
-    out = np.zeros(P.N_FAST)
-    for seed, (A, B, C) in zip(P.DP_SEEDS, dp_filters_ss()):
-        b, a = _ss_to_ba(A, B, C)
-        out += signal.lfilter(b, a, noise(seed))
+    """d_p(n), n = 0..N_FAST-1, in m: the sum of the 13 filtered noise streams (seeds 2..14).
+
+    The 13 filters run as one block-diagonal system with 13 inputs and the summed output, from
+    zero state (``lfilter`` of their transfer functions, regrouped)."""
+    filters = dp_filters_ss()
+    A = block_diag(*[f[0] for f in filters])
+    B = block_diag(*[f[1] for f in filters])
+    C = np.hstack([f[2] for f in filters])
+    u = np.empty((P.N_FAST, len(filters)))
+    for i, seed in enumerate(P.DP_SEEDS):
+        u[:, i] = noise(seed)
+    out = simulate_blocked(A, B, C, np.zeros((1, len(filters))), u)[:, 0]
     out.setflags(write=False)
     return out
 
@@ -77,15 +110,9 @@ def dp_signal() -> np.ndarray:
 def df_signal() -> np.ndarray:
     """d_f(n) in the VCM's input units, shape (N_FAST,)."""
     A, B, C = df_filter_ss()
-    b, a = _ss_to_ba(A, B, C)
-    out = signal.lfilter(b, a, df_noise())
+    out = simulate_blocked(A, B, C, np.zeros((1, 1)), df_noise()[:, None])[:, 0]
     out.setflags(write=False)
     return out
-
-
-def _ss_to_ba(A, B, C):
-    b, a = signal.ss2tf(A, B, C, np.zeros((1, 1)))
-    return np.atleast_2d(b)[0], a
 
 
 # ---------------------------------------------------------------- RRO
