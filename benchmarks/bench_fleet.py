@@ -33,7 +33,7 @@ from pathlib import Path
 ONE_TASK = r"""
 import json, resource, sys, tempfile, time
 t0 = time.perf_counter()
-from frdsynth.fleet.population import generate
+from frdsynth.hdd.population import generate
 from frdsynth.fleet.tasks import FLEET_PRESET, hdd_design, hdd_score
 kind = sys.argv[1]
 t_import = time.perf_counter() - t0

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from _fleet_shared import TINY, TINY_CLI, local_client, write_stage_units
 from frdsynth.cli import main
 from frdsynth.fleet.assign import COLUMNS, read_assignments
-from frdsynth.fleet.population import drive_frd, generate_drive, load_drive
+from frdsynth.hdd.population import drive_frd, generate_drive, load_drive
 from frdsynth.hdd.presets import get_preset, preset_grid
 from frdsynth.hdd.stability import pole_radius
 from frdsynth.io.controller_json import load_controller

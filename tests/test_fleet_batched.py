@@ -15,7 +15,7 @@ from _fleet_shared import TINY, local_client
 from frdsynth.fleet.batched import PART_COLUMNS, batched_fleet, sample_clusters
 from frdsynth.fleet.distance import cross_distance
 from frdsynth.fleet.hdd_fleet import BAND_HZ
-from frdsynth.fleet.population import drive_frd, generate
+from frdsynth.hdd.population import drive_frd, generate
 from frdsynth.hdd.presets import preset_grid
 from frdsynth.hdd.stability import pole_radius
 from frdsynth.io.controller_json import load_controller

@@ -17,7 +17,7 @@ from click.testing import CliRunner
 from _fleet_shared import csv_rows
 from frdsynth.cli import main
 from frdsynth.fleet.check import check_drive, check_population
-from frdsynth.fleet.population import generate
+from frdsynth.hdd.population import generate
 from frdsynth.fleet.results import COLUMNS
 from frdsynth.hdd import params as P
 from frdsynth.hdd.rro_learning import harmonic_omega, lifted_radius, sensitivities

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from frdsynth.errors import ValidationError
-from frdsynth.fleet.population import (
+from frdsynth.hdd.population import (
     FORMAT,
     Actuator,
     Drive,

@@ -17,7 +17,7 @@ import pytest
 from _fleet_shared import TINY, csv_rows, finite, local_client
 from frdsynth.errors import FrdsynthError
 from frdsynth.fleet.hdd_fleet import hdd_fleet, hdd_plan
-from frdsynth.fleet.population import generate, load_drive
+from frdsynth.hdd.population import generate, load_drive
 from frdsynth.fleet.results import COLUMNS
 from frdsynth.fleet.runner import Cluster
 from frdsynth.fleet.store import fingerprint, read_result, task_path, write_result

@@ -151,7 +151,7 @@ def _fleet_grid(fleet: FleetView) -> np.ndarray:
 def drive_units(fleet: FleetView, files, *, held_out: int = 0) -> NewUnits:
     """Drives from ``frdsynth.drive/1`` files, and the ``held_out`` drives that follow the fleet's in its
     population (ids not in the fleet)."""
-    from .population import drive_frd, generate_drive, load_drive
+    from ..hdd.population import drive_frd, generate_drive, load_drive
 
     drives = [load_drive(f) for f in files]
     first = int(fleet.manifest["units"])
@@ -194,7 +194,7 @@ def measured_units(fleet: FleetView, files) -> NewUnits:
 
 def medoid_frd(fleet: FleetView, omega: np.ndarray) -> FRD:
     """The medoids' FRD (plants in cluster order) on the fleet's grid."""
-    from .population import drive_frd, load_drive
+    from ..hdd.population import drive_frd, load_drive
     from .tasks import load_units
 
     if fleet.kind == "hdd":
@@ -255,7 +255,7 @@ def hdd_assign(root, inputs: dict) -> dict:
     from ..pipeline import VERIFY_FACTOR
     from ..start import theta_of
     from .check import check_drive
-    from .population import Drive, drive_frd
+    from ..hdd.population import Drive, drive_frd
     from .tasks import hdd_design, verify_on_drives
 
     drive = Drive.from_dict(inputs["drive"])

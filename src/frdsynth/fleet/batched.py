@@ -70,7 +70,7 @@ def sample_clusters(*, drives: int, seed: int, k: int, sample_size: int, samples
     """CLARA-style clusters of the population (module docstring, step 1)."""
     from .cluster import cluster, design_members
     from .distance import distance_matrix
-    from .population import drive_frd, generate_drive
+    from ..hdd.population import drive_frd, generate_drive
 
     rng = np.random.default_rng([seed, _SAMPLE_STREAM])
     size = min(sample_size, drives)
@@ -102,7 +102,7 @@ def hdd_batch(root, inputs: dict, *designs: dict) -> dict:
     from ..io.controller_json import load_controller
     from .check import check_drive
     from .distance import cross_distance
-    from .population import drive_frd, generate_drive
+    from ..hdd.population import drive_frd, generate_drive
 
     seed = inputs["seed"]
     drives = [generate_drive(k, seed) for k in range(inputs["start"], inputs["stop"])]
@@ -154,7 +154,7 @@ def batched_fleet(out, *, drives: int, seed: int, clusters: int, batch: int = DE
     """
     from ..hdd.presets import preset_grid
     from .hdd_fleet import BAND_HZ
-    from .population import generate_drive
+    from ..hdd.population import generate_drive
 
     say = say or (lambda _line: None)
     for name, v, low in (("drives", drives, 1), ("clusters", clusters, 1), ("batch", batch, 1),

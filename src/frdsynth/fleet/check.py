@@ -91,7 +91,7 @@ class DriveCheck:
 
 def check_drive(controller: Controller, drive, *, full: bool = True) -> DriveCheck:
     """Stability and (``full``) the learning's convergence and the benchmark score of ``controller`` on
-    ``drive`` (a :class:`frdsynth.fleet.population.Drive` or a benchmark case); module docstring."""
+    ``drive`` (a :class:`frdsynth.hdd.population.Drive` or a benchmark case); module docstring."""
     from ..hdd.rro_learning import lifted_radius
     from ..hdd.simulate import simulate
     from ..hdd.stability import slow_closed_loop
@@ -152,15 +152,15 @@ class PopulationCheck:
 
 def _model() -> dict:
     """The population model's parameters (the default model: what :func:`check_population` draws from)."""
-    from .population import PopulationModel
+    from ..hdd.population import PopulationModel
 
-    return {"name": "frdsynth.fleet.population.PopulationModel", **asdict(PopulationModel())}
+    return {"name": "frdsynth.hdd.population.PopulationModel", **asdict(PopulationModel())}
 
 
 def check_population(controller: Controller, *, drives: int = DEFAULT_DRIVES, seed: int = DEFAULT_SEED,
                      scored: int = DEFAULT_SCORED, progress=None) -> PopulationCheck:
     """:func:`check_drive` on drives ``drive-0000`` .. of population ``seed``
-    (:func:`frdsynth.fleet.population.generate`): stability on all, the learning and the score on the
+    (:func:`frdsynth.hdd.population.generate`): stability on all, the learning and the score on the
     first ``scored``.
 
     Parameters
@@ -170,7 +170,7 @@ def check_population(controller: Controller, *, drives: int = DEFAULT_DRIVES, se
     progress : optional callback for one line when done.
     """
     from .._threads import one_blas_thread
-    from .population import generate
+    from ..hdd.population import generate
 
     if isinstance(drives, bool) or not isinstance(drives, (int, np.integer)) or drives < 1:
         raise ValidationError(f"the population check needs a positive number of drives (got {drives!r})")

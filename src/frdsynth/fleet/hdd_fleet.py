@@ -2,7 +2,7 @@
 grid -> clusters -> one verified controller per cluster (and per drive) -> every drive scored by the
 benchmark's time-domain simulation on its own model.
 
-The drives are written as ``DIR/drives/drive-NNNN.json`` (:func:`frdsynth.fleet.population.save_drive`),
+The drives are written as ``DIR/drives/drive-NNNN.json`` (:func:`frdsynth.hdd.population.save_drive`),
 the rest as :mod:`.workflow` describes. The distance (:func:`frdsynth.fleet.distance.distance_matrix`) is
 taken on the design grid of the fleet preset over :data:`BAND_HZ`, 100 Hz up to the grid's top (25.2 kHz):
 the designs bound |S| over the whole band, and the PZT resonances that decide those bounds lie above
@@ -29,7 +29,7 @@ CONTROLLERS_DIR = "controllers"  # copies of the controllers a check strategy sc
 
 def write_drives(out: Path, drives) -> int:
     """Write each drive's file unless an equal one is there; return how many were written."""
-    from .population import load_drive, drive_path, save_drive
+    from ..hdd.population import load_drive, drive_path, save_drive
 
     written = 0
     for d in drives:
@@ -51,7 +51,7 @@ def check_controllers(paths) -> list[tuple[str, Path]]:
     file names and not those of the design strategies."""
     from ..hdd.stability import controller_ss
     from ..io.controller_json import load_controller
-    from .population import is_id
+    from ..hdd.population import is_id
 
     out: list[tuple[str, Path]] = []
     for p in map(Path, paths):
@@ -78,7 +78,7 @@ def hdd_plan(*, drives: int, seed: int, clusters: tuple[int, ...], per_drive: bo
     to the fleet directory, sha256) of the given controllers checked on every drive)."""
     from ..hdd.presets import preset_grid
     from .distance import describe, distance_matrix
-    from .population import drive_frd, generate
+    from ..hdd.population import drive_frd, generate
 
     if drives < 1:
         raise ValidationError(f"--drives must be a positive integer (got {drives})")

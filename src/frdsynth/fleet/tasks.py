@@ -206,7 +206,7 @@ def verify_on_drives(theta, spec, param, drives: list, frd: FRD, *, design_omega
     """The checks of a benchmark-fleet design on ``drives`` (``frd``: their model's FRD on a dense grid):
     H-infinity bounds on that grid, refined on the model where it cannot resolve a bound, and
     (``eigenvalues``) the closed-loop eigenvalues of their state-space models, DSA and VCM only."""
-    from .population import drive_frd
+    from ..hdd.population import drive_frd
 
     return verify_design(theta, spec, param, frd=frd, design_omega=design_omega,
                          state_space_check=(lambda K: eigenvalue_checks(K, drives)) if eigenvalues else _none,
@@ -225,7 +225,7 @@ def hdd_design(root, inputs: dict) -> dict:
     from ..hdd.disturbances import disturbance_spectra
     from ..hdd.lifting import CHANNELS
     from ..hdd.presets import get_preset, preset_grid
-    from .population import Drive, drive_frd
+    from ..hdd.population import Drive, drive_frd
 
     t0 = time.perf_counter()
     s = inputs["settings"]
@@ -281,7 +281,7 @@ def hdd_check(root, inputs: dict) -> dict:
 
 def _checked(root, row: dict, inputs: dict) -> dict:
     from .check import check_drive
-    from .population import Drive
+    from ..hdd.population import Drive
 
     K = load_controller(Path(root) / row["controller"])
     row.update(check_drive(K, Drive.from_dict(inputs["drive"])).row())

@@ -42,7 +42,7 @@ def section(block: dict, *, dpi: int) -> str:
                    "with both actuators or with the PZT failed" + (", or the learning table diverges" if learning else "")
                    + f" ({escape(', '.join(c['drive'] for c in bad[:10]))}{' ...' if len(bad) > 10 else ''}).</div>")
     out.append(f"<p>The controller on drives <code>drive-0000</code> .. <code>drive-{n - 1:04d}</code> of the "
-               f"manufacturing-variation model <code>frdsynth.fleet.population</code> (seed {block['seed']}: "
+               f"manufacturing-variation model <code>frdsynth.hdd.population</code> (seed {block['seed']}: "
                f"<code>frdsynth hdd fleet --drives {n} --seed {block['seed']} --controller FILE</code> checks the same "
                f"drives), checked in {fmt(block['elapsed_s'], '.1f')} s: closed-loop eigenvalues of each drive's "
                f"lifted state-space model with both actuators and with the PZT failed on all {n}; "

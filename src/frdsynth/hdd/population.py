@@ -21,10 +21,10 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..frd import FRD
-from ..hdd import params as P
-from ..hdd.lifting import benchmark_frd
-from ..hdd.params import TEMPERATURES, Case, resolve_cases
-from ..hdd.plants import ModalPlant
+from . import params as P
+from .lifting import benchmark_frd
+from .params import TEMPERATURES, Case, resolve_cases
+from .plants import ModalPlant
 from ..io.files import atomic_write_text, read_text
 
 FORMAT = "frdsynth.drive/1"
