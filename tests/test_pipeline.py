@@ -14,7 +14,7 @@ from frdsynth.errors import ValidationError
 from frdsynth.frd import Spectrum
 from frdsynth.parametrization import Parametrization
 from frdsynth.pipeline import PlantSource, design
-from frdsynth.record import FORMAT, load_record
+from frdsynth.record import FORMAT, DesignRecord, load_record, save_design
 from frdsynth.spec import H2Term, HinfConstraint, Spec, Weight
 from frdsynth.verify import CheckStatus
 
@@ -56,12 +56,14 @@ def test_design_from_python_control_models(tmp_path):
     # the H-infinity bound was refined on the model where the grid could not resolve it
     bound = next(c for c in ver.checks if c.name == "|S| <= 6 dB")
     assert bound.evidence["grid"] == "model"
-    rec = d.record.as_dict()
+    rec = DesignRecord.of(d).as_dict()
     assert rec["format"] == FORMAT and rec["status"] == "verified" and rec["source"]["data_file"] is None
     assert [p["plant"] for p in rec["plants"]] == list(src.frd.plant_names)
     assert set(rec["plants"][0]["h2_terms"]) == {"S·d"}
-    (tmp_path / "metrics.json").write_text(json.dumps(rec, allow_nan=False))
-    assert load_record(tmp_path)["status"] == "verified"
+    # the design directory: the verified controller and the record, no data file for a model source
+    assert save_design(tmp_path, d) == tmp_path / "controller.json"
+    assert load_record(tmp_path) == json.loads(json.dumps(rec, allow_nan=False))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["controller.json", "metrics.json"]
 
 
 def test_unstable_design_is_caught_by_eigenvalues():

@@ -1,6 +1,8 @@
 """One design pipeline for every plant source:
 
-    plant source -> design grid -> synthesis -> verification -> per-plant analysis -> design record.
+    plant source -> design grid -> synthesis -> verification -> per-plant analysis -> :class:`Design`,
+
+of which :mod:`frdsynth.record` makes the design record and writes the design directory.
 
 A :class:`PlantSource` says what is known about the plants: their FRD on some grid (measured points, or a
 model evaluated on a grid), optionally an exact response on any grid (a model) and state-space
@@ -13,7 +15,7 @@ source; it adds its time-domain score to the record as an extension.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -24,16 +26,14 @@ from .errors import ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
 from .maps import Evaluator
-from .record import DATA_FILE, DesignRecord
 from .solvers.base import SolverSettings
 from .spec import Spec
 from .synthesis import SynthesisResult, synthesize
-from .verify import Check, Verification, check_declared, estimate_poles_at_one, verify_design
+from .verify import Check, PoleEstimate, Verification, check_declared, estimate_poles_at_one, verify_design
 from .verify.winding import resolution_constraints
 
 VERIFY_FACTOR = 20
 DESIGN_FRACTION = 4
-BOUND_GRID_POINTS = 400
 
 Spectra = Callable[[np.ndarray], dict[str, Spectrum]]
 
@@ -140,14 +140,27 @@ class PlantSource:
 
 @dataclass(frozen=True)
 class Design:
-    """A design and everything known about it: the synthesis, the verification, the FRD it was
-    verified on and the record."""
+    """A design and everything known about it: the synthesis, the verification, the FRD it was verified on,
+    the per-plant analysis (:func:`plant_summaries`), the settings and the timings; :mod:`frdsynth.record`
+    makes the design record of it.
+
+    ``spec``: the specification designed to (measured data: with the loop-gain bounds of
+    ``phase_resolution``); ``band_hz``: the design grid's first and last frequency (Hz);
+    ``extensions``: the record's blocks of a plant source or of a further check (``benchmark``,
+    ``periodic``, ``population``, ...).
+    """
 
     source: PlantSource
+    spec: Spec
     synthesis: SynthesisResult
     verification: Verification
     verify_frd: FRD
-    record: DesignRecord
+    poles: PoleEstimate
+    band_hz: tuple[float, float]
+    plants: list
+    settings: dict
+    timing_s: dict
+    extensions: dict = field(default_factory=dict)
 
     @property
     def controller(self) -> Controller:
@@ -155,22 +168,12 @@ class Design:
 
     def amended(self, controller: Controller, checks, *, extension: tuple[str, dict] | None = None) -> "Design":
         """This design with ``controller`` in its place (e.g. the same feedback with a learning table), the
-        ``checks`` added to its verification and the record's status, and ``extension`` = (name, block)
-        added to the record's extensions."""
-        from dataclasses import replace
-
-        ver = Verification(self.verification.checks + tuple(checks))
-        ext = dict(self.record.extensions or {})
+        ``checks`` added to its verification, and ``extension`` = (name, block) added to its extensions."""
+        ext = dict(self.extensions)
         if extension is not None:
             ext[extension[0]] = extension[1]
-        record = replace(self.record, status=record_status(ver), verification=ver.as_dict(), extensions=ext)
-        return replace(self, synthesis=replace(self.synthesis, controller=controller), verification=ver,
-                       record=record)
-
-
-def record_status(ver: Verification) -> str:
-    """The design record's ``status`` of a verification: verified, failed or unverified."""
-    return {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
+        return replace(self, synthesis=replace(self.synthesis, controller=controller),
+                       verification=Verification(self.verification.checks + tuple(checks)), extensions=ext)
 
 
 def default_design_points(n_measured: int) -> int:
@@ -292,14 +295,8 @@ def design(
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
         "phase_resolution": bool(phase_resolution) and not source.is_model,
     }
-    record = DesignRecord(
-        status=record_status(ver),
-        source=source.as_dict(data_file=None if source.is_model else DATA_FILE),
-        settings=settings_d, spec=spec_summary(spec), hinf_bounds=bounds_json(spec, frd.freq_hz[0], frd.freq_hz[-1]),
-        poles_at_one=poles.as_dict(), plants=plants, iterations=iterations_json(res),
-        objective_history=[float(r.objective) for r in res.history], verification=ver.as_dict(), timing_s=timing,
-    )
-    return Design(source, res, ver, vfrd, record)
+    return Design(source, spec, res, ver, vfrd, poles, (float(frd.freq_hz[0]), float(frd.freq_hz[-1])), plants,
+                  settings_d, timing)
 
 
 def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametrization, spectra: Spectra) -> list:
@@ -327,43 +324,3 @@ def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametr
         out.append({"plant": name, **loop_margins(cl.L[i], vfrd.omega).as_dict(), "hinf": hinf,
                     "h2_terms": {k: float(v[i]) for k, v in values.items()}})
     return out
-
-
-def spec_summary(spec: Spec) -> dict:
-    return {
-        "name": spec.name, "poles_at_one": spec.poles_at_one, "margin": spec.margin,
-        "hinf": [{"name": c.name, "map": c.map, "channel": c.channel,
-                  "actuators": list(c.actuators) if c.actuators else None,
-                  "plants": list(c.plants) if c.plants is not None else None} for c in spec.hinf],
-        "objective": [t.label for t in spec.objective],
-        "h2": [{"name": h.name, "bound": h.bound, "mode": h.mode, "terms": [t.label for t in h.terms]}
-               for h in spec.h2],
-    }
-
-
-def bounds_json(spec: Spec, f_lo_hz: float, f_hi_hz: float, n: int = BOUND_GRID_POINTS) -> list[dict]:
-    """Every H-infinity bound 1/|W| in dB on a log grid over the design band (None where unbounded)."""
-    f = np.geomspace(max(f_lo_hz, 1e-3), f_hi_hz, n)
-    out = []
-    for c in spec.hinf:
-        w = c.weight.magnitude(2 * np.pi * f) if c.weight.kind != "frd" else None
-        if w is None:
-            continue
-        with np.errstate(divide="ignore"):
-            bound_db = np.where(w > 0, -20 * np.log10(np.maximum(w, 1e-300)), np.inf)
-        out.append({"name": c.name, "map": c.map, "channel": c.channel,
-                    "actuators": list(c.actuators) if c.actuators else None,
-                    "freq_hz": [float(x) for x in f], "bound_db": [float(x) if np.isfinite(x) else None for x in bound_db]})
-    return out
-
-
-def iterations_json(res: SynthesisResult) -> list[dict]:
-    return [
-        {"index": r.index, "kind": r.kind, "status": r.status, "objective": float(r.objective),
-         "bound": float(r.bound), "ipm_iterations": int(r.ipm_iterations), "solve_time_s": float(r.solve_time_s),
-         "assemble_time_s": float(r.assemble_time_s), "cones": int(r.cones), "solver": r.solver, "note": r.note,
-         "residuals": r.residuals,
-         "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
-                    for g in r.groups]}
-        for r in res.history
-    ]

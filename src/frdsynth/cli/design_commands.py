@@ -15,33 +15,9 @@ def _echo(line: str) -> None:
     say(line)
 
 
-STALE = ("controller.json", "controller.unverified.json", "report.html")
-
-
-def set_aside_stale(out: Path, keep: str | None = None) -> None:
-    """Rename the outputs of an earlier run in ``out`` (except ``keep``) to ``NAME.stale`` and say so,
-    so that nothing left there looks like this run's result."""
-    for name in STALE:
-        p = out / name
-        if name != keep and p.exists():
-            p.replace(out / f"{name}.stale")
-            _echo(f"note: {p} is from an earlier run: renamed to {name}.stale")
-
-
-def _write_outputs(out: Path, controller, metrics: dict, verification) -> Path:
-    """Print the checks; write controller.json and metrics.json, or, when verification failed or could
-    not decide, controller.unverified.json and metrics.json for inspection; return the controller's path."""
-    from ..io.controller_json import save_controller
-    from ..io.jsonutil import write_json
-
+def _show_checks(verification) -> None:
     for c in verification.checks:
         _echo(f"check: {c.status.word:<10s} {c.name}: {c.detail}")
-    out.mkdir(parents=True, exist_ok=True)
-    name = "controller.json" if verification.passed else "controller.unverified.json"
-    save_controller(controller, out / name)
-    write_json(out / "metrics.json", metrics)
-    set_aside_stale(out, keep=name)
-    return out / name
 
 
 def _solver_opts(f):
@@ -99,6 +75,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     check_output_dir(out_dir)
     from ..hdd.design import design, metrics_dict, simulate_example
     from ..hdd.rro_learning import DEFAULT_RHO_MAX
+    from ..record import set_aside_stale, write_design
 
     if rho_max is not None and not rro_learning:
         raise ValidationError("--rho-max needs --rro-learning")
@@ -113,7 +90,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
                      rro_learning=rro_learning, rho_max=rho_max or DEFAULT_RHO_MAX)
     except FrdsynthError as exc:
         if not isinstance(exc, ValidationError) and out.is_dir():
-            set_aside_stale(out)
+            set_aside_stale(out, say=_echo)
         raise
     example = simulate_example() if res.sim is not None else None
     population = None
@@ -128,7 +105,8 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
         t = res.timing_s
         res = replace(res, timing_s={**t, "population": pc.elapsed_s, "total": t["total"] + pc.elapsed_s})
     metrics = metrics_dict(res, example=example, population=population)
-    path = _write_outputs(out, res.controller, metrics, res.verification)
+    _show_checks(res.verification)
+    path = write_design(out, res.controller, metrics, say=_echo)
     if res.sim is not None:
         _scores_table(metrics["extensions"]["benchmark"], example, res.timing_s["synthesis"])
     _finish(out, path, report, res.verification)
@@ -152,8 +130,10 @@ def _scores_table(bench: dict, example, design_time_s: float) -> None:
 def _finish(out: Path, path: Path, report: bool, verification) -> None:
     """Say what was written, write the report (every design has one: its banner says FAILED or
     UNVERIFIED when it is not verified), then exit with the verification's status (:func:`conclude`)."""
+    from ..record import METRICS_FILE
+
     _echo(f"wrote {path}" + ("" if verification.passed else " (not verified: kept for inspection)"))
-    _echo(f"wrote {out / 'metrics.json'}")
+    _echo(f"wrote {out / METRICS_FILE}")
     if report:
         from ..report.html import render_report
 
@@ -221,9 +201,8 @@ def design_cmd(frd_files, more_frd, allow_pickle, spec_file, Ts, order, iteratio
 
         check_units(list(frd_files) + list(more_frd), Ts)
     from ..io.controller_json import load_controller
-    from ..io.frd_files import write_npz
     from ..periodic.measured import parse_harmonics
-    from ..record import DATA_FILE
+    from ..record import save_design, set_aside_stale
     from ..workflow import design_from_files
 
     if periodic is None and harmonics is not None:
@@ -243,15 +222,15 @@ def design_cmd(frd_files, more_frd, allow_pickle, spec_file, Ts, order, iteratio
                                 allow_pickle=allow_pickle, periodic=periodic, harmonics=wanted, rho=rho)
     except FrdsynthError as exc:
         if not isinstance(exc, ValidationError) and out.is_dir():
-            set_aside_stale(out)
+            set_aside_stale(out, say=_echo)
         raise
     if leave_one_out:
         res = _with_leave_one_out(res, out, list(frd_files) + list(more_frd), spec_file, Ts=Ts, order=order,
                                   iterations=iterations, design_points=design_points, solver=solver, workers=workers,
                                   scheduler=scheduler)
-    # the measured data beside the record, so that the report (and anyone) can rebuild every figure
-    write_npz(res.source.frd, out / DATA_FILE)
-    path = _write_outputs(out, res.controller, res.record.as_dict(), res.verification)
+    _show_checks(res.verification)
+    # the measured data go beside the record, so that the report (and anyone) can rebuild every figure
+    path = save_design(out, res, say=_echo)
     _finish(out, path, report, res.verification)
 
 
@@ -265,7 +244,5 @@ def _with_leave_one_out(res, out: Path, files: list, spec_file, **options):
     block = leave_one_out(out, files, spec_file, quiet=quiet(), say=_echo, **options)
     for line in summary_lines(block):
         say(line, result=True)
-    rec = res.record
-    record = replace(rec, extensions={**rec.extensions, "leave_one_out": block},
-                     timing_s={**rec.timing_s, "leave_one_out": block["elapsed_s"]})
-    return replace(res, record=record)
+    return replace(res, extensions={**res.extensions, "leave_one_out": block},
+                   timing_s={**res.timing_s, "leave_one_out": block["elapsed_s"]})

@@ -17,7 +17,8 @@ def report(directory: str, n_freq: int) -> None:
     """Write DIRECTORY/report.html from the design in DIRECTORY (controller.json, or
     controller.unverified.json, and metrics.json), self-contained (opens offline), and print its path."""
     from ..io.files import check_output_file
-    from ..report.html import REPORT_FILE, render_report
+    from ..record import REPORT_FILE
+    from ..report.html import render_report
 
     check_output_file(Path(directory) / REPORT_FILE, "report")
     click.echo(str(render_report(directory, n_freq=n_freq)))

@@ -41,6 +41,7 @@ from ..frd import FRD
 from ..io.controller_json import load_controller
 from ..io.files import atomic_write_text
 from ..io.jsonutil import write_json
+from ..record import CONTROLLER_FILE, load_record
 from .results import csv_text, read_csv_rows
 from .runner import Task, run_tasks
 from .store import copy_file, file_sha256, fingerprint
@@ -121,13 +122,13 @@ def load_fleet(root, strategy: str | None = None) -> FleetView:
     for g in chosen["groups"]:
         out = root / "designs" / chosen["name"] / str(g["cluster"])
         try:
-            status = json.loads((out / "metrics.json").read_text(encoding="utf-8"))["status"]
-        except (OSError, ValueError, KeyError, TypeError):
+            status = load_record(out)["status"]
+        except (ValidationError, KeyError):
             status = "error"  # no record: the design could not be computed (or was never run)
-        if status == "verified" and not (out / "controller.json").is_file():
+        if status == "verified" and not (out / CONTROLLER_FILE).is_file():
             status = "error"
         groups.append(Group(int(g["cluster"]), ids[g["medoid"]], status,
-                            f"designs/{chosen['name']}/{g['cluster']}/controller.json" if status == "verified" else None))
+                            f"designs/{chosen['name']}/{g['cluster']}/{CONTROLLER_FILE}" if status == "verified" else None))
     return FleetView(root, manifest, chosen, tuple(groups))
 
 
@@ -317,7 +318,7 @@ def _copy_controllers(fleet: FleetView, out: Path) -> dict[int, tuple[str, str]]
     copies = {}
     for g in fleet.groups:
         if g.controller is not None:
-            rel = f"clusters/{fleet.strategy['name']}/{g.cluster}/controller.json"
+            rel = f"clusters/{fleet.strategy['name']}/{g.cluster}/{CONTROLLER_FILE}"
             copies[g.cluster] = (rel, copy_file(fleet.root / g.controller, out / rel))
     return copies
 

@@ -53,6 +53,7 @@ import numpy as np
 
 from ..io.files import atomic_write_bytes, atomic_write_text
 from ..io.jsonutil import write_json
+from ..record import UNVERIFIED_CONTROLLER_FILE
 
 COLUMNS = ("drive", "strategy", "clusters", "cluster", "controller", "three_sigma_pct", "max_abs_ycp_nm",
            "stable_dsa", "stable_vcm_only", "learning_converges", "learning_radius_dsa", "learning_radius_vcm_only")
@@ -62,6 +63,7 @@ _TYPES = {"clusters": "int", "cluster": "int", "three_sigma_pct": "float", "max_
 RESULTS_CSV = "results.csv"
 RESULTS_PARQUET = "results.parquet"
 SUMMARY = "summary.json"
+REPORT = "report.html"  # the fleet's report (frdsynth.report.fleet)
 
 
 def _cell(v) -> str:
@@ -139,7 +141,7 @@ def strategy_summary(name: str, kind: str, clusters: int | None, rows: list[dict
     if not failures and not unserved and rows:
         status = "passed"
     elif (all(f["status"] == "unverified" for f in failures)
-          and all(str(r["controller"]).endswith("controller.unverified.json") for r in unserved)):
+          and all(str(r["controller"]).endswith(UNVERIFIED_CONTROLLER_FILE) for r in unserved)):
         status = "unverified"  # nothing failed: the only units not served are those of designs not decided
     else:
         status = "failed"

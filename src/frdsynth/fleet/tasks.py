@@ -35,16 +35,12 @@ import numpy as np
 
 from ..errors import FrdsynthError
 from ..frd import FRD
-from ..io.controller_json import load_controller, save_controller
-from ..io.files import atomic_write_text
-from ..io.jsonutil import write_json
+from ..io.controller_json import load_controller
 from ..parametrization import INTEGRATOR, Parametrization
-from ..pipeline import PlantSource, design, record_status
+from ..pipeline import PlantSource, design
+from ..record import METRICS_FILE, record_status, save_design, write_error
 from ..verify import Check, CheckStatus, Verification, estimate_poles_at_one, verify_design
 
-CONTROLLER = "controller.json"
-UNVERIFIED = "controller.unverified.json"
-ERROR = "error.txt"
 EXTRA_ROUNDS = 6  # a 40-drive cluster of seed 1 verified after 6 rounds (9 + 18 members); 2 were too few
 ADD_PER_ROUND = 4
 
@@ -83,39 +79,22 @@ def _combined(ver: Verification, extra: Verification, n_others: int) -> Verifica
     return Verification(ver.checks + named)
 
 
-def _clear(out: Path, keep: str | None) -> None:
-    for name in (CONTROLLER, UNVERIFIED, ERROR):
-        if name != keep and (out / name).exists():
-            (out / name).unlink()
-
-
 def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: float) -> dict:
-    """Write a design's controller and record; return the design task's result."""
+    """Write a design with the verification ``ver`` and the ``fleet`` extension; return the design task's
+    result."""
     out_rel = inputs["out"]
-    out = Path(root) / out_rel
-    name = CONTROLLER if ver.passed else UNVERIFIED
-    status = record_status(ver)
-    record = replace(d.record, status=status, verification=ver.as_dict(),
-                     extensions={**d.record.extensions, "fleet": fleet})
-    out.mkdir(parents=True, exist_ok=True)
-    save_controller(d.controller, out / name)
-    write_json(out / "metrics.json", record.as_dict())
-    _clear(out, name)
+    d = replace(d, verification=ver, extensions={**d.extensions, "fleet": fleet})
+    path = save_design(Path(root) / out_rel, d, set_aside=False)
     bad = ver.failures()
-    return {"status": status, "controller": f"{out_rel}/{name}", "metrics": f"{out_rel}/metrics.json",
+    return {"status": record_status(ver), "controller": f"{out_rel}/{path.name}", "metrics": f"{out_rel}/{METRICS_FILE}",
             "message": "" if not bad else f"{bad[0].name}: {bad[0].detail}",
             "design_time_s": time.perf_counter() - t0}
 
 
 def _design_error(root, inputs: dict, exc: Exception, t0: float) -> dict:
-    out_rel = inputs["out"]
-    out = Path(root) / out_rel
-    message = " ".join(str(exc).split())
-    atomic_write_text(out / ERROR, f"{type(exc).__name__}: {message}\n")
-    _clear(out, ERROR)
-    if (out / "metrics.json").exists():
-        (out / "metrics.json").unlink()
-    return {"status": "error", "controller": None, "metrics": None, "message": f"{type(exc).__name__}: {message}",
+    message = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    write_error(Path(root) / inputs["out"], message)
+    return {"status": "error", "controller": None, "metrics": None, "message": message,
             "error": type(exc).__name__, "design_time_s": time.perf_counter() - t0}
 
 
@@ -342,13 +321,10 @@ def verify_on_units(theta, spec, param, frd: FRD, design_omega=None) -> Verifica
     return verify_design(theta, spec, param, frd=frd, design_omega=design_omega, poles=estimate_poles_at_one(frd))
 
 
-def measured_fit(root, inputs: dict, ms: MeasuredSettings, units: list):
-    """Design and verify on the measured ``units`` (:func:`load_units` dictionaries; ``inputs``: ``out``,
-    ``spec``, ``strategy``, ``cluster``): (design, parametrisation). The design's data are written beside
-    it (``frd.npz``)."""
-    from ..io.frd_files import write_npz
-    from ..record import DATA_FILE
-
+def measured_fit(inputs: dict, ms: MeasuredSettings, units: list):
+    """Design and verify on the measured ``units`` (:func:`load_units` dictionaries; ``inputs``: ``spec``,
+    ``strategy``, ``cluster``): (design, parametrisation). Its data are written beside it when it is
+    written (``frd.npz``, :func:`frdsynth.record.save_design`)."""
     full = load_units(units, ms.Ts)
     param = ms.param(full)
     source = PlantSource.measured(full, files=sorted({u["file"] for u in units}),
@@ -358,14 +334,13 @@ def measured_fit(root, inputs: dict, ms: MeasuredSettings, units: list):
     d = design(source, sf.spec, param, spectra=lambda om: sf.spectra(om, full.n_plants),
                design_points=ms.design_points, iterations=ms.iterations, solver=ms.solver,
                settings_extra={"spec_file": inputs["spec"]})
-    write_npz(full, Path(root) / inputs["out"] / DATA_FILE)
     return d, param
 
 
-def measured_attempt(root, inputs: dict, ms: MeasuredSettings, units: list, others: list):
+def measured_attempt(inputs: dict, ms: MeasuredSettings, units: list, others: list):
     """:func:`measured_fit` on ``units``, then the checks on the ``others`` too: (design, verification with
     the others' checks, the others that fail, worst first)."""
-    d, param = measured_fit(root, inputs, ms, units)
+    d, param = measured_fit(inputs, ms, units)
     if not others:
         return d, d.verification, []
     rest = load_units(others, ms.Ts)
@@ -387,7 +362,7 @@ def measured_design(root, inputs: dict) -> dict:
     t0 = time.perf_counter()
     ms = MeasuredSettings.of(inputs)
     return _grow(root, inputs, inputs["members"], inputs["design_members"],
-                 lambda units, others: measured_attempt(root, inputs, ms, units, others), lambda u: u["name"], t0)
+                 lambda units, others: measured_attempt(inputs, ms, units, others), lambda u: u["name"], t0)
 
 
 def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
@@ -424,7 +399,7 @@ def measured_fold(root, inputs: dict) -> dict:
     ms = MeasuredSettings.of(inputs)
     name = inputs["held_out"]["name"]
     try:
-        d, param = measured_fit(root, inputs, ms, inputs["train"])
+        d, param = measured_fit(inputs, ms, inputs["train"])
     except FrdsynthError as exc:
         info = _design_error(root, inputs, exc, t0)
         return {"held_out": name, "passed": False, "status": "error", "reason": info["message"], "checks": [],

@@ -45,7 +45,7 @@ CLUSTERS = "clusters.json"
 FORMAT = "frdsynth.fleet/1"
 CLUSTERS_FORMAT = "frdsynth.fleet.clusters/1"
 MAX_MEMBERS = 9
-OUTPUTS = (R.RESULTS_CSV, R.RESULTS_PARQUET, R.SUMMARY, "report.html")
+OUTPUTS = (R.RESULTS_CSV, R.RESULTS_PARQUET, R.SUMMARY, R.REPORT)
 
 
 @dataclass(frozen=True)
@@ -317,7 +317,7 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
         entries.append(R.strategy_summary(name, kind, k, srows, {key: stats.results[key] for key in dkeys}))
     R.write_results(out, rows)
     summary = R.write_summary(out, drives=len(plan.units), scheduler=address, strategies=entries)
-    path = out / "report.html"
+    path = out / R.REPORT
     if report:
         from ..report.fleet import render_fleet_report
 
@@ -339,7 +339,7 @@ def _closing(out: Path, summary: dict, stats: RunStats, wall_s: float, say, repo
     for line in failure_lines(summary):
         say(line)
     say(f"{summary['drives']} units in {wall_s:.1f} s ({stats.ran} tasks run, {stats.skipped} skipped)")
-    for name in (R.RESULTS_CSV, R.RESULTS_PARQUET, R.SUMMARY) + (("report.html",) if report else ()):
+    for name in (R.RESULTS_CSV, R.RESULTS_PARQUET, R.SUMMARY) + ((R.REPORT,) if report else ()):
         say(f"wrote {out / name}")
 
 

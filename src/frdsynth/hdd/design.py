@@ -19,6 +19,7 @@ from ..io.spec_toml import load_spec
 from ..parametrization import INTEGRATOR, Parametrization
 from ..pipeline import Design, PlantSource
 from ..pipeline import design as pipeline_design
+from ..record import DesignRecord
 from ..solvers.base import SolverSettings
 from ..synthesis import SynthesisResult
 from ..verify import Check, Verification
@@ -64,7 +65,7 @@ class BenchmarkDesign:
 
     @property
     def settings(self) -> dict:
-        return self.design.record.settings
+        return self.design.settings
 
 
 def oracle(omega: np.ndarray):
@@ -179,7 +180,7 @@ def design(
                 f"3σ(y_c) {c.three_sigma_pct:.2f} % Tp, max|y_cp| {c.max_abs_ycp_nm:.2f} nm")
         t_sim = time.perf_counter() - t2
         analysis = analyze(d.controller)
-    timing = dict(d.record.timing_s)
+    timing = dict(d.timing_s)
     timing.update(simulate=t_sim, total=time.perf_counter() - t0)
     return BenchmarkDesign(pre, d, dsa, vcm, sim, analysis, timing, learning, sim_without)
 
@@ -247,8 +248,8 @@ def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None, popula
     ext = {"benchmark": benchmark_extension(d, example=example)}
     if population is not None:
         ext["population"] = population
-    rec = replace(d.design.record, timing_s={k: float(v) for k, v in d.timing_s.items()}, extensions=ext)
-    return rec.as_dict()
+    recorded = replace(d.design, timing_s={k: float(v) for k, v in d.timing_s.items()}, extensions=ext)
+    return DesignRecord.of(recorded).as_dict()
 
 
 def simulate_example() -> SimResult:

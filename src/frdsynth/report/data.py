@@ -25,13 +25,11 @@ from ..errors import ValidationError
 from ..frd import FRD
 from ..io.controller_json import load_controller
 from ..io.frd_files import read_npz
-from ..record import METRICS_FILE, load_record
+from ..record import METRICS_FILE, controller_file, load_record
 
 if TYPE_CHECKING:
     from .hdd_data import BenchmarkData
 
-CONTROLLER_FILE = "controller.json"
-UNVERIFIED_CONTROLLER_FILE = "controller.unverified.json"  # what a design that is not verified writes
 BENCHMARK = "hdd-benchmark"
 STATUSES = ("verified", "failed", "unverified")
 # margins that are +inf when their crossing does not exist (the record writes null for inf and NaN)
@@ -189,7 +187,7 @@ def load_inputs(directory) -> ReportInputs:
         raise ValidationError(f"{d}: no such design directory")
     record = load_record(d)
     _check_record(record, d / METRICS_FILE)
-    name = CONTROLLER_FILE if record["status"] == "verified" else UNVERIFIED_CONTROLLER_FILE
+    name = controller_file(record["status"])
     return ReportInputs(d, record, load_controller(d / name), name)
 
 

@@ -22,9 +22,9 @@ from .. import __version__
 from ..errors import ValidationError
 from ..fleet import results as R
 from ..io.files import atomic_write_text
+from ..record import load_record
 from .markup import CSS, fmt, img, status, table
 
-REPORT_FILE = "report.html"
 MIN_FONT_PT = 9.0
 
 
@@ -204,7 +204,7 @@ def render_fleet_report(out_dir, *, dpi: int = 100, now: datetime | None = None)
             f"<title>frdsynth fleet report: {summary['drives']} {what}</title><style>{CSS}</style></head><body>"
             f"<h1>frdsynth fleet report: {summary['drives']} {what}</h1><p class=meta>{meta}</p>"
             f"{_banner(summary)}<nav>{nav}</nav>{body}</body></html>\n")
-    path = out / REPORT_FILE
+    path = out / R.REPORT
     atomic_write_text(path, page)
     return path
 
@@ -264,9 +264,9 @@ def _design_of(out: Path, strategy: str, group: int) -> tuple[list, str]:
     """The design members a group's controller was finally designed on and its status, from its record
     (empty and "—" when there is none)."""
     try:
-        rec = json.loads((out / "designs" / strategy / str(group) / "metrics.json").read_text(encoding="utf-8"))
+        rec = load_record(out / "designs" / strategy / str(group))
         return list(rec["extensions"]["fleet"]["design_members"]), str(rec["status"])
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValidationError, KeyError, TypeError):
         return [], "—"
 
 

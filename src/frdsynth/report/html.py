@@ -22,12 +22,12 @@ import numpy as np
 
 from .. import __version__
 from ..io.files import atomic_write_text
+from ..record import REPORT_FILE
 from . import figures as F
 from .data import ReportData, compute, load_inputs
 from .extensions import extension_sections
 from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
-REPORT_FILE = "report.html"
 # entries of the record's timing_s that are counts, not seconds (the synthesis counts its solves there)
 _TIMING_COUNTS = ("solves",)
 PLANT_SIGMA = 2.0  # the measured plants' bands: ± this many standard deviations
