@@ -106,8 +106,10 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     # the clusters-1 design is verified on every drive: eigenvalues of all 4, H-infinity bounds on those
     # it was not designed on (after growing its design members while one of them failed)
     rec = json.loads((out / "designs/clusters-1/0/metrics.json").read_text())
-    eig = [c for c in rec["verification"]["checks"] if c["evidence"].get("evidence") == "state-space model"]
+    eig = [c for c in rec["verification"]["checks"] if c["kind"] == "stability-eigenvalues"]
     assert len(eig) == 2 and all(len(c["evidence"]["pole_radius"]) == 4 for c in eig)
+    assert [c["name"] for c in eig] == ["stability DSA (state-space eigenvalues, 4 drive(s))",
+                                        "stability VCM only (state-space eigenvalues, 4 drive(s))"]
     ext = rec["extensions"]["fleet"]
     assert len(ext["members"]) == 4 and set(ext["design_members"]) <= set(ext["members"])
     assert len(ext["design_members"]) == 2 + len(ext["added_members"]) and ext["design_rounds"] >= 1

@@ -16,7 +16,7 @@ from frdsynth.parametrization import Parametrization
 from frdsynth.pipeline import PlantSource, design
 from frdsynth.record import FORMAT, DesignRecord, load_record, save_design
 from frdsynth.spec import H2Term, HinfConstraint, Spec, Weight
-from frdsynth.verify import CheckStatus
+from frdsynth.verify import CheckKind, CheckStatus
 
 
 def _systems(kind=2):
@@ -48,18 +48,22 @@ def test_design_from_python_control_models(tmp_path):
     d = design(src, _spec(), param, spectra=_spectra, iterations=1)
     ver = d.verification
     assert ver.status is CheckStatus.PASSED, ver.summary()
-    eig = [c for c in ver.checks if "eigenvalues" in c.name]
-    assert len(eig) == 1 and eig[0].passed
+    eig = ver.of_kind(CheckKind.STABILITY_EIGENVALUES)
+    assert len(eig) == 1 and eig[0].passed and eig[0].actuators == ("motor",)
+    assert eig[0].name == "stability (state-space eigenvalues)"
+    assert eig[0].detail.endswith(") of the python-control models")
     # the source's eigenvalue check agrees with the closed loop built independently in _plants
     assert max(eig[0].evidence["pole_radius"]) == pytest.approx(P.closed_loop_radius(2, d.controller), rel=1e-9)
     assert P.closed_loop_radius(2, d.controller) < 1.0 and P.true_peak_db(2, d.controller) < 6.03
     # the H-infinity bound was refined on the model where the grid could not resolve it
-    bound = next(c for c in ver.checks if c.name == "|S| <= 6 dB")
+    (bound,) = ver.of_kind(CheckKind.HINF)
+    assert bound.name == bound.constraint == "|S| <= 6 dB" and bound.actuators is None
     assert bound.evidence["grid"] == "model"
     rec = DesignRecord.of(d).as_dict()
     assert rec["format"] == FORMAT and rec["status"] == "verified" and rec["source"]["data_file"] is None
     assert [p["plant"] for p in rec["plants"]] == list(src.frd.plant_names)
     assert set(rec["plants"][0]["h2_terms"]) == {"S·d"}
+    assert [c["kind"] for c in rec["verification"]["checks"]] == ["hinf", "stability-eigenvalues"]
     # the design directory: the verified controller and the record, no data file for a model source
     assert save_design(tmp_path, d) == tmp_path / "controller.json"
     assert load_record(tmp_path) == json.loads(json.dumps(rec, allow_nan=False))

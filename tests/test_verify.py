@@ -17,7 +17,7 @@ from frdsynth.io.frd_files import read_frd
 from frdsynth.parametrization import Parametrization
 from frdsynth.spec import HinfConstraint, Spec, Weight
 from frdsynth.synthesis import synthesize
-from frdsynth.verify import (CheckStatus, PoleEstimate, estimate_poles_at_one, independent_points,
+from frdsynth.verify import (CheckKind, CheckStatus, PoleEstimate, estimate_poles_at_one, independent_points,
                              verify_design)
 from frdsynth.verify.poles import ChannelPoles
 from frdsynth.workflow import subsample
@@ -139,8 +139,8 @@ def test_no_declaration_ends_in_a_passed_unstable_loop(tmp_path, kind, grid):
         assert P.closed_loop_radius(kind, K) < 1.0
         assert P.true_peak_db(kind, K) < 6.0 + 0.05  # dense model |S|; the data's 0.3 % noise ~ 0.03 dB
         metrics = json.loads((out / "metrics.json").read_text())
-        stab = [c for c in metrics["verification"]["checks"] if "winding" in c["name"]]
-        assert [c["status"] for c in stab] == ["passed"]
+        stab = [c for c in metrics["verification"]["checks"] if c["kind"] == "stability-winding"]
+        assert [c["status"] for c in stab] == ["passed"] and "winding number" in stab[0]["name"]
         assert stab[0]["evidence"]["pole_count_used"] == kind
 
 
@@ -157,8 +157,9 @@ def test_wrong_count_controller_fails_verification(tmp_path):
     res = synthesize(frd, spec, param, iterations=0, poles=wrong)
     assert P.closed_loop_radius(2, res.controller) > 1.0  # the defect: unstable with the real plant
     ver = verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega)
-    stab = [c for c in ver.checks if "winding" in c.name]
+    stab = ver.of_kind(CheckKind.STABILITY_WINDING)
     assert [c.status for c in stab] == [CheckStatus.FAILED], ver.summary()
+    assert stab[0].actuators == ("motor",) and stab[0].name == "stability [motor] (winding number)"
     assert stab[0].evidence["pole_count_used"] == 2 and stab[0].evidence["declared_poles_at_one"] == 0
     assert ver.status is CheckStatus.FAILED
 

@@ -30,6 +30,7 @@ from .solvers.base import SolverSettings
 from .spec import Spec
 from .synthesis import SynthesisResult, synthesize
 from .verify import Check, PoleEstimate, Verification, check_declared, estimate_poles_at_one, verify_design
+from .verify.statespace import closed_loop_radius, eigenvalue_check
 from .verify.winding import resolution_constraints
 
 VERIFY_FACTOR = 20
@@ -120,20 +121,8 @@ class PlantSource:
             order = [K.channel_names.index(c) for c in names] if set(K.channel_names) == set(names) else None
             if order is not None:
                 Ck, Dk = Ck[order], Dk[order]
-            radii = []
-            for s in ss:
-                A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
-                # u = Ck xk + Dk e, e = -y, y = C x + D u: u = (I + Dk D)^-1 (Ck xk - Dk C x)
-                M = np.linalg.inv(np.eye(Dk.shape[0]) + Dk @ D)
-                Au = np.hstack([-M @ Dk @ C, M @ Ck])
-                e_row = -(np.hstack([C, np.zeros((1, Ak.shape[0]))]) + D @ Au)
-                top = np.hstack([A, np.zeros((A.shape[0], Ak.shape[0]))]) + B @ Au
-                bottom = np.hstack([np.zeros((Ak.shape[0], A.shape[0])), Ak]) + Bk @ e_row
-                radii.append(float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom]))))))
-            worst = int(np.argmax(radii))
-            return [Check("stability (state-space eigenvalues)", all(r < 1 for r in radii),
-                          f"largest closed-loop pole radius {radii[worst]:.6f} ({pnames[worst]}) of the "
-                          "python-control models", {"evidence": "state-space model", "pole_radius": radii})]
+            radii = [closed_loop_radius((s.A, s.B, s.C, s.D), (Ak, Bk, Ck, Dk)) for s in ss]
+            return [eigenvalue_check(radii, pnames, models="the python-control models", actuators=names)]
 
         return cls("python-control", f"{len(ss)} python-control model(s)", model(omega), model, eig_check)
 

@@ -35,7 +35,10 @@ The record's schema is versioned by ``format``; a reader refuses another major v
 ``iterations``        per solve: index, kind, status, objective, bound, IPM iterations, times, cones,
                       residuals, note, groups [{name, kind, worst, limit}]
 ``objective_history`` the true objective after each solve
-``verification``      {status, passed, checks: [{name, status, passed, detail, evidence}]}
+``verification``      {status, passed, checks: [{name, kind, status, passed, detail, evidence}]}; ``kind``
+                      is :class:`frdsynth.verify.CheckKind`'s value (``hinf``, ``stability-eigenvalues``,
+                      ``stability-winding``, ``learning-convergence``) or null for a check made by hand.
+                      Records written before it had no ``kind``: readers take a missing one as null
 ``timing_s``          synthesis, solve, assemble, verify, analysis, total (s)
 ``extensions``        per plant source, e.g. ``benchmark``: the time-domain scores {cases, worst, example,
                       stable_dsa, stable_vcm_only, analysis}

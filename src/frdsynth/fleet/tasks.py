@@ -39,7 +39,7 @@ from ..io.controller_json import load_controller
 from ..parametrization import INTEGRATOR, Parametrization
 from ..pipeline import PlantSource, design
 from ..record import METRICS_FILE, record_status, save_design, write_error
-from ..verify import Check, CheckStatus, Verification, estimate_poles_at_one, verify_design
+from ..verify import Check, CheckKind, CheckStatus, Verification, estimate_poles_at_one, verify_design
 
 EXTRA_ROUNDS = 6  # a 40-drive cluster of seed 1 verified after 6 rounds (9 + 18 members); 2 were too few
 ADD_PER_ROUND = 4
@@ -159,25 +159,13 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: fl
 
 
 # ---------------------------------------------------------------- the benchmark fleet (drives)
-def pole_radius(controller, drive, *, vcm_only: bool) -> float:
-    """Largest closed-loop eigenvalue radius of the slow-rate loop of ``controller`` with ``drive``."""
-    from ..hdd.stability import slow_closed_loop
-
-    return slow_closed_loop(controller, drive, vcm_only=vcm_only).pole_radius()
-
-
 def eigenvalue_checks(controller, drives) -> list[Check]:
     """Closed-loop eigenvalues of every drive's state-space model, DSA and VCM only (PZT failed)."""
-    checks = []
-    for label, vcm_only in (("DSA", False), ("VCM only", True)):
-        radii = [pole_radius(controller, d, vcm_only=vcm_only) for d in drives]
-        worst = int(np.argmax(radii))
-        checks.append(Check(
-            f"stability {label} (state-space eigenvalues, {len(drives)} drive(s))", all(r < 1.0 for r in radii),
-            f"largest closed-loop pole radius {radii[worst]:.6f} ({drives[worst].id}) of the drives' "
-            "state-space models", {"evidence": "state-space model", "pole_radius": radii,
-                                   "drives": [d.id for d in drives]}))
-    return checks
+    from ..hdd.stability import state_space_checks
+
+    ids = [d.id for d in drives]
+    return state_space_checks(controller, drives, names=ids, what=f"{len(drives)} drive(s)",
+                              models="the drives' state-space models", evidence={"drives": ids})
 
 
 def verify_on_drives(theta, spec, param, drives: list, frd: FRD, *, design_omega=None,
@@ -228,8 +216,8 @@ def hdd_design(root, inputs: dict) -> dict:
         extra = verify_on_drives(d.synthesis.theta, spec, param, others, ofrd, design_omega=d.synthesis.design_omega,
                                  eigenvalues=False)
         # the members' pole radii (DSA, VCM only) from the group's eigenvalue checks
-        radii = np.max([c.evidence["pole_radius"] for c in d.verification.checks
-                        if c.evidence.get("evidence") == "state-space model"], axis=0)
+        radii = np.max([c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)],
+                       axis=0)
         index = {m.id: i for i, m in enumerate(members)}
         worst = _failing(d.synthesis.theta, spec, param, ofrd, radii[[index[o.id] for o in others]])
         return d, _combined(d.verification, extra, len(others)), worst

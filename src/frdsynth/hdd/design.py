@@ -22,7 +22,7 @@ from ..pipeline import design as pipeline_design
 from ..record import DesignRecord
 from ..solvers.base import SolverSettings
 from ..synthesis import SynthesisResult
-from ..verify import Check, Verification
+from ..verify import Check, CheckKind, Verification
 from . import params as P
 from .analyze import analyze
 from .disturbances import disturbance_spectra
@@ -31,7 +31,8 @@ from .lifting import CHANNELS, benchmark_frd
 from .presets import Preset, get_preset, preset_grid
 from .rro_learning import DEFAULT_RHO_MAX, LearningDesign, design_learning, learning_checks
 from .simulate import SimResult, result_to_json, simulate
-from .stability import pole_radius
+from .stability import DSA, VCM_ONLY
+from .stability import state_space_checks as stability_checks
 
 
 @dataclass(frozen=True)
@@ -73,24 +74,10 @@ def oracle(omega: np.ndarray):
     return benchmark_frd(omega), disturbance_spectra(omega)
 
 
-def pole_radii(controller: Controller) -> tuple[list[float], list[float]]:
-    """Largest closed-loop pole radius of the slow-rate loop per case, DSA and VCM only."""
-    return tuple([pole_radius(controller, c, vcm_only=v) for c in P.CASES] for v in (False, True))
-
-
 def state_space_checks(controller: Controller) -> list[Check]:
     """Closed-loop eigenvalues of the slow-rate loop, every case, DSA and VCM only."""
-    checks = []
-    for label, radii in zip(("DSA", "VCM only"), pole_radii(controller)):
-        worst = int(np.argmax(radii))
-        checks.append(Check(
-            f"stability {label} (state-space eigenvalues, 9 cases)",
-            all(r < 1.0 for r in radii),
-            f"largest closed-loop pole radius {radii[worst]:.6f} (case {P.CASES[worst].number}) of the "
-            "benchmark's state-space models",
-            {"evidence": "state-space model", "pole_radius": radii},
-        ))
-    return checks
+    return stability_checks(controller, P.CASES, names=[f"case {c.number}" for c in P.CASES], what="9 cases",
+                            models="the benchmark's state-space models")
 
 
 def benchmark_source(omega: np.ndarray) -> PlantSource:
@@ -154,9 +141,8 @@ def design(
     d = pipeline_design(benchmark_source(omega), spec, param, spectra=disturbance_spectra, design_omega=omega,
                         iterations=iterations, solver=solver, settings=settings, progress=say,
                         settings_extra={"preset": pre.name, "points": points})
-    # the eigenvalue checks of the verification hold the pole radii per case (DSA, then VCM only)
-    radii = [c.evidence["pole_radius"] for c in d.verification.checks
-             if c.evidence.get("evidence") == "state-space model"]
+    # the eigenvalue checks of the verification hold the pole radii per case of each loop
+    radii = {c.actuators: c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)}
     learning = None
     if rro_learning and d.verification.passed:
         t1 = time.perf_counter()
@@ -165,7 +151,7 @@ def design(
         say(f"RRO learning: {learning.law.harmonics.size} of {len(learning.choices)} harmonics learned, largest "
             f"factor per revolution {max(learning.factors_dsa.max(initial=0), learning.factors_vcm.max(initial=0)):.3f} "
             f"({time.perf_counter() - t1:.1f} s)")
-    dsa, vcm = ([r < 1.0 for r in rr] for rr in radii)
+    dsa, vcm = ([r < 1.0 for r in radii[acts]] for acts in (DSA, VCM_ONLY))
     sim = None
     analysis = []
     t_sim = 0.0
@@ -204,7 +190,7 @@ def learning_extension(d: BenchmarkDesign) -> dict:
     with and without learning."""
     ld = d.learning
     ctrl = d.controller
-    radii = {c.name: c.evidence.get("radius") for c in d.verification.checks if "RRO learning" in c.name}
+    radii = {c.actuators: c.evidence.get("radius") for c in d.verification.of_kind(CheckKind.LEARNING_CONVERGENCE)}
     out = {
         "law": ld.law.to_dict(),
         "rho_max": ld.rho_max,
@@ -212,8 +198,7 @@ def learning_extension(d: BenchmarkDesign) -> dict:
         "harmonics_candidates": len(ld.choices),
         "max_factor_per_case": {"dsa": ld.factors_dsa.max(axis=1, initial=0).tolist(),
                                 "vcm_only": ld.factors_vcm.max(axis=1, initial=0).tolist()},
-        "lifted_radius_per_case": {"dsa": next((v for k, v in radii.items() if "DSA (lifted" in k), None),
-                                   "vcm_only": next((v for k, v in radii.items() if "VCM only (lifted" in k), None)},
+        "lifted_radius_per_case": {"dsa": radii.get(DSA), "vcm_only": radii.get(VCM_ONLY)},
         "predicted_three_sigma_pct": {"without": _predicted(replace(ctrl, rro_learning=None)),
                                       "with": _predicted(ctrl)},
         "choices": [c.as_dict() for c in ld.choices],

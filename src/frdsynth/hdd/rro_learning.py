@@ -28,12 +28,12 @@ from ..controller import Controller
 from ..errors import ValidationError
 from ..periodic.gains import HarmonicChoice, convergence_factors, design_gains, predicted_power
 from ..periodic.law import LearningLaw, LiftedLoop
-from ..verify.checks import Check
+from ..verify.checks import Check, CheckKind
 from . import params as P
 from .disturbances import disturbance_spectra
 from .lifting import benchmark_frd, design_grid
 from .params import resolve_cases
-from .stability import controller_ss, slow_closed_loop
+from .stability import LOOPS, controller_ss, slow_closed_loop
 
 HARMONICS = np.arange(1, P.RRO_HARMONICS + 1)
 FIRST_SCORED_REV = P.N_SKIP_FAST // (P.MR_P * P.SECTORS)  # 12
@@ -134,7 +134,7 @@ def learning_checks(controller: Controller) -> list[Check]:
     checks = []
     om = harmonic_omega(law.harmonics)
     S_dsa, S_vcm = sensitivities(controller, om)
-    for label, S, vcm_only in (("DSA", S_dsa, False), ("VCM only", S_vcm, True)):
+    for (label, acts, vcm_only), S in zip(LOOPS, (S_dsa, S_vcm)):
         name = f"RRO learning converges {label} (lifted state-space map, 9 cases)"
         loops = [slow_closed_loop(controller, c, vcm_only=vcm_only) for c in P.CASES]
         poles = [lp.pole_radius() for lp in loops]
@@ -142,7 +142,8 @@ def learning_checks(controller: Controller) -> list[Check]:
             w = int(np.argmax(poles))
             checks.append(Check(name, False, f"the feedback loop itself is unstable (case {w + 1}, pole radius "
                                 f"{poles[w]:.6f}): no table can converge",
-                                {"evidence": "lifted state-space model", "pole_radius": poles}))
+                                {"evidence": "lifted state-space model", "pole_radius": poles},
+                                kind=CheckKind.LEARNING_CONVERGENCE, actuators=acts))
             continue
         # the per-harmonic factor is the design's own model (quasi-static, on the FRD points the gains were
         # chosen on): reported beside the evidence, not as evidence
@@ -157,6 +158,7 @@ def learning_checks(controller: Controller) -> list[Check]:
             f"|1 - g S| at most {fmax:.4f} over {law.harmonics.size} harmonics (the design's quasi-static model)",
             {"evidence": "lifted state-space model", "radius": radii,
              "max_factor_per_case": f.max(axis=1).tolist() if f.size else [0.0] * len(P.CASES)},
+            kind=CheckKind.LEARNING_CONVERGENCE, actuators=acts,
         ))
     return checks
 

@@ -1,4 +1,5 @@
-"""The slow-rate (TS) closed loop of a controller with the lifted F_m + plant paths of one case.
+"""The slow-rate (TS) closed loop of a controller with the lifted F_m + plant paths of one case, and the
+stability checks of its eigenvalues.
 
 e[k] = r[k] - y_d[k], u[k] = C_c x_c[k] + D_c e[k] (feed-through within the sampling instant), y_d the
 sum of both paths' outputs. State order: [controller, VCM path, PZT path].
@@ -13,9 +14,16 @@ import numpy as np
 from .._threads import one_blas_thread
 from ..controller import Controller
 from ..errors import ValidationError
+from ..verify import Check
+from ..verify.statespace import eigenvalue_check
 from . import params as P
-from .lifting import lifted_paths
+from .lifting import CHANNELS, lifted_paths
 from .params import PlantUnit, resolve_cases
+
+# the acting channels of the two loops every stability check covers: both actuators, and the PZT failed
+DSA = CHANNELS
+VCM_ONLY = ("vcm",)
+LOOPS = (("DSA", DSA, False), ("VCM only", VCM_ONLY, True))  # (label, acting channels, vcm_only)
 
 
 @dataclass(frozen=True)
@@ -115,3 +123,14 @@ def pole_radius(controller: Controller, case, *, vcm_only: bool = False) -> floa
 def is_stable(controller: Controller, case, *, vcm_only: bool = False) -> bool:
     """True when every closed-loop eigenvalue lies strictly inside the unit circle."""
     return pole_radius(controller, case, vcm_only=vcm_only) < 1.0
+
+
+def state_space_checks(controller: Controller, units, *, names, what: str, models: str,
+                       evidence: dict | None = None) -> list[Check]:
+    """Closed-loop eigenvalues of the slow-rate loop of ``controller`` with every unit (cases or fleet
+    drives, named ``names`` in the details), DSA and VCM only (PZT failed): one
+    :func:`frdsynth.verify.statespace.eigenvalue_check` per loop (``what``, ``models``, ``evidence``: as
+    there)."""
+    return [eigenvalue_check([pole_radius(controller, u, vcm_only=vcm_only) for u in units], names, label=label,
+                             what=what, models=models, actuators=acts, evidence=evidence)
+            for label, acts, vcm_only in LOOPS]

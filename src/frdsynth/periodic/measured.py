@@ -19,13 +19,14 @@ tolerance 1e-6) use interpolated data, and the check says so.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from ..analysis import closed_loop
 from ..errors import ValidationError
 from ..frd import FRD
-from ..verify.checks import Check, CheckStatus
+from ..verify.checks import Check, CheckKind, CheckStatus
 from .gains import convergence_factors, least_gain, rho_min
 from .law import MAX_PERIOD, LearningLaw
 
@@ -161,27 +162,29 @@ def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: 
     f = convergence_factors(law, S[:, sel]) if sel.size else np.zeros((S.shape[0], 0))
     fmax = float(f.max()) if f.size else 0.0
     off = [int(h) for h, o in zip(law.harmonics, on[sel]) if not o]  # learned ones only
-    name = f"periodic learning converges (period {period}, per harmonic, measured FRD, every plant and subset)"
+    # every plant and actuator subset: no one loop (actuators None)
+    verdict = partial(Check, f"periodic learning converges (period {period}, per harmonic, measured FRD, every "
+                      "plant and subset)", kind=CheckKind.LEARNING_CONVERGENCE)
     if not law.harmonics.size:
-        check = Check(name, CheckStatus.UNVERIFIED, "no harmonic can be learned with a factor below "
-                      f"{rho_max:g} on every plant and subset", {"evidence": "measured FRD"})
+        check = verdict(CheckStatus.UNVERIFIED, f"no harmonic can be learned with a factor below {rho_max:g} on "
+                        "every plant and subset", {"evidence": "measured FRD"})
     elif fmax >= 1:
-        check = Check(name, CheckStatus.FAILED, f"largest factor |1 - g S| {fmax:.4f} per period",
-                      {"evidence": "measured FRD", "max_factor": fmax})
+        check = verdict(CheckStatus.FAILED, f"largest factor |1 - g S| {fmax:.4f} per period",
+                        {"evidence": "measured FRD", "max_factor": fmax})
     elif off:
-        check = Check(name, CheckStatus.UNVERIFIED,
-                      f"{len(off)} learned harmonic(s) (e.g. {off[0]} at {off[0] / (period * frd.Ts):.5g} Hz) are not "
-                      "measured frequencies: their sensitivity is interpolated (measure at f_h = h / (N Ts))",
-                      {"evidence": "measured FRD, interpolated", "off_grid": off, "max_factor": fmax})
+        check = verdict(CheckStatus.UNVERIFIED,
+                        f"{len(off)} learned harmonic(s) (e.g. {off[0]} at {off[0] / (period * frd.Ts):.5g} Hz) are "
+                        "not measured frequencies: their sensitivity is interpolated (measure at f_h = h / (N Ts))",
+                        {"evidence": "measured FRD, interpolated", "off_grid": off, "max_factor": fmax})
     else:
         # the factor is met on the very points the gains were designed on, and it is the quasi-static model:
         # it says nothing about a loop whose transient outlasts a period (the exact per-period map needs a
         # model of the loop), so it is not evidence of convergence
-        check = Check(name, CheckStatus.UNVERIFIED,
-                      f"per-harmonic factor |1 - g S| at most {fmax:.4f} per period over {law.harmonics.size} measured "
-                      f"harmonics and {S.shape[0]} plant-subset loops, but on the design's own points and in the "
-                      "quasi-static model only: exact convergence needs a model of the loop",
-                      {"evidence": "measured FRD, design points, quasi-static", "max_factor": fmax})
+        check = verdict(CheckStatus.UNVERIFIED,
+                        f"per-harmonic factor |1 - g S| at most {fmax:.4f} per period over {law.harmonics.size} "
+                        f"measured harmonics and {S.shape[0]} plant-subset loops, but on the design's own points and "
+                        "in the quasi-static model only: exact convergence needs a model of the loop",
+                        {"evidence": "measured FRD, design points, quasi-static", "max_factor": fmax})
     ext = {"law": law.to_dict(), "rho": rho, "rho_max": rho_max,
            "max_factor_per_harmonic": f.max(axis=0).tolist() if f.size else [], "harmonics": rows}
     return PeriodicLearning(law, check, ext)

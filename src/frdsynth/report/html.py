@@ -23,6 +23,7 @@ import numpy as np
 from .. import __version__
 from ..io.files import atomic_write_text
 from ..record import REPORT_FILE
+from ..verify.checks import CheckKind
 from . import figures as F
 from .data import ReportData, compute, load_inputs
 from .extensions import extension_sections
@@ -37,6 +38,10 @@ _COMPARED = ("crossover_hz", "gain_margin_db", "phase_margin_deg", "disk_margin"
 _EVIDENCE = {"points": "points", "independent_points": "independent points", "design_points": "design points",
              "pole_count_used": "pole count used", "declared_poles_at_one": "declared poles at z = 1",
              "grid": "grid", "evidence": "evidence"}
+# evidence lists shown beside those: the closed-loop pole radii and the learning's spectral radii (as their
+# largest), the winding numbers (each)
+_RADII = ("pole_radius", "radius")
+_WINDING = "winding_numbers"
 
 
 def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime | None = None) -> Path:
@@ -156,7 +161,8 @@ def _loop_words(actuators) -> str:
 
 def _hinf_table(data: ReportData) -> str:
     """Per spec constraint: the largest max |W M| over the plants (record, verification grid)."""
-    status_of = {c.get("name"): c.get("status") for c in _checks(data)}
+    # a bound's check is named as its constraint (a record without kinds: any check of that name)
+    status_of = {c.get("name"): c.get("status") for c in _checks(data) if c.get("kind") in (None, CheckKind.HINF.value)}
     rows = []
     for c in data.record["spec"].get("hinf") or []:
         if not isinstance(c, dict):
@@ -237,9 +243,9 @@ def _source(data: ReportData) -> str:
 def _evidence_text(key: str, v) -> str | None:
     """One evidence value in words; None for nested structures."""
     if isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
-        if "radius" in key:
+        if key in _RADII:
             return f"max {max(v):.6f} of {len(v)}"
-        if "winding" in key:  # whole numbers up to rounding: -1e-9 is 0, and -0.0 prints as 0
+        if key == _WINDING:  # whole numbers up to rounding: -1e-9 is 0, and -0.0 prints as 0
             v = [round(x, 2) + 0.0 for x in v]
         return ", ".join(f"{x:.3g}" for x in v[:9]) + (" …" if len(v) > 9 else "")
     if isinstance(v, float):
@@ -258,7 +264,7 @@ def _evidence(ev) -> str:
     for k in [k for k in _EVIDENCE if k in ev] + [k for k in ev if k not in _EVIDENCE]:
         text = _evidence_text(k, ev[k])
         if text is not None:
-            key = k in _EVIDENCE or "radius" in k or "winding" in k
+            key = k in _EVIDENCE or k in _RADII or k == _WINDING
             parts[key].append(f"{escape(_EVIDENCE.get(k, k.replace('_', ' ')))}: {escape(text)}")
     out = "<br>".join(parts[True])
     if parts[False]:

@@ -5,9 +5,9 @@ grid (the measured points, or a model's dense grid) with evidence of their own:
 
 * the H-infinity bounds (:mod:`.bounds`): on points the design did not use, on a grid fine enough for the
   maps' resonances;
-* closed-loop stability, from state-space models through a caller-supplied function (a model), or from the
-  winding number of P~ with the plants' pole count at z = 1 read from the data (:mod:`.winding`,
-  :mod:`.poles`).
+* closed-loop stability, from state-space models through a caller-supplied function (a model; its checks
+  made by :func:`.statespace.eigenvalue_check`), or from the winding number of P~ with the plants' pole
+  count at z = 1 read from the data (:mod:`.winding`, :mod:`.poles`).
 
 Every check is passed, failed or unverified (:mod:`.checks`); a design is verified only when every check
 passed.
@@ -25,12 +25,12 @@ from ..parametrization import Parametrization
 from ..maps import Evaluator
 from ..spec import Spec
 from .bounds import bound_checks, independent_points, refine_on_model
-from .checks import Check, CheckStatus, Verification
+from .checks import Check, CheckKind, CheckStatus, Verification
 from .poles import PoleEstimate, check_declared, estimate_poles_at_one
 from .winding import stability_check, winding_numbers
 
-__all__ = ["Check", "CheckStatus", "Verification", "PoleEstimate", "estimate_poles_at_one", "check_declared",
-           "verify_design", "winding_numbers", "independent_points"]
+__all__ = ["Check", "CheckKind", "CheckStatus", "Verification", "PoleEstimate", "estimate_poles_at_one",
+           "check_declared", "verify_design", "winding_numbers", "independent_points"]
 
 
 def verify_design(

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..frd import FRD
 from ..maps import Evaluator
-from .checks import Check, CheckStatus
+from .checks import Check, CheckKind, CheckStatus
 
 MIN_INDEPENDENT = 2.0
 LEVEL_FLOOR = 0.1  # intervals whose samples are below this cannot hide a peak above 1 unless unresolved
@@ -176,5 +176,6 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
         else:
             status = CheckStatus.PASSED
             detail += f"; between points at most {_level(est)} (estimated from the phase steps)"
-        out.append(Check(c.name, status, detail, evidence))
+        out.append(Check(c.name, status, detail, evidence, kind=CheckKind.HINF, constraint=c.name,
+                         actuators=tuple(c.actuators) if c.actuators else None))
     return out

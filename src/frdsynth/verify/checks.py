@@ -4,6 +4,10 @@ A check is ``passed`` only on evidence independent of the design: verification p
 constrain, a grid fine enough for what it checks, the plants' pole count at z = 1 read from the data (or
 a state-space model). A check that could not be decided on such evidence is ``unverified``, never
 ``passed``; a check whose evidence shows a violation is ``failed``.
+
+A check says what it is in a machine-readable :class:`CheckKind` and what it covers (the H-infinity
+constraint's name, the acting channels): whoever needs one check of a verification finds it by these,
+never by words in its name, which are for people.
 """
 
 from __future__ import annotations
@@ -23,19 +27,34 @@ class CheckStatus(enum.Enum):
         return {"passed": "pass", "failed": "FAIL", "unverified": "UNVERIFIED"}[self.value]
 
 
+class CheckKind(enum.Enum):
+    """What a check checks; its value is the record's ``kind``."""
+
+    HINF = "hinf"  # an H-infinity bound on the verification grid (frdsynth.verify.bounds)
+    STABILITY_EIGENVALUES = "stability-eigenvalues"  # closed-loop eigenvalues of state-space models
+    STABILITY_WINDING = "stability-winding"  # the winding number on measured points (frdsynth.verify.winding)
+    LEARNING_CONVERGENCE = "learning-convergence"  # a periodic learning table converges
+
+
 @dataclass(frozen=True)
 class Check:
     """One independent check.
 
     ``status``: a :class:`CheckStatus` (``True``/``False`` are accepted as passed/failed for checks whose
     evidence is a model, e.g. closed-loop eigenvalues); ``detail``: one line for people; ``evidence``:
-    the numbers behind the status (points, independent points, pole count used, ...), JSON-ready.
+    the numbers behind the status (points, independent points, pole count used, ...), JSON-ready;
+    ``kind``: the :class:`CheckKind` (None: a check made by hand); ``constraint``: the name of the
+    H-infinity constraint checked; ``actuators``: the channels acting in the loop checked (None: all, or
+    every subset the check names).
     """
 
     name: str
     status: CheckStatus
     detail: str
     evidence: dict = field(default_factory=dict)
+    kind: CheckKind | None = None
+    constraint: str | None = None
+    actuators: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.status, bool):
@@ -48,7 +67,8 @@ class Check:
         return self.status is CheckStatus.PASSED
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "status": self.status.value, "passed": self.passed, "detail": self.detail,
+        return {"name": self.name, "kind": None if self.kind is None else self.kind.value,
+                "status": self.status.value, "passed": self.passed, "detail": self.detail,
                 "evidence": dict(self.evidence)}
 
 
@@ -72,6 +92,10 @@ class Verification:
     @property
     def passed(self) -> bool:
         return self.status is CheckStatus.PASSED
+
+    def of_kind(self, kind: CheckKind) -> list[Check]:
+        """The checks of ``kind``, in order."""
+        return [c for c in self.checks if c.kind is kind]
 
     def failures(self) -> list[Check]:
         """The failed checks, then the unverified ones."""

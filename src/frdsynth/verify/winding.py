@@ -33,7 +33,7 @@ from ..frd import FRD
 from ..parametrization import Parametrization
 from ..maps import Evaluator
 from ..spec import HinfConstraint, Spec, Weight
-from .checks import Check, CheckStatus
+from .checks import Check, CheckKind, CheckStatus
 from .poles import PoleEstimate
 
 MAX_STEP_DEG = 60.0
@@ -150,17 +150,21 @@ def _refined(theta: np.ndarray, param: Parametrization, dd: Evaluator, actuators
     return P, int(om.size - om_m.size)
 
 
+def _check(names: tuple[str, ...], status: CheckStatus, detail: str, evidence: dict) -> Check:
+    return Check(f"stability [{'+'.join(names)}] (winding number)", status, detail, evidence,
+                 kind=CheckKind.STABILITY_WINDING, actuators=names)
+
+
 def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: FRD, actuators: tuple[int, ...],
                     poles: PoleEstimate) -> Check:
     """The winding-number check of the loop with the channels ``actuators`` (indices) acting."""
-    names = [frd.channel_names[j] for j in actuators]
-    label = f"stability [{'+'.join(names)}] (winding number)"
+    names = tuple(frd.channel_names[j] for j in actuators)
     r = poles.count(names)
     ev = {"points": int(frd.omega.size), "declared_poles_at_one": int(spec.poles_at_one), "pole_count_used": r}
     if r is None:
-        return Check(label, CheckStatus.UNVERIFIED,
-                     f"the data cannot tell the number of poles at z = 1 ({poles.reason(names)}); without it the "
-                     "winding number proves nothing", ev)
+        return _check(names, CheckStatus.UNVERIFIED,
+                      f"the data cannot tell the number of poles at z = 1 ({poles.reason(names)}); without it the "
+                      "winding number proves nothing", ev)
     ev_spec = replace(spec, objective=(), h2=(), poles_at_one=r)
     dd = Evaluator(frd, ev_spec, param, {})
     P_grid, n_refined = _refined(theta, param, dd, actuators)
@@ -198,7 +202,7 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
             f"winding numbers [{', '.join(f'{v:g}' for v in np.round(w, 2) + 0.0)}] on {frd.omega.size} points and "
             f"{dd.low_omega.size} extrapolated below {frd.freq_hz[0]:.3g} Hz")  # + 0.0: -0.0 prints as 0
     if np.any(np.abs(np.round(w)) >= 1) and np.all(np.abs(w - np.round(w)) < 0.1):
-        return Check(label, CheckStatus.FAILED, base + ": an unstable closed loop", ev)
+        return _check(names, CheckStatus.FAILED, base + ": an unstable closed loop", ev)
     if dd.rho is not None:
         # with disks of uncertainty: no response within them may move P~ through 0 (REAL-DATA section 2),
         # else some plant the data allow has another winding number
@@ -207,9 +211,9 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
         ev.update(uncertainty_sigma=dd.k_sigma, robust_margin=float(rm[i, k]))
         base += f"; for every response within {dd.k_sigma:g} std of the data"
         if rm[i, k] <= 0:
-            return Check(label, CheckStatus.FAILED,
-                         base + f": a response within the disks at {frd.freq_hz[k]:.4g} Hz ({frd.plant_names[i]}) "
-                         "moves P~ through 0, so the loop is not stable for every plant the data allow", ev)
+            return _check(names, CheckStatus.FAILED,
+                          base + f": a response within the disks at {frd.freq_hz[k]:.4g} Hz ({frd.plant_names[i]}) "
+                          "moves P~ through 0, so the loop is not stable for every plant the data allow", ev)
     if step > MAX_STEP_DEG:
         reasons.append(f"P~ turns by {step:.0f} deg between neighbouring points (at point {k + 1}): an "
                        "encirclement can hide there")
@@ -222,5 +226,5 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
     if pmin <= 1e-9:
         reasons.append("P~ comes within rounding of 0 on the grid")
     if reasons:
-        return Check(label, CheckStatus.UNVERIFIED, base + "; but " + "; ".join(reasons), ev)
-    return Check(label, CheckStatus.PASSED, base, ev)
+        return _check(names, CheckStatus.UNVERIFIED, base + "; but " + "; ".join(reasons), ev)
+    return _check(names, CheckStatus.PASSED, base, ev)
