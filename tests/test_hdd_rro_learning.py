@@ -8,6 +8,7 @@ import pytest
 
 from frdsynth.errors import UnstableError, ValidationError
 from frdsynth.hdd import params as P
+from frdsynth.hdd.plants import CASES
 from frdsynth.hdd.design import design
 from frdsynth.hdd.disturbances import builtin_rro, dp_signal
 from frdsynth.hdd.examples import example_controller
@@ -32,7 +33,7 @@ def _law(ctrl, harmonics, rho):
 
 def test_simulator_table_is_the_law_step_by_step(ctrl):
     # the lifted per-revolution run in the simulator = the law as stated, sample by sample (first 8 revolutions)
-    case = P.CASES[0]
+    case = CASES[0]
     loop = slow_closed_loop(ctrl, case)
     law = _law(ctrl, np.arange(100, 210, 3), 0.5)
     n = 8 * P.SECTORS + 7
@@ -46,7 +47,7 @@ def test_simulator_table_is_the_law_step_by_step(ctrl):
 
 def test_table_converges_to_a_pure_rro(ctrl):
     # RRO alone (no d_f, d_p): the table must converge to the RRO's learned harmonics, to the factor^revolutions
-    loop = slow_closed_loop(ctrl, P.CASES[4])
+    loop = slow_closed_loop(ctrl, CASES[4])
     h = np.arange(90, 210)
     S = sensitivities(ctrl, harmonic_omega(h), [5])[0][0]
     law = LearningLaw(P.SECTORS, h, 0.7 / S)  # |1 - g S| = 0.3 per revolution

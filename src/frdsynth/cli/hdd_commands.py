@@ -30,7 +30,7 @@ def parse_cases(text: str | None):
                 out.append(int(part))
         except ValueError:
             raise ValidationError(f"--cases: cannot read {part!r} (use e.g. 1,4,9 or 1-3)") from None
-    from ..hdd.params import resolve_cases
+    from ..hdd.plants import resolve_cases
 
     return tuple(c.number for c in resolve_cases(out))
 

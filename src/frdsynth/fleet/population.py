@@ -6,7 +6,7 @@ P_cv(s) = gain sum_i kappa_i / (s^2 + 2 damping_i w_i s + w_i^2), w_i = 2 pi fre
 body (0 Hz, damping 0); PZT the same sum normalised to DC gain 1 (divided by |sum_i kappa_i / w_i^2|),
 times its gain. The multi-rate filters F_m are the benchmark's. A drive stores its values after any
 temperature scaling, so the file alone defines its plants. Every :mod:`frdsynth.hdd` function that takes
-a benchmark case takes a drive too (:class:`frdsynth.hdd.params.PlantUnit`).
+a benchmark case takes a drive too (:class:`frdsynth.hdd.plants.PlantUnit`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from ..errors import ValidationError
 from ..frd import FRD
 from ..hdd import params as P
 from ..hdd.lifting import benchmark_frd
-from ..hdd.params import TEMPERATURES, Case, resolve_cases
+from ..hdd.params import TEMPERATURES
+from ..hdd.plants import Case, resolve_cases
 from ..hdd.plants import ModalPlant
 from ..io.files import atomic_write_text, read_text
 

@@ -6,8 +6,9 @@ from .disturbances import builtin_rro, disturbance_spectra, load_rro
 from .examples import example_controller
 from .filters import fm_pzt, fm_vcm
 from .lifting import CHANNELS, benchmark_frd, design_grid, lifted_paths
-from .params import CASES, RRO_VARIANCE_NM2, TRACK_PITCH, TS, TS_FAST, Case, resolve_cases
-from .plants import continuous_pzt_response, continuous_vcm_response, pzt_plant, vcm_plant
+from .params import RRO_VARIANCE_NM2, TRACK_PITCH, TS, TS_FAST
+from .plants import (CASES, Case, continuous_pzt_response, continuous_vcm_response, pzt_plant, resolve_cases,
+                     vcm_plant)
 from .simulate import CaseResult, SimResult, result_to_json, simulate
 from .stability import closed_loop_poles, is_stable
 from .presets import get_preset, preset_grid

@@ -12,7 +12,7 @@ from ..controller import Controller
 from . import params as P
 from .disturbances import disturbance_spectra
 from .lifting import benchmark_frd, design_grid
-from .params import Case, resolve_cases
+from .plants import Case, resolve_cases
 from .rro_learning import rro_variance
 from .stability import controller_ss, is_stable
 

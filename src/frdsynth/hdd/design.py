@@ -28,6 +28,7 @@ from .analyze import analyze
 from .disturbances import disturbance_spectra
 from .examples import example_controller
 from .lifting import CHANNELS, benchmark_frd
+from .plants import CASES
 from .presets import Preset, get_preset, preset_grid
 from .rro_learning import DEFAULT_RHO_MAX, LearningDesign, design_learning, learning_checks
 from .simulate import SimResult, result_to_json, simulate
@@ -76,7 +77,7 @@ def oracle(omega: np.ndarray):
 
 def state_space_checks(controller: Controller) -> list[Check]:
     """Closed-loop eigenvalues of the slow-rate loop, every case, DSA and VCM only."""
-    return stability_checks(controller, P.CASES, names=[f"case {c.number}" for c in P.CASES], what="9 cases",
+    return stability_checks(controller, CASES, names=[f"case {c.number}" for c in CASES], what="9 cases",
                             models="the benchmark's state-space models")
 
 

@@ -16,7 +16,7 @@ from ..errors import ValidationError
 from ..io.files import read_text
 from ..frd import Spectrum
 from . import params as P
-from .params import resolve_cases
+from .plants import resolve_cases
 
 
 def noise(seed: int, n: int = P.N_FAST) -> np.ndarray:

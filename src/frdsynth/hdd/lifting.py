@@ -16,7 +16,7 @@ import numpy as np
 from ..frd import FRD
 from . import params as P
 from .filters import DiscreteSS, fm_pzt, fm_vcm
-from .params import Case, PlantUnit, resolve_cases
+from .plants import Case, PlantUnit, resolve_cases
 from .plants import ModalPlant
 
 CHANNELS = ("vcm", "pzt")

@@ -1,4 +1,5 @@
-"""Every number of the IEEJ dual-stage HDD benchmark (shared/benchmark/SPEC.md), as constants.
+"""Every number of the IEEJ dual-stage HDD benchmark (shared/benchmark/SPEC.md), as constants; the plant
+cases built of them are :mod:`.plants`'.
 
 Units: seconds, hertz, metres unless a name says otherwise (``_NM``: nanometres).
 """
@@ -6,11 +7,8 @@ Units: seconds, hertz, metres unless a name says otherwise (``_NM``: nanometres)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
-
-from ..errors import ValidationError
 
 # ---------------------------------------------------------------- timing (SPEC section 1)
 RPM_HZ = 120.0
@@ -53,87 +51,6 @@ TEMPERATURES = {
     "RT": Temperature("RT", 1.0, 1.0, 1.0, 1.0),
     "HT": Temperature("HT", 0.96, 1.2, 0.94, 1.2),
 }
-
-
-@dataclass(frozen=True)
-class Case:
-    """One of the 9 plant cases: number 1..9, temperature ``"LT"|"RT"|"HT"``, PZT gain factor."""
-
-    number: int
-    temperature: str
-    pzt_gain: float
-
-    def __post_init__(self) -> None:
-        if self.temperature not in TEMPERATURES:
-            raise ValidationError(f"unknown temperature {self.temperature!r} (LT, RT or HT)")
-        if not (np.isfinite(self.pzt_gain) and self.pzt_gain > 0):
-            raise ValidationError(f"case {self.number}: PZT gain must be positive")
-
-    @property
-    def name(self) -> str:
-        return f"case{self.number}"
-
-    @property
-    def scaling(self) -> Temperature:
-        return TEMPERATURES[self.temperature]
-
-    # plants.py builds on this module, hence the imports at call time
-    def vcm_plant(self):
-        """P_cv of this case (:func:`.plants.vcm_plant`)."""
-        from .plants import vcm_plant
-
-        return vcm_plant(self)
-
-    def pzt_plant(self):
-        """P_cp of this case (:func:`.plants.pzt_plant`)."""
-        from .plants import pzt_plant
-
-        return pzt_plant(self)
-
-
-@runtime_checkable
-class PlantUnit(Protocol):
-    """What the benchmark's models need of a plant case: a ``name`` and the continuous VCM and PZT plants
-    (:class:`.plants.ModalPlant`). A :class:`Case` is one; so is a fleet drive (:mod:`frdsynth.fleet`)."""
-
-    @property
-    def name(self) -> str: ...
-
-    def vcm_plant(self): ...
-
-    def pzt_plant(self): ...
-
-
-CASES: tuple[Case, ...] = tuple(
-    Case(n + 1, t, g)
-    for n, (g, t) in enumerate(
-        (g, t) for g in (1.0, 1.05, 0.95) for t in ("LT", "RT", "HT")
-    )
-)
-
-
-def resolve_cases(cases=None) -> tuple[PlantUnit, ...]:
-    """``None`` -> all 9 cases; otherwise case numbers (1..9), :class:`Case` objects or other
-    :class:`PlantUnit` objects (e.g. fleet drives, passed through), in order given."""
-    if cases is None:
-        return CASES
-    if isinstance(cases, (int, np.integer, PlantUnit)):
-        cases = [cases]
-    out = []
-    for c in cases:
-        if isinstance(c, PlantUnit):
-            out.append(c)
-            continue
-        try:
-            n = int(c)
-        except (TypeError, ValueError):
-            raise ValidationError(f"unknown case {c!r} (cases are 1..9)") from None
-        if n != c or not 1 <= n <= len(CASES):
-            raise ValidationError(f"unknown case {c!r} (cases are 1..9)")
-        out.append(CASES[n - 1])
-    if not out:
-        raise ValidationError("no cases selected")
-    return tuple(out)
 
 
 # ---------------------------------------------------------------- multi-rate filters (SPEC section 5)

@@ -1,4 +1,5 @@
-"""Continuous VCM and PZT plants of each case (SPEC sections 2-4) and their ZOH models.
+"""The benchmark's plant cases (SPEC section 4) and their continuous VCM and PZT plants (sections 2-3)
+with their ZOH models.
 
 Both plants are sums of second-order modes kappa_i / (s^2 + 2 zeta_i w_i s + w_i^2); the state space
 has one 2x2 block [[0, 1], [-w^2, -2 zeta w]] per mode, so its ZOH discretisation is block-diagonal too.
@@ -7,12 +8,89 @@ has one 2x2 block [[0, 1], [-w^2, -2 zeta w]] per mode, so its ZOH discretisatio
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.linalg import expm
 
+from ..errors import ValidationError
 from . import params as P
-from .params import Case
+
+
+@dataclass(frozen=True)
+class Case:
+    """One of the 9 plant cases: number 1..9, temperature ``"LT"|"RT"|"HT"``, PZT gain factor."""
+
+    number: int
+    temperature: str
+    pzt_gain: float
+
+    def __post_init__(self) -> None:
+        if self.temperature not in P.TEMPERATURES:
+            raise ValidationError(f"unknown temperature {self.temperature!r} (LT, RT or HT)")
+        if not (np.isfinite(self.pzt_gain) and self.pzt_gain > 0):
+            raise ValidationError(f"case {self.number}: PZT gain must be positive")
+
+    @property
+    def name(self) -> str:
+        return f"case{self.number}"
+
+    @property
+    def scaling(self) -> P.Temperature:
+        return P.TEMPERATURES[self.temperature]
+
+    def vcm_plant(self) -> "ModalPlant":
+        """P_cv of this case (:func:`vcm_plant`)."""
+        return vcm_plant(self)
+
+    def pzt_plant(self) -> "ModalPlant":
+        """P_cp of this case (:func:`pzt_plant`)."""
+        return pzt_plant(self)
+
+
+@runtime_checkable
+class PlantUnit(Protocol):
+    """What the benchmark's models need of a plant case: a ``name`` and the continuous VCM and PZT plants
+    (:class:`ModalPlant`). A :class:`Case` is one; so is a fleet drive (:mod:`frdsynth.fleet`)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def vcm_plant(self): ...
+
+    def pzt_plant(self): ...
+
+
+CASES: tuple[Case, ...] = tuple(
+    Case(n + 1, t, g)
+    for n, (g, t) in enumerate(
+        (g, t) for g in (1.0, 1.05, 0.95) for t in ("LT", "RT", "HT")
+    )
+)
+
+
+def resolve_cases(cases=None) -> tuple[PlantUnit, ...]:
+    """``None`` -> all 9 cases; otherwise case numbers (1..9), :class:`Case` objects or other
+    :class:`PlantUnit` objects (e.g. fleet drives, passed through), in order given."""
+    if cases is None:
+        return CASES
+    if isinstance(cases, (int, np.integer, PlantUnit)):
+        cases = [cases]
+    out = []
+    for c in cases:
+        if isinstance(c, PlantUnit):
+            out.append(c)
+            continue
+        try:
+            n = int(c)
+        except (TypeError, ValueError):
+            raise ValidationError(f"unknown case {c!r} (cases are 1..9)") from None
+        if n != c or not 1 <= n <= len(CASES):
+            raise ValidationError(f"unknown case {c!r} (cases are 1..9)")
+        out.append(CASES[n - 1])
+    if not out:
+        raise ValidationError("no cases selected")
+    return tuple(out)
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from ..verify.checks import Check, CheckKind
 from . import params as P
 from .disturbances import disturbance_spectra
 from .lifting import benchmark_frd, design_grid
-from .params import resolve_cases
+from .plants import CASES, resolve_cases
 from .stability import LOOPS, controller_ss, slow_closed_loop
 
 HARMONICS = np.arange(1, P.RRO_HARMONICS + 1)
@@ -136,7 +136,7 @@ def learning_checks(controller: Controller) -> list[Check]:
     S_dsa, S_vcm = sensitivities(controller, om)
     for (label, acts, vcm_only), S in zip(LOOPS, (S_dsa, S_vcm)):
         name = f"RRO learning converges {label} (lifted state-space map, 9 cases)"
-        loops = [slow_closed_loop(controller, c, vcm_only=vcm_only) for c in P.CASES]
+        loops = [slow_closed_loop(controller, c, vcm_only=vcm_only) for c in CASES]
         poles = [lp.pole_radius() for lp in loops]
         if max(poles) >= 1.0:
             w = int(np.argmax(poles))
@@ -157,7 +157,7 @@ def learning_checks(controller: Controller) -> list[Check]:
             f"largest spectral radius of the per-revolution map {radii[w]:.6f} (case {w + 1}); per-harmonic factor "
             f"|1 - g S| at most {fmax:.4f} over {law.harmonics.size} harmonics (the design's quasi-static model)",
             {"evidence": "lifted state-space model", "radius": radii,
-             "max_factor_per_case": f.max(axis=1).tolist() if f.size else [0.0] * len(P.CASES)},
+             "max_factor_per_case": f.max(axis=1).tolist() if f.size else [0.0] * len(CASES)},
             kind=CheckKind.LEARNING_CONVERGENCE, actuators=acts,
         ))
     return checks

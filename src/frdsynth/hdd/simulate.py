@@ -21,8 +21,8 @@ from ..periodic.law import LiftedLoop, run_table
 from . import params as P
 from .disturbances import builtin_rro, check_rro, df_filter_ss, df_noise, dp_signal
 from .lti import simulate_blocked
-from .params import TEMPERATURES, Case, PlantUnit, resolve_cases
-from .plants import ModalPlant
+from .params import TEMPERATURES
+from .plants import CASES, Case, ModalPlant, PlantUnit, resolve_cases
 from .stability import slow_closed_loop
 
 WINDOW = slice(P.N_SKIP_FAST, P.N_SKIP_FAST + P.N_WINDOW_FAST)
@@ -81,7 +81,7 @@ def vcm_df_response(case: PlantUnit | str) -> np.ndarray:
     if isinstance(case, str):
         if case not in TEMPERATURES:
             raise ValidationError(f"unknown temperature {case!r} (LT, RT or HT)")
-        case = next(c for c in P.CASES if c.temperature == case)
+        case = next(c for c in CASES if c.temperature == case)
     p = case.vcm_plant()
     return _vcm_df_response(p.w.tobytes(), p.zeta.tobytes(), p.b.tobytes())
 

@@ -18,7 +18,7 @@ from ..verify import Check
 from ..verify.statespace import eigenvalue_check
 from . import params as P
 from .lifting import CHANNELS, lifted_paths
-from .params import PlantUnit, resolve_cases
+from .plants import PlantUnit, resolve_cases
 
 # the acting channels of the two loops every stability check covers: both actuators, and the PZT failed
 DSA = CHANNELS
