@@ -25,6 +25,7 @@ from frdsynth.report import figures as F
 from frdsynth.report import hdd_sections
 from frdsynth.report import html as report_html
 from frdsynth.report import markup as M
+from frdsynth.report.extensions import REGISTRY, extensions_of
 from frdsynth.report.hdd_data import welch_asd
 from frdsynth.report.html import render_report
 
@@ -197,7 +198,8 @@ def test_plants_and_process_sensitivity_on_the_report_grid(which, request):
     d, page = request.getfixturevalue(which)
     assert "Magnitude and unwrapped phase of every plant and channel" in _section(page, "plants")
     assert "process sensitivities G_j S" in _section(page, "closed-loop")
-    data = compute(load_inputs(d))
+    inputs = load_inputs(d)
+    data = compute(inputs, extensions=extensions_of(inputs.record))
     K = data.inputs.controller.freq_response(data.frd.omega)
     K = K[[data.inputs.controller.channel_names.index(c) for c in data.frd.channel_names]]
     for loop in data.loops:
@@ -317,6 +319,22 @@ def test_missing_and_malformed_files_name_the_file(measured, tmp_path):
     with pytest.raises(ValidationError, match=r"metrics\.json: 'plants' missing"):
         render_report(d2)
     assert not (d2 / "report.html").exists()
+
+
+def test_extensions_are_found_by_their_key(measured, tmp_path):
+    """Each registered part of the report serves the record's block of its key; a record's block that is
+    not an object is refused in one line naming it."""
+    for key, load in REGISTRY.items():
+        assert load().key == key
+    assert [e.key for e in extensions_of({"extensions": {"leave_one_out": {}, "benchmark": {}, "x": {}}})] == [
+        "benchmark", "leave_one_out"]
+    d = tmp_path / "d"
+    shutil.copytree(measured[0], d)
+    rec = _record(d)
+    rec["extensions"]["benchmark"] = [1, 2]
+    (d / "metrics.json").write_text(json.dumps(rec), encoding="utf-8")
+    with pytest.raises(ValidationError, match=r"metrics\.json: 'extensions\.benchmark' is not a JSON object"):
+        render_report(d)
 
 
 def test_cli_report_without_metrics(tmp_path):

@@ -73,7 +73,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     """Design one controller for the 9 benchmark cases, verify, simulate and write the results."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
-    from ..hdd.design import design, metrics_dict, simulate_example
+    from ..hdd.design import EXTENSION_KEY, design, metrics_dict, simulate_example
     from ..hdd.rro_learning import DEFAULT_RHO_MAX
     from ..record import set_aside_stale, write_design
 
@@ -108,7 +108,7 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     _show_checks(res.verification)
     path = write_design(out, res.controller, metrics, say=_echo)
     if res.sim is not None:
-        _scores_table(metrics["extensions"]["benchmark"], example, res.timing_s["synthesis"])
+        _scores_table(metrics["extensions"][EXTENSION_KEY], example, res.timing_s["synthesis"])
     _finish(out, path, report, res.verification)
 
 

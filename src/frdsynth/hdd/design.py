@@ -35,6 +35,8 @@ from .simulate import SimResult, result_to_json, simulate
 from .stability import DSA, VCM_ONLY
 from .stability import state_space_checks as stability_checks
 
+EXTENSION_KEY = "benchmark"  # the record's extensions key of the benchmark's block (benchmark_extension)
+
 
 @dataclass(frozen=True)
 class BenchmarkDesign:
@@ -231,7 +233,7 @@ def benchmark_extension(d: BenchmarkDesign, *, example: SimResult | None = None)
 def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None, population: dict | None = None) -> dict:
     """The metrics.json content: the design record with the benchmark extension (and ``population``, the
     controller checked on a population of drives, e.g. :meth:`frdsynth.fleet.check.PopulationCheck.as_dict`)."""
-    ext = {"benchmark": benchmark_extension(d, example=example)}
+    ext = {EXTENSION_KEY: benchmark_extension(d, example=example)}
     if population is not None:
         ext["population"] = population
     recorded = replace(d.design, timing_s={k: float(v) for k, v in d.timing_s.items()}, extensions=ext)

@@ -4,18 +4,19 @@ plants of the record's source and the closed loops on the plants' grid.
 Any design directory: ``metrics.json`` (:mod:`frdsynth.record`), the controller (``controller.json``, or
 ``controller.unverified.json`` when the record's status is not ``"verified"``) and, for measured data, the
 FRD kept beside them (the record's ``source.data_file``). Measured plants are shown on exactly their
-measured points; a model (the benchmark) is evaluated on a log grid over the record's band.
+measured points; a model is evaluated on a log grid over the record's band, by the record extension that
+has one (an :class:`Extension`, :mod:`.extensions`).
 
-Computing lives here (the benchmark's time-domain part in :mod:`.hdd_data`), drawing in :mod:`.figures`,
-page assembly in :mod:`.html`.
+Computing lives here (an extension's own part with it), drawing in :mod:`.figures`, page assembly in
+:mod:`.html`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import Callable, NoReturn
 
 import numpy as np
 
@@ -27,10 +28,6 @@ from ..io.controller_json import load_controller
 from ..io.frd_files import read_npz
 from ..record import METRICS_FILE, controller_file, load_record
 
-if TYPE_CHECKING:
-    from .hdd_data import BenchmarkData
-
-BENCHMARK = "hdd-benchmark"
 STATUSES = ("verified", "failed", "unverified")
 # margins that are +inf when their crossing does not exist (the record writes null for inf and NaN)
 _INF_WHEN_NULL = ("gain_margin_db", "phase_margin_deg", "disk_gain_margin_db")
@@ -53,11 +50,6 @@ class ReportInputs:
     def status(self) -> str:
         """``"verified"``, ``"failed"`` or ``"unverified"``."""
         return self.record["status"]
-
-    @property
-    def kind(self) -> str:
-        """The plant source: ``"measured"``, ``"hdd-benchmark"``, ``"python-control"``, ..."""
-        return self.record["source"]["kind"]
 
 
 @dataclass(frozen=True)
@@ -112,7 +104,8 @@ class ReportData:
     ``loops``: the full loop first, then one per actuator subset the spec names; ``K``: (channels, N) the
     controller on ``frd.omega`` in the FRD's channel order; ``margins``: per plant, the record's margins
     (on the verification grid); ``recomputed``: per plant, the margins on the report grid; ``bounds``: the
-    record's H-infinity bounds; ``benchmark``: the benchmark's time-domain data (None for other sources).
+    record's H-infinity bounds; ``extras``: per extension key, the data its :attr:`Extension.compute`
+    made.
     """
 
     inputs: ReportInputs
@@ -123,7 +116,7 @@ class ReportData:
     margins: tuple[Margins, ...]
     recomputed: tuple[Margins, ...]
     bounds: tuple[Bound, ...]
-    benchmark: BenchmarkData | None = None
+    extras: dict = field(default_factory=dict)
 
     @property
     def record(self) -> dict:
@@ -144,6 +137,23 @@ class ReportData:
         levels = [b.constant_db for b in self.bounds if b.map == "S" and b.constant_db is not None
                   and _subset(b.actuators, self.frd.channel_names) == self.frd.channel_names]
         return min(levels) if levels else None
+
+
+@dataclass(frozen=True)
+class Extension:
+    """What one block of the record's ``extensions`` (its ``key``) adds to the report.
+
+    ``sections(data, dpi=...)``: its (id, title, html) sections, after the generic ones; ``lead(data)``:
+    one more, right after the summary; ``compute(inputs)``: its data, computed once before any section
+    (:attr:`ReportData.extras`); ``model(omega)``: the plants of a model source on any grid (rad/s), for
+    a record that keeps no data file.
+    """
+
+    key: str
+    sections: Callable[..., list[tuple[str, str, str]]]
+    lead: Callable[[ReportData], tuple[str, str, str]] | None = None
+    compute: Callable[[ReportInputs], object] | None = None
+    model: Callable[[np.ndarray], FRD] | None = None
 
 
 def _subset(actuators, channels: tuple[str, ...]) -> tuple[str, ...]:
@@ -168,6 +178,9 @@ def _check_record(record: dict, path: Path) -> None:
                       ("objective_history", list), ("hinf_bounds", list)):
         if record.get(key) is not None and not isinstance(record[key], kind):
             _fail(path, f"'{key}' is not a JSON {'object' if kind is dict else 'array'}")
+    for key, block in (record.get("extensions") or {}).items():
+        if not isinstance(block, dict):
+            _fail(path, f"'extensions.{key}' is not a JSON object")
     if not isinstance(record["verification"].get("checks", []), list):
         _fail(path, "'verification.checks' is not a JSON array")
     for i, p in enumerate(record["plants"]):
@@ -191,12 +204,14 @@ def load_inputs(directory) -> ReportInputs:
     return ReportInputs(d, record, load_controller(d / name), name)
 
 
-def load_plants(inputs: ReportInputs, *, n_freq: int = 2000) -> tuple[FRD, bool]:
+def load_plants(inputs: ReportInputs, *, n_freq: int = 2000,
+                model: Callable[[np.ndarray], FRD] | None = None) -> tuple[FRD, bool]:
     """The plants of the record's source and whether they are measured points.
 
-    The FRD file of the design directory (``source.data_file``) when the record names one; else the
-    benchmark model on ``n_freq`` log-spaced frequencies over the record's band (``source.f_min_hz`` ..
-    ``f_max_hz``). Any other model source keeps no data the report could rebuild: a ``ValidationError``.
+    The FRD file of the design directory (``source.data_file``) when the record names one; else ``model``
+    (an extension's, :attr:`Extension.model`) on ``n_freq`` log-spaced frequencies over the record's band
+    (``source.f_min_hz`` .. ``f_max_hz``). A model source without one keeps no data the report could
+    rebuild: a ``ValidationError``.
     """
     src = inputs.record["source"]
     metrics = inputs.source_dir / METRICS_FILE
@@ -205,11 +220,9 @@ def load_plants(inputs: ReportInputs, *, n_freq: int = 2000) -> tuple[FRD, bool]
         path = inputs.source_dir / str(data_file)
         frd = read_npz(path)
         where, measured = path, True
-    elif src["kind"] == BENCHMARK:
-        from ..hdd import benchmark_frd
-
+    elif model is not None:
         f_lo, f_hi = _band(src, metrics)
-        frd = benchmark_frd(2 * np.pi * np.geomspace(f_lo, f_hi, int(n_freq)))
+        frd = model(2 * np.pi * np.geomspace(f_lo, f_hi, int(n_freq)))
         where, measured = metrics, False
     else:
         raise ValidationError(f"{metrics}: the {src['kind']!r} source keeps no data file (source.data_file is "
@@ -287,10 +300,11 @@ def loop_subsets(record: dict, channels: tuple[str, ...]) -> list[tuple[str, ...
     return out
 
 
-def compute(inputs: ReportInputs, *, n_freq: int = 2000) -> ReportData:
-    """The plants of the record's source (:func:`load_plants`), the closed loops of every actuator subset,
-    the controller's response and the margins; the benchmark's simulation for a benchmark design."""
-    frd, measured = load_plants(inputs, n_freq=n_freq)
+def compute(inputs: ReportInputs, *, n_freq: int = 2000, extensions: tuple[Extension, ...] = ()) -> ReportData:
+    """The plants of the record's source (:func:`load_plants`, with the model of the first of ``extensions``
+    that has one), the closed loops of every actuator subset, the controller's response and the margins;
+    then each extension's data."""
+    frd, measured = load_plants(inputs, n_freq=n_freq, model=next((e.model for e in extensions if e.model), None))
     K = inputs.controller
     channels = frd.channel_names
     loops = tuple(Loop(sub, sub == channels, closed_loop(frd, K, channels=None if sub == channels else list(sub)))
@@ -304,10 +318,6 @@ def compute(inputs: ReportInputs, *, n_freq: int = 2000) -> ReportData:
     if missing:
         _fail(path, f"'plants' has no entry for {', '.join(missing)}")
     recorded = tuple(record_margins(by_name[n], where=f"{path}: plant {n}") for n in frd.plant_names)
-    bench = None
-    if inputs.kind == BENCHMARK:
-        from .hdd_data import compute_benchmark
-
-        bench = compute_benchmark(inputs)
+    extras = {e.key: e.compute(inputs) for e in extensions if e.compute is not None}
     return ReportData(inputs, frd, measured, loops, Kw, recorded, tuple(margins(loops[0].cl)),
-                      record_bounds(inputs.record, path), bench)
+                      record_bounds(inputs.record, path), extras)

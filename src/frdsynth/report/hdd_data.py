@@ -1,4 +1,4 @@
-"""The benchmark part of the report (record source ``"hdd-benchmark"``): the per-case numbers of the record's
+"""The benchmark's data in the report (:mod:`.hdd_sections`): the per-case numbers of the record's
 ``extensions.benchmark`` and a re-simulation of the controller, with traces, for the time-domain figures."""
 
 from __future__ import annotations
@@ -8,10 +8,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ValidationError
 from ..hdd import CASES, Case, SimResult, is_stable, simulate
+from ..hdd.design import EXTENSION_KEY
 from ..hdd.params import TS_FAST
-from ..record import METRICS_FILE
 from . import reference as R
 from .data import ReportInputs
 
@@ -96,10 +95,7 @@ def _flags(ext: dict, key: str):
 
 def compute_benchmark(inputs: ReportInputs) -> BenchmarkData:
     """The benchmark's numbers of the record and the re-simulation of ``inputs.controller``."""
-    ext = (inputs.record.get("extensions") or {}).get("benchmark")
-    if ext is not None and not isinstance(ext, dict):
-        raise ValidationError(f"{inputs.source_dir / METRICS_FILE}: 'extensions.benchmark' is not a JSON object")
-    ext = ext or {}
+    ext = inputs.record["extensions"][EXTENSION_KEY]
     K = inputs.controller
     dsa = _flags(ext, "stable_dsa") or tuple(is_stable(K, c) for c in CASES)
     vcm = _flags(ext, "stable_vcm_only") or tuple(is_stable(K, c, vcm_only=True) for c in CASES)

@@ -1,6 +1,7 @@
-"""The benchmark's sections of the design report (source ``"hdd-benchmark"``): its scores against the
-references, the per-case table, the time traces and the spectrum of the re-simulation. The numbers are
-the record's (``extensions.benchmark``); the traces come from the re-simulation of :mod:`.hdd_data`."""
+"""The benchmark's part of the design report (:data:`EXTENSION`, registered in :mod:`.extensions` for the
+record's ``extensions.benchmark``): its scores against the references, the per-case table, the time
+traces and the spectrum of the re-simulation, and the benchmark model that rebuilds the plants. The
+numbers are the record's; the traces come from the re-simulation of :mod:`.hdd_data`."""
 
 from __future__ import annotations
 
@@ -9,11 +10,13 @@ from html import escape
 
 import numpy as np
 
+from ..hdd import benchmark_frd
+from ..hdd.design import EXTENSION_KEY
 from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
 from . import figures as F
 from . import reference as R
-from .data import ReportData
-from .hdd_data import SPECTRUM_MAX_HZ, BenchmarkData, Scores
+from .data import Extension, ReportData
+from .hdd_data import SPECTRUM_MAX_HZ, BenchmarkData, Scores, compute_benchmark
 from .markup import fmt, img, table, worst
 
 TRACE_SECONDS = 2 / 120  # two revolutions of the disk
@@ -31,10 +34,10 @@ def _references(b: BenchmarkData) -> dict[str, Scores]:
             "paper (12th order, MOSEK)": paper}
 
 
-def summary(data: ReportData) -> str:
-    """Banners (unstable cases, stroke limit, re-simulation disagreeing with the record) and the worst
-    scores of the design and the references."""
-    b = data.benchmark
+def summary(data: ReportData) -> tuple[str, str, str]:
+    """The section after the report's summary: banners (unstable cases, stroke limit, re-simulation
+    disagreeing with the record) and the worst scores of the design and the references."""
+    b = data.extras[EXTENSION_KEY]
     out = []
     unstable = [r.case.number for r in b.rows if not r.stable_dsa]
     if unstable:
@@ -48,7 +51,7 @@ def summary(data: ReportData) -> str:
              str(len(s))] for label, s in _references(b).items()]
     out.append(table(["controller", "worst 3σ(y_c) [% Tp]", "worst max |y_cp| [nm]", "cases"], rows))
     out.append(_consistency(b))
-    return "".join(out)
+    return "benchmark-summary", "Benchmark scores", "".join(out)
 
 
 def _consistency(b: BenchmarkData) -> str:
@@ -74,7 +77,7 @@ def _consistency(b: BenchmarkData) -> str:
 
 def sections(data: ReportData, *, dpi: int) -> list[tuple[str, str, str]]:
     """(id, title, html) of the benchmark's sections."""
-    b = data.benchmark
+    b = data.extras[EXTENSION_KEY]
     out = [("cases", "Per-case results (benchmark)", _case_table(b)),
            ("scores", "Scores against the references", _scores(b, dpi=dpi)),
            ("time", "Time traces", _traces(b, dpi=dpi)),
@@ -207,3 +210,6 @@ def _spectrum(b: BenchmarkData, *, dpi: int) -> str:
     fig = F.fig_spectra(None, spectra, title="amplitude spectral density of y_c", xlim=(10, SPECTRUM_MAX_HZ))
     return img(fig, "y_c spectrum", "Welch estimate (2^16-sample segments, 15 Hz resolution) of y_c over the scoring "
                "window, per case; the RRO shows as lines at multiples of 120 Hz.", dpi=dpi)
+
+
+EXTENSION = Extension(EXTENSION_KEY, sections, lead=summary, compute=compute_benchmark, model=benchmark_frd)

@@ -1,13 +1,14 @@
 """The self-contained HTML report of any design directory.
 
 ``render_report(dir)`` reads the design record ``dir/metrics.json`` and the controller, gets the plants
-from the record's source (the measured FRD kept in the directory, or the benchmark model), recomputes
+from the record's source (the measured FRD kept in the directory, or a model an extension has), recomputes
 the closed loops (:mod:`.data`), draws the figures (:mod:`.figures`, embedded as base64 PNG) and writes
 ``dir/report.html`` atomically. The page loads nothing from outside: inline CSS, no scripts.
 
 Every design gets the generic sections (summary, verification, margins, the plants G, open loop, Nyquist,
 closed-loop maps with their bounds and the process sensitivities G_j S, controller, settings and
-iterations); a benchmark design adds its time-domain sections (:mod:`.hdd_sections`).
+iterations); each block of the record's extensions with a part in the report adds its sections
+(:mod:`.extensions`).
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ from ..io.files import atomic_write_text
 from ..record import REPORT_FILE
 from ..verify.checks import CheckKind
 from . import figures as F
-from .data import ReportData, compute, load_inputs
-from .extensions import extension_sections
+from .data import Extension, ReportData, compute, load_inputs
+from .extensions import extensions_of
 from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
 # entries of the record's timing_s that are counts, not seconds (the synthesis counts its solves there)
@@ -53,8 +54,8 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
         A design directory: ``metrics.json``, ``controller.json`` (``controller.unverified.json`` when the
         record's status is not "verified") and, for measured data, the FRD file the record names.
     n_freq : int
-        Points of the log frequency grid on which a model source (the benchmark) is evaluated, over the
-        record's band. Measured data are shown on exactly their measured points.
+        Points of the log frequency grid on which a model source is evaluated, over the record's band.
+        Measured data are shown on exactly their measured points.
     dpi : int
         Resolution of the embedded PNG figures.
     now : datetime, optional
@@ -70,8 +71,10 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     gc_enabled = gc.isenabled()
     gc.disable()
     try:
-        data = compute(load_inputs(out_dir), n_freq=n_freq)
-        page = _page(data, dpi=dpi, now=now or datetime.now(UTC))
+        inputs = load_inputs(out_dir)
+        extensions = extensions_of(inputs.record)
+        data = compute(inputs, n_freq=n_freq, extensions=extensions)
+        page = _page(data, extensions, dpi=dpi, now=now or datetime.now(UTC))
     finally:
         if gc_enabled:
             gc.enable()
@@ -80,7 +83,7 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     return path
 
 
-def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
+def _page(data: ReportData, extensions: tuple[Extension, ...], *, dpi: int, now: datetime) -> str:
     sections = [
         ("summary", "Summary", _summary(data)),
         ("verification", "Verification", _verification(data)),
@@ -91,12 +94,9 @@ def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
         ("closed-loop", "Closed-loop maps |S|, |T|, |U| and the bounds", _closed_loop(data, dpi=dpi)),
         ("controller", "Controller K", _controller(data, dpi=dpi)),
     ]
-    if data.benchmark is not None:
-        from . import hdd_sections
-
-        sections[1:1] = [("benchmark-summary", "Benchmark scores", hdd_sections.summary(data))]
-        sections += hdd_sections.sections(data, dpi=dpi)
-    sections += extension_sections(data.record, dpi=dpi)
+    sections[1:1] = [e.lead(data) for e in extensions if e.lead is not None]
+    for e in extensions:
+        sections += e.sections(data, dpi=dpi)
     sections.append(("design", "Design settings and iterations", _design(data, dpi=dpi)))
     nav = "".join(f'<a href="#{sid}">{escape(title)}</a>' for sid, title, _ in sections)
     body = "".join(f'<section id="{sid}"><h2>{escape(title)}</h2>{html}</section>'
