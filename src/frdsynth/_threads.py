@@ -3,8 +3,15 @@
 Eigenvalues and products of matrices of a few hundred rows gain nothing from BLAS threads, and on a busy
 machine OpenBLAS's threads spin against each other: an eigenvalue problem of order 126 took 0.92 s with
 the default threads beside another busy process and 0.017 s with one. Code that does many such small
-operations runs under :func:`one_blas_thread`; the large products (the solver, the simulator) keep the
-default.
+operations runs under :func:`blas_threads`; the large products (the simulator) keep the default.
+
+The interior-point solver runs under it too: its BLAS calls are small (power sums over the grid points, a
+dense LU of a few dozen unknowns) while its cone work runs in numba kernels on their own threads, and
+OpenBLAS's threads made small calls 3-10x slower on the 2-core test machine (a (86400 x 38) @ (38 x 2)
+product: 21 ms with 2 threads, 2.2 ms with 1) and, spinning after a call, took the core the kernels'
+second thread needed (a kernel of 0.5 ms took 5-8 ms).
+
+Only the BLAS libraries are limited (``user_api="blas"``), never OpenMP, which numba's kernels may use.
 """
 
 from __future__ import annotations
@@ -12,6 +19,6 @@ from __future__ import annotations
 from threadpoolctl import threadpool_limits
 
 
-def one_blas_thread():
-    """A context in which BLAS uses one thread (``threadpoolctl``)."""
-    return threadpool_limits(limits=1, user_api="blas")
+def blas_threads(n: int = 1):
+    """A context in which every loaded BLAS (numpy's and scipy's OpenBLAS) uses ``n`` threads."""
+    return threadpool_limits(limits=n, user_api="blas")

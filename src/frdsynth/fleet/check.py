@@ -169,7 +169,7 @@ def check_population(controller: Controller, *, drives: int = DEFAULT_DRIVES, se
     scored : how many of them (the first) get the learning check and the time-domain score (0 .. drives).
     progress : optional callback for one line when done.
     """
-    from .._threads import one_blas_thread
+    from .._threads import blas_threads
     from .population import generate
 
     if isinstance(drives, bool) or not isinstance(drives, (int, np.integer)) or drives < 1:
@@ -178,7 +178,7 @@ def check_population(controller: Controller, *, drives: int = DEFAULT_DRIVES, se
         raise ValidationError(f"scored drives must be an integer in 0..{drives} (got {scored!r})")
     t0 = time.perf_counter()
     # thousands of small eigenvalue problems and matrix exponentials: BLAS threads only spin against each other
-    with one_blas_thread():
+    with blas_threads():
         checks = tuple(check_drive(controller, d, full=k < scored) for k, d in enumerate(generate(drives, seed)))
     out = PopulationCheck(int(seed), checks, int(scored), time.perf_counter() - t0)
     if progress is not None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._threads import one_blas_thread
+from .._threads import blas_threads
 from ..controller import Controller
 from ..errors import ValidationError
 from ..verify import Check
@@ -45,7 +45,7 @@ class SlowClosedLoop:
 
     def pole_radius(self) -> float:
         """The largest closed-loop eigenvalue radius (one BLAS thread: a small dense problem)."""
-        with one_blas_thread():
+        with blas_threads():
             return float(np.max(np.abs(np.linalg.eigvals(self.A))))
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._threads import one_blas_thread
+from .._threads import blas_threads
 from ..errors import ValidationError
 
 FORMAT_KEY = "rro_learning"
@@ -180,7 +180,7 @@ class LiftedLoop:
         Q = harmonic_basis(law)
         if Q.shape[1] == 0:
             return float(np.max(np.abs(np.linalg.eigvals(self.Phi)), initial=0.0))
-        with one_blas_thread():
+        with blas_threads():
             F = learning_matrix(law)
             QF = Q.T @ F
             top = np.hstack([self.Phi, -self.Gamma @ Q])

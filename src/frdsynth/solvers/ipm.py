@@ -29,7 +29,7 @@ from .base import Solution, SolverInfo, SolverSettings, Status, process_peak_rss
 from . import ipm_kernels as kr
 from .ipm_data import StructuredData, build
 from .ipm_kkt import KKTSystem
-from .ipm_threads import blas_threads
+from .._threads import blas_threads
 
 _STEP = 0.99
 _REDUCED_TOL_FEAS = 1e-4
