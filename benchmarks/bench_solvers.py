@@ -9,7 +9,7 @@ the trajectory of the ``--driver`` backend, and every backend solves each of the
     python benchmarks/bench_solvers.py --points 300
     python benchmarks/bench_solvers.py --points 3000 --steps 1            # Clarabel: ~3 min an H2 step
 
-Synthetic mode: random problems with the synthesis shape (``frdsynth.solvers.ipm_synthetic``), to see how
+Synthetic mode: random problems with the synthesis shape (``tests/_synthetic.py``), to see how
 the structured IPM's time per iteration scales with the number of cones and n_theta.
 
     python benchmarks/bench_solvers.py --synthetic --points 300,1000,3000,10000 --order 12,20,30 --backends ipm
@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import resource
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -53,7 +55,9 @@ def preset_problems(preset: str, points: int, order: int | None, steps: int | No
 
 
 def synthetic_problems(points: list[int], orders: list[int]):
-    from frdsynth.solvers.ipm_synthetic import random_synthesis_problem
+    # the generator is the solver tests' (tests/_synthetic.py): not part of the package
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from _synthetic import random_synthesis_problem
 
     for p in orders:
         nt = 2 * (p + 1) + p

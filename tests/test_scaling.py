@@ -17,9 +17,9 @@ from frdsynth.problem.cones import LinearBlock
 from frdsynth.problem.scaling import Scaling, compute_scaling, equilibrate, factored_rows
 from frdsynth.solvers.base import SolverSettings, Status, get_backend
 from frdsynth.solvers.ipm_data import build
-from frdsynth.solvers.ipm_synthetic import random_synthesis_problem
 
 from _synth_shared import small_problem
+from _synthetic import random_synthesis_problem
 
 REL = 1e-12
 

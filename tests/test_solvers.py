@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from _synthetic import random_synthesis_problem
 from frdsynth.problem.cones import ConicProblem, LinearBlock, SOCBlock
 from frdsynth.solvers.base import SolverInfo, SolverSettings, Status, get_backend
-from frdsynth.solvers.ipm_synthetic import random_synthesis_problem
 
 BACKENDS = ["clarabel", "ipm"]
 SETTINGS = SolverSettings()

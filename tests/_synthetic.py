@@ -1,4 +1,5 @@
-"""Random conic problems with the shape of the synthesis SOCPs, for solver tests and benchmarks.
+"""Random conic problems with the shape of the synthesis SOCPs, for the solver tests and
+``benchmarks/bench_solvers.py --synthetic``.
 
 The layout follows METHOD sections 4-5: per plant and frequency, 3-dimensional H-infinity cones
 |W N(theta)| <= Re P(theta) - eps and 4-dimensional H2 cones ||(2 Re F, 2 Im F, Gamma - b)|| <= Gamma + b
@@ -12,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..problem.cones import ConicProblem, LinearBlock, PolyRows, SOCBlock
+from frdsynth.problem.cones import ConicProblem, LinearBlock, PolyRows, SOCBlock
 
 
 def random_synthesis_problem(
