@@ -348,7 +348,7 @@ def test_every_command_has_help():
 def test_say_under_quiet_keeps_results_and_the_closing_table(capsys):
     import click
 
-    from frdsynth.cli import _QUIET, say
+    from frdsynth.cli.app import _QUIET, say
 
     lines = ["design: 2 plants", "check: pass  stability", "note: results/controller.json is from an earlier run",
              "", "case temp", "   1   25", "worst: 3σ(y_c) = 7.1 % Tp", "wrote results/controller.json"]

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from . import allow_pickle_option, conclude, main, map_channels_option, parse_channel_map
+from .app import allow_pickle_option, conclude, main, map_channels_option, parse_channel_map
 
 if TYPE_CHECKING:  # imported in the command: the package's modules load NumPy, which --help does not need
     from ..controller import Controller

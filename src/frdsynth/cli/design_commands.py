@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import FrdsynthError, ValidationError
-from . import IntAtLeast, allow_pickle_option, conclude, hdd, main, map_channels_option, parse_channel_map, say
+from .app import IntAtLeast, allow_pickle_option, conclude, hdd, main, map_channels_option, parse_channel_map, say
 
 
 def _echo(line: str) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from . import main
+from .app import main
 
 TARGETS = ("json", "sos", "c", "mat", "python-control")
 

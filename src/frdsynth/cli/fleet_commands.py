@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 
 from ..errors import ValidationError
-from . import _QUIET, IntAtLeast, allow_pickle_option, hdd, main, say
+from .app import _QUIET, IntAtLeast, allow_pickle_option, hdd, main, say
 
 _SCHEMES = ("tcp://", "tls://", "ws://", "wss://", "ucx://", "inproc://")
 

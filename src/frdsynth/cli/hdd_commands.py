@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ValidationError
-from . import hdd
+from .app import hdd
 
 
 def parse_cases(text: str | None):

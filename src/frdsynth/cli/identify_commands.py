@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ValidationError
-from . import IntAtLeast, main, say
+from .app import IntAtLeast, main, say
 
 _HELP = """Estimate frequency responses with their standard deviation from time-domain records.
 

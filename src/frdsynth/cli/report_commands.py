@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from . import IntAtLeast, main
+from .app import IntAtLeast, main
 
 
 @main.command("report")
