@@ -227,23 +227,9 @@ def design(
     if poles.count() is None:
         say(f"note: the data cannot tell the number of poles at z = 1 ({poles.reason()}); designing with the "
             f"declared poles_at_one = {spec.poles_at_one}, and the stability check will say unverified")
-    if source.is_model:
-        omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
-        frd = full if np.array_equal(omega, full.omega) else source.response(omega)
-        oracle = (lambda om: (source.response(om), spectra(om)))
-        dense_omega = None
-    else:
-        if design_points is not None and design_points < 1:
-            raise ValidationError(f"design_points must be a positive integer (got {design_points})")
-        extra = resolution_constraints(full) if phase_resolution else ()
-        if extra:
-            spec = replace(spec, hinf=spec.hinf + extra)
-            say("note: " + "; ".join(c.name for c in extra) + ": the loop gain is kept low there, so that the data "
-                "can confirm stability (measure more densely there to relax this; phase_resolution = false turns "
-                "it off)")
-        frd = subsample(full, design_points or default_design_points(full.omega.size))
-        oracle = (lambda om: (source.response(om), spectra(om))) if full.omega.size > frd.omega.size else None
-        dense_omega = full.omega
+    spec, grid = _design_grid(source, spec, spectra, design_omega=design_omega, design_points=design_points,
+                              phase_resolution=phase_resolution, say=say)
+    frd = grid.frd
     design_spectra = spectra(frd.omega)
     spec.check_against(frd, design_spectra)
     say(f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
@@ -251,25 +237,11 @@ def design(
         f"order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
         f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
     res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, solver=solver,
-                     progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega, initial=initial,
-                     poles=poles, oracle_is_model=source.is_model)
+                     progress=say, settings=settings, oracle=grid.oracle, dense_omega=grid.dense_omega,
+                     initial=initial, poles=poles, oracle_is_model=source.is_model)
     t_syn = time.perf_counter() - t0
     t1 = time.perf_counter()
-    if source.is_model:
-        # the refinement's dense grid (at least 3x the design grid, refined on the model where it could not
-        # resolve a bound); the verification refines it further on the model where it must
-        vfrd = res.dense_frd
-        if vfrd is None:
-            n = VERIFY_FACTOR * res.design_omega.size
-            vfrd = source.response(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], n), res.design_omega))
-        say("verify: H-infinity bounds on a dense model grid" +
-            (", closed-loop eigenvalues" if source.state_space_check else ", winding number"))
-        ver = verify_design(res.theta, spec, param, frd=vfrd, design_omega=res.design_omega,
-                            state_space_check=source.state_space_check, poles=poles, oracle=source.model)
-    else:
-        vfrd = full
-        say(f"verify: H-infinity bounds and winding number on all {full.omega.size} measured points")
-        ver = verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega, poles=poles)
+    ver, vfrd = _verify(source, spec, param, res, poles, frd, say)
     t_ver = time.perf_counter() - t1
     t2 = time.perf_counter()
     plants = plant_summaries(res, vfrd, spec, param, spectra)
@@ -286,6 +258,59 @@ def design(
     }
     return Design(source, spec, res, ver, vfrd, poles, (float(frd.freq_hz[0]), float(frd.freq_hz[-1])), plants,
                   settings_d, timing)
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Where a design is computed: the plants on the design grid, the oracle that gives the plants and the
+    spectra on any grid the refinement asks for (None: nothing beyond the design grid), and the dense grid
+    the refinement picks points from (measured data: every measured point; a model: its own)."""
+
+    frd: FRD
+    oracle: Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]] | None
+    dense_omega: np.ndarray | None
+
+
+def _design_grid(source: PlantSource, spec: Spec, spectra: Spectra, *, design_omega, design_points,
+                 phase_resolution: bool, say) -> tuple[Spec, _Grid]:
+    """The specification to design to and its grid: a model on ``design_omega`` (default its own grid);
+    measured data on a subset of their points, with the loop-gain bounds of ``phase_resolution``."""
+    full = source.frd
+    oracle = (lambda om: (source.response(om), spectra(om)))
+    if source.is_model:
+        omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
+        return spec, _Grid(full if np.array_equal(omega, full.omega) else source.response(omega), oracle, None)
+    if design_points is not None and design_points < 1:
+        raise ValidationError(f"design_points must be a positive integer (got {design_points})")
+    extra = resolution_constraints(full) if phase_resolution else ()
+    if extra:
+        spec = replace(spec, hinf=spec.hinf + extra)
+        say("note: " + "; ".join(c.name for c in extra) + ": the loop gain is kept low there, so that the data "
+            "can confirm stability (measure more densely there to relax this; phase_resolution = false turns "
+            "it off)")
+    frd = subsample(full, design_points or default_design_points(full.omega.size))
+    return spec, _Grid(frd, oracle if full.omega.size > frd.omega.size else None, full.omega)
+
+
+def _verify(source: PlantSource, spec: Spec, param: Parametrization, res: SynthesisResult, poles: PoleEstimate,
+            frd: FRD, say) -> tuple[Verification, FRD]:
+    """The verification of the design ``res`` (computed on ``frd``) and the FRD it was made on: a model's
+    dense grid, or every measured point."""
+    if not source.is_model:
+        full = source.frd
+        say(f"verify: H-infinity bounds and winding number on all {full.omega.size} measured points")
+        return verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega, poles=poles), full
+    # the refinement's dense grid (at least 3x the design grid, refined on the model where it could not
+    # resolve a bound); the verification refines it further on the model where it must
+    vfrd = res.dense_frd
+    if vfrd is None:
+        n = VERIFY_FACTOR * res.design_omega.size
+        vfrd = source.response(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], n), res.design_omega))
+    say("verify: H-infinity bounds on a dense model grid" +
+        (", closed-loop eigenvalues" if source.state_space_check else ", winding number"))
+    ver = verify_design(res.theta, spec, param, frd=vfrd, design_omega=res.design_omega,
+                        state_space_check=source.state_space_check, poles=poles, oracle=source.model)
+    return ver, vfrd
 
 
 def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametrization, spectra: Spectra) -> list:
