@@ -16,6 +16,8 @@ from frdsynth.analysis import closed_loop, margins
 from frdsynth.frd import FRD
 from frdsynth.hdd import benchmark_frd, design_grid, example_controller
 from frdsynth.report import figures as F
+from frdsynth.report import hdd_figures as H
+from frdsynth.report import layout as L
 from frdsynth.report import markup as M
 
 
@@ -44,23 +46,23 @@ def _all_figures(loops) -> dict[str, Figure]:
         "spectra": F.fig_spectra(f, {f"s{i}": np.abs(cl.S[0]) * (i + 1) for i in range(5)}),
         "time_traces": F.fig_time_traces(np.arange(10.0), {"y_c": np.ones(10), "y_cp": np.ones(10)},
                                          limits={"y_cp": 50}),
-        "case_bars": F.fig_case_bars([1, 2], [13.0, 14.0], [14.0, 15.0], reference=([13.1, 14.1], [14.1, 15.1])),
+        "case_bars": H.fig_case_bars([1, 2], [13.0, 14.0], [14.0, 15.0], reference=([13.1, 14.1], [14.1, 15.1])),
         "loop_bode": F.fig_loop_bode(f, L, margins=m),
         "open_loop_bode": F.fig_open_loop_bode(f, L),
         "controller_bode": F.fig_controller_bode(f, dict(zip(frd.channel_names, cl.U[0] / cl.S[0]))),
         "nyquist": F.fig_nyquist(L, s_bound_db=6.0),
         "sensitivity": F.fig_sensitivity(f, dict(zip(names, cl.S)), inverse_weight=2 * np.ones(f.size)),
         "closed_loop_maps": F.fig_closed_loop_maps(f, panels, title="maps"),
-        "score_comparison": F.fig_score_comparison([1, 2], {"a": ([9.0, 9.1], [15.0, 14.0]),
+        "score_comparison": H.fig_score_comparison([1, 2], {"a": ([9.0, 9.1], [15.0, 14.0]),
                                                             "b": ([13.0, 13.1], [14.0, 14.5])}),
-        "position_traces": F.fig_position_traces(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
+        "position_traces": H.fig_position_traces(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
                                                  track_pitch_nm=52.7),
         "iterations": F.fig_iterations([3.0, 2.0, 1.5], bounds=[np.nan, 2.1, 1.6]),
         # one decade tick in view over about a decade: matplotlib labels some minor ticks
         "iterations_decade": F.fig_iterations([21.6, 3.35, 2.47], bounds=[np.nan, 3.7, 2.55]),
-        "case_envelopes": F.fig_case_envelopes(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
+        "case_envelopes": H.fig_case_envelopes(t, {"case 1": np.sin(t * 900)}, {"case 1": np.cos(t * 900)},
                                                subtitles={"case 1": "case 1\n3σ 9 %"}),
-        "case_envelopes_7": F.fig_case_envelopes(  # a partly filled last row
+        "case_envelopes_7": H.fig_case_envelopes(  # a partly filled last row
             t, {f"case {i}": np.sin(t * 900 + i) for i in range(7)}, {f"case {i}": np.cos(t * 900) for i in range(7)},
             scale=1.0, subtitles={f"case {i}": f"case {i}\n3σ 9 %" for i in range(7)}),
     }
@@ -115,7 +117,7 @@ def test_every_text_is_at_least_9_pt(figures):
         fig.draw_without_rendering()  # creates the tick labels
         texts = [t for t in fig.findobj(Text) if t.get_text().strip() and t.get_visible()]
         assert texts, name
-        small = [(t.get_text(), t.get_fontsize()) for t in texts if t.get_fontsize() < F.MIN_FONT_PT]
+        small = [(t.get_text(), t.get_fontsize()) for t in texts if t.get_fontsize() < L.MIN_FONT_PT]
         assert not small, (name, small)
         for legend in fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]:
             assert all(t.get_fontsize() >= 9 for t in legend.get_texts()), name
@@ -198,7 +200,8 @@ def test_cheap_ticks_draw_what_matplotlib_draws(loops, monkeypatch):
     """The tick marks and grid lines drawn as one line per axis (and the log axes' minor ticks without
     tick objects) give the pixels of matplotlib's own ticks."""
     ours = _all_figures(loops)
-    monkeypatch.setattr(F, "_finish", lambda fig: fig)
+    for module in (F, H):  # layout.finish, as the figure modules call it
+        monkeypatch.setattr(module, "finish", lambda fig: fig)
     native = _all_figures(loops)
     for name, fig in ours.items():
         a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
@@ -252,7 +255,7 @@ def test_decimate_keeps_the_extremes_in_order():
     y[15_000] = -1e3
     y[777] = np.nan
     for log in (False, True):
-        xd, yd = F.decimate(x, y, 500, log=log)
+        xd, yd = L.decimate(x, y, 500, log=log)
         assert xd.size <= 1000 and np.all(np.diff(xd) > 0)
         edges = np.geomspace(x[0], x[-1], 501) if log else np.linspace(x[0], x[-1], 501)
         k = np.minimum(np.searchsorted(edges, x, side="right") - 1, 499)
@@ -261,4 +264,4 @@ def test_decimate_keeps_the_extremes_in_order():
             assert np.nanmax(y[k == b]) == np.max(yd[kd == b]) and np.nanmin(y[k == b]) == np.min(yd[kd == b])
         assert 1e3 in yd and -1e3 in yd and not np.isnan(yd).any()
     short = np.arange(10.0)
-    assert F.decimate(short, short, 500)[0] is not None and F.decimate(short, short, 500)[0].size == 10
+    assert L.decimate(short, short, 500)[0] is not None and L.decimate(short, short, 500)[0].size == 10

@@ -22,8 +22,10 @@ from frdsynth.analysis import amplitude_spectral_density
 from frdsynth.cli import main
 from frdsynth.errors import ValidationError
 from frdsynth.report import figures as F
+from frdsynth.report import hdd_figures as H
 from frdsynth.report import hdd_sections
 from frdsynth.report import html as report_html
+from frdsynth.report import layout as L
 from frdsynth.report import markup as M
 from frdsynth.report.extensions import REGISTRY, extensions_of
 from frdsynth.report.hdd_data import welch_asd
@@ -367,7 +369,8 @@ def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     assert len(figs) == n_figures
     ours = figs[:]
     figs.clear()
-    monkeypatch.setattr(F, "_finish", lambda fig: fig)  # matplotlib's tick objects draw every tick
+    for module in (F, H):  # matplotlib's tick objects draw every tick
+        monkeypatch.setattr(module, "finish", lambda fig: fig)
     render_report(d)
     for (alt, fig), (_, native) in zip(ours, figs, strict=True):
         a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
@@ -376,7 +379,7 @@ def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     for alt, fig in ours:
         assert not layout_faults(fig), (alt, layout_faults(fig))
         small = [t.get_text() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()
-                 and t.get_fontsize() < F.MIN_FONT_PT]
+                 and t.get_fontsize() < L.MIN_FONT_PT]
         assert not small, (alt, small)
         for legend in fig.legends:
             box = legend.get_window_extent()

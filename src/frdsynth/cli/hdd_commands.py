@@ -102,6 +102,7 @@ def _write_plots(out: Path, ctrl, sim) -> None:
     from ..hdd.disturbances import df_signal, dp_signal
     from ..hdd.simulate import WINDOW
     from ..report import figures as F
+    from ..report import hdd_figures as H
 
     out.mkdir(parents=True, exist_ok=True)
     names = [r.case.name for r in sim.cases]
@@ -128,7 +129,7 @@ def _write_plots(out: Path, ctrl, sim) -> None:
         out / "traces.png",
     )
     F.save_figure(
-        F.fig_case_bars([r.case.number for r in sim.cases], [r.three_sigma_pct for r in sim.cases],
+        H.fig_case_bars([r.case.number for r in sim.cases], [r.three_sigma_pct for r in sim.cases],
                         [r.max_abs_ycp_nm for r in sim.cases]),
         out / "case_scores.png",
     )

@@ -127,8 +127,8 @@ def load_fleet(root, strategy: str | None = None) -> FleetView:
             status = "error"  # no record: the design could not be computed (or was never run)
         if status == "verified" and not (out / CONTROLLER_FILE).is_file():
             status = "error"
-        groups.append(Group(int(g["cluster"]), ids[g["medoid"]], status,
-                            f"designs/{chosen['name']}/{g['cluster']}/{CONTROLLER_FILE}" if status == "verified" else None))
+        path = f"designs/{chosen['name']}/{g['cluster']}/{CONTROLLER_FILE}"
+        groups.append(Group(int(g["cluster"]), ids[g["medoid"]], status, path if status == "verified" else None))
     return FleetView(root, manifest, chosen, tuple(groups))
 
 

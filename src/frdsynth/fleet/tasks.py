@@ -86,8 +86,8 @@ def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: 
     d = replace(d, verification=ver, extensions={**d.extensions, "fleet": fleet})
     path = save_design(Path(root) / out_rel, d, set_aside=False)
     bad = ver.failures()
-    return {"status": record_status(ver), "controller": f"{out_rel}/{path.name}", "metrics": f"{out_rel}/{METRICS_FILE}",
-            "message": "" if not bad else f"{bad[0].name}: {bad[0].detail}",
+    return {"status": record_status(ver), "controller": f"{out_rel}/{path.name}",
+            "metrics": f"{out_rel}/{METRICS_FILE}", "message": "" if not bad else f"{bad[0].name}: {bad[0].detail}",
             "design_time_s": time.perf_counter() - t0}
 
 

@@ -14,9 +14,11 @@ from ..hdd import benchmark_frd
 from ..hdd.design import EXTENSION_KEY
 from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
 from . import figures as F
+from . import hdd_figures as H
 from . import reference as R
 from .data import Extension, ReportData
 from .hdd_data import SPECTRUM_MAX_HZ, BenchmarkData, Scores, compute_benchmark
+from .layout import TRACE_BINS
 from .markup import fmt, img, table, worst
 
 TRACE_SECONDS = 2 / 120  # two revolutions of the disk
@@ -125,7 +127,7 @@ def _learning(b: BenchmarkData, *, dpi: int) -> str:
     worst_r = next(r for r in b.sim.cases if r.case.number == ld.worst_case)
     if worst_r.table is not None:
         revs = np.arange(worst_r.table.shape[0])
-        fig = F.fig_learning(revs, upd, worst_r.table[-1] * 1e9, ld.reference * 1e9,
+        fig = H.fig_learning(revs, upd, worst_r.table[-1] * 1e9, ld.reference * 1e9,
                              title="RMS of the table's update per revolution")
         out.append(img(fig, "learning table", "Top: how much the table changes in each revolution (all simulated "
                        "cases; it falls as the table converges, down to the random error it keeps absorbing). "
@@ -165,7 +167,7 @@ def _scores(b: BenchmarkData, *, dpi: int) -> str:
     cases = [r.case.number for r in b.rows]
     missing = (math.nan, math.nan)
     series = {label: tuple([s.get(n, missing)[q] for n in cases] for q in (0, 1)) for label, s in refs.items()}
-    fig = F.fig_score_comparison(cases, series, stroke_limit_nm=PZT_STROKE_LIMIT_NM,
+    fig = H.fig_score_comparison(cases, series, stroke_limit_nm=PZT_STROKE_LIMIT_NM,
                                  title="max |y_cp| and 3σ(y_c) per case")
     head = ["case"] + [f"{escape(lbl)} {q}" for lbl in refs for q in ("3σ [%]", "|y_cp| [nm]")]
     rows = [[str(n)] + [fmt(v) for lbl in refs for v in refs[lbl].get(n, missing)] for n in cases]
@@ -183,14 +185,14 @@ def _traces(b: BenchmarkData, *, dpi: int) -> str:
     t = t_window[:n]  # every fast sample: the figure draws the extremes of each pixel column
     ycp = {f"case {r.case.number}": r.y_cp[:n] * 1e9 for r in b.sim.cases}
     yc = {f"case {r.case.number}": r.y_c[:n] * 1e9 for r in b.sim.cases}
-    fig = F.fig_position_traces(t, ycp, yc, stroke_limit_nm=PZT_STROKE_LIMIT_NM, track_pitch_nm=TRACK_PITCH * 1e9,
+    fig = H.fig_position_traces(t, ycp, yc, stroke_limit_nm=PZT_STROKE_LIMIT_NM, track_pitch_nm=TRACK_PITCH * 1e9,
                                 title="PZT output y_cp (top) and head position y_c (bottom)")
     raw = img(fig, "time traces", f"Raw y_cp and y_c of all simulated cases over the first {TRACE_SECONDS * 1e3:.1f} "
               f"ms (two revolutions) of the scoring window, each line through the smallest and largest of its 1 µs "
-              f"samples in each of {F.TRACE_BINS} time bins (about one per pixel: what a line through all of them "
+              f"samples in each of {TRACE_BINS} time bins (about one per pixel: what a line through all of them "
               f"shows); dashed red: the ±{PZT_STROKE_LIMIT_NM:g} nm PZT stroke.", dpi=dpi)
     by_label = {f"case {r.case.number}": r for r in b.sim.cases}
-    fig = F.fig_case_envelopes(
+    fig = H.fig_case_envelopes(
         t_window, {k: r.y_cp for k, r in by_label.items()}, {k: r.y_c for k, r in by_label.items()},
         scale=1e9, stroke_limit_nm=PZT_STROKE_LIMIT_NM,
         subtitles={k: (f"{k} ({r.case.temperature}, PZT ×{r.case.pzt_gain:g})\n"

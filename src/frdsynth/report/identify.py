@@ -4,7 +4,7 @@ Per channel: the Bode plot of every plant with its +-2 sigma band (the disk of r
 point: magnitude |G| +- 2 std, phase +- asin(2 std/|G|), the whole circle where the disk holds 0), the
 coherence (Welch), the excitation's spectrum with its excited bins; then the records (decimated to what
 the figure resolves), the settings and how each estimate was made. Figures are embedded PNG (the style
-and the helpers of :mod:`.figures`); no text is smaller than 9 pt; the page loads nothing from outside.
+and the helpers of :mod:`.layout`); no text is smaller than 9 pt; the page loads nothing from outside.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from matplotlib.patches import Patch
 
 from .. import __version__
 from ..io.files import atomic_write_text
-from .figures import TRACE_BINS, _color, _db, _finish, _mag_axis, _new, _phase_axis, _title, decimate
+from .layout import TRACE_BINS, axes_title, cycle_color, db, decimate, finish, mag_axis, phase_axis, stacked_axes
 from .markup import CSS, fmt, img, table
 
 REPORT_FILE = "identify.html"
@@ -46,7 +46,7 @@ def banded_phase_deg(G, informative) -> np.ndarray:
 def fig_bode_bands(freq_hz, G, std, labels, *, title: str):
     """Magnitude (dB) and unwrapped phase (deg) of ``G`` (plants, N) on ``freq_hz`` (Hz), each with its
     band of +-:data:`BAND_SIGMA` ``std`` (plants, N)."""
-    fig, (ax_m, ax_p), grid = _new(2, size=(9.0, 7.0))
+    fig, (ax_m, ax_p), grid = stacked_axes(2, size=(9.0, 7.0))
     f = np.asarray(freq_hz, dtype=float)
     mags, phases, bands, known = [], [], [], []
     for i, label in enumerate(labels):
@@ -54,56 +54,56 @@ def fig_bode_bands(freq_hz, G, std, labels, *, title: str):
         # where the disk holds 0, the magnitude has no lower bound and the phase is unknown
         inside = radius < mag
         known.append(inside)
-        mags.append(_db(G[i]))
+        mags.append(db(G[i]))
         phases.append(banded_phase_deg(G[i], std[i] <= PHASE_TRACK * mag))
-        ax_m.semilogx(f, mags[-1], color=_color(i), lw=0.9, label=label)
-        ax_p.semilogx(f, phases[-1], color=_color(i), lw=0.9)
+        ax_m.semilogx(f, mags[-1], color=cycle_color(i), lw=0.9, label=label)
+        ax_p.semilogx(f, phases[-1], color=cycle_color(i), lw=0.9)
         half = np.where(inside, np.degrees(np.arcsin(np.minimum(radius / np.maximum(mag, 1e-300), 1.0))), 180.0)
-        bands.append((np.where(inside, _db(np.maximum(mag - radius, 1e-300)), -np.inf), _db(mag + radius)))
-        ax_p.fill_between(f, phases[-1] - half, phases[-1] + half, color=_color(i), alpha=0.2, lw=0)
-    _mag_axis(ax_m, mags)
+        bands.append((np.where(inside, db(np.maximum(mag - radius, 1e-300)), -np.inf), db(mag + radius)))
+        ax_p.fill_between(f, phases[-1] - half, phases[-1] + half, color=cycle_color(i), alpha=0.2, lw=0)
+    mag_axis(ax_m, mags)
     bottom = ax_m.get_ylim()[0]
     for i, (lo, hi) in enumerate(bands):
-        ax_m.fill_between(f, np.maximum(lo, bottom), hi, color=_color(i), alpha=0.2, lw=0)
+        ax_m.fill_between(f, np.maximum(lo, bottom), hi, color=cycle_color(i), alpha=0.2, lw=0)
     ax_m.set_ylim(bottom, max(ax_m.get_ylim()[1], float(np.max([np.max(hi) for _, hi in bands]))))
-    _phase_axis(ax_p, phases, critical=False, relevant=known)
+    phase_axis(ax_p, phases, critical=False, relevant=known)
     ax_m.set_ylabel("|G| [dB]")
     ax_p.set_ylabel("∠G [deg] (unwrapped)")
     ax_p.set_xlabel("frequency [Hz]")
-    _title(ax_m, title)
+    axes_title(ax_m, title)
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
         ax.set_xlim(f[0], f[-1])
     handles, names = ax_m.get_legend_handles_labels()
     grid.legend_below(handles + [Patch(color="0.5", alpha=0.3, lw=0)], names + [f"±{BAND_SIGMA:g}σ band"],
                       ncol=min(len(names) + 1, 5))
-    return _finish(fig)
+    return finish(fig)
 
 
 def fig_coherence(freq_hz, coherence, labels, *, title: str):
     """gamma^2 (plants, N) on ``freq_hz`` (Hz)."""
-    fig, (ax,), grid = _new(1, size=(9.0, 4.0))
+    fig, (ax,), grid = stacked_axes(1, size=(9.0, 4.0))
     for i, label in enumerate(labels):
-        ax.semilogx(freq_hz, coherence[i], color=_color(i), lw=0.9, label=label)
+        ax.semilogx(freq_hz, coherence[i], color=cycle_color(i), lw=0.9, label=label)
     ax.set_ylim(0, 1.05)
     ax.set_xlim(freq_hz[0], freq_hz[-1])
     ax.set_ylabel("coherence γ²")
     ax.set_xlabel("frequency [Hz]")
     ax.grid(True, which="both", alpha=0.3)
-    _title(ax, title)
+    axes_title(ax, title)
     grid.legend_below(*ax.get_legend_handles_labels(), ncol=min(len(labels), 5))
-    return _finish(fig)
+    return finish(fig)
 
 
 def fig_excitation(estimates, *, title: str):
     """The excitation's power per bin (dB re its largest) of each estimate; bins that are not excited
     as grey crosses."""
-    fig, (ax,), grid = _new(1, size=(9.0, 4.2))
+    fig, (ax,), grid = stacked_axes(1, size=(9.0, 4.2))
     lows = []
     for i, e in enumerate(estimates):
         rel = 10 * np.log10(np.maximum(e.power / e.power.max(), 1e-30))
         lows.append(rel[e.excited].min())
-        ax.semilogx(e.freq_hz_all, rel, color=_color(i), lw=0.8, marker="." if e.power.size <= 600 else None,
+        ax.semilogx(e.freq_hz_all, rel, color=cycle_color(i), lw=0.8, marker="." if e.power.size <= 600 else None,
                     ms=3, label=e.plant)
         if not e.excited.all():
             ax.semilogx(e.freq_hz_all[~e.excited], np.maximum(rel[~e.excited], min(lows) - 20), "x", color="0.45",
@@ -117,30 +117,30 @@ def fig_excitation(estimates, *, title: str):
     ax.set_ylabel("power [dB re largest]")
     ax.set_xlabel("frequency [Hz]")
     ax.grid(True, which="both", alpha=0.3)
-    _title(ax, title)
+    axes_title(ax, title)
     grid.legend_below(handles, names, ncol=min(len(names), 5))
-    return _finish(fig)
+    return finish(fig)
 
 
 def fig_records(records, *, title: str):
     """The records' input(s), output and reference against time (s), each reduced to the extremes of
-    :data:`.figures.TRACE_BINS` bins."""
+    :data:`.layout.TRACE_BINS` bins."""
     rows = ["input", "output"] + (["reference r"] if any(r.r is not None for r in records) else [])
-    fig, axes, grid = _new(len(rows), size=(9.0, 1.9 * len(rows) + 1.6), left=1.0)
+    fig, axes, grid = stacked_axes(len(rows), size=(9.0, 1.9 * len(rows) + 1.6), left=1.0)
     for i, rec in enumerate(records):
         t = np.arange(rec.n_samples) * rec.Ts
         signals = [rec.inputs[:, j] for j in range(rec.inputs.shape[1])], [rec.y], [rec.r] if rec.r is not None else []
         for ax, group in zip(axes, signals):
             for x in group:
-                ax.plot(*decimate(t, x, TRACE_BINS), color=_color(i), lw=0.5,
+                ax.plot(*decimate(t, x, TRACE_BINS), color=cycle_color(i), lw=0.5,
                         label=rec.name if ax is axes[0] and x is group[0] else None)
     for ax, name in zip(axes, rows):
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
-    _title(axes[0], title)
+    axes_title(axes[0], title)
     grid.legend_below(*axes[0].get_legend_handles_labels(), ncol=min(len(records), 5))
-    return _finish(fig)
+    return finish(fig)
 
 
 def _how(e) -> str:
