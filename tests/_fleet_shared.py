@@ -19,8 +19,6 @@ TINY = HddFleetPreset(order=6, points=40, iterations=1)
 TINY_CLI = ["--order", "6", "--points", "40", "--iterations", "1"]
 # five stage units (gain, flexible mode Hz) around _plants.UNITS
 STAGE_UNITS = ((4.0e6, 2300.0), (4.2e6, 2150.0), (3.9e6, 2350.0), (4.1e6, 2250.0), (4.3e6, 2100.0))
-# the rigid-body stage of _plants, its flexible mode resolved (a linear grid: steps of 3.3 Hz at 2.3 kHz)
-STAGE_SPEC = P.STAGE_SPEC
 
 
 @contextlib.contextmanager
@@ -40,11 +38,12 @@ def local_client(n_workers: int = 2):
 
 
 def write_stage_units(directory: Path, monkeypatch, *, poles: int = 2) -> tuple[list[Path], Path]:
-    """The five stage units as CSV files (``u1.csv`` ...) and a spec file declaring ``poles`` poles at z = 1."""
+    """The five stage units as CSV files (``u1.csv`` ...) on a linear grid (steps of 3.3 Hz at 2.3 kHz: the
+    flexible mode resolved) and a spec file (:func:`_plants.stage_spec`) declaring ``poles`` poles at z = 1."""
     monkeypatch.setattr(P, "UNITS", STAGE_UNITS)
     files = P.write_units(directory / "units", 2, P.grid("lin", 1500))
     spec = directory / f"spec{poles}.toml"
-    spec.write_text(STAGE_SPEC.format(poles=poles))
+    spec.write_text(P.stage_spec(poles))
     return files, spec
 
 

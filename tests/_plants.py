@@ -99,13 +99,15 @@ def true_peak_db(kind: int, controller, n: int = 40000) -> float:
     return max(float(np.max(20 * np.log10(np.abs(1 / (1 + response(kind, u, f) * K))))) for u in range(len(UNITS)))
 
 
-# a small design of these stages: order 6, |S| <= 6 dB, one H2 step (``.format(poles=...)``)
+# a small design of these stages, |S| <= 6 dB and S d in the objective (:func:`stage_spec`); margin 1 %: the
+# design stays 1 % inside the bound, which the verification can confirm where the data's phase steps are
+# below 2 acos(0.99) = 16 deg (:mod:`frdsynth.verify.bounds`)
 STAGE_SPEC = """
 [design]
-order = 6
-iterations = 1
+order = {order}
+iterations = {iterations}
 poles_at_one = {poles}
-margin = 0.01
+margin = {margin}
 
 [[hinf]]
 name = "|S| <= 6 dB"
@@ -119,3 +121,8 @@ tf = {{ num = [1.0], den = [0.005, 1.0] }}
 map = "S"
 spectrum = "d"
 """
+
+
+def stage_spec(poles: int, *, order: int = 6, iterations: int = 1, margin: float = 0.01) -> str:
+    """The TOML of :data:`STAGE_SPEC` declaring ``poles`` poles at z = 1."""
+    return STAGE_SPEC.format(poles=poles, order=order, iterations=iterations, margin=margin)

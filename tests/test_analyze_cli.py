@@ -97,7 +97,11 @@ def test_margins_as_python_control_and_stable_by_eigenvalues(units, tmp_path):
         assert p["peak_sensitivity_db"] == pytest.approx(-20 * np.log10(p["modulus_margin"]), abs=1e-9)
         assert len(p["gain_crossings"]) == 1 and p["crossover_hz"] == p["gain_crossings"][0]["freq_hz"]
         assert {c["freq_hz"] for c in p["phase_crossings"]} >= {p["gain_margin_hz"]}
-        assert 0 < p["disk_margin"] < 2
+        # the balanced disk margin by its definition (Seiler, Packard and Gahinet 2020) on the same points:
+        # alpha = 1 / max |S - 1/2| (python-control's disk_margins takes no FRD)
+        dist = np.abs(1 / (1 + L) - 0.5)
+        assert p["disk_margin"] == pytest.approx(1 / dist.max(), rel=1e-9)
+        assert p["disk_margin_hz"] == pytest.approx(FREQ_HZ[np.argmax(dist)], rel=1e-12)
         assert p["stability"] == {"motor": "passed"} and p["margins_are_stability_margins"] is True
     assert [(s["plant"], s["channels"], s["status"]) for s in rec["stability"]] == [
         ("u1", ["motor"], "passed"), ("u2", ["motor"], "passed")]

@@ -14,7 +14,8 @@ import time
 import pytest
 from click.testing import CliRunner
 
-from _fleet_shared import STAGE_SPEC, TINY_CLI, csv_rows, local_client, write_stage_units
+import _plants as P
+from _fleet_shared import TINY_CLI, csv_rows, local_client, write_stage_units
 from frdsynth.cli import main
 from frdsynth.fleet.results import COLUMNS
 
@@ -220,7 +221,7 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
 def test_a_failed_design_is_loud_and_retried_on_request(tmp_path, monkeypatch):
     files, _ = write_stage_units(tmp_path, monkeypatch)
     spec = tmp_path / "infeasible.toml"  # |S| <= -3 dB everywhere: no controller meets it
-    spec.write_text(STAGE_SPEC.format(poles=2).replace("bound_db = 6", "bound_db = -3"))
+    spec.write_text(P.stage_spec(2).replace("bound_db = 6", "bound_db = -3"))
     out = tmp_path / "out"
     args = ["-q", "fleet", "--frd", *files[:3], "--spec", spec, "--ts", "1e-4", "--clusters", "1", "--workers", "1",
             "--out", out]

@@ -210,12 +210,14 @@ def test_case_drive_simulates_like_its_case():
 
 
 def test_drive_caches_stay_bounded_and_a_robust_controller_exists():
-    assert lifting._unit_paths.cache_info().maxsize is not None
     drives = generate(6, 0)
     K = example_controller()
+    cases_cached = lifting._case_paths.cache_info().currsize
     # the benchmark's own controller keeps every drive's DSA loop stable: the variation is sane
     assert all(is_stable(K, d) for d in drives)
-    assert lifting._unit_paths.cache_info().currsize <= lifting._unit_paths.cache_info().maxsize
+    # drives go to the bounded cache, never to the cases' unbounded one (a fleet has thousands of drives)
+    assert lifting._case_paths.cache_info().currsize == cases_cached
+    # and a drive made again from its seed is the same drive: its paths are built once
     assert lifting.lifted_paths(drives[0]) is lifting.lifted_paths(generate_drive(0, 0))
 
 

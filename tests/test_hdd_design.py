@@ -12,23 +12,26 @@ import pytest
 from frdsynth.hdd.design import design, metrics_dict
 from frdsynth.maps import Evaluator
 
-# Worst 3 sigma(y_c) over the 9 cases in % Tp, as this code measured it (solver "ipm"). Designs and
-# simulation are deterministic, so a score outside [0.9, 1.1] x reference is a change in the design,
-# the verification or the simulation: a regression, or an improvement whose reference (and the README)
-# must be updated.
-# README "Results on the benchmark", column "paper preset", row "worst" (9.04; 9.036 unrounded):
-# `frdsynth hdd design --preset paper --out paper` (order 12, 2 H2 steps, N = 300).
-PAPER_N300_PCT = 9.036
-# README, the same table, column "best", row "worst" (6.84; 6.838 unrounded): `frdsynth hdd design --out
-# results` (order 30, 5 H2 steps, N = 300).
-BEST_N300_PCT = 6.838
-# README, the "paper preset" note under the table: worst 9.11 % at N = 10000 (`python
-# benchmarks/bench_design.py`).
-PAPER_N10000_PCT = 9.11
-# README, "How the design choices move the worst 3 sigma(y_c)": order 12 with 6 H2 steps 8.67 %
-# (`frdsynth hdd design --order 12 --iterations 6`).
-BEST_ORDER12_PCT = 8.67
-REFERENCE_BAND = (0.9, 1.1)
+# Worst 3 sigma(y_c) over the 9 cases in % Tp (solver "ipm"), each as the command beside it printed it
+# ("worst: 3σ(y_c) = ... % Tp") on this code. Designs and simulation are deterministic, so a score more than
+# REFERENCE_TOL_PCT from its reference is a change in the design, the verification or the simulation: a
+# regression, or an improvement whose reference (and the README) must be updated.
+REFERENCE_TOL_PCT = 0.01  # % Tp: the README tells the default design's 6.842 from the 6.838 before it
+# `frdsynth hdd design --preset paper --out paper` (order 12, 2 H2 steps, N = 300): 9.045; the README's
+# "Results on the benchmark", column "paper preset", row "worst", still says 9.04
+PAPER_N300_PCT = 9.045
+# `frdsynth hdd design --out results` (order 30, 5 H2 steps, N = 300): 6.842; README, the same table,
+# column "best", row "worst" (6.84), and the note under it (6.842)
+BEST_N300_PCT = 6.842
+# `frdsynth hdd design --preset paper --points 10000`: 9.108; README, the "paper preset" note under the
+# table: 9.11
+PAPER_N10000_PCT = 9.108
+# `frdsynth hdd design --order 12 --iterations 6`: 8.668; README, "How the design choices move the worst
+# 3 sigma(y_c)": 8.67
+BEST_ORDER12_PCT = 8.668
+# the best preset's objective (d_p + d_f + RRO) as a prediction of the sampled position y_d: README ("RRO
+# learning", predicted and simulated) claims agreement within 1.1 %; this design's cases agree within 1.07 %
+PREDICTION_RTOL = 0.011
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +53,7 @@ def _check_design(d, reference_pct):
     stroke = [g for g in d.synthesis.history[-1].groups if "stroke" in g.name][0]
     assert 3 * np.sqrt(stroke.worst) <= 50.0 * (1 + 1e-6)
     assert d.sim.worst_max_abs_ycp_nm < 50.0
-    lo, hi = REFERENCE_BAND
-    assert lo * reference_pct <= d.sim.worst_three_sigma_pct <= hi * reference_pct, d.sim.worst_three_sigma_pct
+    assert abs(d.sim.worst_three_sigma_pct - reference_pct) <= REFERENCE_TOL_PCT, d.sim.worst_three_sigma_pct
     # the true objective never increases over the H2 steps
     h = [r.objective for r in d.synthesis.history if r.kind == "h2"]
     assert all(b <= a * (1 + 1e-6) for a, b in zip(h, h[1:]))
@@ -75,7 +77,7 @@ def test_best_preset_matches_reference(best300):
 
 def test_h2_objective_predicts_sampled_position(best300):
     """The best preset's objective has every disturbance (d_p, d_f, RRO): per case it predicts the
-    variance of the sampled position y_d; compared with the simulation within 5 % in 3 sigma."""
+    variance of the sampled position y_d; compared with the simulation within PREDICTION_RTOL in 3 sigma."""
     d = best300
     res = d.synthesis
     from frdsynth.hdd import benchmark_frd, disturbance_spectra
@@ -85,7 +87,7 @@ def test_h2_objective_predicts_sampled_position(best300):
     var = sum(ev.term_values(res.theta, t) for t in res.spec.objective)  # nm^2 per case
     predicted = 3 * np.sqrt(var)
     simulated = np.array([c.three_sigma_yd_nm for c in d.sim.cases])
-    np.testing.assert_allclose(predicted, simulated, rtol=0.05)
+    np.testing.assert_allclose(predicted, simulated, rtol=PREDICTION_RTOL)
     assert res.objective == pytest.approx(var.mean(), rel=1e-9)
 
 

@@ -71,6 +71,12 @@ def test_no_harmonics_is_the_feedback_alone(ctrl):
     assert c.cases[0].three_sigma_pct == a.cases[0].three_sigma_pct
 
 
+# harmonics learned of the 209 candidates for the paper preset at 120 points (the fixture below):
+# `frdsynth hdd design --preset paper --points 120 --rro-learning` prints "RRO learning: 194 of 209 harmonics
+# learned" (the README's 192 are the learning preset's)
+PAPER_120_LEARNED = 194
+
+
 @pytest.fixture(scope="module")
 def paper_ctrl():
     # the paper's design at few points: stable with both actuators and with the PZT failed
@@ -79,7 +85,7 @@ def paper_ctrl():
 
 def test_designed_learning_verifies_and_improves_the_score(paper_ctrl):
     ld = design_learning(paper_ctrl)
-    assert ld.law.harmonics.size > 100
+    assert ld.law.harmonics.size == PAPER_120_LEARNED and len(ld.choices) == 209
     learned = ld.controller(paper_ctrl)
     checks = learning_checks(learned)
     assert len(checks) == 2 and all(c.passed for c in checks), [c.detail for c in checks]

@@ -111,7 +111,7 @@ def test_cli_periodic_writes_the_table_and_says_unverified(tmp_path):
 
     files = P.write_units(tmp_path / "u", KIND, P.grid("lin", 1000), noise=0.0)  # 5 Hz steps
     spec = tmp_path / "spec.toml"
-    spec.write_text(P.STAGE_SPEC.format(poles=0))
+    spec.write_text(P.stage_spec(0))
     args = ["design", *[a for f in files for a in ("--frd", str(f))], "--spec", str(spec), "--ts", str(P.TS),
             "--out", str(tmp_path / "out"), "--no-report", "--periodic", str(PERIOD), "--harmonics", "1-10"]
     res = CliRunner().invoke(main, args)

@@ -4,6 +4,7 @@ import json
 
 import pytest
 from click.testing import CliRunner
+from test_hdd_rro_learning import PAPER_120_LEARNED
 
 from frdsynth.cli import main
 
@@ -26,7 +27,8 @@ def test_design_records_the_learning(learned):
     assert "check: pass       RRO learning converges VCM only (lifted state-space map" in text
     ctrl = json.loads((out / "controller.json").read_text())
     law = ctrl["rro_learning"]
-    assert law["period"] == 420 and len(law["harmonics"]) == len(law["gain_re"]) == len(law["gain_im"]) > 100
+    assert law["period"] == 420
+    assert len(law["harmonics"]) == len(law["gain_re"]) == len(law["gain_im"]) == PAPER_120_LEARNED
     rec = json.loads((out / "metrics.json").read_text(), parse_constant=_reject_constant)
     assert rec["status"] == "verified"
     rl = rec["extensions"]["benchmark"]["rro_learning"]

@@ -22,33 +22,10 @@ from frdsynth.verify import (CheckKind, CheckStatus, PoleEstimate, estimate_pole
 from frdsynth.verify.poles import ChannelPoles
 from frdsynth.workflow import subsample
 
-# margin 1 %: the design stays 1 % inside the bound, which the verification can confirm where the
-# data's phase steps are below 2 acos(0.99) = 16 deg (:mod:`frdsynth.verify.bounds`)
-SPEC = """
-[design]
-order = {order}
-iterations = {iterations}
-poles_at_one = {poles}
-margin = {margin}
-
-[[hinf]]
-name = "|S| <= 6 dB"
-map = "S"
-bound_db = 6
-
-[spectra.d]
-tf = {{ num = [1.0], den = [0.005, 1.0] }}
-
-[[objective]]
-map = "S"
-spectrum = "d"
-"""
-
-
 def _spec(tmp_path, *, poles: int, order: int = 6, extra: str = "", iterations: int = 1,
           margin: float = 0.01) -> str:
     p = tmp_path / f"spec_{poles}_{order}_{iterations}_{margin}.toml"
-    p.write_text(SPEC.format(poles=poles, order=order, iterations=iterations, margin=margin) + extra)
+    p.write_text(P.stage_spec(poles, order=order, iterations=iterations, margin=margin) + extra)
     return str(p)
 
 
