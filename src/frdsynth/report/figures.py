@@ -24,6 +24,7 @@ from .layout import (
     TITLE_IN,
     Grid,
     axes_title,
+    bode_labels,
     cycle_color,
     db,
     decimate_log,
@@ -102,12 +103,7 @@ def fig_plant_bode(frd, *, title: str = "Plant frequency responses", sigma: floa
                           ncol=min(frd.n_plants * frd.n_channels + 1, 6))
     else:
         grid.legend_below(*ax_m.get_legend_handles_labels(), ncol=min(frd.n_plants * frd.n_channels, 6))
-    ax_m.set_ylabel("magnitude [dB]")
-    ax_p.set_ylabel("phase [deg] (unwrapped)")
-    ax_p.set_xlabel("frequency [Hz]")
-    axes_title(ax_m, title)
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
+    bode_labels(ax_m, ax_p, ("magnitude [dB]", "phase [deg] (unwrapped)"), title)
     return finish(fig)
 
 
@@ -203,13 +199,7 @@ def fig_loop_bode(freq_hz, L_by_case: Mapping[str, np.ndarray], *, margins=None,
         handles += [Line2D([], [], marker="o", ls="none", mfc="none", color="k", mew=1.3),
                     Line2D([], [], color="k", lw=2.2)]
         labels += ["crossover (|L| = 1)", "margins: GM from 0 dB to |L|, PM from −180° to ∠L"]
-    ax_m.set_ylabel("|L| [dB]")
-    ax_p.set_ylabel("∠L [deg] (unwrapped)")
-    ax_p.set_xlabel("frequency [Hz]")
-    axes_title(ax_m, title, fontsize=11)
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
-        ax.set_xlim(f[0], f[-1])
+    bode_labels(ax_m, ax_p, ("|L| [dB]", "∠L [deg] (unwrapped)"), title, freq_hz=f, fontsize=11)
     grid.legend_below(handles, labels, ncol=1 if len(L_by_case) <= 2 else 2)
     return finish(fig)
 
@@ -231,13 +221,7 @@ def fig_controller_bode(freq_hz, K_by_channel: Mapping[str, np.ndarray], *,
         ax_p.semilogx(f, phases[-1], color=cycle_color(i), lw=1.0)
     mag_axis(ax_m, mags)
     phase_axis(ax_p, phases, critical=False)
-    ax_m.set_ylabel("|K| [dB]")
-    ax_p.set_ylabel("∠K [deg] (unwrapped)")
-    ax_p.set_xlabel("frequency [Hz]")
-    axes_title(ax_m, title, fontsize=11)
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
-        ax.set_xlim(f[0], f[-1])
+    bode_labels(ax_m, ax_p, ("|K| [dB]", "∠K [deg] (unwrapped)"), title, freq_hz=f, fontsize=11)
     grid.legend_below(*ax_m.get_legend_handles_labels(), ncol=min(len(K_by_channel), 6))
     return finish(fig)
 

@@ -19,7 +19,8 @@ from matplotlib.patches import Patch
 
 from .. import __version__
 from ..io.files import atomic_write_text
-from .layout import TRACE_BINS, axes_title, cycle_color, db, decimate, finish, mag_axis, phase_axis, stacked_axes
+from .layout import (TRACE_BINS, axes_title, bode_labels, cycle_color, db, decimate, finish, mag_axis, phase_axis,
+                     stacked_axes)
 from .markup import CSS, fmt, img, table
 
 REPORT_FILE = "identify.html"
@@ -67,13 +68,7 @@ def fig_bode_bands(freq_hz, G, std, labels, *, title: str):
         ax_m.fill_between(f, np.maximum(lo, bottom), hi, color=cycle_color(i), alpha=0.2, lw=0)
     ax_m.set_ylim(bottom, max(ax_m.get_ylim()[1], float(np.max([np.max(hi) for _, hi in bands]))))
     phase_axis(ax_p, phases, critical=False, relevant=known)
-    ax_m.set_ylabel("|G| [dB]")
-    ax_p.set_ylabel("∠G [deg] (unwrapped)")
-    ax_p.set_xlabel("frequency [Hz]")
-    axes_title(ax_m, title)
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
-        ax.set_xlim(f[0], f[-1])
+    bode_labels(ax_m, ax_p, ("|G| [dB]", "∠G [deg] (unwrapped)"), title, freq_hz=f)
     handles, names = ax_m.get_legend_handles_labels()
     grid.legend_below(handles + [Patch(color="0.5", alpha=0.3, lw=0)], names + [f"±{BAND_SIGMA:g}σ band"],
                       ncol=min(len(names) + 1, 5))

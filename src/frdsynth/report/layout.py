@@ -273,6 +273,19 @@ def axes_title(ax, text: str, **kw) -> None:
     ax.set_title(text, y=1.0, **kw)
 
 
+def bode_labels(ax_m, ax_p, ylabels: tuple[str, str], title: str, *, freq_hz=None, **title_kw) -> None:
+    """The labels of a magnitude-over-phase pair (``ylabels``: magnitude's, phase's), the title above the
+    magnitude (``title_kw``: e.g. its ``fontsize``), the grids and, with ``freq_hz``, its frequency range."""
+    ax_m.set_ylabel(ylabels[0])
+    ax_p.set_ylabel(ylabels[1])
+    ax_p.set_xlabel("frequency [Hz]")
+    axes_title(ax_m, title, **title_kw)
+    for ax in (ax_m, ax_p):
+        ax.grid(True, which="both", alpha=0.3)
+        if freq_hz is not None:
+            ax.set_xlim(freq_hz[0], freq_hz[-1])
+
+
 def db(x):
     return 20 * np.log10(np.maximum(np.abs(x), 1e-300))
 
