@@ -8,6 +8,7 @@ import pytest
 
 from frdsynth.errors import UnstableError, ValidationError
 from frdsynth.hdd import params as P
+from frdsynth.hdd.plants import CASES
 from frdsynth.hdd.design import design
 from frdsynth.hdd.disturbances import builtin_rro, dp_signal
 from frdsynth.hdd.examples import example_controller
@@ -32,7 +33,7 @@ def _law(ctrl, harmonics, rho):
 
 def test_simulator_table_is_the_law_step_by_step(ctrl):
     # the lifted per-revolution run in the simulator = the law as stated, sample by sample (first 8 revolutions)
-    case = P.CASES[0]
+    case = CASES[0]
     loop = slow_closed_loop(ctrl, case)
     law = _law(ctrl, np.arange(100, 210, 3), 0.5)
     n = 8 * P.SECTORS + 7
@@ -46,7 +47,7 @@ def test_simulator_table_is_the_law_step_by_step(ctrl):
 
 def test_table_converges_to_a_pure_rro(ctrl):
     # RRO alone (no d_f, d_p): the table must converge to the RRO's learned harmonics, to the factor^revolutions
-    loop = slow_closed_loop(ctrl, P.CASES[4])
+    loop = slow_closed_loop(ctrl, CASES[4])
     h = np.arange(90, 210)
     S = sensitivities(ctrl, harmonic_omega(h), [5])[0][0]
     law = LearningLaw(P.SECTORS, h, 0.7 / S)  # |1 - g S| = 0.3 per revolution
@@ -70,6 +71,12 @@ def test_no_harmonics_is_the_feedback_alone(ctrl):
     assert c.cases[0].three_sigma_pct == a.cases[0].three_sigma_pct
 
 
+# harmonics learned of the 209 candidates for the paper preset at 120 points (the fixture below):
+# `frdsynth hdd design --preset paper --points 120 --rro-learning` prints "RRO learning: 194 of 209 harmonics
+# learned" (the README's 192 are the learning preset's)
+PAPER_120_LEARNED = 194
+
+
 @pytest.fixture(scope="module")
 def paper_ctrl():
     # the paper's design at few points: stable with both actuators and with the PZT failed
@@ -78,7 +85,7 @@ def paper_ctrl():
 
 def test_designed_learning_verifies_and_improves_the_score(paper_ctrl):
     ld = design_learning(paper_ctrl)
-    assert ld.law.harmonics.size > 100
+    assert ld.law.harmonics.size == PAPER_120_LEARNED and len(ld.choices) == 209
     learned = ld.controller(paper_ctrl)
     checks = learning_checks(learned)
     assert len(checks) == 2 and all(c.passed for c in checks), [c.detail for c in checks]

@@ -19,6 +19,7 @@ from click.testing import CliRunner
 from scipy import signal
 from scipy.optimize import minimize
 
+from frdsynth.record import DesignRecord
 from frdsynth.cli import main
 from frdsynth.errors import ValidationError
 from frdsynth.frd import FRD, Spectrum
@@ -226,7 +227,7 @@ def test_python_api_through_the_pipeline():
     d = design(source, spec, Parametrization(1, ("u",), TS), iterations=20)
     assert d.verification.passed, d.verification.summary()
     assert [c.name for c in d.verification.checks] == ["W1 S", "stability (state-space eigenvalues)"]
-    rec = d.record.as_dict()
+    rec = DesignRecord.of(d).as_dict()
     assert rec["spec"]["hinf_objective"] == [{"name": "min Hinf U_u", "map": "U", "channel": "u", "actuators": None,
                                               "plants": None, "scale": 1.0}]
     assert rec["objective_history"] == [it["objective"] for it in rec["iterations"]]

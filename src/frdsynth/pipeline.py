@@ -1,6 +1,8 @@
 """One design pipeline for every plant source:
 
-    plant source -> design grid -> synthesis -> verification -> per-plant analysis -> design record.
+    plant source -> design grid -> synthesis -> verification -> per-plant analysis -> :class:`Design`,
+
+of which :mod:`frdsynth.record` makes the design record and writes the design directory.
 
 A :class:`PlantSource` says what is known about the plants: their FRD on some grid (measured points, or a
 model evaluated on a grid), optionally an exact response on any grid (a model) and state-space
@@ -13,7 +15,7 @@ source; it adds its time-domain score to the record as an extension.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -24,16 +26,15 @@ from .errors import ValidationError
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
 from .maps import Evaluator
-from .record import DATA_FILE, DesignRecord
 from .solvers.base import SolverSettings
 from .spec import Spec
 from .synthesis import REL_TOL, SynthesisResult, synthesize
-from .verify import Check, Verification, check_declared, estimate_poles_at_one, verify_design
+from .verify import Check, PoleEstimate, Verification, check_declared, estimate_poles_at_one, verify_design
+from .verify.statespace import closed_loop_radius, eigenvalue_check
 from .verify.winding import resolution_constraints
 
 VERIFY_FACTOR = 20
 DESIGN_FRACTION = 4
-BOUND_GRID_POINTS = 400
 
 Spectra = Callable[[np.ndarray], dict[str, Spectrum]]
 
@@ -120,34 +121,35 @@ class PlantSource:
             order = [K.channel_names.index(c) for c in names] if set(K.channel_names) == set(names) else None
             if order is not None:
                 Ck, Dk = Ck[order], Dk[order]
-            radii = []
-            for s in ss:
-                A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
-                # u = Ck xk + Dk e, e = -y, y = C x + D u: u = (I + Dk D)^-1 (Ck xk - Dk C x)
-                M = np.linalg.inv(np.eye(Dk.shape[0]) + Dk @ D)
-                Au = np.hstack([-M @ Dk @ C, M @ Ck])
-                e_row = -(np.hstack([C, np.zeros((1, Ak.shape[0]))]) + D @ Au)
-                top = np.hstack([A, np.zeros((A.shape[0], Ak.shape[0]))]) + B @ Au
-                bottom = np.hstack([np.zeros((Ak.shape[0], A.shape[0])), Ak]) + Bk @ e_row
-                radii.append(float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom]))))))
-            worst = int(np.argmax(radii))
-            return [Check("stability (state-space eigenvalues)", all(r < 1 for r in radii),
-                          f"largest closed-loop pole radius {radii[worst]:.6f} ({pnames[worst]}) of the "
-                          "python-control models", {"evidence": "state-space model", "pole_radius": radii})]
+            radii = [closed_loop_radius((s.A, s.B, s.C, s.D), (Ak, Bk, Ck, Dk)) for s in ss]
+            return [eigenvalue_check(radii, pnames, models="the python-control models", actuators=names)]
 
         return cls("python-control", f"{len(ss)} python-control model(s)", model(omega), model, eig_check)
 
 
 @dataclass(frozen=True)
 class Design:
-    """A design and everything known about it: the synthesis, the verification, the FRD it was
-    verified on and the record."""
+    """A design and everything known about it: the synthesis, the verification, the FRD it was verified on,
+    the per-plant analysis (:func:`plant_summaries`), the settings and the timings; :mod:`frdsynth.record`
+    makes the design record of it.
+
+    ``spec``: the specification designed to (measured data: with the loop-gain bounds of
+    ``phase_resolution``); ``band_hz``: the design grid's first and last frequency (Hz);
+    ``extensions``: the record's blocks of a plant source or of a further check (``benchmark``,
+    ``periodic``, ``population``, ...).
+    """
 
     source: PlantSource
+    spec: Spec
     synthesis: SynthesisResult
     verification: Verification
     verify_frd: FRD
-    record: DesignRecord
+    poles: PoleEstimate
+    band_hz: tuple[float, float]
+    plants: list
+    settings: dict
+    timing_s: dict
+    extensions: dict = field(default_factory=dict)
 
     @property
     def controller(self) -> Controller:
@@ -155,22 +157,12 @@ class Design:
 
     def amended(self, controller: Controller, checks, *, extension: tuple[str, dict] | None = None) -> "Design":
         """This design with ``controller`` in its place (e.g. the same feedback with a learning table), the
-        ``checks`` added to its verification and the record's status, and ``extension`` = (name, block)
-        added to the record's extensions."""
-        from dataclasses import replace
-
-        ver = Verification(self.verification.checks + tuple(checks))
-        ext = dict(self.record.extensions or {})
+        ``checks`` added to its verification, and ``extension`` = (name, block) added to its extensions."""
+        ext = dict(self.extensions)
         if extension is not None:
             ext[extension[0]] = extension[1]
-        record = replace(self.record, status=record_status(ver), verification=ver.as_dict(), extensions=ext)
-        return replace(self, synthesis=replace(self.synthesis, controller=controller), verification=ver,
-                       record=record)
-
-
-def record_status(ver: Verification) -> str:
-    """The design record's ``status`` of a verification: verified, failed or unverified."""
-    return {"passed": "verified", "failed": "failed", "unverified": "unverified"}[ver.status.value]
+        return replace(self, synthesis=replace(self.synthesis, controller=controller),
+                       verification=Verification(self.verification.checks + tuple(checks)), extensions=ext)
 
 
 def default_design_points(n_measured: int) -> int:
@@ -238,23 +230,9 @@ def design(
     if poles.count() is None:
         say(f"note: the data cannot tell the number of poles at z = 1 ({poles.reason()}); designing with the "
             f"declared poles_at_one = {spec.poles_at_one}, and the stability check will say unverified")
-    if source.is_model:
-        omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
-        frd = full if np.array_equal(omega, full.omega) else source.response(omega)
-        oracle = (lambda om: (source.response(om), spectra(om)))
-        dense_omega = None
-    else:
-        if design_points is not None and design_points < 1:
-            raise ValidationError(f"design_points must be a positive integer (got {design_points})")
-        extra = resolution_constraints(full) if phase_resolution else ()
-        if extra:
-            spec = replace(spec, hinf=spec.hinf + extra)
-            say("note: " + "; ".join(c.name for c in extra) + ": the loop gain is kept low there, so that the data "
-                "can confirm stability (measure more densely there to relax this; phase_resolution = false turns "
-                "it off)")
-        frd = subsample(full, design_points or default_design_points(full.omega.size))
-        oracle = (lambda om: (source.response(om), spectra(om))) if full.omega.size > frd.omega.size else None
-        dense_omega = full.omega
+    spec, grid = _design_grid(source, spec, spectra, design_omega=design_omega, design_points=design_points,
+                              phase_resolution=phase_resolution, say=say)
+    frd = grid.frd
     design_spectra = spectra(frd.omega)
     spec.check_against(frd, design_spectra)
     say(f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
@@ -262,25 +240,11 @@ def design(
         f"order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
         f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
     res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, rel_tol=rel_tol,
-                     solver=solver, progress=say, settings=settings, oracle=oracle, dense_omega=dense_omega,
+                     solver=solver, progress=say, settings=settings, oracle=grid.oracle, dense_omega=grid.dense_omega,
                      initial=initial, poles=poles, oracle_is_model=source.is_model)
     t_syn = time.perf_counter() - t0
     t1 = time.perf_counter()
-    if source.is_model:
-        # the refinement's dense grid (at least 3x the design grid, refined on the model where it could not
-        # resolve a bound); the verification refines it further on the model where it must
-        vfrd = res.dense_frd
-        if vfrd is None:
-            n = VERIFY_FACTOR * res.design_omega.size
-            vfrd = source.response(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], n), res.design_omega))
-        say("verify: H-infinity bounds on a dense model grid" +
-            (", closed-loop eigenvalues" if source.state_space_check else ", winding number"))
-        ver = verify_design(res.theta, spec, param, frd=vfrd, design_omega=res.design_omega,
-                            state_space_check=source.state_space_check, poles=poles, oracle=source.model)
-    else:
-        vfrd = full
-        say(f"verify: H-infinity bounds and winding number on all {full.omega.size} measured points")
-        ver = verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega, poles=poles)
+    ver, vfrd = _verify(source, spec, param, res, poles, frd, say)
     t_ver = time.perf_counter() - t1
     t2 = time.perf_counter()
     plants = plant_summaries(res, vfrd, spec, param, spectra)
@@ -295,14 +259,61 @@ def design(
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
         "phase_resolution": bool(phase_resolution) and not source.is_model,
     }
-    record = DesignRecord(
-        status=record_status(ver),
-        source=source.as_dict(data_file=None if source.is_model else DATA_FILE),
-        settings=settings_d, spec=spec_summary(spec), hinf_bounds=bounds_json(spec, frd.freq_hz[0], frd.freq_hz[-1]),
-        poles_at_one=poles.as_dict(), plants=plants, iterations=iterations_json(res),
-        objective_history=[float(r.objective) for r in res.history], verification=ver.as_dict(), timing_s=timing,
-    )
-    return Design(source, res, ver, vfrd, record)
+    return Design(source, spec, res, ver, vfrd, poles, (float(frd.freq_hz[0]), float(frd.freq_hz[-1])), plants,
+                  settings_d, timing)
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Where a design is computed: the plants on the design grid, the oracle that gives the plants and the
+    spectra on any grid the refinement asks for (None: nothing beyond the design grid), and the dense grid
+    the refinement picks points from (measured data: every measured point; a model: its own)."""
+
+    frd: FRD
+    oracle: Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]] | None
+    dense_omega: np.ndarray | None
+
+
+def _design_grid(source: PlantSource, spec: Spec, spectra: Spectra, *, design_omega, design_points,
+                 phase_resolution: bool, say) -> tuple[Spec, _Grid]:
+    """The specification to design to and its grid: a model on ``design_omega`` (default its own grid);
+    measured data on a subset of their points, with the loop-gain bounds of ``phase_resolution``."""
+    full = source.frd
+    oracle = (lambda om: (source.response(om), spectra(om)))
+    if source.is_model:
+        omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
+        return spec, _Grid(full if np.array_equal(omega, full.omega) else source.response(omega), oracle, None)
+    if design_points is not None and design_points < 1:
+        raise ValidationError(f"design_points must be a positive integer (got {design_points})")
+    extra = resolution_constraints(full) if phase_resolution else ()
+    if extra:
+        spec = replace(spec, hinf=spec.hinf + extra)
+        say("note: " + "; ".join(c.name for c in extra) + ": the loop gain is kept low there, so that the data "
+            "can confirm stability (measure more densely there to relax this; phase_resolution = false turns "
+            "it off)")
+    frd = subsample(full, design_points or default_design_points(full.omega.size))
+    return spec, _Grid(frd, oracle if full.omega.size > frd.omega.size else None, full.omega)
+
+
+def _verify(source: PlantSource, spec: Spec, param: Parametrization, res: SynthesisResult, poles: PoleEstimate,
+            frd: FRD, say) -> tuple[Verification, FRD]:
+    """The verification of the design ``res`` (computed on ``frd``) and the FRD it was made on: a model's
+    dense grid, or every measured point."""
+    if not source.is_model:
+        full = source.frd
+        say(f"verify: H-infinity bounds and winding number on all {full.omega.size} measured points")
+        return verify_design(res.theta, spec, param, frd=full, design_omega=res.design_omega, poles=poles), full
+    # the refinement's dense grid (at least 3x the design grid, refined on the model where it could not
+    # resolve a bound); the verification refines it further on the model where it must
+    vfrd = res.dense_frd
+    if vfrd is None:
+        n = VERIFY_FACTOR * res.design_omega.size
+        vfrd = source.response(np.union1d(np.linspace(frd.omega[0], frd.omega[-1], n), res.design_omega))
+    say("verify: H-infinity bounds on a dense model grid" +
+        (", closed-loop eigenvalues" if source.state_space_check else ", winding number"))
+    ver = verify_design(res.theta, spec, param, frd=vfrd, design_omega=res.design_omega,
+                        state_space_check=source.state_space_check, poles=poles, oracle=source.model)
+    return ver, vfrd
 
 
 def plant_summaries(res: SynthesisResult, vfrd: FRD, spec: Spec, param: Parametrization, spectra: Spectra) -> list:
@@ -338,49 +349,3 @@ def _peaks(groups, levels, i: int, freq_hz: np.ndarray) -> dict:
         k = int(np.argmax(M[i]))
         out[c.name] = {"level": float(M[i, k]), "freq_hz": float(freq_hz[k])}
     return out
-
-
-def _group_summary(c) -> dict:
-    return {"name": c.name, "map": c.map, "channel": c.channel, "actuators": list(c.actuators) if c.actuators else None,
-            "plants": list(c.plants) if c.plants is not None else None}
-
-
-def spec_summary(spec: Spec) -> dict:
-    return {
-        "name": spec.name, "poles_at_one": spec.poles_at_one, "margin": spec.margin,
-        "hinf": [_group_summary(c) for c in spec.hinf],
-        "hinf_objective": [{**_group_summary(c), "scale": c.scale} for c in spec.hinf_objective],
-        "objective": [t.label for t in spec.objective],
-        "h2": [{"name": h.name, "bound": h.bound, "mode": h.mode, "terms": [t.label for t in h.terms]}
-               for h in spec.h2],
-    }
-
-
-def bounds_json(spec: Spec, f_lo_hz: float, f_hi_hz: float, n: int = BOUND_GRID_POINTS) -> list[dict]:
-    """Every H-infinity bound 1/|W| in dB on a log grid over the design band (None where unbounded)."""
-    f = np.geomspace(max(f_lo_hz, 1e-3), f_hi_hz, n)
-    out = []
-    for c in spec.hinf:
-        w = c.weight.magnitude(2 * np.pi * f) if c.weight.kind != "frd" else None
-        if w is None:
-            continue
-        with np.errstate(divide="ignore"):
-            bound_db = np.where(w > 0, -20 * np.log10(np.maximum(w, 1e-300)), np.inf)
-        out.append({"name": c.name, "map": c.map, "channel": c.channel,
-                    "actuators": list(c.actuators) if c.actuators else None,
-                    "freq_hz": [float(x) for x in f], "bound_db": [float(x) if np.isfinite(x) else None for x in bound_db]})
-    return out
-
-
-def iterations_json(res: SynthesisResult) -> list[dict]:
-    return [
-        {"index": r.index, "kind": r.kind, "status": r.status, "objective": float(r.objective),
-         "bound": float(r.bound), "ipm_iterations": int(r.ipm_iterations), "solve_time_s": float(r.solve_time_s),
-         "assemble_time_s": float(r.assemble_time_s), "cones": int(r.cones), "solver": r.solver, "note": r.note,
-         "residuals": r.residuals,
-         "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
-                    for g in r.groups],
-         "levels": [{"name": v.name, "level": v.level, "freq_hz": v.where_hz, "plant": v.plant, "scale": v.scale}
-                    for v in r.levels]}
-        for r in res.history
-    ]

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ValidationError
-from . import hdd
+from .app import hdd
 
 
 def parse_cases(text: str | None):
@@ -30,7 +30,7 @@ def parse_cases(text: str | None):
                 out.append(int(part))
         except ValueError:
             raise ValidationError(f"--cases: cannot read {part!r} (use e.g. 1,4,9 or 1-3)") from None
-    from ..hdd.params import resolve_cases
+    from ..hdd.plants import resolve_cases
 
     return tuple(c.number for c in resolve_cases(out))
 
@@ -102,6 +102,7 @@ def _write_plots(out: Path, ctrl, sim) -> None:
     from ..hdd.disturbances import df_signal, dp_signal
     from ..hdd.simulate import WINDOW
     from ..report import figures as F
+    from ..report import hdd_figures as H
 
     out.mkdir(parents=True, exist_ok=True)
     names = [r.case.name for r in sim.cases]
@@ -128,7 +129,7 @@ def _write_plots(out: Path, ctrl, sim) -> None:
         out / "traces.png",
     )
     F.save_figure(
-        F.fig_case_bars([r.case.number for r in sim.cases], [r.three_sigma_pct for r in sim.cases],
+        H.fig_case_bars([r.case.number for r in sim.cases], [r.three_sigma_pct for r in sim.cases],
                         [r.max_abs_ycp_nm for r in sim.cases]),
         out / "case_scores.png",
     )

@@ -20,10 +20,10 @@ from ..errors import UnstableError, ValidationError
 from ..periodic.law import LiftedLoop, run_table
 from . import params as P
 from .disturbances import builtin_rro, check_rro, df_filter_ss, df_noise, dp_signal
-from .._threads import one_blas_thread
+from .._threads import blas_threads
 from .lti import simulate_blocked
-from .params import TEMPERATURES, Case, PlantUnit, resolve_cases
-from .plants import ModalPlant
+from .params import TEMPERATURES
+from .plants import CASES, Case, ModalPlant, PlantUnit, resolve_cases
 from .stability import slow_closed_loop
 
 WINDOW = slice(P.N_SKIP_FAST, P.N_SKIP_FAST + P.N_WINDOW_FAST)
@@ -82,7 +82,7 @@ def vcm_df_response(case: PlantUnit | str) -> np.ndarray:
     if isinstance(case, str):
         if case not in TEMPERATURES:
             raise ValidationError(f"unknown temperature {case!r} (LT, RT or HT)")
-        case = next(c for c in P.CASES if c.temperature == case)
+        case = next(c for c in CASES if c.temperature == case)
     p = case.vcm_plant()
     return _vcm_df_response(p.w.tobytes(), p.zeta.tobytes(), p.b.tobytes())
 
@@ -131,7 +131,7 @@ def simulate(controller: Controller, *, cases=None, rro=None, keep_traces: bool 
     """
     # the run is many products of a few dozen rows and a short recursion: BLAS threads only contend
     # (the 9 cases took 5.4-6.5 s with them, 1.5-2.2 s without, on the 2-core machine while busy)
-    with one_blas_thread():
+    with blas_threads():
         return _simulate(controller, cases, rro, keep_traces, learning)
 
 

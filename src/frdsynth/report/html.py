@@ -1,13 +1,14 @@
 """The self-contained HTML report of any design directory.
 
 ``render_report(dir)`` reads the design record ``dir/metrics.json`` and the controller, gets the plants
-from the record's source (the measured FRD kept in the directory, or the benchmark model), recomputes
+from the record's source (the measured FRD kept in the directory, or a model an extension has), recomputes
 the closed loops (:mod:`.data`), draws the figures (:mod:`.figures`, embedded as base64 PNG) and writes
 ``dir/report.html`` atomically. The page loads nothing from outside: inline CSS, no scripts.
 
 Every design gets the generic sections (summary, verification, margins, the plants G, open loop, Nyquist,
 closed-loop maps with their bounds and the process sensitivities G_j S, controller, settings and
-iterations); a benchmark design adds its time-domain sections (:mod:`.hdd_sections`).
+iterations); each block of the record's extensions with a part in the report adds its sections
+(:mod:`.extensions`).
 """
 
 from __future__ import annotations
@@ -22,12 +23,13 @@ import numpy as np
 
 from .. import __version__
 from ..io.files import atomic_write_text
+from ..record import REPORT_FILE
+from ..verify.checks import CheckKind
 from . import figures as F
-from .data import ReportData, compute, load_inputs
-from .extensions import extension_sections
+from .data import Extension, ReportData, compute, load_inputs
+from .extensions import extensions_of
 from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
 
-REPORT_FILE = "report.html"
 # entries of the record's timing_s that are counts, not seconds (the synthesis counts its solves there)
 _TIMING_COUNTS = ("solves", "fallbacks")
 PLANT_SIGMA = 2.0  # the measured plants' bands: ± this many standard deviations
@@ -37,6 +39,10 @@ _COMPARED = ("crossover_hz", "gain_margin_db", "phase_margin_deg", "disk_margin"
 _EVIDENCE = {"points": "points", "independent_points": "independent points", "design_points": "design points",
              "pole_count_used": "pole count used", "declared_poles_at_one": "declared poles at z = 1",
              "grid": "grid", "evidence": "evidence"}
+# evidence lists shown beside those: the closed-loop pole radii and the learning's spectral radii (as their
+# largest), the winding numbers (each)
+_RADII = ("pole_radius", "radius")
+_WINDING = "winding_numbers"
 
 
 def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime | None = None) -> Path:
@@ -48,8 +54,8 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
         A design directory: ``metrics.json``, ``controller.json`` (``controller.unverified.json`` when the
         record's status is not "verified") and, for measured data, the FRD file the record names.
     n_freq : int
-        Points of the log frequency grid on which a model source (the benchmark) is evaluated, over the
-        record's band. Measured data are shown on exactly their measured points.
+        Points of the log frequency grid on which a model source is evaluated, over the record's band.
+        Measured data are shown on exactly their measured points.
     dpi : int
         Resolution of the embedded PNG figures.
     now : datetime, optional
@@ -65,8 +71,10 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     gc_enabled = gc.isenabled()
     gc.disable()
     try:
-        data = compute(load_inputs(out_dir), n_freq=n_freq)
-        page = _page(data, dpi=dpi, now=now or datetime.now(UTC))
+        inputs = load_inputs(out_dir)
+        extensions = extensions_of(inputs.record)
+        data = compute(inputs, n_freq=n_freq, extensions=extensions)
+        page = _page(data, extensions, dpi=dpi, now=now or datetime.now(UTC))
     finally:
         if gc_enabled:
             gc.enable()
@@ -75,7 +83,7 @@ def render_report(out_dir, *, n_freq: int = 2000, dpi: int = 100, now: datetime 
     return path
 
 
-def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
+def _page(data: ReportData, extensions: tuple[Extension, ...], *, dpi: int, now: datetime) -> str:
     sections = [
         ("summary", "Summary", _summary(data)),
         ("verification", "Verification", _verification(data)),
@@ -86,12 +94,9 @@ def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
         ("closed-loop", "Closed-loop maps |S|, |T|, |U| and the bounds", _closed_loop(data, dpi=dpi)),
         ("controller", "Controller K", _controller(data, dpi=dpi)),
     ]
-    if data.benchmark is not None:
-        from . import hdd_sections
-
-        sections[1:1] = [("benchmark-summary", "Benchmark scores", hdd_sections.summary(data))]
-        sections += hdd_sections.sections(data, dpi=dpi)
-    sections += extension_sections(data.record, dpi=dpi)
+    sections[1:1] = [e.lead(data) for e in extensions if e.lead is not None]
+    for e in extensions:
+        sections += e.sections(data, dpi=dpi)
     sections.append(("design", "Design settings and iterations", _design(data, dpi=dpi)))
     nav = "".join(f'<a href="#{sid}">{escape(title)}</a>' for sid, title, _ in sections)
     body = "".join(f'<section id="{sid}"><h2>{escape(title)}</h2>{html}</section>'
@@ -163,7 +168,8 @@ def _plant_words(plants) -> str:
 
 def _hinf_table(data: ReportData) -> str:
     """Per spec constraint: the largest max |W M| over the plants (record, verification grid)."""
-    status_of = {c.get("name"): c.get("status") for c in _checks(data)}
+    # a bound's check is named as its constraint (a record without kinds: any check of that name)
+    status_of = {c.get("name"): c.get("status") for c in _checks(data) if c.get("kind") in (None, CheckKind.HINF.value)}
     rows = []
     for c in data.record["spec"].get("hinf") or []:
         if not isinstance(c, dict):
@@ -274,9 +280,9 @@ def _source(data: ReportData) -> str:
 def _evidence_text(key: str, v) -> str | None:
     """One evidence value in words; None for nested structures."""
     if isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
-        if "radius" in key:
+        if key in _RADII:
             return f"max {max(v):.6f} of {len(v)}"
-        if "winding" in key:  # whole numbers up to rounding: -1e-9 is 0, and -0.0 prints as 0
+        if key == _WINDING:  # whole numbers up to rounding: -1e-9 is 0, and -0.0 prints as 0
             v = [round(x, 2) + 0.0 for x in v]
         return ", ".join(f"{x:.3g}" for x in v[:9]) + (" …" if len(v) > 9 else "")
     if isinstance(v, float):
@@ -295,7 +301,7 @@ def _evidence(ev) -> str:
     for k in [k for k in _EVIDENCE if k in ev] + [k for k in ev if k not in _EVIDENCE]:
         text = _evidence_text(k, ev[k])
         if text is not None:
-            key = k in _EVIDENCE or "radius" in k or "winding" in k
+            key = k in _EVIDENCE or k in _RADII or k == _WINDING
             parts[key].append(f"{escape(_EVIDENCE.get(k, k.replace('_', ' ')))}: {escape(text)}")
     out = "<br>".join(parts[True])
     if parts[False]:

@@ -36,12 +36,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._threads import one_blas_thread
 from ..problem.cones import ConicProblem
 from .base import Solution, SolverInfo, SolverSettings, Status, process_peak_rss_mb
 from . import ipm_kernels as kr
 from .ipm_data import StructuredData, build
 from .ipm_kkt import KKTSystem
+from .._threads import blas_threads
 
 _STEP = 0.99
 _REDUCED_TOL_FEAS = 1e-4
@@ -70,7 +70,7 @@ class StructuredIPM:
 
     def solve(self, problem: ConicProblem, settings: SolverSettings, *, start: np.ndarray | None = None) -> Solution:
         t0 = time.perf_counter()
-        with one_blas_thread(), kr.kernel_threads(problem.n_cones):
+        with blas_threads(), kr.kernel_threads(problem.n_cones):
             data = build(problem)
             t_setup = time.perf_counter() - t0
             # On a degenerate iterate (a slack or dual numerically on its cone's boundary, as on the way to
