@@ -20,9 +20,11 @@ REFERENCE_TOL_PCT = 0.01  # % Tp: the README tells the default design's 6.842 fr
 # `frdsynth hdd design --preset paper --out paper` (order 12, 2 H2 steps, N = 300): 9.045; the README's
 # "Results on the benchmark", column "paper preset", row "worst", still says 9.04
 PAPER_N300_PCT = 9.045
-# `frdsynth hdd design --out results` (order 30, 5 H2 steps, N = 300): 6.842; README, the same table,
-# column "best", row "worst" (6.84), and the note under it (6.842)
-BEST_N300_PCT = 6.842
+# `frdsynth hdd design --out results` (order 30, 5 H2 steps, N = 300, |S| bounds on 10 population drives):
+# 6.902; README, the same table, column "best", row "worst" (6.90)
+BEST_N300_PCT = 6.902
+# `frdsynth hdd design --cases-only --out results` (the 9 cases alone): 6.842; README, the trade-off table
+BEST_CASES_ONLY_PCT = 6.842
 # `frdsynth hdd design --preset paper --points 10000`: 9.108; README, the "paper preset" note under the
 # table: 9.11
 PAPER_N10000_PCT = 9.108
@@ -73,6 +75,31 @@ def test_paper_preset_beats_the_paper(paper300):
 
 def test_best_preset_matches_reference(best300):
     _check_design(best300, BEST_N300_PCT)
+    robust = best300.preset.robust
+    assert best300.settings["population_drives"]["indices"] == list(robust.indices)
+    names = [c.name for c in best300.verification.checks]
+    assert f"stability VCM only (state-space eigenvalues, {len(robust.indices)} population drives)" in names
+    assert f"Hinf S (DSA) ≤ 8 dB on {len(robust.indices)} population drives" in names
+
+
+def test_best_preset_is_stable_on_a_population_it_was_not_tuned_on(best300):
+    """Issue 17: 200 drives of the default population model, seed 1 (the drives were chosen from seed 1000
+    of a wider model): every closed loop stable with both actuators and with the PZT failed, by the
+    eigenvalues of each drive's state-space model (the 9-corner design: 1 and 6 unstable)."""
+    from frdsynth._threads import blas_threads
+    from frdsynth.hdd.population import generate
+    from frdsynth.hdd.stability import pole_radius
+
+    with blas_threads():
+        radii = [pole_radius(best300.controller, d, vcm_only=v) for d in generate(200, 1) for v in (False, True)]
+    assert max(radii) < 1.0
+
+
+@pytest.mark.slow
+def test_best_preset_on_the_cases_only():
+    d = design(preset="best", points=300, solver="ipm", cases_only=True)
+    _check_design(d, BEST_CASES_ONLY_PCT)
+    assert d.settings["population_drives"] is None
 
 
 def test_h2_objective_predicts_sampled_position(best300):
@@ -80,11 +107,12 @@ def test_h2_objective_predicts_sampled_position(best300):
     variance of the sampled position y_d; compared with the simulation within PREDICTION_RTOL in 3 sigma."""
     d = best300
     res = d.synthesis
-    from frdsynth.hdd import benchmark_frd, disturbance_spectra
+    from frdsynth.hdd import CASES, benchmark_frd, disturbance_spectra
 
     om = res.design_omega
-    ev = Evaluator(benchmark_frd(om), res.spec, res.param, disturbance_spectra(om))
-    var = sum(ev.term_values(res.theta, t) for t in res.spec.objective)  # nm^2 per case
+    units = list(CASES) + d.preset.robust.drives()
+    ev = Evaluator(benchmark_frd(om, units), res.spec, res.param, disturbance_spectra(om, units))
+    var = sum(ev.term_values(res.theta, t) for t in res.spec.objective)[: len(CASES)]  # nm^2 per case
     predicted = 3 * np.sqrt(var)
     simulated = np.array([c.three_sigma_yd_nm for c in d.sim.cases])
     np.testing.assert_allclose(predicted, simulated, rtol=PREDICTION_RTOL)

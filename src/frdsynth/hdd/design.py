@@ -21,6 +21,7 @@ from ..pipeline import Design, PlantSource
 from ..pipeline import design as pipeline_design
 from ..record import DesignRecord
 from ..solvers.base import SolverSettings
+from ..spec import Spec
 from ..synthesis import REL_TOL, SynthesisResult
 from ..verify import Check, CheckKind, Verification
 from . import params as P
@@ -29,7 +30,7 @@ from .disturbances import disturbance_spectra
 from .examples import example_controller
 from .lifting import CHANNELS, benchmark_frd
 from .plants import CASES
-from .presets import Preset, get_preset, preset_grid
+from .presets import Preset, RobustDrives, get_preset, preset_grid
 from .rro_learning import DEFAULT_RHO_MAX, LearningDesign, design_learning, learning_checks
 from .simulate import SimResult, result_to_json, simulate
 from .stability import DSA, VCM_ONLY
@@ -77,17 +78,38 @@ def oracle(omega: np.ndarray):
     return benchmark_frd(omega), disturbance_spectra(omega)
 
 
-def state_space_checks(controller: Controller) -> list[Check]:
-    """Closed-loop eigenvalues of the slow-rate loop, every case, DSA and VCM only."""
-    return stability_checks(controller, CASES, names=[f"case {c.number}" for c in CASES], what="9 cases",
-                            models="the benchmark's state-space models")
+def state_space_checks(controller: Controller, drives=()) -> list[Check]:
+    """Closed-loop eigenvalues of the slow-rate loop, every case (and every design drive), DSA and VCM
+    only."""
+    checks = stability_checks(controller, CASES, names=[f"case {c.number}" for c in CASES], what="9 cases",
+                              models="the benchmark's state-space models", evidence={"units": "cases"})
+    if drives:
+        checks += stability_checks(controller, drives, names=[d.id for d in drives],
+                                   what=f"{len(drives)} population drives", models="the drives' state-space models",
+                                   evidence={"units": "drives"})
+    return checks
 
 
-def benchmark_source(omega: np.ndarray) -> PlantSource:
-    """The 9 cases as a plant model: the exact slow-rate FRD on any grid (``omega``, rad/s, is the source's
-    own grid) and the closed-loop eigenvalues of the state-space models."""
-    return PlantSource("hdd-benchmark", "IEEJ dual-stage HDD benchmark, 9 cases (model)", benchmark_frd(omega),
-                       model=benchmark_frd, state_space_check=state_space_checks)
+def benchmark_source(omega: np.ndarray, drives=()) -> PlantSource:
+    """The 9 cases (then the population ``drives``, if any) as a plant model: the exact slow-rate FRD on any
+    grid (``omega``, rad/s, is the source's own grid) and the closed-loop eigenvalues of the state-space
+    models."""
+    units = list(CASES) + list(drives)
+    label = "IEEJ dual-stage HDD benchmark, 9 cases" + (f" and {len(drives)} population drives" if drives else "")
+    return PlantSource("hdd-benchmark", f"{label} (model)", benchmark_frd(omega, units),
+                       model=lambda w: benchmark_frd(w, units),
+                       state_space_check=lambda K: state_space_checks(K, drives))
+
+
+def with_drives(spec: Spec, robust: RobustDrives) -> Spec:
+    """``spec`` on the 9 cases (its H-infinity groups without a plant list and its H2 terms) plus the
+    drives' |S| bounds on plants 9, 10, ... (:class:`frdsynth.hdd.presets.RobustDrives`)."""
+    cases = tuple(range(len(CASES)))
+    drives = tuple(range(len(CASES), len(CASES) + len(robust.indices)))
+    on_cases = lambda groups: tuple(g if g.plants is not None else replace(g, plants=cases) for g in groups)  # noqa: E731
+    return replace(spec, hinf=on_cases(spec.hinf) + robust.constraints(drives),
+                   hinf_objective=on_cases(spec.hinf_objective),
+                   h2_plants=spec.h2_plants if spec.h2_plants is not None else cases)
 
 
 def design(
@@ -104,6 +126,7 @@ def design(
     settings: SolverSettings | None = None,
     rro_learning: bool = False,
     rho_max: float = DEFAULT_RHO_MAX,
+    cases_only: bool = False,
 ) -> BenchmarkDesign:
     """Design a controller for the 9 benchmark cases, verify it and score it.
 
@@ -119,6 +142,8 @@ def design(
     rro_learning : design RRO-learning gains for the verified feedback (:mod:`frdsynth.hdd.rro_learning`),
         verify their convergence on every case and mode, and simulate with the learning running.
     rho_max : the largest per-revolution convergence factor accepted for the learning.
+    cases_only : design on the 9 cases alone, without the preset's population drives
+        (:class:`frdsynth.hdd.presets.RobustDrives`).
     """
     say = progress or (lambda _line: None)
     t0 = time.perf_counter()
@@ -143,15 +168,25 @@ def design(
     param = Parametrization(order, CHANNELS, P.TS, fixed_den=INTEGRATOR if integrator else np.ones(1))
     say(f"benchmark: preset {pre.name}, {points} points (+{omega.size - points} below "
         f"{omega[omega.size - points] / (2 * np.pi):.0f} Hz), integrator {'yes' if integrator else 'no'}")
-    d = pipeline_design(benchmark_source(omega), spec, param, spectra=disturbance_spectra, design_omega=omega,
-                        iterations=iterations, rel_tol=rel_tol, solver=solver, settings=settings, progress=say,
-                        settings_extra={"preset": pre.name, "points": points})
+    robust = None if cases_only else pre.robust
+    drives = robust.drives() if robust is not None else []
+    if robust is not None:
+        spec = with_drives(spec, robust)
+        say(f"population drives: {len(drives)} of seed {robust.seed} (|S| <= {robust.s_dsa_db:g} dB, VCM only "
+            f"<= {robust.s_vcm_db:g} dB on each; the H2 terms on the 9 cases)")
+    units = list(CASES) + drives
+    d = pipeline_design(benchmark_source(omega, drives), spec, param, spectra=lambda w: disturbance_spectra(w, units),
+                        design_omega=omega, iterations=iterations, rel_tol=rel_tol, solver=solver, settings=settings,
+                        progress=say, settings_extra={"preset": pre.name, "points": points,
+                                                      "population_drives": robust.as_dict() if robust else None})
     # the eigenvalue checks of the verification hold the pole radii per case of each loop
-    radii = {c.actuators: c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)}
+    radii = {c.actuators: c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)
+             if c.evidence.get("units") == "cases"}
     learning = None
     if rro_learning and d.verification.passed:
         t1 = time.perf_counter()
-        learning = design_learning(d.controller, rho_max=rho_max)
+        learning = design_learning(d.controller, rho_max=rho_max,
+                                   population=robust.learning_drives() if robust is not None else ())
         d = _with_learning(d, learning)
         say(f"RRO learning: {learning.law.harmonics.size} of {len(learning.choices)} harmonics learned, largest "
             f"factor per revolution {max(learning.factors_dsa.max(initial=0), learning.factors_vcm.max(initial=0)):.3f} "

@@ -16,6 +16,16 @@ in nm. The weights below are our choices where the paper gives only plots:
 Both add 20 log-spaced points from 5 Hz up to the first equally spaced point: the equally spaced grid's
 first point is 84 Hz at N = 300, and below it the rigid body and d_f (large at low frequency) are
 otherwise invisible to the H2 terms (METHOD section 3's pitfall shows up there first).
+
+Margin beyond the 9 corners (issue 17): ``best`` and ``learning`` also design on a few drives of a
+population (:class:`RobustDrives`): the H2 terms stay on the 9 cases, and on each drive the loop must
+keep |S| <= 8 dB with both actuators and <= 12 dB with the PZT failed, which holds every one of its
+closed-loop poles inside the unit circle by the same winding-number argument as the cases' bounds. Designed
+on the cases alone (``hdd design --cases-only``), ``best`` scores 6.842 % Tp and is unstable on 1 of 200
+drives of the default population (seed 1) with both actuators and on 6 with the PZT failed; ``learning``'s
+feedback on 0 and 23. The drives were chosen by rounds: design, check 500 drives of a population
+wider than the default (3 % frequency and 20 % damping spread instead of 2 % and 15 %: the drives at
+the tails of the default one are its bulk), add the 4 with the largest pole radius above 0.999, repeat.
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..spec import H2Constraint, H2Term, HinfConstraint, Spec, Weight
 from .lifting import design_grid
+from .population import Drive, PopulationModel, generate_drive
 
 STROKE_3SIGMA_NM = 50.0
 LEARNING_STROKE_3SIGMA_NM = 35.0
@@ -35,9 +46,63 @@ LOW_POINTS = 20
 LOW_START_HZ = 5.0
 
 
+# the population the design drives are taken from: wider than the default model's (see the module doc)
+TUNING_MODEL = PopulationModel(freq_sigma=0.03, damping_sigma=0.2)
+TUNING_SEED = 1000
+LEARNING_POPULATION = 200  # drives of LEARNING_SEED on which the learning table must converge too
+LEARNING_SEED = 2000
+
+
+@dataclass(frozen=True)
+class RobustDrives:
+    """Population drives a preset designs on besides the 9 cases, for margin on the drives it will meet.
+
+    ``indices`` of the population ``seed`` of ``model`` (:func:`frdsynth.hdd.population.generate_drive`);
+    on each, |S| <= ``s_dsa_db`` (both actuators) and <= ``s_vcm_db`` (PZT failed), looser than the cases'
+    6 and 9.5 dB: the drives are there for stability, and their bounds cost the cases' score little.
+    The H2 terms (objective and stroke) stay on the cases (:attr:`frdsynth.spec.Spec.h2_plants`).
+    """
+
+    indices: tuple[int, ...]
+    seed: int = TUNING_SEED
+    model: PopulationModel = TUNING_MODEL
+    s_dsa_db: float = 8.0
+    s_vcm_db: float = 12.0
+
+    def drives(self) -> list[Drive]:
+        return [generate_drive(k, self.seed, self.model) for k in self.indices]
+
+    def learning_drives(self) -> list[Drive]:
+        """The drives on which an RRO-learning table must converge besides the cases: the design drives and
+        the first ``LEARNING_POPULATION`` of ``LEARNING_SEED`` of the same model."""
+        return self.drives() + [generate_drive(k, LEARNING_SEED, self.model) for k in range(LEARNING_POPULATION)]
+
+    def constraints(self, plants: tuple[int, ...]) -> tuple[HinfConstraint, ...]:
+        """The drives' |S| bounds, on the plants ``plants`` (the drives' indices in the design's FRD)."""
+        return (
+            HinfConstraint("S", Weight.bound(10 ** (self.s_dsa_db / 20)), plants=plants,
+                           name=f"Hinf S (DSA) ≤ {self.s_dsa_db:g} dB on {len(plants)} population drives"),
+            HinfConstraint("S", Weight.bound(10 ** (self.s_vcm_db / 20)), actuators=VCM_ONLY, plants=plants,
+                           name=f"Hinf S (VCM only) ≤ {self.s_vcm_db:g} dB on {len(plants)} population drives"),
+        )
+
+    def as_dict(self) -> dict:
+        from dataclasses import asdict
+
+        return {"seed": self.seed, "indices": list(self.indices), "model": asdict(self.model),
+                "s_dsa_db": self.s_dsa_db, "s_vcm_db": self.s_vcm_db,
+                "learning_population": {"seed": LEARNING_SEED, "drives": LEARNING_POPULATION}}
+
+
+# chosen by the rounds of the module doc on 500 drives of TUNING_SEED (the feedback of each preset)
+BEST_DRIVES = RobustDrives((129, 473, 485, 375, 340, 349, 248, 108, 45, 475))
+LEARNING_DRIVES = RobustDrives((340, 349, 108, 248, 351, 425, 159, 479, 45, 475, 53, 378))
+
+
 @dataclass(frozen=True)
 class Preset:
-    """A named benchmark design: specification, order, iterations, fixed integrator."""
+    """A named benchmark design: specification, order, iterations, fixed integrator, and the population
+    drives it designs on besides the cases (``robust``; None: the cases alone)."""
 
     name: str
     spec: Spec
@@ -45,6 +110,7 @@ class Preset:
     iterations: int
     integrator: bool
     description: str
+    robust: RobustDrives | None = None
 
 
 def preset_grid(n_points: int) -> np.ndarray:
@@ -113,9 +179,11 @@ def get_preset(name: str) -> Preset:
                       "the paper's constraints and objective (S, U_vcm bounds; d_p + d_f; stroke)")
     if name == "best":
         return Preset("best", best_spec(), 30, 5, False,
-                      "S bounds, objective d_p + d_f + RRO, stroke, order 30, 5 H2 steps")
+                      "S bounds, objective d_p + d_f + RRO, stroke, order 30, 5 H2 steps, "
+                      f"|S| bounds on {len(BEST_DRIVES.indices)} population drives", BEST_DRIVES)
     if name == "learning":
         return Preset("learning", learning_spec(), LEARNING_ORDER, 5, False,
                       f"best's S bounds and objective, stroke 3σ ≤ {LEARNING_STROKE_3SIGMA_NM:g} nm, order "
-                      f"{LEARNING_ORDER}, 5 H2 steps: the feedback for RRO learning (--rro-learning)")
+                      f"{LEARNING_ORDER}, 5 H2 steps, |S| bounds on {len(LEARNING_DRIVES.indices)} population drives: "
+                      "the feedback for RRO learning (--rro-learning)", LEARNING_DRIVES)
     raise ValidationError(f"unknown preset {name!r}; choose 'paper', 'best' or 'learning'")
