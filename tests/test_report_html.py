@@ -21,17 +21,19 @@ from test_report_figures import layout_faults
 from frdsynth.analysis import amplitude_spectral_density
 from frdsynth.cli import main
 from frdsynth.errors import ValidationError
+from frdsynth.io.frd_files import read_npz, write_npz
 from frdsynth.report import figures as F
 from frdsynth.report import hdd_sections
 from frdsynth.report import html as report_html
 from frdsynth.report import markup as M
+from frdsynth.report import step as report_step
 from frdsynth.report.hdd_data import welch_asd
 from frdsynth.report.html import render_report
 
 CHROMIUM = Path("/usr/bin/chromium")
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flexible_stage"
-GENERIC = ("summary", "verification", "margins", "plants", "open-loop", "nyquist", "closed-loop", "controller",
-           "design")
+GENERIC = ("summary", "verification", "margins", "plants", "open-loop", "nyquist", "closed-loop", "step",
+           "controller", "design")
 BENCHMARK = ("benchmark-summary", "cases", "scores", "time", "spectrum", "population")
 
 
@@ -103,6 +105,7 @@ def test_benchmark_report_sections(paper):
         assert row[0] == str(c["case"])
         assert _close(row[3], c["three_sigma_pct"], 2) and _close(row[4], c["max_abs_ycp_nm"], 2)
     assert "reproduces the record's per-case scores" in page
+    assert "No step response: the plants are a model evaluated on a log grid" in _section(page, "step")
 
 
 def test_measured_report_sections(measured):
@@ -111,13 +114,31 @@ def test_measured_report_sections(measured):
         assert f'<section id="{sid}">' in page, sid
     for sid in BENCHMARK:
         assert f'<section id="{sid}">' not in page, sid
-    assert page.count('src="data:image/png;base64,') == 6  # G, Bode of L, Nyquist, closed loop, K, history
+    # G, Bode of L, Nyquist, closed loop, the step response (the stage is measured on 1 Hz bins up to Nyquist:
+    # the bins of a period of 10000 samples), K, history
+    assert page.count('src="data:image/png;base64,') == 7
     rec = _record(d)
     assert f"on the {rec['source']['points']} measured points" in page
     assert "frd.npz" in _section(page, "summary")
     # the report's grid is the verification grid: the recomputed margins are the record's
     assert "reproduce the record's margins" in _section(page, "margins")
     assert "|1 + L| = 0.50 of the spec's tightest constant bound |S| ≤ 6.0 dB" in htmllib.unescape(_section(page, "nyquist"))
+    step = htmllib.unescape(_section(page, "step"))
+    assert "on the 5000 measured bins k/(N Ts) (1 Hz apart)" in step and "The data carry no std: no band." in step
+    assert [r[0] for r in _rows(step)] == ["unit1", "unit2", "unit3", "unit4"]
+
+
+def test_measured_report_without_the_bins_of_a_period_says_why(measured, tmp_path):
+    """The same design on its FRD without one point: no step response, and the reason."""
+    d, _ = measured
+    copy = tmp_path / "gap"
+    shutil.copytree(d, copy)
+    frd = read_npz(copy / "frd.npz")
+    write_npz(frd.at(np.delete(np.arange(frd.omega.size), 40)), copy / "frd.npz")
+    step = htmllib.unescape(_section(render_report(copy).read_text(encoding="utf-8"), "step"))
+    assert ("<p>No step response: the measured grid is not the bins of one period: the frequencies "
+                           "are not the bins k/(N Ts) of a period of N = 10000 samples from k = 1 on: 42 Hz is bin 42, "
+                           "not 41") in step
 
 
 @pytest.mark.parametrize("which", ["paper", "measured"])
@@ -331,7 +352,7 @@ def test_cli_report_without_metrics(tmp_path):
 # ---------------------------------------------------------------- what it looks like
 
 
-@pytest.mark.parametrize("which,n_figures", [("paper", 11), ("measured", 6)])
+@pytest.mark.parametrize("which,n_figures", [("paper", 11), ("measured", 7)])
 def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     """Every figure of the page: no text cut off or overlapping another, none below 9 pt, the figure
     legends beside the axes (below, or right of the spectra), hiding no curve (the layout is fixed in
@@ -346,6 +367,7 @@ def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
 
     monkeypatch.setattr(report_html, "img", capture)
     monkeypatch.setattr(hdd_sections, "img", capture)
+    monkeypatch.setattr(report_step, "img", capture)
     render_report(d)
     assert len(figs) == n_figures
     ours = figs[:]

@@ -26,6 +26,7 @@ from ..frd import FRD
 from ..io.controller_json import load_controller
 from ..io.frd_files import read_npz
 from ..record import METRICS_FILE, load_record
+from ..step_response import StepResponse, grid_period, step_response
 
 if TYPE_CHECKING:
     from .hdd_data import BenchmarkData
@@ -126,6 +127,8 @@ class ReportData:
     recomputed: tuple[Margins, ...]
     bounds: tuple[Bound, ...]
     benchmark: BenchmarkData | None = None
+    step: StepResponse | None = None
+    step_note: str = ""
 
     @property
     def record(self) -> dict:
@@ -312,5 +315,29 @@ def compute(inputs: ReportInputs, *, n_freq: int = 2000) -> ReportData:
         from .hdd_data import compute_benchmark
 
         bench = compute_benchmark(inputs)
+    step, step_note = closed_loop_step(inputs, frd, measured, Kw)
     return ReportData(inputs, frd, measured, loops, Kw, recorded, tuple(margins(loops[0].cl)),
-                      record_bounds(inputs.record, path), bench)
+                      record_bounds(inputs.record, path), bench, step, step_note)
+
+
+def integrator_in_loop(record: dict, controller: Controller) -> bool:
+    """Whether the loop has a pole at z = 1: in the controller (a fixed integrator, or one of an initial
+    controller) or in the plants (the pole count at z = 1 the design used)."""
+    poles = controller.poles()
+    declared = (record.get("settings") or {}).get("poles_at_one")
+    return bool(np.any(np.abs(poles - 1.0) < 1e-6)) or (isinstance(declared, int) and declared > 0)
+
+
+def closed_loop_step(inputs: ReportInputs, frd: FRD, measured: bool,
+                     K: np.ndarray) -> tuple[StepResponse | None, str]:
+    """The step response of the full loop from measured plants on the bins of one period, with the band of
+    their std (:func:`frdsynth.step_response.step_response`), and ""; or None and why there is none."""
+    if not measured:
+        return None, ("the plants are a model evaluated on a log grid, not measured on the bins k/(N Ts) of one "
+                      "period, which the estimate needs")
+    try:
+        grid_period(frd.omega, frd.Ts)
+    except ValidationError as e:
+        return None, f"the measured grid is not the bins of one period: {e}"
+    return step_response(frd.omega, frd.response, K, frd.Ts, std=frd.std,
+                         integrator=integrator_in_loop(inputs.record, inputs.controller)), ""

@@ -6,7 +6,8 @@ the closed loops (:mod:`.data`), draws the figures (:mod:`.figures`, embedded as
 ``dir/report.html`` atomically. The page loads nothing from outside: inline CSS, no scripts.
 
 Every design gets the generic sections (summary, verification, margins, the plants G, open loop, Nyquist,
-closed-loop maps with their bounds and the process sensitivities G_j S, controller, settings and
+closed-loop maps with their bounds and the process sensitivities G_j S, the closed-loop step response
+estimated from measured data on the bins of one period (:mod:`.step`), controller, settings and
 iterations); a benchmark design adds its time-domain sections (:mod:`.hdd_sections`).
 """
 
@@ -23,6 +24,7 @@ import numpy as np
 from .. import __version__
 from ..io.files import atomic_write_text
 from . import figures as F
+from . import step
 from .data import ReportData, compute, load_inputs
 from .extensions import extension_sections
 from .markup import CSS, at, fmt, img, smallest_magnitude, status, table, worst
@@ -84,6 +86,7 @@ def _page(data: ReportData, *, dpi: int, now: datetime) -> str:
         ("open-loop", "Open loop L = Σ G_j K_j", _open_loop(data, dpi=dpi)),
         ("nyquist", "Nyquist plot of L", _nyquist(data, dpi=dpi)),
         ("closed-loop", "Closed-loop maps |S|, |T|, |U| and the bounds", _closed_loop(data, dpi=dpi)),
+        ("step", "Closed-loop step response from the data", step.section(data, dpi=dpi)),
         ("controller", "Controller K", _controller(data, dpi=dpi)),
     ]
     if data.benchmark is not None:
