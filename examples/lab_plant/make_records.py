@@ -23,12 +23,15 @@ period-to-period spread of the per-period estimates grow from below 1 % of |G| a
 20-160 % above 10 Hz. Each record is saved as a MATLAB user saves one (``save op1.mat u y Ts``: column
 vectors, a scalar, compressed v5), by :func:`main`; the noise is seeded, so the files are reproducible.
 
-Run ``python examples/lab_plant/make_records.py`` to rewrite the files next to this script.
-``tests/test_identify_examples.py`` imports this module to compare the identified FRD with the models.
+Run ``python examples/lab_plant/make_records.py`` to rewrite the files next to this script;
+``--period 2047 --out DIR`` writes the same experiment with a longer PRBS into DIR (README.md: what a
+finer frequency resolution buys). ``tests/test_identify_examples.py`` and ``tests/test_example_lab.py``
+import this module to compare the identified FRD and the designed loop with the models.
 """
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,18 +90,23 @@ def frequency_response(op: OperatingPoint, freq_hz) -> np.ndarray:
     return np.polyval(b, z) / np.polyval(a, z) * z ** (a.size - b.size)
 
 
-def record(op: OperatingPoint, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """The recorded input and output (PERIODS periods after one of warm-up), (n,) each."""
-    u = np.tile(prbs(PERIOD, amplitude=AMPLITUDE), PERIODS + 1)
+def record(op: OperatingPoint, rng: np.random.Generator, *, period: int = PERIOD) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded input and output (PERIODS periods of ``period`` samples after one of warm-up), (n,) each."""
+    u = np.tile(prbs(period, amplitude=AMPLITUDE), PERIODS + 1)
     y = signal.lfilter(*discrete(op), u) + NOISE_RMS * rng.standard_normal(u.size)
-    return u[PERIOD:], y[PERIOD:]
+    return u[period:], y[period:]
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("--period", type=int, default=PERIOD, help="PRBS period in samples, 2^n - 1 (default 511)")
+    parser.add_argument("--out", type=Path, default=HERE, help="directory of the records (default: beside this script)")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(SEED)
     for op in POINTS:
-        u, y = record(op, rng)
-        path = HERE / f"{op.name}.mat"
+        u, y = record(op, rng, period=args.period)
+        path = args.out / f"{op.name}.mat"
         sio.savemat(path, {"u": u[:, None], "y": y[:, None], "Ts": TS}, do_compression=True)
         print(f"wrote {path}")
 
