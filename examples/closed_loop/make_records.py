@@ -21,12 +21,16 @@ of ``tests/test_identify_closed_loop.py`` shows a large bias), so G is estimated
 recorded (8184 samples). ``servo.mat`` holds u, y, r and Ts as a MATLAB user saves them (column vectors,
 a scalar, compressed v5), written by :func:`main` with seeded noise.
 
-Run ``python examples/closed_loop/make_records.py`` to rewrite the file next to this script.
-``tests/test_identify_examples.py`` imports this module to compare the identified FRD with the model.
+Run ``python examples/closed_loop/make_records.py`` to rewrite the file next to this script;
+``--noise 0.05 --out DIR`` writes the same experiment with 100 times the sensor noise into DIR (README.md:
+why the estimate goes through r). ``tests/test_identify_examples.py`` and
+``tests/test_example_closed_loop.py`` import this module to compare the identified FRD and the designed
+loop with the model.
 """
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -100,17 +104,22 @@ def closed_loop(r: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, y
 
 
-def record(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The recorded u, y, r (PERIODS periods after WARMUP), (n,) each."""
+def record(rng: np.random.Generator, *, noise_rms: float = NOISE_RMS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The recorded u, y, r (PERIODS periods after WARMUP), (n,) each; ``noise_rms`` (um): the sensor noise."""
     r = np.tile(prbs(PERIOD, amplitude=AMPLITUDE), PERIODS + WARMUP)
-    u, y = closed_loop(r, NOISE_RMS * rng.standard_normal(r.size))
+    u, y = closed_loop(r, noise_rms * rng.standard_normal(r.size))
     keep = slice(WARMUP * PERIOD, None)
     return u[keep], y[keep], r[keep]
 
 
 def main() -> None:
-    u, y, r = record(np.random.default_rng(SEED))
-    path = HERE / "servo.mat"
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("--noise", type=float, default=NOISE_RMS, help="sensor noise RMS in um (default 5e-4)")
+    parser.add_argument("--out", type=Path, default=HERE, help="directory of the record (default: beside this script)")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    u, y, r = record(np.random.default_rng(SEED), noise_rms=args.noise)
+    path = args.out / "servo.mat"
     sio.savemat(path, {"u": u[:, None], "y": y[:, None], "r": r[:, None], "Ts": TS}, do_compression=True)
     print(f"wrote {path}")
 
