@@ -8,8 +8,8 @@ of ``make_records.py``, independently of the package's verification:
 * |W1 S| < 1 and |U| < 5 on 20 000 log-spaced frequencies of the models over the measured band
   (0.098-24.95 Hz: what the verification speaks for; below the first bin nothing does, README.md);
 * the report's step response estimated from the FRD: where the loop has not settled within the period
-  (here: the integrator is nearly cancelled, the models' step response sits at 0.88 after 10 s), the
-  estimate says so (its change over the last quarter of the period).
+  (today: the integrator is nearly cancelled, the models' step response sits at 0.88 after 10 s), the
+  estimate says so (its change over the last quarter of the period); where it has, it is the models'.
 
 The last test (13 s) repeats the README's experiment with a PRBS of period 2047 (bins from 0.024 Hz): w_b = 4
 verifies, holds on the models down to 1e-4 Hz, and the estimated step response is the models'.
@@ -96,17 +96,20 @@ def test_loop_on_the_models(lab):
     assert np.all(w1 < 1) and np.all(u < 1), (w1, u)
 
 
-def test_step_estimate_says_the_loop_has_not_settled(lab):
-    """The models' step response after one period (10.22 s) is more than 2 % below 1: the estimate, which
-    ends at T(DC) = 1 by construction, must flag it (more than 1 % of change over the last quarter)."""
+def test_step_estimate_says_whether_the_loop_has_settled(lab):
+    """Where the models' step response after one period (10.22 s) is more than 2 % away from 1, the estimate,
+    which ends at T(DC) = 1 by construction, must flag it (more than 1 % of change over the last quarter);
+    elsewhere it must be the models' step response (within 0.01). Today's design is the first case on every
+    operating point (0.88 after one period, README.md)."""
     frd, design, _ = lab
     gen, K = _gen(), load_controller(design / "controller.json")
     record = json.loads((design / "metrics.json").read_text())
     assert integrator_in_loop(record, K)
     est = step_response(frd.omega, frd.response, K.freq_response(frd.omega), frd.Ts, integrator=True, std=frd.std)
     truth = np.stack([reference_step(*gen.discrete(op), K, est.period) for op in gen.POINTS])
-    assert np.all(np.abs(truth[:, -1] - 1) > 0.02)
-    assert np.all(est.tail_change > UNSETTLED)
+    unsettled = np.abs(truth[:, -1] - 1) > 0.02
+    assert np.all(est.tail_change[unsettled] > UNSETTLED)
+    assert np.all(np.max(np.abs(est.step - truth), axis=1)[~unsettled] < 0.01)
 
 
 def test_a_longer_period_reaches_below_the_corner(tmp_path):
