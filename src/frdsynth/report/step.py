@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from ..step_response import TAIL, StepResponse
+from ..step_response import DC_FIT_BINS, TAIL, StepResponse
 from .data import ReportData
 from .figures import _color, _finish, _new, _title
 from .markup import fmt, img, table
@@ -59,7 +59,7 @@ def section(data: ReportData, *, dpi: int) -> str:
     names = data.frd.plant_names
     f1 = 1.0 / (step.period * data.frd.Ts)
     dc = ("1: the loop has an integrator (a pole at z = 1 in the plants or the controller)" if step.integrator
-          else "extrapolated from the lowest 3 bins (Re T = a + c ω²)")
+          else f"extrapolated from the lowest {DC_FIT_BINS} bins (Re T = a + c ω²)")
     band = (f" Shaded: the {step.percentiles[0]:g}–{step.percentiles[1]:g} % range, at every sample, of the "
             f"step responses of {step.draws} draws of each plant within its std (G + std·(a + jb)/√2, a and b "
             "standard normal, independent per point)." if step.band is not None
@@ -88,8 +88,8 @@ def section(data: ReportData, *, dpi: int) -> str:
                   f"change over the last {TAIL:.0%} of the period", "widest band [@ s]"], rows, left=1)]
     unsettled = [n for n, c, d in zip(names, tail, step.dc) if abs(c) > UNSETTLED * abs(d)]
     if unsettled:
-        out.append('<div class="banner warn">Over the last quarter of the period the estimate still moves (by more '
-                   f"than {UNSETTLED:.0%} of T(DC)) for {escape(', '.join(unsettled))}: the loop has not settled "
+        out.append(f'<div class="banner warn">Over the last {TAIL:.0%} of the period the estimate still moves (by '
+                   f"more than {UNSETTLED:.0%} of T(DC)) for {escape(', '.join(unsettled))}: the loop has not settled "
                    f"within one period ({fmt(step.period * data.frd.Ts, '.4g')} s), so a part of its response slower "
                    "than the period is folded into it and the estimate is not its step response (it ends at T(DC) "
                    "by construction). A longer period (lower first bin) would show the slow part.</div>")
