@@ -23,8 +23,8 @@ LAYERS = (
     ("ground", ("frdsynth", "frdsynth.errors", "frdsynth.frd", "frdsynth.controller", "frdsynth._threads")),
     # a controller's periodic learning law is written in its JSON file: beside the files, below the rest of
     # frdsynth.periodic
-    ("models and files", ("frdsynth.spec", "frdsynth.parametrization", "frdsynth.analysis", "frdsynth.step_response", "frdsynth.io",
-                          "frdsynth.export", "frdsynth.identify", "frdsynth.periodic.law")),
+    ("models and files", ("frdsynth.spec", "frdsynth.parametrization", "frdsynth.analysis", "frdsynth.step_response",
+                          "frdsynth.io", "frdsynth.export", "frdsynth.identify", "frdsynth.periodic.law")),
     ("closed-loop maps", ("frdsynth.maps",)),
     ("conic problem and checks", ("frdsynth.problem", "frdsynth.verify", "frdsynth.periodic")),
     ("solvers and starts", ("frdsynth.solvers", "frdsynth.start", "frdsynth.refinement")),
