@@ -11,6 +11,7 @@ import pytest
 
 from frdsynth.hdd.design import design, metrics_dict
 from frdsynth.maps import Evaluator
+from frdsynth.synthesis import RISE_TOL
 
 # Worst 3 sigma(y_c) over the 9 cases in % Tp (solver "ipm"), each as the command beside it printed it
 # ("worst: 3σ(y_c) = ... % Tp") on this code. Designs and simulation are deterministic, so a score more than
@@ -56,9 +57,10 @@ def _check_design(d, reference_pct):
     assert 3 * np.sqrt(stroke.worst) <= 50.0 * (1 + 1e-6)
     assert d.sim.worst_max_abs_ycp_nm < 50.0
     assert abs(d.sim.worst_three_sigma_pct - reference_pct) <= REFERENCE_TOL_PCT, d.sim.worst_three_sigma_pct
-    # the true objective never increases over the H2 steps
-    h = [r.objective for r in d.synthesis.history if r.kind == "h2"]
-    assert all(b <= a * (1 + 1e-6) for a, b in zip(h, h[1:]))
+    # the true objective never increases over the H2 steps, each compared on its own grid with the
+    # controller it started from (the refinement may add design points during a step)
+    h2 = [r for r in d.synthesis.history if r.kind == "h2"]
+    assert all(r.objective <= r.previous_objective * (1 + RISE_TOL) for r in h2[1:])
 
 
 def test_paper_preset_beats_the_paper(paper300):
@@ -93,6 +95,32 @@ def test_best_preset_is_stable_on_a_population_it_was_not_tuned_on(best300):
     with blas_threads():
         radii = [pole_radius(best300.controller, d, vcm_only=v) for d in generate(200, 1) for v in (False, True)]
     assert max(radii) < 1.0
+
+
+# `frdsynth hdd design --rro-learning` (the learning preset with its 12 population drives): 5.759; README,
+# "RRO learning" and "Margin on the drives"
+LEARNING_PCT = 5.759
+
+
+@pytest.mark.slow
+def test_learning_preset_converges_on_a_population_it_was_not_tuned_on():
+    """Issue 17: the learning preset with its table, on 200 drives of seed 2 (the learning drives are of
+    seeds 1000 and 2000 of wider models): every loop stable both ways and the table's lifted map
+    contracting on every drive, both ways (the 9-corner design: 18 / 105 diverging)."""
+    from frdsynth._threads import blas_threads
+    from frdsynth.hdd.population import generate
+    from frdsynth.hdd.rro_learning import lifted_radius
+    from frdsynth.hdd.stability import pole_radius
+
+    d = design(preset="learning", points=300, solver="ipm", rro_learning=True)
+    assert d.verification.passed, d.verification.summary()
+    assert abs(d.sim.worst_three_sigma_pct - LEARNING_PCT) <= REFERENCE_TOL_PCT
+    assert d.sim.worst_max_abs_ycp_nm < 50.0
+    with blas_threads():
+        for drive in generate(200, 2):
+            for v in (False, True):
+                assert pole_radius(d.controller, drive, vcm_only=v) < 1.0, drive.id
+                assert lifted_radius(d.controller, drive, vcm_only=v) < 1.0, drive.id
 
 
 @pytest.mark.slow

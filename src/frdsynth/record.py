@@ -36,7 +36,9 @@ The record's schema is versioned by ``format``; a reader refuses another major v
                       ``h2_terms``: {term label: value} (variances in design units) on the design grid
 ``iterations``        per solve: index, kind, status, objective, bound, IPM iterations, times, cones,
                       residuals, note, groups [{name, kind, worst, limit}], levels of the H-infinity
-                      objectives on the design grid [{name, level, freq_hz, plant, scale}]
+                      objectives on the design grid [{name, level, freq_hz, plant, scale}],
+                      previous_objective (H2 steps: the step's reference controller's true objective on the
+                      same grid; null for K_0)
 ``objective_history`` the true objective after each solve: the plant-averaged H2 terms plus every
                       H-infinity objective's scale * level^2
 ``verification``      {status, passed, checks: [{name, kind, status, passed, detail, evidence}]}; ``kind``
@@ -163,7 +165,7 @@ def iterations_json(res) -> list[dict]:
         {"index": r.index, "kind": r.kind, "status": r.status, "objective": float(r.objective),
          "bound": float(r.bound), "ipm_iterations": int(r.ipm_iterations), "solve_time_s": float(r.solve_time_s),
          "assemble_time_s": float(r.assemble_time_s), "cones": int(r.cones), "solver": r.solver, "note": r.note,
-         "residuals": r.residuals,
+         "residuals": r.residuals, "previous_objective": r.previous_objective,
          "groups": [{"name": g.name, "kind": g.kind, "worst": float(g.worst), "limit": float(g.limit)}
                     for g in r.groups],
          "levels": [{"name": v.name, "level": v.level, "freq_hz": v.where_hz, "plant": v.plant, "scale": v.scale}

@@ -37,7 +37,10 @@ from .verify.poles import PoleEstimate, check_declared, estimate_poles_at_one
 class IterationRecord:
     """One solve: ``kind`` "initial" or "h2"; ``bound`` the convex objective; ``objective`` the true
     objective at the new controller; ``groups`` every constraint group's value there; ``levels`` every
-    H-infinity objective's level there (the design grid's)."""
+    H-infinity objective's level there (the design grid's); ``previous_objective`` (H2 steps) the true
+    objective of the step's reference controller on the same grid: the refinement may add design points
+    during a step, and the objectives of two records are then on different grids (the quadrature of the
+    H2 terms moves), while a step never raises the objective on its own grid."""
 
     index: int
     kind: str
@@ -54,6 +57,7 @@ class IterationRecord:
     note: str = ""
     residuals: dict = field(default_factory=dict)
     levels: tuple[ObjectiveLevel, ...] = ()
+    previous_objective: float | None = None
 
 
 @dataclass(frozen=True)
@@ -309,7 +313,8 @@ class _Run:
         # solve time and iterations of every refinement round of this step
         return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total
 
-    def record(self, kind: str, sol: Solution, prob: ConicProblem, ta: float, note: str = "") -> IterationRecord:
+    def record(self, kind: str, sol: Solution, prob: ConicProblem, ta: float, note: str = "",
+               previous: float | None = None) -> IterationRecord:
         dd = self.dd
         obj = dd.objective_at(sol.theta)
         groups = tuple(dd.group_values(sol.theta))
@@ -317,7 +322,7 @@ class _Run:
         res_ = sol.info.residuals()
         rec = IterationRecord(len(self.history), kind, sol.status.value, sol.objective, obj, groups,
                               sol.iterations, sol.solve_time_s, ta, sol.solver, prob.n_cones, sol.theta, note, res_,
-                              levels)
+                              levels, previous)
         self.history.append(rec)
         worst = ", ".join([f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups]
                           + [f"{v.name} {v.level:.4g} at {v.where_hz:.4g} Hz" for v in levels])
@@ -438,7 +443,7 @@ class _Run:
                 self.say(f"step {len(self.history)}: the solver's controller raises the objective from {before:.5g} "
                          f"to {after:.5g}: keeping the previous one; stop")
                 break
-            rec = self.record("h2", sol, prob, ta)
+            rec = self.record("h2", sol, prob, ta, previous=before)
             theta = sol.theta
             # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
             # the true objective is monotone and a small decrease means convergence

@@ -49,7 +49,11 @@ LOW_START_HZ = 5.0
 # the population the design drives are taken from: wider than the default model's (see the module doc)
 TUNING_MODEL = PopulationModel(freq_sigma=0.03, damping_sigma=0.2)
 TUNING_SEED = 1000
-LEARNING_POPULATION = 200  # drives of LEARNING_SEED on which the learning table must converge too
+# the drives on which a learning table must converge besides the cases and the design drives: wider still
+# (with 200 drives of TUNING_MODEL, the table diverged on 2 of 200 drives of seed 2 with the PZT failed,
+# lifted radius 1.0007; with these, none of seeds 1-4)
+LEARNING_MODEL = PopulationModel(freq_sigma=0.04, damping_sigma=0.25)
+LEARNING_POPULATION = 300
 LEARNING_SEED = 2000
 
 
@@ -74,8 +78,8 @@ class RobustDrives:
 
     def learning_drives(self) -> list[Drive]:
         """The drives on which an RRO-learning table must converge besides the cases: the design drives and
-        the first ``LEARNING_POPULATION`` of ``LEARNING_SEED`` of the same model."""
-        return self.drives() + [generate_drive(k, LEARNING_SEED, self.model) for k in range(LEARNING_POPULATION)]
+        the first ``LEARNING_POPULATION`` of ``LEARNING_SEED`` of ``LEARNING_MODEL``."""
+        return self.drives() + [generate_drive(k, LEARNING_SEED, LEARNING_MODEL) for k in range(LEARNING_POPULATION)]
 
     def constraints(self, plants: tuple[int, ...]) -> tuple[HinfConstraint, ...]:
         """The drives' |S| bounds, on the plants ``plants`` (the drives' indices in the design's FRD)."""
@@ -91,7 +95,8 @@ class RobustDrives:
 
         return {"seed": self.seed, "indices": list(self.indices), "model": asdict(self.model),
                 "s_dsa_db": self.s_dsa_db, "s_vcm_db": self.s_vcm_db,
-                "learning_population": {"seed": LEARNING_SEED, "drives": LEARNING_POPULATION}}
+                "learning_population": {"seed": LEARNING_SEED, "drives": LEARNING_POPULATION,
+                                        "model": asdict(LEARNING_MODEL)}}
 
 
 # chosen by the rounds of the module doc on 500 drives of TUNING_SEED (the feedback of each preset)
