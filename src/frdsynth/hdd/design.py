@@ -147,23 +147,8 @@ def design(
     """
     say = progress or (lambda _line: None)
     t0 = time.perf_counter()
-    pre = get_preset(preset)
+    pre, rel_tol, order, iterations, integrator = _settings(preset, spec_file, order, iterations, integrator)
     spec = pre.spec
-    rel_tol = REL_TOL
-    if spec_file is not None:
-        sf = load_spec(spec_file)
-        rel_tol = sf.options.get("rel_tol", rel_tol)
-        spec = sf.spec if sf.spec.poles_at_one else replace(sf.spec, poles_at_one=2)
-        order = order or sf.options.get("order")
-        iterations = iterations if iterations is not None else sf.options.get("iterations")
-        if integrator is None:
-            integrator = sf.options.get("integrator")
-        pre = replace(pre, name=f"{pre.name}+{spec_file}", spec=spec)
-    order = order or pre.order
-    iterations = pre.iterations if iterations is None else iterations
-    integrator = pre.integrator if integrator is None else integrator
-    if iterations < 0:
-        raise ValidationError("--iterations must be non-negative")
     omega = preset_grid(points)
     param = Parametrization(order, CHANNELS, P.TS, fixed_den=INTEGRATOR if integrator else np.ones(1))
     say(f"benchmark: preset {pre.name}, {points} points (+{omega.size - points} below "
@@ -182,6 +167,7 @@ def design(
     # the eigenvalue checks of the verification hold the pole radii per case of each loop
     radii = {c.actuators: c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)
              if c.evidence.get("units") == "cases"}
+    dsa, vcm = ([r < 1.0 for r in radii[acts]] for acts in (DSA, VCM_ONLY))
     learning = None
     if rro_learning and d.verification.passed:
         t1 = time.perf_counter()
@@ -191,24 +177,42 @@ def design(
         say(f"RRO learning: {learning.law.harmonics.size} of {len(learning.choices)} harmonics learned, largest "
             f"factor per revolution {max(learning.factors_dsa.max(initial=0), learning.factors_vcm.max(initial=0)):.3f} "
             f"({time.perf_counter() - t1:.1f} s)")
-    dsa, vcm = ([r < 1.0 for r in radii[acts]] for acts in (DSA, VCM_ONLY))
-    sim = None
-    analysis = []
-    t_sim = 0.0
-    sim_without = None
-    if d.verification.passed and simulate_result:
-        t2 = time.perf_counter()
-        sim = simulate(d.controller)
-        if learning is not None:
-            sim_without = simulate(d.controller, learning=False)
-        for c in sim.cases:
-            say(f"simulate: case {c.case.number} ({c.case.temperature}, PZT gain {c.case.pzt_gain:g}): "
-                f"3σ(y_c) {c.three_sigma_pct:.2f} % Tp, max|y_cp| {c.max_abs_ycp_nm:.2f} nm")
-        t_sim = time.perf_counter() - t2
-        analysis = analyze(d.controller)
-    timing = dict(d.timing_s)
-    timing.update(simulate=t_sim, total=time.perf_counter() - t0)
+    t2 = time.perf_counter()
+    sim, sim_without, analysis = (_score(d.controller, learning is not None, say)
+                                  if d.verification.passed and simulate_result else (None, None, []))
+    timing = {**d.timing_s, "simulate": time.perf_counter() - t2 if sim is not None else 0.0,
+              "total": time.perf_counter() - t0}
     return BenchmarkDesign(pre, d, dsa, vcm, sim, analysis, timing, learning, sim_without)
+
+
+def _settings(preset: str, spec_file, order, iterations, integrator):
+    """The preset (its specification replaced by ``spec_file``'s, if given), the stopping rule, and the
+    order, H2 steps and integrator: given, else the spec file's, else the preset's."""
+    pre = get_preset(preset)
+    rel_tol = REL_TOL
+    if spec_file is not None:
+        sf = load_spec(spec_file)
+        rel_tol = sf.options.get("rel_tol", rel_tol)
+        spec = sf.spec if sf.spec.poles_at_one else replace(sf.spec, poles_at_one=2)
+        order = order or sf.options.get("order")
+        iterations = iterations if iterations is not None else sf.options.get("iterations")
+        if integrator is None:
+            integrator = sf.options.get("integrator")
+        pre = replace(pre, name=f"{pre.name}+{spec_file}", spec=spec)
+    iterations = pre.iterations if iterations is None else iterations
+    if iterations < 0:
+        raise ValidationError("--iterations must be non-negative")
+    return (pre, rel_tol, order or pre.order, iterations, pre.integrator if integrator is None else integrator)
+
+
+def _score(controller: Controller, learning: bool, say) -> tuple[SimResult, SimResult | None, list]:
+    """The 9-case simulation (and, with a learning table, the feedback alone's) and the analysis."""
+    sim = simulate(controller)
+    sim_without = simulate(controller, learning=False) if learning else None
+    for c in sim.cases:
+        say(f"simulate: case {c.case.number} ({c.case.temperature}, PZT gain {c.case.pzt_gain:g}): "
+            f"3σ(y_c) {c.three_sigma_pct:.2f} % Tp, max|y_cp| {c.max_abs_ycp_nm:.2f} nm")
+    return sim, sim_without, analyze(controller)
 
 
 def _with_learning(d: Design, learning: LearningDesign) -> Design:
