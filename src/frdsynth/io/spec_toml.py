@@ -257,6 +257,20 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
     _check_keys(data, {"design", "hinf", "objective", "h2", "spectra"}, src, "top level")
     design = data.get("design", {})
     _check_keys(design, _DESIGN_KEYS, src, "[design]")
+    hinf = _parse_hinf(data, src)
+    objective, hinf_objective = _parse_objectives(data, src)
+    h2 = _parse_h2(data, src)
+    spectra_defs = _parse_spectra(data, src)
+    opts, kw = _parse_design(design, src)
+    try:
+        spec = Spec(tuple(hinf), tuple(objective), tuple(h2), poles_at_one=opts.get("poles_at_one", 0),
+                    name=Path(src).stem, hinf_objective=tuple(hinf_objective), **kw)
+    except ValidationError as exc:
+        raise _err(src, "specification", str(exc)) from None
+    return SpecFile(spec, opts, spectra_defs)
+
+
+def _parse_hinf(data: dict, src: str) -> list[HinfConstraint]:
     hinf = []
     for i, d in enumerate(_list(data, "hinf", src)):
         where = f"[[hinf]] #{i + 1}"
@@ -266,6 +280,11 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             hinf.append(HinfConstraint(**fields))
         except ValidationError as exc:
             raise _err(src, where, str(exc)) from None
+    return hinf
+
+
+def _parse_objectives(data: dict, src: str) -> tuple[list, list]:
+    """The ``[[objective]]`` entries: H2 terms and (``norm = "inf"``) H-infinity objectives."""
     objective, hinf_objective = [], []
     for i, d in enumerate(_list(data, "objective", src)):
         where = f"[[objective]] #{i + 1}"
@@ -277,6 +296,10 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             raise _err(src, where, f"{stray[0]!r} belongs to an H-infinity objective (norm = \"inf\"); an H2 term "
                        f"(norm = \"2\", the default) takes {', '.join(sorted(_TERM_KEYS))}")
         objective.append(_term(d, src, where, keys=_TERM_KEYS | {"norm"}))
+    return objective, hinf_objective
+
+
+def _parse_h2(data: dict, src: str) -> list[H2Constraint]:
     h2 = []
     for i, d in enumerate(_list(data, "h2", src)):
         where = f"[[h2]] #{i + 1}"
@@ -301,6 +324,10 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
             if str(exc).startswith(src):
                 raise
             raise _err(src, where, str(exc)) from None
+    return h2
+
+
+def _parse_spectra(data: dict, src: str) -> dict:
     spectra_defs = {}
     spectra = data.get("spectra", {})
     if not isinstance(spectra, dict):
@@ -315,6 +342,12 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
         else:
             num, den, _ = _tf(d["tf"], src, where, "tf")
             spectra_defs[name] = {"tf": (num, den)}
+    return spectra_defs
+
+
+def _parse_design(design: dict, src: str) -> tuple[dict, dict]:
+    """The ``[design]`` table: the design options (order, iterations, ...) and the :class:`Spec`'s own
+    keywords (margin, dc_floor, uncertainty_sigma)."""
     opts = {}
     for key, kind in (("order", int), ("iterations", int), ("poles_at_one", int), ("design_points", int)):
         if key in design:
@@ -343,12 +376,7 @@ def parse_spec(data: dict, *, src: str = "spec") -> SpecFile:
         if v < 0:
             raise _err(src, "[design]", "'uncertainty_sigma' must be a non-negative number (0 ignores the data's std)")
         kw["uncertainty_sigma"] = v
-    try:
-        spec = Spec(tuple(hinf), tuple(objective), tuple(h2), poles_at_one=opts.get("poles_at_one", 0),
-                    name=Path(src).stem, hinf_objective=tuple(hinf_objective), **kw)
-    except ValidationError as exc:
-        raise _err(src, "specification", str(exc)) from None
-    return SpecFile(spec, opts, spectra_defs)
+    return opts, kw
 
 
 def load_spec(path) -> SpecFile:
