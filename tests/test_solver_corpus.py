@@ -66,7 +66,7 @@ def _case(name: str):
         frd = FRD(2 * np.pi * f, G[:, None, :], P.TS, ("u1", "u2"), ("motor",))
         import tomllib
 
-        text = P.STAGE_SPEC.format(poles=kind)
+        text = P.stage_spec(kind)
         if name == "ill-scaled":
             text = text.replace("bound_db = 6", "bound_db = 6\n[[hinf]]\nmap = \"U\"\nchannel = \"motor\"\n"
                                 "bound_db = [[500, 150], [2000, 130]]")

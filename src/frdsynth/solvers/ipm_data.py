@@ -177,12 +177,42 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
     nt, ng = problem.n_theta, problem.n_gamma
     blocks, parts = _factored_blocks(problem)
     socs = [(i, b) for i, b in enumerate(problem.soc) if b.count]
-    nb = len(blocks)
     b_start = np.array([b[0] for b in blocks], np.int64)
     b_len = np.array([b[1] for b in blocks], np.int64)
     b_pow = np.array([b[2] for b in blocks], np.int64)
+    zpts, zoff, Z, e_min = _points(parts, b_len, b_pow)
+    dims, off, pt, C, h_raw, g_raw, gidx = _cone_layout(parts, socs, zoff, len(blocks))
+    cone_of_row = np.repeat(np.arange(dims.size), dims)
+    gsafe = np.where(gidx >= 0, gidx, 0)
 
-    # global points (blocks sharing a grid share its array)
+    scaling = compute_scaling(problem, passes=passes)
+    d_theta, d_gamma = scaling.d_theta, scaling.d_gamma
+    sig = np.concatenate([scaling.cone_scale[i] for i, _ in socs]) if socs else np.ones(0)
+    c = np.concatenate([problem.c_theta * d_theta, problem.c_gamma * d_gamma]) * scaling.objective_scale
+    L_theta, L_gamma, h_lin, m_zero, lin_members = _linear_rows(problem, scaling)
+    soc_members, o = [], 0
+    for i, b in socs:
+        soc_members.append((i, o, b.count))
+        o += b.count
+
+    sig_row = sig[cone_of_row]
+    C /= sig_row[:, None]  # C is _cone_layout's own concatenation
+    h_soc = h_raw / sig_row
+    g_soc = (g_raw * d_gamma[np.repeat(gsafe, dims)] * (np.repeat(gidx, dims) >= 0) / sig_row) if ng else np.zeros_like(h_soc)
+    in_cone = np.zeros(ng, dtype=bool)
+    in_cone[gidx[gidx >= 0]] = True
+    return StructuredData(
+        n_theta=nt, n_gamma=ng, c=c, off=off, pt=pt, C=C, h_soc=h_soc, g_soc=g_soc, gidx=gidx, sig=sig,
+        z=zpts, b_start=b_start, b_len=b_len, b_pow=b_pow, Z=Z, e_min=e_min,
+        L_theta=L_theta, L_gamma=L_gamma, h_lin=h_lin, m_zero=m_zero, free=~in_cone,
+        d_theta=d_theta, d_gamma=d_gamma, lin_members=lin_members,
+        soc_members=soc_members, scaling=scaling,
+    )
+
+
+def _points(parts, b_len: np.ndarray, b_pow: np.ndarray):
+    """The global points (blocks sharing a grid share its array), each grid's offset among them, and the
+    table Z of their powers e_min .. 2 max(b_pow + b_len - 1)."""
     zs, zoff, P = [], {}, 0
     for z, _, _ in parts:
         if id(z) not in zoff:
@@ -195,30 +225,32 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
     e_min, e_max = pmin - pmax, 2 * pmax
     with np.errstate(all="ignore"):
         Z = zpts[:, None] ** np.arange(e_min, e_max + 1)[None, :]
+    return zpts, zoff, Z, e_min
 
-    # flat cone layout
-    dims = np.concatenate([np.full(b.count, b.dim, np.int64) for _, b in socs]) if socs else np.zeros(0, np.int64)
+
+def _cone_layout(parts, socs, zoff: dict, nb: int):
+    """The flat layout of the second-order cones: dimensions, row offsets, each row's point, its
+    coefficients on the factored blocks, the raw h and g, and each cone's gamma index (-1: none)."""
+    if not socs:
+        z0 = np.zeros(0, np.int64)
+        return z0, np.zeros(1, np.int64), z0, np.zeros((0, nb), complex), np.zeros(0), np.zeros(0), z0
+    dims = np.concatenate([np.full(b.count, b.dim, np.int64) for _, b in socs])
     off = np.zeros(dims.size + 1, np.int64)
     np.cumsum(dims, out=off[1:])
-    pt = np.concatenate([zoff[id(z)] + np.asarray(p, np.int64) for z, p, _ in parts]) if socs else np.zeros(0, np.int64)
-    C = np.concatenate([c.reshape(-1, nb) for _, _, c in parts]) if socs else np.zeros((0, nb), complex)
-    h_raw = np.concatenate([b.h.reshape(-1) for _, b in socs]) if socs else np.zeros(0)
-    g_raw = np.concatenate([(b.g if b.g is not None else np.zeros_like(b.h)).reshape(-1) for _, b in socs]) \
-        if socs else np.zeros(0)
-    gidx = np.concatenate([b.gamma_index if b.g is not None else np.full(b.count, -1) for _, b in socs]) \
-        if socs else np.zeros(0, np.int64)
-    gidx = np.asarray(gidx, np.int64)
-    cone_of_row = np.repeat(np.arange(dims.size), dims)
-    starts = off[:-1]
-    has = np.add.reduceat((g_raw != 0).astype(np.int64), starts) > 0 if dims.size else np.zeros(0, bool)
-    gidx = np.where(has, gidx, -1)
-    gsafe = np.where(gidx >= 0, gidx, 0)
+    pt = np.concatenate([zoff[id(z)] + np.asarray(p, np.int64) for z, p, _ in parts])
+    C = np.concatenate([c.reshape(-1, nb) for _, _, c in parts])
+    h_raw = np.concatenate([b.h.reshape(-1) for _, b in socs])
+    g_raw = np.concatenate([(b.g if b.g is not None else np.zeros_like(b.h)).reshape(-1) for _, b in socs])
+    gidx = np.asarray(np.concatenate([b.gamma_index if b.g is not None else np.full(b.count, -1) for _, b in socs]),
+                      np.int64)
+    has = np.add.reduceat((g_raw != 0).astype(np.int64), off[:-1]) > 0 if dims.size else np.zeros(0, bool)
+    return dims, off, pt, C, h_raw, g_raw, np.where(has, gidx, -1)
 
-    scaling = compute_scaling(problem, passes=passes)
+
+def _linear_rows(problem: ConicProblem, scaling):
+    """The scaled linear rows, equalities first: dense theta part, sparse gamma part, h, the number of
+    equalities and (block, first row, rows) per block."""
     d_theta, d_gamma = scaling.d_theta, scaling.d_gamma
-    sig = np.concatenate([scaling.cone_scale[i] for i, _ in socs]) if socs else np.ones(0)
-    c = np.concatenate([problem.c_theta * d_theta, problem.c_gamma * d_gamma]) * scaling.objective_scale
-
     lin_order = [i for i, b in enumerate(problem.linear) if b.kind == "zero" and b.rows] + [
         i for i, b in enumerate(problem.linear) if b.kind == "nonneg" and b.rows
     ]
@@ -240,28 +272,11 @@ def build(problem: ConicProblem, *, passes: int = 3) -> StructuredData:
         )
         h_lin = np.concatenate([b.h / rho[i] for i, b in enumerate(lin)])
     else:
-        L_theta, L_gamma = np.zeros((0, nt)), sp.csr_matrix((0, ng))
+        L_theta, L_gamma = np.zeros((0, problem.n_theta)), sp.csr_matrix((0, problem.n_gamma))
         h_lin = np.zeros(0)
     m_zero = sum(b.rows for b in lin if b.kind == "zero")
     lin_members, o = [], 0
     for i, b in zip(lin_order, lin):
         lin_members.append((i, o, b.rows))
         o += b.rows
-    soc_members, o = [], 0
-    for i, b in socs:
-        soc_members.append((i, o, b.count))
-        o += b.count
-
-    sig_row = sig[cone_of_row]
-    C /= sig_row[:, None]  # C is this function's own concatenation
-    h_soc = h_raw / sig_row
-    g_soc = (g_raw * d_gamma[np.repeat(gsafe, dims)] * (np.repeat(gidx, dims) >= 0) / sig_row) if ng else np.zeros_like(h_soc)
-    in_cone = np.zeros(ng, dtype=bool)
-    in_cone[gidx[gidx >= 0]] = True
-    return StructuredData(
-        n_theta=nt, n_gamma=ng, c=c, off=off, pt=pt, C=C, h_soc=h_soc, g_soc=g_soc, gidx=gidx, sig=sig,
-        z=zpts, b_start=b_start, b_len=b_len, b_pow=b_pow, Z=Z, e_min=e_min,
-        L_theta=L_theta, L_gamma=L_gamma, h_lin=h_lin, m_zero=m_zero, free=~in_cone,
-        d_theta=d_theta, d_gamma=d_gamma, lin_members=lin_members,
-        soc_members=soc_members, scaling=scaling,
-    )
+    return L_theta, L_gamma, h_lin, m_zero, lin_members
