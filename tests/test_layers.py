@@ -20,7 +20,8 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 # bottom to top; a module is in the layer of its longest prefix here ("frdsynth" alone: the package's face)
 LAYERS = (
-    ("ground", ("frdsynth", "frdsynth.errors", "frdsynth.frd", "frdsynth.controller", "frdsynth._threads")),
+    ("ground", ("frdsynth", "frdsynth.errors", "frdsynth.frd", "frdsynth.controller", "frdsynth._threads",
+                "frdsynth.formatting")),
     # a controller's periodic learning law is written in its JSON file: beside the files, below the rest of
     # frdsynth.periodic
     ("models and files", ("frdsynth.spec", "frdsynth.parametrization", "frdsynth.analysis", "frdsynth.step_response",

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ValidationError
+from .formatting import hz
 
 
 def _check_grid(omega: np.ndarray, Ts: float, *, what: str = "omega") -> None:
@@ -25,8 +26,8 @@ def _check_grid(omega: np.ndarray, Ts: float, *, what: str = "omega") -> None:
     nyq = np.pi / Ts
     if omega[-1] > nyq * (1 + 1e-12):
         raise ValidationError(
-            f"{what} exceeds the Nyquist frequency {nyq / (2 * np.pi):g} Hz "
-            f"(highest {omega[-1] / (2 * np.pi):g} Hz)"
+            f"{what} exceeds the Nyquist frequency {hz(nyq / (2 * np.pi), 6)} Hz "
+            f"(highest {hz(omega[-1] / (2 * np.pi), 6)} Hz)"
         )
 
 
@@ -77,7 +78,7 @@ class FRD:
             i, j, k = np.argwhere(~np.isfinite(resp))[0]
             raise ValidationError(
                 f"response contains NaN or inf (plant {i + 1}, channel {j + 1}, "
-                f"{omega[k] / (2 * np.pi):g} Hz)"
+                f"{hz(omega[k] / (2 * np.pi), 6)} Hz)"
             )
         plants = self.plant_names or tuple(f"plant{i + 1}" for i in range(resp.shape[0]))
         channels = self.channel_names or tuple(f"u{j + 1}" for j in range(resp.shape[1]))

@@ -37,6 +37,7 @@ import numpy as np
 
 from .controller import Controller
 from .errors import InfeasibleError, ValidationError
+from .formatting import hz
 from .frd import FRD
 from .maps import Evaluator, Reference
 from .parametrization import Parametrization, theta_of
@@ -181,7 +182,7 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                 k, (den_c, num_c), family = item
                 Kc = np.polyval(num_c[::-1], zi[k]) * np.polyval(fn[::-1], zi[k]) / (np.polyval(den_c[::-1], zi[k]) * fd[k])
                 gain = 1.0 / np.median(np.abs(Gj[:, k] * Kc))
-                label = f"lead shape at {frd.freq_hz[k]:.4g} Hz crossover, order {den_c.size - 1}"
+                label = f"lead shape at {hz(frd.freq_hz[k])} Hz crossover, order {den_c.size - 1}"
             den = np.convolve(param.fixed_den, den_c)
             num = np.zeros((frd.n_channels, param.order + 1))
             nj = np.convolve(fn, gain * num_c)
@@ -335,7 +336,7 @@ def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -
     bad, held = [], []
     for c, M in zip(run.spec.hinf, ev.hinf_values(theta)):
         i, k = np.unravel_index(np.argmax(M), M.shape)
-        where = f"at {f[k]:.4g} Hz for {ev.frd.plant_names[i]}"
+        where = f"at {hz(f[k])} Hz for {ev.frd.plant_names[i]}"
         if M[i, k] > target:
             bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, {where})")
         elif M[i, k] > 0.99 * target:

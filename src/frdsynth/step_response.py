@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ValidationError
+from .formatting import hz
 
 DC_FIT_BINS = 3  # lowest bins that extrapolate Re T to DC in a loop without an integrator
 GRID_RTOL = 1e-6  # relative tolerance of f_k * N * Ts = k (the grid is computed, not measured)
@@ -95,7 +96,7 @@ def grid_period(omega: np.ndarray, Ts: float) -> int:
     n = 1.0 / ((f[1] - f[0]) * Ts)
     N = int(round(n))
     if N < 4 or abs(n - N) > GRID_RTOL * n:
-        raise ValidationError(f"the spacing of the first two frequencies, {f[1] - f[0]:.4g} Hz, is not 1/(N Ts) "
+        raise ValidationError(f"the spacing of the first two frequencies, {hz(f[1] - f[0], 4)} Hz, is not 1/(N Ts) "
                               f"for a whole number N of samples (N = {n:.4g})")
     k = f * N * Ts
     bins = np.arange(1, f.size + 1)
@@ -103,7 +104,7 @@ def grid_period(omega: np.ndarray, Ts: float) -> int:
     if bad.any():
         i = int(np.argmax(bad))
         raise ValidationError(f"the frequencies are not the bins k/(N Ts) of a period of N = {N} samples from "
-                              f"k = 1 on: {f[i]:.6g} Hz is bin {k[i]:.4g}, not {i + 1} (a log grid, a gap or "
+                              f"k = 1 on: {hz(f[i], 6)} Hz is bin {k[i]:.4g}, not {i + 1} (a log grid, a gap or "
                               "a grid that does not start at the first bin)")
     if f.size != N // 2:
         raise ValidationError(f"{f.size} bins of a period of N = {N} samples, which has {N // 2} up to Nyquist: "

@@ -21,6 +21,7 @@ import numpy as np
 
 from .controller import Controller
 from .errors import InfeasibleError, SolverError, ValidationError
+from .formatting import hz, hz_band
 from .frd import FRD, Spectrum
 from .parametrization import Parametrization
 from .maps import Evaluator, GroupValue, ObjectiveLevel, Reference
@@ -119,7 +120,7 @@ def diagnose_infeasibility(problem: ConicProblem, sol: Solution, freq_hz: np.nda
     share = totals[b] / totals.sum()
     return (
         f"constraint group '{blk.name}' ({share:.0%} of the certificate), tightest at "
-        f"{f.min():.0f}-{f.max():.0f} Hz for {', '.join(plants[:5])}{'...' if len(plants) > 5 else ''}"
+        f"{hz_band(f.min(), f.max())} for {', '.join(plants[:5])}{'...' if len(plants) > 5 else ''}"
     )
 
 
@@ -304,7 +305,7 @@ class _Run:
             if new.size == 0:  # only design points: nothing a cutting plane can add
                 break
             self.say(f"    refine: {bad.size} dense-grid violations, +{new.size} design frequencies "
-                     f"({new.min() / (2 * np.pi):.0f}-{new.max() / (2 * np.pi):.0f} Hz), now {self.dd.N} points")
+                     f"({hz_band(new.min() / (2 * np.pi), new.max() / (2 * np.pi))}), now {self.dd.N} points")
         self.assemble_time += ta_total
         # solve time and iterations of every refinement round of this step
         return replace(sol, solve_time_s=ts_total, iterations=its), prob, ta_total
@@ -320,7 +321,7 @@ class _Run:
                               levels)
         self.history.append(rec)
         worst = ", ".join([f"{g.name} {g.worst:.3g}/{g.limit:.3g}" for g in groups]
-                          + [f"{v.name} {v.level:.4g} at {v.where_hz:.4g} Hz" for v in levels])
+                          + [f"{v.name} {v.level:.4g} at {hz(v.where_hz)} Hz" for v in levels])
         resid = " (residuals " + ", ".join(f"{v:.1e}" for v in res_.values()) + ")" if res_ else ""
         self.say(f"[{rec.index}] {kind:7s} objective {obj:.5g} (bound {sol.objective:.5g})  "
                  f"{sol.iterations} IPM iterations{resid}, {sol.solve_time_s:.2f} s solve + {ta:.2f} s assembly, "

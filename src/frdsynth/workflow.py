@@ -12,6 +12,7 @@ import numpy as np
 
 from .controller import Controller
 from .errors import ValidationError
+from .formatting import hz
 from .io.frd_files import read_frd
 from .io.spec_toml import load_spec
 from .parametrization import INTEGRATOR, Parametrization
@@ -83,7 +84,7 @@ def design_from_files(
         return d
     d = with_periodic_learning(d, periodic, harmonics=harmonics, rho=rho)
     law = d.controller.rro_learning
-    say(f"periodic learning: {law.harmonics.size} harmonic(s) of {1 / (periodic * d.controller.Ts):.5g} Hz learned "
+    say(f"periodic learning: {law.harmonics.size} harmonic(s) of {hz(1 / (periodic * d.controller.Ts), 5)} Hz learned "
         f"(period {periodic} samples)")
     return d
 

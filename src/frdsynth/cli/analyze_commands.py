@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import click
 
+from ..formatting import hz
 from .app import allow_pickle_option, conclude, main, map_channels_option, parse_channel_map
 
 if TYPE_CHECKING:  # imported in the command: the package's modules load NumPy, which --help does not need
@@ -30,8 +31,8 @@ _FILE = click.Path()
 
 # ---------------------------------------------------------------------------------------------- printing
 def _at(margin: float, freq_hz: float) -> str:
-    """``"57.0 @ 2905"``; ``"∞"`` when there is no crossing."""
-    return "∞" if math.isnan(freq_hz) else f"{margin:.1f} @ {freq_hz:.0f}"
+    """``"57.0 @ 2905"``, ``"77.1 @ 0.614"``; ``"∞"`` when there is no crossing."""
+    return "∞" if math.isnan(freq_hz) else f"{margin:.1f} @ {hz(freq_hz)}"
 
 
 def _table(results: list[PlantAnalysis]) -> list[str]:
@@ -43,7 +44,7 @@ def _table(results: list[PlantAnalysis]) -> list[str]:
     lines = [header]
     for r in results:
         m = r.margins
-        fc = "none" if math.isnan(m.crossover_hz) else f"{m.crossover_hz:.0f}"
+        fc = "none" if math.isnan(m.crossover_hz) else hz(m.crossover_hz)
         words = ", ".join(_WORD[c.status.value] for c in r.stability)
         if r.status.value == "failed":
             words += "; loop unstable: these are no stability margins"
@@ -52,14 +53,14 @@ def _table(results: list[PlantAnalysis]) -> list[str]:
         lines.append(
             f"{r.plant:<{width}} {fc:>8} {_at(m.phase_margin_deg, m.phase_margin_hz):>14} "
             f"{_at(m.gain_margin_db, m.gain_margin_hz):>14} {m.disk_margin:>6.3f} {m.disk_gain_margin_db:>5.2f} "
-            f"{m.disk_phase_margin_deg:>5.1f} {m.peak_sensitivity_db:>9.2f} {m.peak_sensitivity_hz:>8.0f}  {words}"
+            f"{m.disk_phase_margin_deg:>5.1f} {m.peak_sensitivity_db:>9.2f} {hz(m.peak_sensitivity_hz):>8}  {words}"
         )
     return lines
 
 
 def _crossings(r: PlantAnalysis) -> str:
-    gain = ", ".join(f"{c.freq_hz:.0f} Hz (PM {c.margin:.1f}°)" for c in r.margins.gain_crossings) or "none"
-    phase = ", ".join(f"{c.freq_hz:.0f} Hz (GM {c.margin:.1f} dB)" for c in r.margins.phase_crossings) or "none"
+    gain = ", ".join(f"{hz(c.freq_hz)} Hz (PM {c.margin:.1f}°)" for c in r.margins.gain_crossings) or "none"
+    phase = ", ".join(f"{hz(c.freq_hz)} Hz (GM {c.margin:.1f} dB)" for c in r.margins.phase_crossings) or "none"
     return f"{r.plant}: gain crossings {gain}; phase crossings {phase}"
 
 

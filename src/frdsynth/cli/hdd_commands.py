@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ValidationError
+from ..formatting import hz
 from .app import hdd
 
 
@@ -79,7 +80,7 @@ def simulate_cmd(controller_arg, rro_file, cases_arg, json_path, plots_dir, no_l
     law = ctrl.rro_learning
     if law is not None:
         click.echo(f"RRO learning: {'off (--no-learning)' if no_learning else 'on'}, {law.harmonics.size} harmonics "
-                   f"of {1 / (law.period * ctrl.Ts):.0f} Hz")
+                   f"of {hz(1 / (law.period * ctrl.Ts))} Hz")
     click.echo(f"{'case':>4}  {'temp':>4}  {'PZT gain':>8}  {'3σ(y_c) [% Tp]':>15}  {'max|y_cp| [nm]':>14}")
     for r in sim.cases:
         click.echo(f"{r.case.number:>4}  {r.case.temperature:>4}  {r.case.pzt_gain:>8.2f}  "

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ValidationError
+from ..formatting import hz_band
 from .app import IntAtLeast, main, say
 
 _HELP = """Estimate frequency responses with their standard deviation from time-domain records.
@@ -83,7 +84,7 @@ def identify_cmd(files, inputs, output, reference, Ts, period, no_period, drop_p
     write_npz(frd, out_file, extra=result.extra_arrays())
     extra = "periods" if result.method == "periodic" else "coherence"
     say(f"wrote {out_file} ({frd.n_plants} plant(s) x {frd.n_channels} channel(s) x {frd.omega.size} frequencies "
-        f"{frd.freq_hz[0]:.4g}-{frd.freq_hz[-1]:.4g} Hz; std and {extra})")
+        f"{hz_band(frd.freq_hz[0], frd.freq_hz[-1], 4)}; std and {extra})")
     if report_dir is not None:
         from ..report.identify import render_identify_report
 
@@ -105,5 +106,5 @@ def _describe(e, Ts: float) -> str:
     else:
         how = (f"Welch, segments of {e.segment} samples ({e.segment * Ts:.4g} s), {e.segments} at 50 % overlap, "
                f"n_d = {e.n_d:.1f}")
-    return (f"{head}: {how}; {e.freq_hz.size} excited bins {e.freq_hz[0]:.4g}-{e.freq_hz[-1]:.4g} Hz, median std "
+    return (f"{head}: {how}; {e.freq_hz.size} excited bins {hz_band(e.freq_hz[0], e.freq_hz[-1], 4)}, median std "
             f"{rel:.2g} % of |G|")

@@ -63,6 +63,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from ..errors import ValidationError
+from ..formatting import hz
 from ..frd import FRD
 from .csv_table import read_csv_table
 from .files import (check_input_file, check_sampling_time, first_line, given_sampling_time, load_npz,
@@ -101,21 +102,21 @@ def _check_freq_hz(freq_hz: np.ndarray, Ts: float, src: str, where: Callable[[in
     if bad.any():
         raise ValidationError(f"{src}, {where(int(np.argmax(bad)))}: frequency is NaN or inf")
     if freq_hz[0] <= 0:
-        raise ValidationError(f"{src}, {where(0)}: frequency must be positive (got {freq_hz[0]:g} Hz)")
+        raise ValidationError(f"{src}, {where(0)}: frequency must be positive (got {hz(freq_hz[0], 6)} Hz)")
     step = np.diff(freq_hz) <= 0
     if step.any():
         k = int(np.argmax(step)) + 1
         raise ValidationError(
             f"{src}, {where(k)}: frequencies not strictly increasing "
-            f"({freq_hz[k]:.10g} Hz after {freq_hz[k - 1]:.10g} Hz)"
+            f"({hz(freq_hz[k], 10)} Hz after {hz(freq_hz[k - 1], 10)} Hz)"
         )
     nyq_hz = 0.5 / Ts
     above = freq_hz > nyq_hz * (1 + 1e-12)
     if above.any():
         k = int(np.argmax(above))
         raise ValidationError(
-            f"{src}, {where(k)}: frequency {freq_hz[k]:.10g} Hz is above the Nyquist frequency "
-            f"{nyq_hz:.10g} Hz (Ts = {Ts:g} s)"
+            f"{src}, {where(k)}: frequency {hz(freq_hz[k], 10)} Hz is above the Nyquist frequency "
+            f"{hz(nyq_hz, 10)} Hz (Ts = {Ts:g} s)"
         )
 
 
@@ -573,8 +574,8 @@ def _stack(parts: Sequence[tuple[str, FRD]]) -> FRD:
         if off.any():
             k = int(np.argmax(off))
             raise ValidationError(
-                f"{src}: frequency {k + 1} ({frd.freq_hz[k]:.10g} Hz) differs from {src0} "
-                f"({first.freq_hz[k]:.10g} Hz); grids must be equal"
+                f"{src}: frequency {k + 1} ({hz(frd.freq_hz[k], 10)} Hz) differs from {src0} "
+                f"({hz(first.freq_hz[k], 10)} Hz); grids must be equal"
             )
         if set(frd.channel_names) != set(first.channel_names):
             raise ValidationError(

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..analysis import closed_loop
 from ..errors import ValidationError
+from ..formatting import hz, hz_band
 from ..frd import FRD
 from ..verify.checks import Check, CheckKind, CheckStatus
 from .gains import convergence_factors, least_gain, rho_min
@@ -61,7 +62,7 @@ class Harmonics:
     def off_grid_words(self) -> str:
         """E.g. "3 harmonic(s) (e.g. 5 at 166.7 Hz) lie between measured points"."""
         off = self.off_grid
-        return (f"{len(off)} harmonic(s) (e.g. {off[0]} at {off[0] / (self.period * self.Ts):.5g} Hz) lie between "
+        return (f"{len(off)} harmonic(s) (e.g. {off[0]} at {hz(off[0] / (self.period * self.Ts), 5)} Hz) lie between "
                 "measured points (measure at f_h = h / (N Ts))") if off else ""
 
 
@@ -117,18 +118,18 @@ def periodic_harmonics(frd, period: int, harmonics=None) -> Harmonics:
                               f"{period}-sample period (h < period / 2)")
     omega_h = 2 * np.pi * cand / (period * frd.Ts)
     inside = (omega_h >= frd.omega[0] * (1 - ON_GRID_RTOL)) & (omega_h <= frd.omega[-1] * (1 + ON_GRID_RTOL))
-    band = f"{frd.omega[0] / 2 / np.pi:.4g}-{frd.omega[-1] / 2 / np.pi:.4g} Hz"
+    band = hz_band(frd.omega[0] / 2 / np.pi, frd.omega[-1] / 2 / np.pi, 4)
     if harmonics is not None and not inside.all():
         bad = cand[~inside]
         raise ValidationError(f"--harmonics: harmonic(s) {', '.join(map(str, bad[:5]))} of a {period}-sample period "
                               f"lie outside the measured band {band}")
     cand, omega_h = cand[inside], omega_h[inside]
-    base = f"{1 / (period * frd.Ts):.4g} Hz"
+    base = f"{hz(1 / (period * frd.Ts), 4)} Hz"
     if cand.size == 0:
         raise ValidationError(f"--periodic {period}: no harmonic of a {period}-sample period ({base} and its "
                               f"multiples below {top + 1}) lies in the measured band {band}")
     if cand.size == 1:  # the sensitivities are evaluated on an FRD, which needs two frequencies
-        raise ValidationError(f"--periodic {period}: only harmonic {int(cand[0])} ({omega_h[0] / 2 / np.pi:.4g} Hz) "
+        raise ValidationError(f"--periodic {period}: only harmonic {int(cand[0])} ({hz(omega_h[0] / 2 / np.pi, 4)} Hz) "
                               f"of a {period}-sample period lies in the measured band {band}; a learning table "
                               "needs at least 2 (a longer period has more)")
     G, on = _response_at(frd, omega_h)
@@ -173,7 +174,7 @@ def design_periodic(frd, controller, spec, period: int, *, harmonics=None, rho: 
                         {"evidence": "measured FRD", "max_factor": fmax})
     elif off:
         check = verdict(CheckStatus.UNVERIFIED,
-                        f"{len(off)} learned harmonic(s) (e.g. {off[0]} at {off[0] / (period * frd.Ts):.5g} Hz) are "
+                        f"{len(off)} learned harmonic(s) (e.g. {off[0]} at {hz(off[0] / (period * frd.Ts), 5)} Hz) are "
                         "not measured frequencies: their sensitivity is interpolated (measure at f_h = h / (N Ts))",
                         {"evidence": "measured FRD, interpolated", "off_grid": off, "max_factor": fmax})
     else:

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ..formatting import hz
 from .layout import (
     MIN_FONT_PT,
     ROW_GAP_IN,
@@ -46,9 +47,9 @@ _BOUND_STYLES = (("k", (0, (6, 2))), ("navy", (0, (3, 1.5))), ("darkred", (0, (8
 def _margin_text(m) -> str:
     """Legend text of a :class:`frdsynth.analysis.Margins`: crossover, PM and GM with their frequencies,
     disk margin; "none" for a margin without crossing."""
-    def at(value, hz, unit):
-        return f"{value:.1f}{unit} @ {hz:.0f} Hz" if np.isfinite(hz) else "none"
-    fc = f"{m.crossover_hz:.0f} Hz" if np.isfinite(m.crossover_hz) else "none"
+    def at(value, freq_hz, unit):
+        return f"{value:.1f}{unit} @ {hz(freq_hz)} Hz" if np.isfinite(freq_hz) else "none"
+    fc = f"{hz(m.crossover_hz)} Hz" if np.isfinite(m.crossover_hz) else "none"
     return (f"fc {fc}, PM {at(m.phase_margin_deg, m.phase_margin_hz, '°')}, "
             f"GM {at(m.gain_margin_db, m.gain_margin_hz, ' dB')}, disk α {m.disk_margin:.2f}")
 

@@ -213,7 +213,7 @@ def _distance_words(clusters: dict) -> str:
     """``the chordal distances (chordal distance (...), 100-25200 Hz, 220 points)`` from clusters.json."""
     d = clusters.get("distance") or {}
     band = d.get("band_hz") or []
-    where = f", {fmt(band[0], 'g')}-{fmt(band[1], 'g')} Hz" if len(band) == 2 else ""
+    where = f", {fmt(band[0], 'hz')}-{fmt(band[1], 'hz')} Hz" if len(band) == 2 else ""
     return (f"the {escape(str(d.get('name', '')))} distances ({escape(str(d.get('title', '')))}{where}, "
             f"{fmt(d.get('grid_points'), 'd')} grid points)")
 

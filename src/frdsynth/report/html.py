@@ -125,9 +125,9 @@ def _ts(Ts: float) -> str:
 def _grid_words(data: ReportData) -> str:
     f = data.frd.freq_hz
     if data.measured:
-        return (f"on the {f.size} measured points ({fmt(f[0], 'g')} Hz .. {fmt(f[-1], 'g')} Hz, lines through "
+        return (f"on the {f.size} measured points ({fmt(f[0], 'hz')} Hz .. {fmt(f[-1], 'hz')} Hz, lines through "
                 "the points, nothing interpolated)")
-    return f"on {f.size} log-spaced frequencies of the model ({fmt(f[0], 'g')} Hz .. {fmt(f[-1], 'g')} Hz)"
+    return f"on {f.size} log-spaced frequencies of the model ({fmt(f[0], 'hz')} Hz .. {fmt(f[-1], 'hz')} Hz)"
 
 
 # ---------------------------------------------------------------- summary
@@ -184,7 +184,7 @@ def _hinf_table(data: ReportData) -> str:
         mp = escape(str(c.get("map", ""))) + (f"<sub>{escape(str(c['channel']))}</sub>" if c.get("channel") else "")
         rows.append([escape(str(name)), mp, escape(_loop_words(c.get("actuators"))),
                      escape(_plant_words(c.get("plants"))), fmt(level, ".4f"),
-                     fmt(db, ".2f"), escape(str(plant)), fmt(lvl.get("freq_hz"), ".0f"),
+                     fmt(db, ".2f"), escape(str(plant)), fmt(lvl.get("freq_hz"), "hz"),
                      status(status_of.get(name, ""))])
     if not rows:
         return "<p>The specification has no H∞ constraint.</p>"
@@ -214,7 +214,7 @@ def _objective_table(data: ReportData) -> str:
         db = 20 * math.log10(level) if isinstance(level, (int, float)) and level > 0 else None
         rows.append([escape(str(c.get("name", ""))), escape(_map_words(c)), escape(_loop_words(c.get("actuators"))),
                      fmt(c.get("scale"), "g"), fmt(level, ".4f"), fmt(db, ".2f"), escape(str(plant)),
-                     fmt(lvl.get("freq_hz"), ".0f")])
+                     fmt(lvl.get("freq_hz"), "hz")])
     if not rows:
         return ""
     return ("<h3>H∞ objectives: worst level over the plants</h3>"
@@ -237,7 +237,7 @@ def _worst_margins(data: ReportData) -> str:
 
     rows = []
     for label, values, chooser, spec, hz in (
-        ("crossover [Hz]", [m.crossover_hz for m in ms], lambda v: worst(v, min), ".0f", None),
+        ("crossover [Hz]", [m.crossover_hz for m in ms], lambda v: worst(v, min), "hz", None),
         ("gain margin [dB]", [m.gain_margin_db for m in ms], smallest_magnitude, ".2f", "gain_margin_hz"),
         ("phase margin [deg]", [m.phase_margin_deg for m in ms], smallest_magnitude, ".1f", "phase_margin_hz"),
         ("disk margin α", [m.disk_margin for m in ms], lambda v: worst(v, min), ".3f", "disk_margin_hz"),
@@ -249,7 +249,7 @@ def _worst_margins(data: ReportData) -> str:
         if label.startswith("disk") and plant != "—":
             m = ms[names.index(plant)]
             extra = f" (±{fmt(m.disk_gain_margin_db, '.2f')} dB, ±{fmt(m.disk_phase_margin_deg, '.1f')}°)"
-        rows.append([label, fmt(v, spec) + extra, escape(plant), fmt(f_hz, ".0f") if hz else "—"])
+        rows.append([label, fmt(v, spec) + extra, escape(plant), fmt(f_hz, "hz") if hz else "—"])
     return table(["margin", "worst", "plant", "at [Hz]"], rows, left=1) + (
         "<p class=meta>The smallest crossover and disk margin, the gain and phase margins of smallest "
         "magnitude and the largest |S| over the plants (the record's margins, on the verification grid).</p>")
@@ -325,17 +325,17 @@ def _verification(data: ReportData) -> str:
 
 
 def _margin_row(name: str, m) -> list[str]:
-    return [escape(name), fmt(m.crossover_hz, ".0f"), at(m.gain_margin_db, m.gain_margin_hz, ".2f"),
+    return [escape(name), fmt(m.crossover_hz, "hz"), at(m.gain_margin_db, m.gain_margin_hz, ".2f"),
             at(m.phase_margin_deg, m.phase_margin_hz, ".1f"),
             (f"{fmt(m.disk_margin, '.3f')} (±{fmt(m.disk_gain_margin_db, '.2f')} dB, "
-             f"±{fmt(m.disk_phase_margin_deg, '.1f')}°) @ {fmt(m.disk_margin_hz, '.0f')}"),
+             f"±{fmt(m.disk_phase_margin_deg, '.1f')}°) @ {fmt(m.disk_margin_hz, 'hz')}"),
             at(m.peak_sensitivity_db, m.peak_sensitivity_hz, ".2f"), fmt(m.modulus_margin, ".3f")]
 
 
 def _margins(data: ReportData) -> str:
     ms = data.margins
     rows = [_margin_row(n, m) for n, m in zip(data.frd.plant_names, ms)]
-    rows.append(["worst", fmt(worst([m.crossover_hz for m in ms], min), ".0f"),
+    rows.append(["worst", fmt(worst([m.crossover_hz for m in ms], min), "hz"),
                  fmt(smallest_magnitude([m.gain_margin_db for m in ms]), ".2f"),
                  fmt(smallest_magnitude([m.phase_margin_deg for m in ms]), ".1f"),
                  fmt(worst([m.disk_margin for m in ms], min), ".3f"),
@@ -361,7 +361,7 @@ def _margins(data: ReportData) -> str:
 def _crossing_list(crossings, what: str, unit: str) -> str:
     if not crossings:
         return "none"
-    return "; ".join(f"{fmt(c.freq_hz, '.0f')} Hz: {what} {fmt(c.margin, '.1f')}{unit}" for c in crossings)
+    return "; ".join(f"{fmt(c.freq_hz, 'hz')} Hz: {what} {fmt(c.margin, '.1f')}{unit}" for c in crossings)
 
 
 def _consistency(data: ReportData) -> str:
@@ -511,7 +511,7 @@ def _design(data: ReportData, *, dpi: int) -> str:
             groups = "; ".join(f"{escape(str(g.get('name', '')))}: {fmt(g.get('worst'), '.3g')} / "
                                f"{fmt(g.get('limit'), '.3g')}" for g in it.get("groups") or [] if isinstance(g, dict))
             levels = "; ".join(f"{escape(str(v.get('name', '')))}: {fmt(v.get('level'), '.4g')} at "
-                               f"{fmt(v.get('freq_hz'), '.4g')} Hz ({escape(str(v.get('plant', '')))})"
+                               f"{fmt(v.get('freq_hz'), 'hz')} Hz ({escape(str(v.get('plant', '')))})"
                                for v in it.get("levels") or [] if isinstance(v, dict))
             rows.append([fmt(it.get("index"), "d"), escape(str(it.get("kind", ""))),
                          escape(str(it.get("status", "—"))), fmt(it.get("objective"), ".6g"),
@@ -585,7 +585,7 @@ def _poles_table(poles) -> str:
                      fmt(ch.get("points"), "d"), escape(str(ch.get("reason") or ""))])
     if not rows:
         return ""
-    return (f"<h3>Poles at z = 1 read from the data (below {fmt(poles.get('f_low_hz'), 'g')} Hz)</h3>"
+    return (f"<h3>Poles at z = 1 read from the data (below {fmt(poles.get('f_low_hz'), 'hz')} Hz)</h3>"
             + table(["channel", "count", "slope [dB/decade] over the plants", "points", "reason"], rows, left=1))
 
 

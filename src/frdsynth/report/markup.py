@@ -10,6 +10,8 @@ from html import escape
 
 import numpy as np
 
+from ..formatting import hz
+
 CSS = """
 body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;margin:0 auto;max-width:1180px;
 padding:0 24px 48px;color:#1d232a;line-height:1.4}
@@ -38,13 +40,16 @@ STATUS_WORDS = {"passed": "passed", "failed": "FAILED", "unverified": "UNVERIFIE
 
 
 def fmt(x, spec: str = ".2f") -> str:
-    """A number for a table cell: "—" for None and NaN, "∞" for infinity; anything else escaped."""
+    """A number for a table cell: "—" for None and NaN, "∞" for infinity; anything else escaped. ``spec``
+    "hz": a frequency in Hz (:func:`frdsynth.formatting.hz`)."""
     if x is None or isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
         return "—" if x is None else escape(str(x))
     if math.isnan(x):
         return "—"
     if math.isinf(x):
         return "∞" if x > 0 else "−∞"
+    if spec == "hz":
+        return hz(x)
     try:
         text = format(x, spec)
     except ValueError:  # e.g. a float where an integer format was asked for
@@ -53,11 +58,11 @@ def fmt(x, spec: str = ".2f") -> str:
     return text[1:] if text.startswith("-") and not any(c in "123456789" for c in text.split("e")[0]) else text
 
 
-def at(value, hz, spec: str = ".1f") -> str:
-    """``value @ hz`` (Hz without decimals), or "none" when there is no frequency (no crossing)."""
-    if hz is None or not np.isfinite(hz):
+def at(value, freq_hz, spec: str = ".1f") -> str:
+    """``value @ freq_hz`` (:func:`frdsynth.formatting.hz`), or "none" when there is no frequency (no crossing)."""
+    if freq_hz is None or not np.isfinite(freq_hz):
         return "none"
-    return f"{fmt(value, spec)} @ {fmt(hz, '.0f')}"
+    return f"{fmt(value, spec)} @ {fmt(freq_hz, 'hz')}"
 
 
 def status(word) -> str:

@@ -69,7 +69,7 @@ def section(data: ReportData, *, dpi: int) -> str:
     zoom = 2.0 * float(np.max(settle)) if np.max(settle) < ZOOM_BELOW * step.t[-1] else None
     fig = fig_step_response(step, names, zoom_s=zoom, title=f"closed-loop step response r → y from the FRD (one "
                                                             f"period, N = {step.period} samples)")
-    caption = (f"T = L/(1 + L) on the {step.period // 2} measured bins k/(N Ts) ({fmt(f1, '.4g')} Hz apart) is the "
+    caption = (f"T = L/(1 + L) on the {step.period // 2} measured bins k/(N Ts) ({fmt(f1, 'hz')} Hz apart) is the "
                "DFT of the loop's periodic impulse response; its inverse DFT summed over one period is the step "
                f"response. T at DC (dotted): {dc}.{band}")
     peak, peak_t = step.peak

@@ -19,10 +19,12 @@ With a plant model (the benchmark), intervals whose estimate reaches 1 are refin
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
+from ..formatting import hz, hz_band
 from ..frd import FRD
 from ..maps import Evaluator
 from .checks import Check, CheckKind, CheckStatus
@@ -66,28 +68,49 @@ def parabola_peaks(level: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return out
 
 
-def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per interval between neighbouring points: the estimated largest |W M| (l, N-1) and M's phase step.
-    The larger of the resonance estimate max(|W M|_k, |W M|_k+1) / cos(dphi / 2) (module docstring) and
-    the peak of a smooth maximum (:func:`parabola_peaks`) at either end."""
+def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray,
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per interval between neighbouring points: the estimated largest |W M| (l, N-1), M's phase step, and
+    whether the estimate is the parabola's. The larger of the resonance estimate
+    max(|W M|_k, |W M|_k+1) / cos(dphi / 2) (module docstring) and the peak of a smooth maximum
+    (:func:`parabola_peaks`) at either end."""
     with np.errstate(divide="ignore", invalid="ignore"):
         step = np.abs(np.angle(M[:, 1:] / M[:, :-1]))
     step = np.minimum(np.nan_to_num(step, nan=np.pi), MAX_STEP_RAD)
     top = np.maximum(level[:, 1:], level[:, :-1])
     est = np.where(top >= LEVEL_FLOOR, top / np.cos(step / 2), top)
     par = parabola_peaks(level, omega)
-    return np.maximum(est, np.maximum(par[:, 1:], par[:, :-1])), step
+    smooth = np.maximum(par[:, 1:], par[:, :-1])
+    return np.maximum(est, smooth), step, smooth > est
 
 
-def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> tuple[float, float, int]:
-    """(largest estimated |W M| between neighbouring points, the largest phase step of M there in deg,
-    the interval's index) over the rows of ``level`` = |W M| and ``M`` (l, N) on ``omega`` (rad/s)."""
+@dataclass(frozen=True)
+class BetweenPoints:
+    """The largest estimated |W M| between neighbouring points (``level``), in the interval ``index``, the
+    phase step of M there (deg), and whether the estimate is the parabola's through the three points
+    around a sampled maximum (``parabola``) rather than the resonance estimate from the phase step."""
+
+    level: float
+    step_deg: float
+    index: int
+    parabola: bool = False
+
+    def words(self) -> str:
+        """How the estimate was made, for a check's detail."""
+        if self.parabola:
+            return "the parabola through the three points around a sampled maximum"
+        return f"the phase steps (M turns by {self.step_deg:.0f} deg there)"
+
+
+def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> BetweenPoints:
+    """The largest estimated |W M| between neighbouring points (:class:`BetweenPoints`) over the rows of
+    ``level`` = |W M| and ``M`` (l, N) on ``omega`` (rad/s)."""
     if level.shape[1] < 2:
-        return float(level.max(initial=0.0)), 0.0, 0
-    est, step = _interval_estimates(level, M, omega)
+        return BetweenPoints(float(level.max(initial=0.0)), 0.0, 0)
+    est, step, par = _interval_estimates(level, M, omega)
     flat = int(np.argmax(est))
     i, k = np.unravel_index(flat, est.shape)
-    return float(est[i, k]), float(np.degrees(step[i, k])), int(k)
+    return BetweenPoints(float(est[i, k]), float(np.degrees(step[i, k])), int(k), bool(par[i, k]))
 
 
 def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarray], FRD], *,
@@ -102,7 +125,7 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
             M = ev.map_at(theta, c.map, c.channel, c.actuators)
             if level.max() >= 1.0 or level.shape[1] < 2:
                 continue
-            est, _ = _interval_estimates(level, M, om)
+            est, _, _ = _interval_estimates(level, M, om)
             ks = np.flatnonzero(est.max(axis=0) >= 1.0)
             new.extend(om[k] + np.arange(1, split) / split * (om[k + 1] - om[k]) for k in ks)
         if not new:
@@ -126,7 +149,7 @@ def no_information(frd: FRD) -> dict:
     if not bad.any():
         return {"points_without_information": 0}
     f = frd.freq_hz[bad]
-    return {"points_without_information": int(bad.sum()), "band_without_information_hz": f"{f.min():.4g}-{f.max():.4g} Hz"}
+    return {"points_without_information": int(bad.sum()), "band_without_information_hz": hz_band(f.min(), f.max())}
 
 
 def _level(x: float) -> str:
@@ -154,11 +177,13 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
         i, k = np.unravel_index(np.argmax(level), level.shape)
         worst = float(level[i, k])
         # a bound given at measured points only (Weight.points) says nothing between them
-        est, step, kb = (worst, 0.0, 0) if c.weight.kind == "points" else between_points(level, M, omega)
+        bp = BetweenPoints(worst, 0.0, 0) if c.weight.kind == "points" else between_points(level, M, omega)
+        est, kb = bp.level, bp.index
         evidence = {"points": int(omega.size), "independent_points": n_ind, "design_points": n_design,
                     "grid": source, "max_level": worst, "max_level_hz": float(f[k]),
-                    "max_level_between_points_estimate": est, "phase_step_deg_there": step, **extra}
-        detail = (f"max |W M|{robust} = {_level(worst)} at {f[k]:.0f} Hz ({frd.plant_names[i]}) on {omega.size} "
+                    "max_level_between_points_estimate": est, "phase_step_deg_there": bp.step_deg,
+                    "between_points_estimate_from": "parabola" if bp.parabola else "phase step", **extra}
+        detail = (f"max |W M|{robust} = {_level(worst)} at {hz(f[k])} Hz ({frd.plant_names[i]}) on {omega.size} "
                   f"{source} points, {n_ind} of them not design points ({n_design} design points)")
         if extra.get("points_without_information"):
             detail += (f"; {extra['points_without_information']} points ({extra['band_without_information_hz']}) "
@@ -171,11 +196,11 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
                        "the design's own points prove nothing")
         elif est >= 1.0:
             status = CheckStatus.UNVERIFIED
-            detail += (f"; the grid is too coarse near {f[kb]:.0f}-{f[kb + 1]:.0f} Hz: M turns by {step:.0f} deg "
-                       f"between neighbouring points, a peak there may reach {est:.3g}")
+            detail += (f"; the grid is too coarse near {hz_band(f[kb], f[kb + 1])}: a peak between the points there "
+                       f"may reach {_level(est)} (estimated from {bp.words()})")
         else:
             status = CheckStatus.PASSED
-            detail += f"; between points at most {_level(est)} (estimated from the phase steps)"
+            detail += f"; between points at most {_level(est)} (estimated from {bp.words()})"
         out.append(Check(c.name, status, detail, evidence, kind=CheckKind.HINF, constraint=c.name,
                          actuators=tuple(c.actuators) if c.actuators else None))
     return out

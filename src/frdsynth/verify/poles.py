@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ValidationError
+from ..formatting import hz
 from ..frd import FRD
 
 SPANS = (10.0, 4.0)  # fit over omega_min .. SPAN * omega_min, the first span a model fits
@@ -197,8 +198,8 @@ def _channel(frd: FRD, j: int) -> ChannelPoles:
         idx = np.flatnonzero(om_all <= span * om_all[0] * (1 + 1e-12))
         om = om_all[idx]
         if idx.size < MIN_POINTS or om[-1] < MIN_RATIO * om[0]:
-            reason = (f"too few low-frequency points to tell ({idx.size} between {frd.freq_hz[0]:.3g} and "
-                      f"{span * frd.freq_hz[0]:.3g} Hz; need {MIN_POINTS} spanning a factor {MIN_RATIO:g})")
+            reason = (f"too few low-frequency points to tell ({idx.size} between {hz(frd.freq_hz[0])} and "
+                      f"{hz(span * frd.freq_hz[0])} Hz; need {MIN_POINTS} spanning a factor {MIN_RATIO:g})")
             continue
         G = frd.response[:, j, idx]
         if np.any(G == 0):
@@ -220,7 +221,7 @@ def _channel(frd: FRD, j: int) -> ChannelPoles:
                 best_rms = min(f.rms for f in fits)
                 if below.rms < DISTINCT * max(best_rms, 1.0):
                     r, why = None, (f"{below.count + 1} pole(s) at z = 1, or {below.count} and a corner below "
-                                    f"{frd.freq_hz[0]:.3g} Hz the data do not reach (rms residual {best_rms:.3g} and "
+                                    f"{hz(frd.freq_hz[0])} Hz the data do not reach (rms residual {best_rms:.3g} and "
                                     f"{below.rms:.3g})")
             best = min(fits, key=lambda f: f.rms)
             slopes.append(best.slope)

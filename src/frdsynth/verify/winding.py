@@ -29,6 +29,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..formatting import hz
 from ..frd import FRD
 from ..parametrization import Parametrization
 from ..maps import Evaluator
@@ -74,7 +75,7 @@ def resolution_constraints(frd: FRD) -> tuple[HinfConstraint, ...]:
         np.minimum.at(bound, ks + 1, allowed[ks])
         pts = np.flatnonzero(np.isfinite(bound))
         runs = np.split(pts, np.flatnonzero(np.diff(pts) > 1) + 1)
-        band = ", ".join(f"{f[r[0]]:.4g}-{f[r[-1]]:.4g}" for r in runs[:4]) + (", ..." if len(runs) > 4 else "") + " Hz"
+        band = ", ".join(f"{hz(f[r[0]])}-{hz(f[r[-1]])}" for r in runs[:4]) + (", ..." if len(runs) > 4 else "") + " Hz"
         out.append(HinfConstraint("L", Weight.points(frd.omega[pts], 1.0 / bound[pts]), channel=ch,
                                   name=f"loop gain |G K| of {ch} where the data cannot resolve the phase ({band})"))
     return tuple(out)
@@ -179,7 +180,7 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
         ev["loop_gain_at_top"] = top
         if top >= LOOP_GAIN_FLOOR:
             reasons.append(f"the loop gain is {20 * np.log10(top):.1f} dB at the top of the data "
-                           f"({frd.freq_hz[-1]:.4g} Hz) and nothing is known above it up to Nyquist")
+                           f"({hz(frd.freq_hz[-1], 4)} Hz) and nothing is known above it up to Nyquist")
         om_top = np.linspace(frd.omega[-1], nyq, TOP_POINTS + 1)[1:]
         zi = np.exp(-1j * om_top * frd.Ts)
         den, _ = param.polynomials(theta)
@@ -200,7 +201,7 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
     pmin = float(np.min(np.abs(P) / np.max(np.abs(P), axis=1, keepdims=True)))
     base = (f"P~ = (1 - z^-1)^{r} (Y + G X) with {r} pole(s) at z = 1 from the data (declared {spec.poles_at_one}); "
             f"winding numbers [{', '.join(f'{v:g}' for v in np.round(w, 2) + 0.0)}] on {frd.omega.size} points and "
-            f"{dd.low_omega.size} extrapolated below {frd.freq_hz[0]:.3g} Hz")  # + 0.0: -0.0 prints as 0
+            f"{dd.low_omega.size} extrapolated below {hz(frd.freq_hz[0])} Hz")  # + 0.0: -0.0 prints as 0
     if np.any(np.abs(np.round(w)) >= 1) and np.all(np.abs(w - np.round(w)) < 0.1):
         return _check(names, CheckStatus.FAILED, base + ": an unstable closed loop", ev)
     if dd.rho is not None:
@@ -212,7 +213,7 @@ def stability_check(theta: np.ndarray, spec: Spec, param: Parametrization, frd: 
         base += f"; for every response within {dd.k_sigma:g} std of the data"
         if rm[i, k] <= 0:
             return _check(names, CheckStatus.FAILED,
-                          base + f": a response within the disks at {frd.freq_hz[k]:.4g} Hz ({frd.plant_names[i]}) "
+                          base + f": a response within the disks at {hz(frd.freq_hz[k])} Hz ({frd.plant_names[i]}) "
                           "moves P~ through 0, so the loop is not stable for every plant the data allow", ev)
     if step > MAX_STEP_DEG:
         reasons.append(f"P~ turns by {step:.0f} deg between neighbouring points (at point {k + 1}): an "
