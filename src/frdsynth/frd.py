@@ -50,6 +50,11 @@ class FRD:
         Standard deviation of each measured response value (of the complex value: E|G - G_true|^2 =
         std^2), e.g. from the period-to-period spread of an identification (:mod:`frdsynth.identify`).
         ``None`` when the data carry no uncertainty. Non-negative and finite.
+    extrapolated : (N,) bool, optional
+        True at points that are no measurement but a model's extrapolation beyond the data (below the
+        lowest measured frequency, or between the highest and Nyquist: :mod:`frdsynth.verify.extrapolation`),
+        which a design may constrain but nothing may count as measured evidence. ``None``: every point is
+        what the FRD's source says it is (measured, or a model's).
     """
 
     omega: np.ndarray
@@ -58,6 +63,7 @@ class FRD:
     plant_names: tuple[str, ...] = field(default=())
     channel_names: tuple[str, ...] = field(default=())
     std: np.ndarray | None = field(default=None, compare=False)
+    extrapolated: np.ndarray | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         omega = np.ascontiguousarray(self.omega, dtype=float)
@@ -96,6 +102,14 @@ class FRD:
                 raise ValidationError("std must be finite and non-negative")
             std.setflags(write=False)
             object.__setattr__(self, "std", std)
+        if self.extrapolated is not None:
+            ext = np.asarray(self.extrapolated, dtype=bool)
+            if ext.shape != omega.shape:
+                raise ValidationError(f"extrapolated must be one flag per frequency ({omega.size}); got {ext.shape}")
+            ext = ext.copy() if ext.any() else None
+            if ext is not None:
+                ext.setflags(write=False)
+            object.__setattr__(self, "extrapolated", ext)
         omega.setflags(write=False)
         resp.setflags(write=False)
         object.__setattr__(self, "omega", omega)
@@ -128,6 +142,38 @@ class FRD:
         """True when the data carry a standard deviation per point (:attr:`std`)."""
         return self.std is not None
 
+    @property
+    def is_extrapolated(self) -> np.ndarray:
+        """(N,) bool: the points that are a model's extrapolation beyond the data (:attr:`extrapolated`)."""
+        return np.zeros(self.omega.size, bool) if self.extrapolated is None else self.extrapolated
+
+    @property
+    def n_extrapolated(self) -> int:
+        return int(self.is_extrapolated.sum())
+
+    def without_extrapolated(self) -> "FRD":
+        """The points that are not extrapolated (this FRD when there are none)."""
+        return self if self.extrapolated is None else self.at(np.flatnonzero(~self.extrapolated))
+
+    def merged(self, other: "FRD") -> "FRD":
+        """The points of this FRD and of ``other`` (same Ts, plants and channels; no common frequency), in
+        order of frequency, with their std (zero at the points of one that carries none, when the other
+        does) and their extrapolated flags."""
+        if (abs(other.Ts - self.Ts) > 1e-12 * self.Ts or other.plant_names != self.plant_names
+                or other.channel_names != self.channel_names):
+            raise ValidationError("FRDs merged must have the same Ts, plants and channels")
+        omega = np.concatenate([self.omega, other.omega])
+        order = np.argsort(omega, kind="stable")
+        if np.any(np.diff(omega[order]) <= 0):
+            raise ValidationError("FRDs merged must not share a frequency")
+        std = None
+        if self.std is not None or other.std is not None:
+            std = np.concatenate([np.zeros(f.response.shape) if f.std is None else f.std for f in (self, other)],
+                                 axis=2)[:, :, order]
+        return FRD(omega[order], np.concatenate([self.response, other.response], axis=2)[:, :, order], self.Ts,
+                   self.plant_names, self.channel_names, std=std,
+                   extrapolated=np.concatenate([self.is_extrapolated, other.is_extrapolated])[order])
+
     def channel_index(self, name: str) -> int:
         try:
             return self.channel_names.index(name)
@@ -152,13 +198,15 @@ class FRD:
             tuple(self.plant_names[i] for i in p_idx),
             tuple(self.channel_names[j] for j in c_idx),
             std=None if self.std is None else self.std[ix],
+            extrapolated=self.extrapolated,
         )
 
     def at(self, index) -> "FRD":
         """The sub-FRD at the frequency indices ``index`` (strictly increasing), std included."""
         idx = np.asarray(index, dtype=int)
         return FRD(self.omega[idx], self.response[:, :, idx], self.Ts, self.plant_names, self.channel_names,
-                   std=None if self.std is None else self.std[:, :, idx])
+                   std=None if self.std is None else self.std[:, :, idx],
+                   extrapolated=None if self.extrapolated is None else self.extrapolated[idx])
 
     # ------------------------------------------------------------ interop
     def to_control(self) -> list:

@@ -29,7 +29,9 @@ from .maps import Evaluator
 from .solvers.base import SolverSettings
 from .spec import Spec
 from .synthesis import REL_TOL, SynthesisResult, synthesize
+from .formatting import hz
 from .verify import Check, PoleEstimate, Verification, check_declared, estimate_poles_at_one, verify_design
+from .verify.extrapolation import BELOW_DESIGN_STRIDE, Extrapolation, extrapolate
 from .verify.statespace import closed_loop_radius, eigenvalue_check
 from .verify.winding import resolution_constraints
 
@@ -198,6 +200,7 @@ def design(
     initial: Controller | None = None,
     settings_extra: dict | None = None,
     phase_resolution: bool = True,
+    beyond_data: bool = True,
 ) -> Design:
     """Design, verify and record one controller for the plants of ``source``.
 
@@ -214,6 +217,11 @@ def design(
     phase_resolution : (measured sources) add the loop-gain bounds that let the verification confirm
         stability where the data's phase turns too much between neighbouring points
         (:func:`frdsynth.verify.winding.resolution_constraints`).
+    beyond_data : (measured sources) also constrain the H-infinity bounds (and the H2 terms) at points
+        beyond the measured band, on the plants extrapolated there (:mod:`frdsynth.verify.extrapolation`:
+        below the lowest measured frequency the low-order fit of the pole-count estimate, between the
+        highest and Nyquist the plant negligible), so that the design cannot exploit what the data do not
+        show; the verification looks there in any case.
 
     Raises
     ------
@@ -230,14 +238,16 @@ def design(
     if poles.count() is None:
         say(f"note: the data cannot tell the number of poles at z = 1 ({poles.reason()}); designing with the "
             f"declared poles_at_one = {spec.poles_at_one}, and the stability check will say unverified")
-    spec, grid = _design_grid(source, spec, spectra, design_omega=design_omega, design_points=design_points,
-                              phase_resolution=phase_resolution, say=say)
+    spec, grid = _design_grid(source, spec, spectra, poles, design_omega=design_omega, design_points=design_points,
+                              phase_resolution=phase_resolution, beyond_data=beyond_data, say=say)
     frd = grid.frd
     design_spectra = spectra(frd.omega)
     spec.check_against(frd, design_spectra)
+    n_ext = frd.n_extrapolated
     say(f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
-        f"{frd.omega.size} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies, "
-        f"order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
+        f"{frd.omega.size - n_ext} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies"
+        + (f" and {n_ext} beyond them ({_beyond_words(frd, full)})" if n_ext else "")
+        + f", order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
         f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
     res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, rel_tol=rel_tol,
                      solver=solver, progress=say, settings=settings, oracle=grid.oracle, dense_omega=grid.dense_omega,
@@ -254,6 +264,7 @@ def design(
     settings_d = {
         **(settings_extra or {}), "order": param.order, "iterations": iterations, "rel_tol": rel_tol,
         "solver": solver, "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
+        "extrapolated_points": int(res.extrapolated_omega.size),
         "source_points": int(full.omega.size), "verify_points": int(vfrd.omega.size),
         "fixed_integrator": bool(param.fixed_den.size > 1), "margin": spec.margin,
         "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
@@ -274,13 +285,39 @@ class _Grid:
     dense_omega: np.ndarray | None
 
 
-def _design_grid(source: PlantSource, spec: Spec, spectra: Spectra, *, design_omega, design_points,
-                 phase_resolution: bool, say) -> tuple[Spec, _Grid]:
-    """The specification to design to and its grid: a model on ``design_omega`` (default its own grid);
-    measured data on a subset of their points, with the loop-gain bounds of ``phase_resolution``."""
+def _beyond_words(frd: FRD, full: FRD) -> str:
+    """Where the design's extrapolated points lie and what the plant is there."""
+    ext = frd.omega[frd.is_extrapolated]
+    out = []
+    if np.any(ext < full.omega[0]):
+        out.append(f"down to {hz(ext[0] / (2 * np.pi))} Hz on the low-order fit of the lowest points")
+    if np.any(ext > full.omega[-1]):
+        out.append("up to Nyquist with the plant negligible")
+    return ", ".join(out)
+
+
+def _known(source: PlantSource, ext: Extrapolation | None, omega: np.ndarray) -> FRD:
+    """The plants at ``omega``: the measured points among them, and the extrapolation at those beyond the
+    measured band."""
+    omega = np.asarray(omega, dtype=float)
     full = source.frd
-    oracle = (lambda om: (source.response(om), spectra(om)))
+    beyond = (omega < full.omega[0]) | (omega > full.omega[-1])
+    if ext is None or not beyond.any():
+        return source.response(omega)
+    if beyond.all():
+        return ext.frd(omega)
+    return source.response(omega[~beyond]).merged(ext.frd(omega[beyond]))
+
+
+def _design_grid(source: PlantSource, spec: Spec, spectra: Spectra, poles: PoleEstimate, *, design_omega,
+                 design_points, phase_resolution: bool, beyond_data: bool, say) -> tuple[Spec, _Grid]:
+    """The specification to design to and its grid: a model on ``design_omega`` (default its own grid);
+    measured data on a subset of their points, with the loop-gain bounds of ``phase_resolution``, and
+    (``beyond_data``) points beyond the measured band on the plants' extrapolation there (a sampled weight,
+    known on its own grid only, keeps the design on the measured points)."""
+    full = source.frd
     if source.is_model:
+        oracle = (lambda om: (source.response(om), spectra(om)))
         omega = full.omega if design_omega is None else np.asarray(design_omega, dtype=float)
         return spec, _Grid(full if np.array_equal(omega, full.omega) else source.response(omega), oracle, None)
     if design_points is not None and design_points < 1:
@@ -292,7 +329,16 @@ def _design_grid(source: PlantSource, spec: Spec, spectra: Spectra, *, design_om
             "can confirm stability (measure more densely there to relax this; phase_resolution = false turns "
             "it off)")
     frd = subsample(full, design_points or default_design_points(full.omega.size))
-    return spec, _Grid(frd, oracle if full.omega.size > frd.omega.size else None, full.omega)
+    dense = full.omega
+    ext = None
+    if beyond_data and not any(c.weight.kind == "frd" for c in spec.hinf + spec.hinf_objective):
+        ext = extrapolate(full, poles)
+        design_ext = np.union1d(ext.below_omega(stride=BELOW_DESIGN_STRIDE), ext.above_omega())
+        if design_ext.size:
+            frd = frd.merged(ext.frd(design_ext))
+            dense = np.union1d(dense, np.union1d(ext.below_omega(), ext.above_omega()))
+    oracle = (lambda om: (_known(source, ext, om), spectra(om)))
+    return spec, _Grid(frd, oracle if dense.size > frd.omega.size else None, dense)
 
 
 def _verify(source: PlantSource, spec: Spec, param: Parametrization, res: SynthesisResult, poles: PoleEstimate,

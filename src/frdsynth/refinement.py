@@ -14,7 +14,10 @@ sampled data ends verified, the design keeps the level at every measured point b
 bound, kappa the smaller cos(dphi / 2) of the point's two intervals and the parabola's rise
 (:meth:`Refinement.kappa`), the phase steps dphi those of the current controller's map (they change
 little from one linearisation to the next), never below the current controller's own level there (which
-keeps it feasible: the derating tightens step by step).
+keeps it feasible: the derating tightens step by step). Points extrapolated beyond the measured band
+(:attr:`frdsynth.frd.FRD.extrapolated`) are not derated, nor are their neighbours for an interval to them:
+the verification evaluates the extrapolation on the dense grid itself, and estimates nothing between a
+measured and an extrapolated point.
 """
 
 from __future__ import annotations
@@ -77,19 +80,24 @@ class Refinement:
         if not self.derates or reference is None:
             return None
         ev = self.dense
+        ext = ev.frd.is_extrapolated
+        ext_interval = ext[1:] | ext[:-1]
+        ext_triple = np.zeros(ev.N, bool)
+        ext_triple[1:-1] = ext[:-2] | ext[1:-1] | ext[2:]
         out = []
         for c, level in zip(ev.spec.hinf, ev.hinf_values(reference.theta, reference.param)):
             M = ev.map_at(reference.theta, c.map, c.channel, c.actuators, reference.param)
             with np.errstate(divide="ignore", invalid="ignore"):
                 step = np.abs(np.angle(M[:, 1:] / M[:, :-1]))
             step = np.minimum(np.nan_to_num(step, nan=np.pi), MAX_STEP_RAD)
-            cos = np.cos(step / 2).min(axis=0)  # (N - 1,) the worst plant per interval
+            cos = np.where(ext_interval, 1.0, np.cos(step / 2).min(axis=0))  # (N - 1,) the worst plant per interval
             k = np.ones(ev.N)
             k[:-1] = np.minimum(k[:-1], cos)
             k[1:] = np.minimum(k[1:], cos)
             # a smooth maximum between coarse points: keep its three points below by the parabola's rise
             with np.errstate(divide="ignore", invalid="ignore"):
                 rise = np.nan_to_num(level / parabola_peaks(level, ev.frd.omega), nan=1.0).min(axis=0)
+            rise = np.where(ext_triple, 1.0, rise)
             k = np.minimum(k, rise)
             k[1:] = np.minimum(k[1:], rise[:-1])
             k[:-1] = np.minimum(k[:-1], rise[1:])
@@ -97,7 +105,7 @@ class Refinement:
             # the estimate derates, a little more, for the new solution's own phase steps (a few per cent
             # larger than the reference's at most, cos(dphi/2) moves by less than a per cent then)
             top = level.max(axis=0)
-            k = np.where((top >= LEVEL_FLOOR) & (k < 1.0), k * (1 - KAPPA_SAFETY), 1.0)
+            k = np.where((top >= LEVEL_FLOOR) & (k < 1.0) & ~ext, k * (1 - KAPPA_SAFETY), 1.0)
             out.append(np.minimum(1.0, np.maximum(k, top / (1 - margin) * (1 + 1e-9))))
         return tuple(out)
 

@@ -143,7 +143,10 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                               "give one with --initial")
     fixed_int = int(np.sum(np.abs(np.roots(param.fixed_den) - 1) < 1e-9)) if param.fixed_den.size > 1 else 0
     om = frd.omega
-    inside = np.flatnonzero((om >= 2 * om[0]) & (om <= om[-1] / 4))
+    # crossovers on the measured band only (not on points extrapolated beyond it)
+    data = ~frd.is_extrapolated
+    lo, hi = om[data][0], om[data][-1]
+    inside = np.flatnonzero(data & (om >= 2 * lo) & (om <= hi / 4))
     if inside.size == 0:
         inside = np.arange(om.size)
     picks = np.unique(inside[np.linspace(0, inside.size - 1, min(CROSSOVERS, inside.size)).round().astype(int)])
@@ -239,7 +242,7 @@ def confirm_initial(run: Stepper, theta: np.ndarray) -> None:
     own check): refuse it (``ValidationError``) when the data show it does not; say so, and go on, when
     the points cannot confirm it (the final verification decides)."""
     ev = run.dense if run.dense is not None else run.dd
-    frd = ev.frd
+    frd = ev.frd.without_extrapolated()
     for A in run.dd.hinf_subsets():
         chk = stability_check(theta, run.spec, run.param, frd, A, run.poles)
         names = "+".join(frd.channel_names[j] for j in A)
@@ -334,9 +337,11 @@ def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -
     f = ev.frd.freq_hz
     target = 1.0 - 2 * run.spec.margin
     bad, held = [], []
+    ext = ev.frd.is_extrapolated
     for c, M in zip(run.spec.hinf, ev.hinf_values(theta)):
         i, k = np.unravel_index(np.argmax(M), M.shape)
-        where = f"at {hz(f[k])} Hz for {ev.frd.plant_names[i]}"
+        where = f"at {hz(f[k])} Hz for {ev.frd.plant_names[i]}" + (
+            " (beyond the measured band, on the extrapolated plant)" if ext[k] else "")
         if M[i, k] > target:
             bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, {where})")
         elif M[i, k] > 0.99 * target:

@@ -59,6 +59,10 @@ class IterationRecord:
 
 @dataclass(frozen=True)
 class SynthesisResult:
+    """A synthesis: the controller, its parameters, the iterations. ``design_omega``: the design grid's
+    points that are data (measured points, or a model's), after refinement; ``extrapolated_omega``: those
+    that are an extrapolation beyond the measured band (:attr:`frdsynth.frd.FRD.extrapolated`), rad/s."""
+
     controller: Controller
     theta: np.ndarray
     history: tuple[IterationRecord, ...]
@@ -69,6 +73,7 @@ class SynthesisResult:
     refined_points: int = 0
     dense_frd: FRD | None = None
     poles: PoleEstimate | None = None
+    extrapolated_omega: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def objective(self) -> float:
@@ -452,7 +457,8 @@ class _Run:
         h = self.history
         timing = {"total": time.perf_counter() - self.t_start, "solve": self.solver_time, "solves": self.solves,
                   "fallbacks": self.fallbacks, "assemble": self.assemble_time}
+        ext = self.dd.frd.is_extrapolated
         return SynthesisResult(self.param.controller(theta), theta, tuple(h), self.spec, self.param, timing,
-                               design_omega=self.dd.frd.omega,
+                               design_omega=self.dd.frd.omega[~ext], extrapolated_omega=self.dd.frd.omega[ext],
                                refined_points=0 if self.refinement is None else self.refinement.added,
                                dense_frd=None if self.dense is None else self.dense.frd, poles=self.poles)

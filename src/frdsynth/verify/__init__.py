@@ -4,7 +4,8 @@ The design enforces its conditions on the design grid only. Here they are re-che
 grid (the measured points, or a model's dense grid) with evidence of their own:
 
 * the H-infinity bounds (:mod:`.bounds`): on points the design did not use, on a grid fine enough for the
-  maps' resonances;
+  maps' resonances; with measured data also below the lowest measured frequency on the extrapolated plant
+  (:mod:`.below`), which can fail a bound or leave it unverified, never pass it;
 * closed-loop stability, from state-space models through a caller-supplied function (a model; its checks
   made by :func:`.statespace.eigenvalue_check`), or from the winding number of P~ with the plants' pole
   count at z = 1 read from the data (:mod:`.winding`, :mod:`.poles`).
@@ -24,7 +25,9 @@ from ..frd import FRD
 from ..parametrization import Parametrization
 from ..maps import Evaluator
 from ..spec import Spec
+from .below import BelowData
 from .bounds import bound_checks, independent_points, refine_on_model
+from .extrapolation import extrapolate
 from .checks import Check, CheckKind, CheckStatus, Verification
 from .poles import PoleEstimate, check_declared, estimate_poles_at_one
 from .winding import stability_check, winding_numbers
@@ -58,12 +61,19 @@ def verify_design(
     model : ``frd`` comes from a plant model (reported in the evidence).
     oracle : the plant model, ``oracle(omega) -> FRD`` (implies ``model``): intervals of the grid too coarse
         for a bound are refined on it (:func:`.bounds.refine_on_model`).
+
+    Measured data (no ``model``, ``oracle`` or ``state_space_check``): the bounds are also evaluated below
+    the lowest measured frequency on the plant extrapolated there (:mod:`.below`).
     """
     ev = Evaluator(frd, replace(spec, objective=(), h2=()), param, {})
     subsets = ev.hinf_subsets()
     if oracle is not None:
         ev = refine_on_model(theta, ev, oracle)
-    checks = bound_checks(theta, ev, design_omega, model=model or oracle is not None)
+    measured = not model and oracle is None and state_space_check is None
+    if measured:
+        poles = poles or estimate_poles_at_one(frd)
+    below = BelowData.of(extrapolate(frd, poles), spec, param) if measured else None
+    checks = bound_checks(theta, ev, design_omega, model=model or oracle is not None, below=below)
     if state_space_check is not None:
         checks.extend(state_space_check(param.controller(theta)))
     else:

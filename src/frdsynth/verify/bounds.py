@@ -87,18 +87,21 @@ def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray,
 @dataclass(frozen=True)
 class BetweenPoints:
     """The largest estimated |W M| between neighbouring points (``level``), in the interval ``index``, the
-    phase step of M there (deg), and whether the estimate is the parabola's through the three points
-    around a sampled maximum (``parabola``) rather than the resonance estimate from the phase step."""
+    phase step of M there (deg), and how it was estimated (``source``): "phase step" (the resonance
+    estimate), "parabola" (through the three points around a sampled maximum), or "points" (a bound at
+    measured points only: nothing between them)."""
 
     level: float
     step_deg: float
     index: int
-    parabola: bool = False
+    source: str = "phase step"
 
     def words(self) -> str:
         """How the estimate was made, for a check's detail."""
-        if self.parabola:
+        if self.source == "parabola":
             return "the parabola through the three points around a sampled maximum"
+        if self.source == "points":
+            return "the points alone: a bound at measured points only"
         return f"the phase steps (M turns by {self.step_deg:.0f} deg there)"
 
 
@@ -110,7 +113,8 @@ def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> Betwe
     est, step, par = _interval_estimates(level, M, omega)
     flat = int(np.argmax(est))
     i, k = np.unravel_index(flat, est.shape)
-    return BetweenPoints(float(est[i, k]), float(np.degrees(step[i, k])), int(k), bool(par[i, k]))
+    return BetweenPoints(float(est[i, k]), float(np.degrees(step[i, k])), int(k),
+                         "parabola" if par[i, k] else "phase step")
 
 
 def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarray], FRD], *,
@@ -158,9 +162,10 @@ def _level(x: float) -> str:
 
 
 def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | None, *,
-                 model: bool = False) -> list[Check]:
+                 model: bool = False, below=None) -> list[Check]:
     """One check per H-infinity constraint of ``ev.spec`` on the grid of ``ev`` (module docstring).
-    ``model``: the grid comes from a plant model (said in the detail)."""
+    ``model``: the grid comes from a plant model (said in the detail); ``below``: a
+    :class:`frdsynth.verify.below.BelowData` that amends each check by its bound below the data."""
     frd: FRD = ev.frd
     omega, f = frd.omega, frd.freq_hz
     n_design = 0 if design_omega is None else int(np.asarray(design_omega).size)
@@ -177,12 +182,12 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
         i, k = np.unravel_index(np.argmax(level), level.shape)
         worst = float(level[i, k])
         # a bound given at measured points only (Weight.points) says nothing between them
-        bp = BetweenPoints(worst, 0.0, 0) if c.weight.kind == "points" else between_points(level, M, omega)
+        bp = BetweenPoints(worst, 0.0, 0, "points") if c.weight.kind == "points" else between_points(level, M, omega)
         est, kb = bp.level, bp.index
         evidence = {"points": int(omega.size), "independent_points": n_ind, "design_points": n_design,
                     "grid": source, "max_level": worst, "max_level_hz": float(f[k]),
                     "max_level_between_points_estimate": est, "phase_step_deg_there": bp.step_deg,
-                    "between_points_estimate_from": "parabola" if bp.parabola else "phase step", **extra}
+                    "between_points_estimate_from": bp.source, **extra}
         detail = (f"max |W M|{robust} = {_level(worst)} at {hz(f[k])} Hz ({frd.plant_names[i]}) on {omega.size} "
                   f"{source} points, {n_ind} of them not design points ({n_design} design points)")
         if extra.get("points_without_information"):
@@ -201,6 +206,7 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
         else:
             status = CheckStatus.PASSED
             detail += f"; between points at most {_level(est)} (estimated from {bp.words()})"
-        out.append(Check(c.name, status, detail, evidence, kind=CheckKind.HINF, constraint=c.name,
-                         actuators=tuple(c.actuators) if c.actuators else None))
+        check = Check(c.name, status, detail, evidence, kind=CheckKind.HINF, constraint=c.name,
+                      actuators=tuple(c.actuators) if c.actuators else None)
+        out.append(check if below is None else below.judge(check, theta))
     return out

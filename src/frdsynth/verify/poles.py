@@ -55,7 +55,9 @@ NOISE_FLOOR = 1e-3  # relative noise assumed at least (model data: the low-order
 class ChannelPoles:
     """The estimate for one channel: ``count`` (None when the data cannot tell), the best model's slope at
     the lowest point (in units of 20 dB/decade) and phase as omega -> 0 (deg) of every plant, the points
-    fitted, and ``reason`` when undetermined."""
+    fitted, and ``reason`` when undetermined. With a count, ``models`` holds every plant's fitted model of
+    that count, (c, a_z, a_p) of c (1 + a_z s) / (s^count (1 + a_p s)) (s in rad/s), and ``misfits`` its
+    root-mean-square relative residual |log G - log M| over the fitted points (noise and model error)."""
 
     channel: str
     count: int | None
@@ -63,6 +65,8 @@ class ChannelPoles:
     phases_deg: tuple[float, ...]
     points: int
     reason: str = ""
+    models: tuple[tuple[float, float, float], ...] = ()
+    misfits: tuple[float, ...] = ()
 
     def describe(self) -> str:
         s = ", ".join(f"{20 * v:.1f}" for v in self.slopes)
@@ -114,6 +118,8 @@ class _Fit:
     rms: float  # root-mean-square residual, in noise standard deviations (with a std) or relative
     slope: float  # of the fitted model at the lowest point, in units of 20 dB/decade
     phase_deg: float  # of the model's c R(s) s^-r as omega -> 0
+    model: tuple[float, float, float] = (np.nan, np.nan, np.nan)  # (c, a_z, a_p)
+    misfit: float = np.nan  # root-mean-square |log G - log M|, unweighted (relative)
 
 
 def _fit_count(omega: np.ndarray, G: np.ndarray, rel_std: np.ndarray, r: int, *,
@@ -144,14 +150,14 @@ def _fit_count(omega: np.ndarray, G: np.ndarray, rel_std: np.ndarray, r: int, *,
             e = e.real + 1j * (np.mod(e.imag + np.pi, 2 * np.pi) - np.pi)
             rms = float(np.sqrt(np.mean(np.abs(w * e) ** 2)))
             if best is None or rms < best[0]:
-                best = (rms, c, az, ap)
+                best = (rms, c, az, ap, float(np.sqrt(np.mean(np.abs(e) ** 2))))
     if best is None:
         return _Fit(r, np.inf, np.nan, np.nan)
-    rms, c, az, ap = best
+    rms, c, az, ap, misfit = best
     m = np.log(c + 0j) + np.log(1 + az * s[:2]) - np.log(1 + ap * s[:2]) - r * np.log(s[:2])
     slope = float(np.real(m[1] - m[0]) / np.log(omega[1] / omega[0]))
     phase = float(np.degrees(np.angle(c) - r * np.pi / 2))
-    return _Fit(r, rms, slope, (phase + 180.0) % 360.0 - 180.0)
+    return _Fit(r, rms, slope, (phase + 180.0) % 360.0 - 180.0, (float(c), float(az), float(ap)), misfit)
 
 
 def _solve(Gs, s, w, free_p: bool, free_z: bool, fixed: dict) -> tuple[float, float, float]:
@@ -210,9 +216,10 @@ def _channel(frd: FRD, j: int) -> ChannelPoles:
             rel, accept = np.maximum(frd.std[:, j, idx] / np.abs(G), NOISE_FLOOR), ACCEPT
         else:
             rel, accept = np.full(G.shape, NOISE_FLOOR), ACCEPT_REL / NOISE_FLOOR
-        counts, slopes, phases, reasons = [], [], [], []
+        counts, slopes, phases, reasons, plant_fits = [], [], [], [], []
         for i in range(frd.n_plants):
             fits = [_fit_count(om, G[i], rel[i], r) for r in range(MAX_COUNT + 1)]
+            plant_fits.append(fits)
             r, why = _decide(fits, accept, frd.std is not None)
             if r:
                 # r poles at z = 1 need the slope to persist: one fewer with a corner just below the data
@@ -233,7 +240,9 @@ def _channel(frd: FRD, j: int) -> ChannelPoles:
                 return ChannelPoles(name, None, tuple(slopes), tuple(phases), int(idx.size),
                                     "the plants disagree: " + ", ".join(f"{p} {c}" for p, c in
                                                                         zip(frd.plant_names, counts)))
-            return ChannelPoles(name, counts[0], tuple(slopes), tuple(phases), int(idx.size))
+            chosen = [fits[counts[0]] for fits in plant_fits]
+            return ChannelPoles(name, counts[0], tuple(slopes), tuple(phases), int(idx.size),
+                                models=tuple(f.model for f in chosen), misfits=tuple(f.misfit for f in chosen))
         reason = next(r for r in reasons if r)
         if "no low-order model fits" not in reason:
             break  # a span the models fit but cannot tell apart: a shorter span would tell less
