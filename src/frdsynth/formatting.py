@@ -26,7 +26,12 @@ def hz(f: float, digits: int = 3) -> str:
     return text.rstrip("0").rstrip(".") if "." in text else text
 
 
-def hz_band(low: float, high: float, digits: int = 3) -> str:
-    """``"low-high Hz"`` (:func:`hz`), or one frequency where both print the same."""
+def hz_range(low: float, high: float, digits: int = 3) -> str:
+    """``"low-high"`` (:func:`hz`, no unit), or one frequency where both print the same."""
     a, b = hz(low, digits), hz(high, digits)
-    return f"{a} Hz" if a == b else f"{a}-{b} Hz"
+    return a if a == b else f"{a}-{b}"
+
+
+def hz_band(low: float, high: float, digits: int = 3) -> str:
+    """``"low-high Hz"`` (:func:`hz_range`)."""
+    return f"{hz_range(low, high, digits)} Hz"

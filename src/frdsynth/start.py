@@ -64,6 +64,15 @@ PHASE1_CENTRE_PROGRESS = 0.25
 PHASE1_OBJECTIVE_SHARE = 1e-2
 
 
+class Phase1Stalled(InfeasibleError):
+    """Phase 1 stopped above the bounds; ``excess``: how far its best controller stayed above them (the sum
+    of log(level / target) over the groups above the target), to pick the best of several starts."""
+
+    def __init__(self, message: str, excess: float):
+        super().__init__(message)
+        self.excess = excess
+
+
 @dataclass(frozen=True)
 class Start:
     """A starting controller in the design parametrisation: ``theta``, its H-infinity ``levels`` (one per
@@ -328,7 +337,7 @@ def phase1(run: Stepper, start: Start, *, reference_param: Parametrization | Non
         if stalled >= PHASE1_STALL:
             break
         mode = "centre"
-    raise InfeasibleError(_stall_message(run, best[2], start, len(rounds)))
+    raise Phase1Stalled(_stall_message(run, best[2], start, len(rounds)), best[0])
 
 
 def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -> str:
@@ -343,13 +352,14 @@ def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -
         where = f"at {hz(f[k])} Hz for {ev.frd.plant_names[i]}" + (
             " (beyond the measured band, on the extrapolated plant)" if ext[k] else "")
         if M[i, k] > target:
-            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, {where})")
+            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g} where {target:.4g} is needed, {where})")
         elif M[i, k] > 0.99 * target:
             held.append(f"'{c.name}' ({where})")
     at_bound = f", held back by {', '.join(held)} at its bound" if held else ""
     return (f"phase 1 could not meet {', '.join(bad)} from {start.description} at order {run.param.order}{at_bound}: "
-            f"the levels stopped falling after {rounds} rounds; raise the order, relax the bounds near those "
-            "frequencies, or narrow the bands where they apply")
+            f"the levels stopped falling after {rounds} rounds (phase 1 takes every level to {target:.4g}, the bound "
+            f"less twice the margin {run.spec.margin:g}); raise the order, relax the bounds near those frequencies, "
+            "or narrow the bands where they apply")
 
 
 def initial_solution(run: Stepper, initial: Controller | None):
@@ -377,7 +387,11 @@ def initial_solution(run: Stepper, initial: Controller | None):
                     run.say(f"note: {exc}")
         except InfeasibleError as exc:  # no stabilising candidate at all
             errors.append(exc)
-        raise InfeasibleError(f"{errors[0]} (the plain form, the paper's K_0, is infeasible too: {plain_error})") from None
+        # the start whose phase 1 came closest (an error without levels, none stabilising, only if alone)
+        best = min(errors, key=lambda e: getattr(e, "excess", np.inf))
+        starts = sum(isinstance(e, Phase1Stalled) for e in errors)
+        of = f" (the closest of {starts} starts)" if starts > 1 else ""
+        raise InfeasibleError(f"{best}{of} (the plain form, the paper's K_0, is infeasible too: {plain_error})") from None
 
 
 def _plain(run: Stepper):

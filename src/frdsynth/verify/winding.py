@@ -29,7 +29,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..formatting import hz
+from ..formatting import hz, hz_range
 from ..frd import FRD
 from ..parametrization import Parametrization
 from ..maps import Evaluator
@@ -75,7 +75,7 @@ def resolution_constraints(frd: FRD) -> tuple[HinfConstraint, ...]:
         np.minimum.at(bound, ks + 1, allowed[ks])
         pts = np.flatnonzero(np.isfinite(bound))
         runs = np.split(pts, np.flatnonzero(np.diff(pts) > 1) + 1)
-        band = ", ".join(f"{hz(f[r[0]])}-{hz(f[r[-1]])}" for r in runs[:4]) + (", ..." if len(runs) > 4 else "") + " Hz"
+        band = ", ".join(hz_range(f[r[0]], f[r[-1]], 4) for r in runs[:4]) + (", ..." if len(runs) > 4 else "") + " Hz"
         out.append(HinfConstraint("L", Weight.points(frd.omega[pts], 1.0 / bound[pts]), channel=ch,
                                   name=f"loop gain |G K| of {ch} where the data cannot resolve the phase ({band})"))
     return tuple(out)
