@@ -37,6 +37,7 @@ import numpy as np
 
 from .controller import Controller
 from .errors import InfeasibleError, ValidationError
+from .formatting import hz
 from .frd import FRD
 from .maps import Evaluator, Reference
 from .parametrization import Parametrization, theta_of
@@ -61,6 +62,15 @@ PHASE1_CENTRE_PROGRESS = 0.25
 # point would return its centre, arbitrary for the objective: a small share of the spec's objective
 # (relative to its value at the start) picks the point of that set that is best for phase 2.
 PHASE1_OBJECTIVE_SHARE = 1e-2
+
+
+class Phase1Stalled(InfeasibleError):
+    """Phase 1 stopped above the bounds; ``excess``: how far its best controller stayed above them (the sum
+    of log(level / target) over the groups above the target), to pick the best of several starts."""
+
+    def __init__(self, message: str, excess: float):
+        super().__init__(message)
+        self.excess = excess
 
 
 @dataclass(frozen=True)
@@ -142,7 +152,10 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                               "give one with --initial")
     fixed_int = int(np.sum(np.abs(np.roots(param.fixed_den) - 1) < 1e-9)) if param.fixed_den.size > 1 else 0
     om = frd.omega
-    inside = np.flatnonzero((om >= 2 * om[0]) & (om <= om[-1] / 4))
+    # crossovers on the measured band only (not on points extrapolated beyond it)
+    data = ~frd.is_extrapolated
+    lo, hi = om[data][0], om[data][-1]
+    inside = np.flatnonzero(data & (om >= 2 * lo) & (om <= hi / 4))
     if inside.size == 0:
         inside = np.arange(om.size)
     picks = np.unique(inside[np.linspace(0, inside.size - 1, min(CROSSOVERS, inside.size)).round().astype(int)])
@@ -181,7 +194,7 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                 k, (den_c, num_c), family = item
                 Kc = np.polyval(num_c[::-1], zi[k]) * np.polyval(fn[::-1], zi[k]) / (np.polyval(den_c[::-1], zi[k]) * fd[k])
                 gain = 1.0 / np.median(np.abs(Gj[:, k] * Kc))
-                label = f"lead shape at {frd.freq_hz[k]:.4g} Hz crossover, order {den_c.size - 1}"
+                label = f"lead shape at {hz(frd.freq_hz[k])} Hz crossover, order {den_c.size - 1}"
             den = np.convolve(param.fixed_den, den_c)
             num = np.zeros((frd.n_channels, param.order + 1))
             nj = np.convolve(fn, gain * num_c)
@@ -238,7 +251,7 @@ def confirm_initial(run: Stepper, theta: np.ndarray) -> None:
     own check): refuse it (``ValidationError``) when the data show it does not; say so, and go on, when
     the points cannot confirm it (the final verification decides)."""
     ev = run.dense if run.dense is not None else run.dd
-    frd = ev.frd
+    frd = ev.frd.without_extrapolated()
     for A in run.dd.hinf_subsets():
         chk = stability_check(theta, run.spec, run.param, frd, A, run.poles)
         names = "+".join(frd.channel_names[j] for j in A)
@@ -324,7 +337,7 @@ def phase1(run: Stepper, start: Start, *, reference_param: Parametrization | Non
         if stalled >= PHASE1_STALL:
             break
         mode = "centre"
-    raise InfeasibleError(_stall_message(run, best[2], start, len(rounds)))
+    raise Phase1Stalled(_stall_message(run, best[2], start, len(rounds)), best[0])
 
 
 def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -> str:
@@ -333,17 +346,20 @@ def _stall_message(run: Stepper, theta: np.ndarray, start: Start, rounds: int) -
     f = ev.frd.freq_hz
     target = 1.0 - 2 * run.spec.margin
     bad, held = [], []
+    ext = ev.frd.is_extrapolated
     for c, M in zip(run.spec.hinf, ev.hinf_values(theta)):
         i, k = np.unravel_index(np.argmax(M), M.shape)
-        where = f"at {f[k]:.4g} Hz for {ev.frd.plant_names[i]}"
+        where = f"at {hz(f[k])} Hz for {ev.frd.plant_names[i]}" + (
+            " (beyond the measured band, on the extrapolated plant)" if ext[k] else "")
         if M[i, k] > target:
-            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g}, {where})")
+            bad.append(f"'{c.name}' (smallest level reached {M[i, k]:.4g} where {target:.4g} is needed, {where})")
         elif M[i, k] > 0.99 * target:
             held.append(f"'{c.name}' ({where})")
     at_bound = f", held back by {', '.join(held)} at its bound" if held else ""
     return (f"phase 1 could not meet {', '.join(bad)} from {start.description} at order {run.param.order}{at_bound}: "
-            f"the levels stopped falling after {rounds} rounds; raise the order, relax the bounds near those "
-            "frequencies, or narrow the bands where they apply")
+            f"the levels stopped falling after {rounds} rounds (phase 1 takes every level to {target:.4g}, the bound "
+            f"less twice the margin {run.spec.margin:g}); raise the order, relax the bounds near those frequencies, "
+            "or narrow the bands where they apply")
 
 
 def initial_solution(run: Stepper, initial: Controller | None):
@@ -371,7 +387,11 @@ def initial_solution(run: Stepper, initial: Controller | None):
                     run.say(f"note: {exc}")
         except InfeasibleError as exc:  # no stabilising candidate at all
             errors.append(exc)
-        raise InfeasibleError(f"{errors[0]} (the plain form, the paper's K_0, is infeasible too: {plain_error})") from None
+        # the start whose phase 1 came closest (an error without levels, none stabilising, only if alone)
+        best = min(errors, key=lambda e: getattr(e, "excess", np.inf))
+        starts = sum(isinstance(e, Phase1Stalled) for e in errors)
+        of = f" (the closest of {starts} starts)" if starts > 1 else ""
+        raise InfeasibleError(f"{best}{of} (the plain form, the paper's K_0, is infeasible too: {plain_error})") from None
 
 
 def _plain(run: Stepper):
