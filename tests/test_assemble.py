@@ -128,8 +128,12 @@ def objective_hessian(prob, theta):
     return H
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_soc_form_equals_lmi_form(seed):
+@pytest.mark.parametrize("seed, n_plants, n_freq", [
+    (0, 2, 8),  # one small instance in the default run
+    pytest.param(0, 3, 20, marks=pytest.mark.slow),
+    pytest.param(1, 3, 20, marks=pytest.mark.slow),
+])
+def test_soc_form_equals_lmi_form(seed, n_plants, n_freq):
     """Both forms have one optimum: the objectives agree to rel 1e-6, the controllers in the metric the
     objective defines.
 
@@ -141,7 +145,7 @@ def test_soc_form_equals_lmi_form(seed):
     eps = 1e-8, seeds 0..5). A Euclidean tolerance justified the same way would be sqrt(8 eps / lambda_min)
     ~ 2 along the weakest direction (|theta| ~ 5..10; measured |dtheta| up to 0.41): too loose to fail.
     """
-    frd, spec, param, spectra = small_problem(n_plants=3, n_freq=20, seed=seed, order=3)
+    frd, spec, param, spectra = small_problem(n_plants=n_plants, n_freq=n_freq, seed=seed, order=3)
     dd = DesignData(frd, spec, param, spectra)
     backend = get_backend("clarabel")
     st = SolverSettings(tol_gap=TOL, tol_feas=TOL)

@@ -6,10 +6,14 @@ of ``make_records.py``, independently of the package's verification:
 * closed-loop eigenvalues of each operating point's discrete model with the controller inside the unit
   circle;
 * |W1 S| < 1 and |U| < 5 on 20 000 log-spaced frequencies of the models over the measured band
-  (0.098-24.95 Hz: what the verification speaks for; below the first bin nothing does, README.md);
-* the report's step response estimated from the FRD: where the loop has not settled within the period
-  (today: the integrator is nearly cancelled, the models' step response sits at 0.88 after 10 s), the
-  estimate says so (its change over the last quarter of the period); where it has, it is the models'.
+  (0.098-24.95 Hz) and below it down to 1e-4 Hz (the design constrains the extrapolated plant there);
+* the report's step response estimated from the FRD: where the loop has not settled within the period,
+  the estimate says so (its change over the last quarter of the period); where it has (today's design,
+  with a real integrator), it is the models'.
+
+``spec_min_u.toml`` (min ||U||_inf s.t. |W1 S| < 1, its bound bending at 0.1 Hz between the first two bins,
+an octave apart): verified, and the models keep |W1 S| < 1 between those bins too (the between-points
+estimate counts the weight's rise there: verify/bounds.weight_rise).
 
 The last test (13 s) repeats the README's experiment with a PRBS of period 2047 (bins from 0.024 Hz): w_b = 4
 verifies, holds on the models down to 1e-4 Hz, and the estimated step response is the models'.
@@ -92,15 +96,28 @@ def test_loop_on_the_models(lab):
     gen, K = _gen(), load_controller(design / "controller.json")
     for op in gen.POINTS:
         assert loop_radius(*gen.discrete(op), K) < 1, op.name
-    w1, u = _model_levels(design, np.geomspace(frd.freq_hz[0], frd.freq_hz[-1], DENSE), SPEC)
+    w1, u = _model_levels(design, np.geomspace(1e-4, frd.freq_hz[-1], DENSE), SPEC)
     assert np.all(w1 < 1) and np.all(u < 1), (w1, u)
+
+
+def test_min_u_design_holds_between_the_bins_where_its_bound_bends(tmp_path):
+    frd, design, output = _identify_and_design(tmp_path, sorted(LAB.glob("op*.mat")), LAB / "spec_min_u.toml")
+    _check_verified(design, output)
+    gen, K = _gen(), load_controller(design / "controller.json")
+    for op in gen.POINTS:
+        assert loop_radius(*gen.discrete(op), K) < 1, op.name
+    f = np.geomspace(1e-4, frd.freq_hz[-1], DENSE)
+    Kf = K.freq_response(2 * np.pi * f)[0]
+    w1 = spec_entries(LAB / "spec_min_u.toml")["W1 S"]
+    level = [np.max(np.abs(1 / (1 + gen.frequency_response(op, f) * Kf)) / bound(w1, f)) for op in gen.POINTS]
+    assert max(level) < 1, level
 
 
 def test_step_estimate_says_whether_the_loop_has_settled(lab):
     """Where the models' step response after one period (10.22 s) is more than 2 % away from 1, the estimate,
     which ends at T(DC) = 1 by construction, must flag it (more than 1 % of change over the last quarter);
-    elsewhere it must be the models' step response (within 0.01). Today's design is the first case on every
-    operating point (0.88 after one period, README.md)."""
+    elsewhere it must be the models' step response (within 0.01). Today's design is the second case on every
+    operating point (README.md)."""
     frd, design, _ = lab
     gen, K = _gen(), load_controller(design / "controller.json")
     record = json.loads((design / "metrics.json").read_text())

@@ -27,14 +27,15 @@ def _run(args):
 def test_measured_fleet_on_generated_units(tmp_path, monkeypatch):
     files, spec = write_stage_units(tmp_path, monkeypatch)
     out = tmp_path / "out"
+    # (the per-unit strategy of a measured fleet: test_fleet_run)
     res = _run(["-q", "fleet", "--frd-dir", files[0].parent, "--spec", spec, "--ts", "1e-4", "--clusters", "1,2",
-                "--per-unit", "--workers", "2", "--out", out])
+                "--workers", "2", "--out", out])
     assert res.exit_code == 0, (res.stdout, res.stderr)
     # quiet: the closing table and the written files, no progress lines and no progress bar
     assert "dask:" not in res.stdout and "fleet tasks" not in res.stderr
     assert f"wrote {out / 'results.csv'}" in res.stdout
     rows = csv_rows(out / "results.csv")
-    assert tuple(rows[0]) == COLUMNS and len(rows) == 1 + 3 * 5
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 1 + 2 * 5
     body = [dict(zip(COLUMNS, r)) for r in rows[1:]]
     assert {r["drive"] for r in body} == {f"u{i}" for i in range(1, 6)}
     # one channel ("motor"): no vcm-only check; no stroke
@@ -43,7 +44,7 @@ def test_measured_fleet_on_generated_units(tmp_path, monkeypatch):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["drives"] == 5 and summary["scheduler"] == "local"
     assert [(s["name"], s["clusters"], s["designs"], s["all_stable"]) for s in summary["strategies"]] == [
-        ("clusters-1", 1, 1, True), ("clusters-2", 2, 2, True), ("per-unit", None, 5, True)]
+        ("clusters-1", 1, 1, True), ("clusters-2", 2, 2, True)]
     for r in body:
         d = (out / r["controller"]).parent
         assert (d / "metrics.json").is_file() and (d / "frd.npz").is_file()
@@ -179,7 +180,7 @@ def test_another_fleets_directory_is_refused(tmp_path, no_dask):
 
 def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     out = tmp_path / "out"
-    n = 8  # 3 designs and 16 scores: the run outlasts the interrupt
+    n = 5  # 3 designs and 10 scores: the run outlasts the interrupt, which follows the first task
     total = 3 + 2 * n
     args = [sys.executable, "-m", "frdsynth.cli", "hdd", "fleet", "--drives", str(n), "--seed", "1", "--clusters",
             "1,2", *TINY_CLI, "--workers", "2", "--out", str(out), "--no-report"]

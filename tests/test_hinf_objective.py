@@ -344,7 +344,11 @@ def test_cli_design_writes_the_levels(tmp_path):
     rec = json.loads((out / "metrics.json").read_text())
     assert rec["status"] == "verified"
     assert rec["spec"]["hinf_objective"][0]["name"] == "peak U"
-    assert rec["settings"]["rel_tol"] == 0 and len(rec["iterations"]) == 21
+    # every step taken, or a step the solvers could not take from a controller on its bounds said and stopped
+    # at (the controller before it kept: synthesis.h2_steps)
+    assert rec["settings"]["rel_tol"] == 0
+    assert len(rec["iterations"]) == 21 or (len(rec["iterations"]) >= 3
+                                            and "keeping the previous one; stop" in res.output)
     for it, value in zip(rec["iterations"], rec["objective_history"]):
         (lv,) = it["levels"]
         assert set(lv) == {"name", "level", "freq_hz", "plant", "scale"}

@@ -372,7 +372,7 @@ def test_cli_report_without_metrics(tmp_path):
 # ---------------------------------------------------------------- what it looks like
 
 
-@pytest.mark.parametrize("which,n_figures", [("paper", 11), ("measured", 7)])
+@pytest.mark.parametrize("which,n_figures", [pytest.param("paper", 11, marks=pytest.mark.slow), ("measured", 7)])
 def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     """Every figure of the page: no text cut off or overlapping another, none below 9 pt, the figure
     legends beside the axes (below, or right of the spectra), hiding no curve (the layout is fixed in

@@ -11,7 +11,8 @@ where max(|W M|_k, |W M|_k+1) / cos(dphi_k / 2) < 1 (:mod:`frdsynth.verify.bound
 phases differ by dphi straddle a lightly damped peak at cos(dphi / 2) of its height) and where the
 parabola through the three points around a sampled maximum stays below 1. So that a design on adequately
 sampled data ends verified, the design keeps the level at every measured point below ``kappa`` times the
-bound, kappa the smaller cos(dphi / 2) of the point's two intervals and the parabola's rise
+bound, kappa the smaller cos(dphi / 2) of the point's two intervals and the parabola's rise, divided by
+the weight's rise inside those intervals (:func:`frdsynth.verify.bounds.weight_rise`)
 (:meth:`Refinement.kappa`), the phase steps dphi those of the current controller's map (they change
 little from one linearisation to the next), never below the current controller's own level there (which
 keeps it feasible: the derating tightens step by step). Points extrapolated beyond the measured band
@@ -32,7 +33,7 @@ from .maps import Evaluator
 from .parametrization import Parametrization
 from .problem.assemble import DesignData
 from .spec import Spec
-from .verify.bounds import LEVEL_FLOOR, MAX_STEP_RAD, parabola_peaks, refine_on_model
+from .verify.bounds import LEVEL_FLOOR, MAX_STEP_RAD, parabola_peaks, refine_on_model, weight_rise
 
 Oracle = Callable[[np.ndarray], tuple[FRD, dict[str, Spectrum]]]
 KAPPA_SAFETY = 0.01
@@ -101,6 +102,13 @@ class Refinement:
             k = np.minimum(k, rise)
             k[1:] = np.minimum(k[1:], rise[:-1])
             k[:-1] = np.minimum(k[:-1], rise[1:])
+            # the weight asks more between two points than its samples (a bound's breakpoint between them):
+            # the check multiplies its estimate by that rise
+            w = np.where(ext_interval, 1.0, 1.0 / weight_rise(c.weight, ev.frd.omega))
+            wk = np.ones(ev.N)
+            wk[:-1] = np.minimum(wk[:-1], w)
+            wk[1:] = np.minimum(wk[1:], w)
+            k = k * wk
             # intervals whose samples are far below the bound cannot hide a peak above it (as the check); where
             # the estimate derates, a little more, for the new solution's own phase steps (a few per cent
             # larger than the reference's at most, cos(dphi/2) moves by less than a per cent then)

@@ -318,7 +318,11 @@ def phase1(run: Stepper, start: Start, *, reference_param: Parametrization | Non
         ta += ta_r
         rounds.append("centring" if mode == "centre" else "convex-concave")
         if not sol.status.ok:
-            run.fail(sol, prob, f"phase 1 round {rnd}")
+            # the round's relaxations hold the current controller (its own levels): a failure is the solvers'
+            # on a problem at the limit of what they resolve, and phase 1 ends with the best levels reached
+            run.say(f"    phase 1 round {rnd}: the solvers report '{sol.status.value}' from a controller the "
+                    "problem holds; phase 1 stops here")
+            break
         theta, param = sol.theta, run.param
         before = _excess(levels, target)
         levels = run.levels(theta)

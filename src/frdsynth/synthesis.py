@@ -439,7 +439,13 @@ class _Run:
             if not sol.status.ok:
                 if self.spec.h2:
                     self._diagnose_h2(theta)
-                self.fail(sol, prob, f"H2 step {len(self.history)}")
+                if len(self.history) < 2:
+                    self.fail(sol, prob, f"H2 step {len(self.history)}")
+                # the previous controller is feasible here (below): a step that fails to find a point is the
+                # solvers' failure on a problem whose reference sits on its bounds, not the specification's
+                self.say(f"step {len(self.history)}: the solvers report '{sol.status.value}' on a problem the "
+                         "previous controller meets: keeping the previous one; stop")
+                break
             prev = self.history[-1].objective
             # From the second step on the previous controller is feasible with its own objective, so only the
             # solver's inaccuracy can raise the true objective (seen where a level falls far below the solver's

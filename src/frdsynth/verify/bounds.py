@@ -10,7 +10,9 @@ A bound ||W M||_inf < 1 is checked at every verification point. It is
   |H| cos(dphi / 2) of its height (H ~ 1/(1 + j x)), so max(|W M|_k, |W M|_k+1) / cos(dphi_k / 2) estimates
   the largest value between points k and k+1; and a smooth maximum sampled coarsely rises above its
   samples by what the parabola through the three points around it says (:func:`parabola_peaks`); a grid
-  whose estimate reaches 1 cannot confirm the bound;
+  whose estimate reaches 1 cannot confirm the bound. The weight is known between the points: where |W|
+  rises above the geometric interpolation of its two samples (a breakpoint of a bound in dB between two
+  coarse points, a weight's peak), the estimate grows by that ratio (:func:`weight_rise`);
 * ``passed`` otherwise.
 
 With a plant model (the benchmark), intervals whose estimate reaches 1 are refined on the model
@@ -68,12 +70,44 @@ def parabola_peaks(level: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return out
 
 
-def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray,
+WEIGHT_SUBPOINTS = 16  # weight evaluations inside each interval (besides the breakpoints of a bound in dB)
+
+
+def weight_rise(weight, omega: np.ndarray) -> np.ndarray:
+    """(N-1,) per interval between neighbouring points of ``omega`` (rad/s), the largest ratio (>= 1) of
+    |W| inside it to the geometric interpolation (linear in omega) of its values at the two ends: how much
+    more than its samples the weight asks between them. 1 for a weight known at the points only
+    (sampled, or a bound at measured points)."""
+    if weight.kind in ("frd", "points", "constant") or omega.size < 2:
+        return np.ones(max(omega.size - 1, 0))
+    a, b = omega[:-1], omega[1:]
+    t = np.arange(1, WEIGHT_SUBPOINTS + 1) / (WEIGHT_SUBPOINTS + 1)
+    sub = a[:, None] + t[None, :] * (b - a)[:, None]  # (N-1, S)
+    T = np.broadcast_to(t, sub.shape)
+    if weight.kind == "pwl_db":  # the breakpoints inside an interval, where the dB line bends
+        brk = 2 * np.pi * np.asarray(weight.data[0], dtype=float)
+        k = np.searchsorted(omega, brk, side="right") - 1
+        ok = (k >= 0) & (k < omega.size - 1) & (brk > omega[np.clip(k, 0, omega.size - 1)])
+        sub = np.concatenate([sub.ravel(), brk[ok]])
+        T = np.concatenate([T.ravel(), (brk[ok] - a[k[ok]]) / (b[k[ok]] - a[k[ok]])])
+        idx = np.concatenate([np.repeat(np.arange(a.size), t.size), k[ok]])
+    else:
+        sub, T, idx = sub.ravel(), T.ravel(), np.repeat(np.arange(a.size), t.size)
+    ends = np.log(np.maximum(weight.magnitude(omega), 1e-300))
+    chord = ends[idx] + T * (ends[idx + 1] - ends[idx])
+    ratio = np.exp(np.log(np.maximum(weight.magnitude(sub), 1e-300)) - chord)
+    out = np.ones(a.size)
+    np.maximum.at(out, idx, ratio)
+    return out
+
+
+def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray, weight=None,
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per interval between neighbouring points: the estimated largest |W M| (l, N-1), M's phase step, and
     whether the estimate is the parabola's. The larger of the resonance estimate
     max(|W M|_k, |W M|_k+1) / cos(dphi / 2) (module docstring) and the peak of a smooth maximum
-    (:func:`parabola_peaks`) at either end."""
+    (:func:`parabola_peaks`) at either end, times the weight's rise inside the interval
+    (:func:`weight_rise`, when ``weight`` is given)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         step = np.abs(np.angle(M[:, 1:] / M[:, :-1]))
     step = np.minimum(np.nan_to_num(step, nan=np.pi), MAX_STEP_RAD)
@@ -81,7 +115,8 @@ def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray,
     est = np.where(top >= LEVEL_FLOOR, top / np.cos(step / 2), top)
     par = parabola_peaks(level, omega)
     smooth = np.maximum(par[:, 1:], par[:, :-1])
-    return np.maximum(est, smooth), step, smooth > est
+    rise = 1.0 if weight is None else weight_rise(weight, omega)[None, :]
+    return np.maximum(est, smooth) * rise, step, smooth > est
 
 
 @dataclass(frozen=True)
@@ -95,26 +130,30 @@ class BetweenPoints:
     step_deg: float
     index: int
     source: str = "phase step"
+    weight_rise: float = 1.0
 
     def words(self) -> str:
         """How the estimate was made, for a check's detail."""
-        if self.source == "parabola":
-            return "the parabola through the three points around a sampled maximum"
         if self.source == "points":
             return "the points alone: a bound at measured points only"
-        return f"the phase steps (M turns by {self.step_deg:.0f} deg there)"
+        words = ("the parabola through the three points around a sampled maximum" if self.source == "parabola"
+                 else f"the phase steps (M turns by {self.step_deg:.0f} deg there)")
+        if self.weight_rise > 1.0 + 1e-6:
+            words += f" and the weight's rise between the points (x{self.weight_rise:.4g})"
+        return words
 
 
-def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray) -> BetweenPoints:
+def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray, weight=None) -> BetweenPoints:
     """The largest estimated |W M| between neighbouring points (:class:`BetweenPoints`) over the rows of
-    ``level`` = |W M| and ``M`` (l, N) on ``omega`` (rad/s)."""
+    ``level`` = |W M| and ``M`` (l, N) on ``omega`` (rad/s), ``weight`` W (its rise between the points)."""
     if level.shape[1] < 2:
         return BetweenPoints(float(level.max(initial=0.0)), 0.0, 0)
-    est, step, par = _interval_estimates(level, M, omega)
+    est, step, par = _interval_estimates(level, M, omega, weight)
     flat = int(np.argmax(est))
     i, k = np.unravel_index(flat, est.shape)
+    rise = 1.0 if weight is None else float(weight_rise(weight, omega[k:k + 2])[0])
     return BetweenPoints(float(est[i, k]), float(np.degrees(step[i, k])), int(k),
-                         "parabola" if par[i, k] else "phase step")
+                         "parabola" if par[i, k] else "phase step", rise)
 
 
 def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarray], FRD], *,
@@ -129,7 +168,7 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
             M = ev.map_at(theta, c.map, c.channel, c.actuators)
             if level.max() >= 1.0 or level.shape[1] < 2:
                 continue
-            est, _, _ = _interval_estimates(level, M, om)
+            est, _, _ = _interval_estimates(level, M, om, c.weight)
             ks = np.flatnonzero(est.max(axis=0) >= 1.0)
             new.extend(om[k] + np.arange(1, split) / split * (om[k + 1] - om[k]) for k in ks)
         if not new:
@@ -182,7 +221,8 @@ def bound_checks(theta: np.ndarray, ev: Evaluator, design_omega: np.ndarray | No
         i, k = np.unravel_index(np.argmax(level), level.shape)
         worst = float(level[i, k])
         # a bound given at measured points only (Weight.points) says nothing between them
-        bp = BetweenPoints(worst, 0.0, 0, "points") if c.weight.kind == "points" else between_points(level, M, omega)
+        bp = (BetweenPoints(worst, 0.0, 0, "points") if c.weight.kind == "points"
+              else between_points(level, M, omega, c.weight))
         est, kb = bp.level, bp.index
         evidence = {"points": int(omega.size), "independent_points": n_ind, "design_points": n_design,
                     "grid": source, "max_level": worst, "max_level_hz": float(f[k]),
