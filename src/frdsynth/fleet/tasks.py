@@ -12,7 +12,9 @@ grid or on every measured point; stability by closed-loop eigenvalues of the dri
 DSA and VCM only, or by the winding number of measured data). When the group has more members than
 design members, the same checks run on the other members too, and the design is verified only when
 every check on every member passed; members that break a bound or are unstable are added to the design
-members and the design is repeated, up to ``EXTRA_ROUNDS`` times (:func:`_grow`). It writes ``root/<out>/controller.json`` and ``metrics.json`` (the
+members, more every round, and the design is repeated until it is verified on every member, is designed on
+all of them, or a round cannot be computed (:func:`_grow`; the record's ``fleet`` extension keeps the
+history and the ``stop_reason``). It writes ``root/<out>/controller.json`` and ``metrics.json`` (the
 design record with a ``fleet`` extension), or ``controller.unverified.json`` when a check failed or
 could not be decided; a design that could not be computed at all (infeasible, solver failure) writes
 ``error.txt``. Files of an earlier run there that would contradict this one are removed.
@@ -41,8 +43,8 @@ from ..pipeline import PlantSource, design
 from ..record import METRICS_FILE, record_status, save_design, write_error
 from ..verify import Check, CheckKind, CheckStatus, Verification, estimate_poles_at_one, verify_design
 
-EXTRA_ROUNDS = 6  # a 40-drive cluster of seed 1 verified after 6 rounds (9 + 18 members); 2 were too few
-ADD_PER_ROUND = 4
+ADD_FIRST = 4  # members added after the first round of a growing design; twice as many every round after
+SPLIT_HINT = "one controller may not serve this cluster with this spec: split it (more clusters)"
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,7 @@ def _write_design(root, inputs: dict, d, ver: Verification, *, fleet: dict, t0: 
 
 
 def _design_error(root, inputs: dict, exc: Exception, t0: float) -> dict:
-    message = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    message = _one_line(exc)
     write_error(Path(root) / inputs["out"], message)
     return {"status": "error", "controller": None, "metrics": None, "message": message,
             "error": type(exc).__name__, "design_time_s": time.perf_counter() - t0}
@@ -114,9 +116,11 @@ def _row(inputs: dict, design: dict) -> dict:
             "learning_converges": None, "learning_radius_dsa": None, "learning_radius_vcm_only": None}
 
 
-def _failing(theta, spec, param, frd: FRD, radii=None) -> list[int]:
-    """The plants of ``frd`` that break a bound (largest |W M| >= 1 on its points) or whose closed loop
-    has a pole radius >= 1 (``radii``, when known), worst first."""
+def _failing(theta, spec, param, frd: FRD, radii=None, *, passed: bool = False) -> list[tuple[int, float]]:
+    """The plants of ``frd`` to add to a growing design, worst first, as (index, level): those that break a
+    bound (largest |W M| >= 1 on its points) or whose closed loop has a pole radius >= 1 (``radii``, when
+    known), the level being the larger of the two. When none does on these points but their checks did not
+    pass (``passed`` false: a bound broken between the points, or undecided), every plant, by level."""
     from ..maps import Evaluator
 
     level = np.zeros(frd.n_plants)
@@ -126,18 +130,44 @@ def _failing(theta, spec, param, frd: FRD, radii=None) -> list[int]:
     if radii is not None:
         level = np.maximum(level, radii)
     bad = np.flatnonzero(level >= 1.0)
-    return [int(i) for i in bad[np.argsort(-level[bad], kind="stable")]]
+    if bad.size == 0 and not passed:
+        bad = np.arange(frd.n_plants)
+    return [(int(i), float(level[i])) for i in bad[np.argsort(-level[bad], kind="stable")]]
+
+
+def _one_line(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
 def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: float) -> dict:
-    """Design on ``chosen``, verify on every member; while a member outside ``chosen`` fails a check
-    (``attempt(chosen, others) -> (design, verification, failing others worst first)``), add the
-    ``ADD_PER_ROUND`` worst of them to the design members and design again, at most ``EXTRA_ROUNDS``
-    times (cutting planes over the members). The last design computed is written, verified or not (a
-    round that cannot be computed, e.g. infeasible with more members, leaves the one before)."""
+    """Design on ``chosen``, verify on every member, and grow the design members until the design holds on
+    every member: ``attempt(chosen, others) -> (design, verification on every member, the others to add
+    worst first as (index in others, level))`` (:func:`_failing`). After round r the 4 * 2^(r-1) worst
+    (4, 8, 16, ...) are added, so the design members reach all n members in O(log n) rounds (cutting
+    planes over the members). Growing stops when
+
+    - the design is verified on every member;
+    - every member is a design member (the verification on them is what it is: "designed on all members";
+      a cluster whose design on all its members is not verified may need a split, ``needs_split``);
+    - no other member is to be added (the design fails its own checks on its design members);
+    - a round cannot be computed (infeasible or a solver failure with more members): the design before it
+      is kept, unverified, and the reason is "the cluster cannot be served by one controller with this
+      spec: <error>" (a first round that cannot be computed is an ``error``, :func:`_design_error`).
+
+    The last design computed is written, verified or not, with the ``fleet`` extension's ``design_rounds``,
+    ``added_members`` (its design members beyond ``chosen``), ``growth`` (per round: its design members, the others checked, its status, how
+    many others break a bound or are unstable on the grid, the worst level of those to add (largest |W M|
+    or pole radius; None when none is), the members added after it, or the round's ``error``),
+    ``stop_reason`` and ``needs_split``. For a group of more than one
+    member the result's ``message`` (the one-line reason of a design not verified) begins with the stop
+    reason."""
+    n = len(members)
+    growth: list[dict] = []
     added: list = []
     last = None
-    for rounds in range(1, EXTRA_ROUNDS + 2):
+    step = ADD_FIRST
+    split = False
+    while True:
         ids = {name(x) for x in chosen}
         others = [m for m in members if name(m) not in ids]
         try:
@@ -145,17 +175,44 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: fl
         except FrdsynthError as exc:
             if last is None:
                 return _design_error(root, inputs, exc, t0)
-            (d, ver, chosen, added), rounds = last, rounds - 1
+            growth.append({"round": len(growth) + 1, "design_members": len(chosen), "error": _one_line(exc)})
+            d, ver, chosen, added = last
+            split = True
+            stop = (f"the cluster cannot be served by one controller with this spec: {_one_line(exc)} (designing on "
+                    f"{growth[-1]['design_members']} of {n} members); kept the design on {len(chosen)}, "
+                    f"{ver.status.value}")
             break
+        entry = {"round": len(growth) + 1, "design_members": len(chosen), "others": len(others),
+                 "status": ver.status.value, "failing": sum(1 for _, level in failing if level >= 1.0),
+                 "worst_level": failing[0][1] if failing else None, "added": []}
+        growth.append(entry)
         last = (d, ver, chosen, list(added))
-        if ver.passed or not failing or rounds > EXTRA_ROUNDS:
+        if ver.passed:
+            stop = f"verified on all {n} members"
             break
-        more = [others[i] for i in failing[:ADD_PER_ROUND]]
+        if not others:
+            split = n > 1
+            stop = f"designed on all {n} members, {ver.status.value}" + (f": {SPLIT_HINT}" if split else "")
+            break
+        if not failing:
+            stop = (f"no member outside the {len(chosen)} design members fails; the design is {ver.status.value} "
+                    "on its own checks")
+            break
+        more = [others[i] for i, _ in failing[:step]]
+        entry["added"] = [name(x) for x in more]
+        added += entry["added"]
         chosen = chosen + more
-        added += [name(x) for x in more]
+        step *= 2
     fleet = {**_fleet_ext(inputs, [name(x) for x in chosen], [name(m) for m in members]), "added_members": added,
-             "design_rounds": rounds}
-    return _write_design(root, inputs, d, ver, fleet=fleet, t0=t0)
+             "design_rounds": sum(1 for g in growth if "error" not in g), "growth": growth, "stop_reason": stop,
+             "needs_split": split}
+    out = _write_design(root, inputs, d, ver, fleet=fleet, t0=t0)
+    if n > 1 and out["status"] != "verified":
+        rounds = fleet["design_rounds"]
+        out["message"] = (f"{stop} ({len(chosen)} design members, {rounds} round{'s' if rounds != 1 else ''})"
+                          + (f"; {out['message']}" if out["message"] else ""))
+    out.update(stop_reason=stop, design_rounds=fleet["design_rounds"], needs_split=split)
+    return out
 
 
 # ---------------------------------------------------------------- the benchmark fleet (drives)
@@ -219,7 +276,8 @@ def hdd_design(root, inputs: dict) -> dict:
         radii = np.max([c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)],
                        axis=0)
         index = {m.id: i for i, m in enumerate(members)}
-        worst = _failing(d.synthesis.theta, spec, param, ofrd, radii[[index[o.id] for o in others]])
+        worst = _failing(d.synthesis.theta, spec, param, ofrd, radii[[index[o.id] for o in others]],
+                         passed=extra.passed)
         return d, _combined(d.verification, extra, len(others)), worst
 
     return _grow(root, inputs, members, [Drive.from_dict(d) for d in inputs["design_members"]], attempt,
@@ -327,14 +385,14 @@ def measured_fit(inputs: dict, ms: MeasuredSettings, units: list):
 
 def measured_attempt(inputs: dict, ms: MeasuredSettings, units: list, others: list):
     """:func:`measured_fit` on ``units``, then the checks on the ``others`` too: (design, verification with
-    the others' checks, the others that fail, worst first)."""
+    the others' checks, the others to add worst first as (index, level), :func:`_failing`)."""
     d, param = measured_fit(inputs, ms, units)
     if not others:
         return d, d.verification, []
     rest = load_units(others, ms.Ts)
     spec = ms.sf.spec
     extra = verify_on_units(d.synthesis.theta, spec, param, rest, d.synthesis.design_omega)
-    worst = _failing(d.synthesis.theta, spec, param, rest)
+    worst = _failing(d.synthesis.theta, spec, param, rest, passed=extra.passed)
     return d, _combined(d.verification, extra, len(others)), worst
 
 
