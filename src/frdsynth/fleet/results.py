@@ -26,6 +26,9 @@ One row per unit and strategy, columns exactly :data:`COLUMNS`:
                      mode or a loop is unstable; empty without a table
 ``learning_radius_dsa``, ``learning_radius_vcm_only`` that spectral radius per mode; empty without a table or
                      when that mode's loop is unstable
+``reason``           why the unit is not served, one line (:func:`row_reason`): its design's status and reason
+                     (``design unverified: designed on all 40 members, ...``), else what its check found
+                     (``not proven stable with the PZT failed (VCM alone)``); empty when it is served
 
 In the CSV an empty field is a missing value; booleans are ``True``/``False``. The Parquet file has the
 same columns, typed (strings, nullable int64, float64, bool).
@@ -56,7 +59,8 @@ from ..io.jsonutil import write_json
 from ..record import UNVERIFIED_CONTROLLER_FILE
 
 COLUMNS = ("drive", "strategy", "clusters", "cluster", "controller", "three_sigma_pct", "max_abs_ycp_nm",
-           "stable_dsa", "stable_vcm_only", "learning_converges", "learning_radius_dsa", "learning_radius_vcm_only")
+           "stable_dsa", "stable_vcm_only", "learning_converges", "learning_radius_dsa", "learning_radius_vcm_only",
+           "reason")
 _TYPES = {"clusters": "int", "cluster": "int", "three_sigma_pct": "float", "max_abs_ycp_nm": "float",
           "stable_dsa": "bool", "stable_vcm_only": "bool", "learning_converges": "bool",
           "learning_radius_dsa": "float", "learning_radius_vcm_only": "float"}  # the rest: strings
@@ -105,7 +109,8 @@ def read_csv_rows(path, columns, types: dict) -> list[dict]:
         return None if s == "" else convert.get(types.get(col), str)(s)
 
     with open(path, newline="", encoding="utf-8") as fh:
-        return [{c: typed(c, r[c]) for c in columns} for r in csv.DictReader(fh)]
+        # a column missing from an older file: empty
+        return [{c: typed(c, r.get(c) or "") for c in columns} for r in csv.DictReader(fh)]
 
 
 def write_results(root, rows: list[dict]) -> None:
@@ -127,6 +132,20 @@ def served(row: dict) -> bool:
     applicable; a design that is not verified leaves its units unproven) and its table, if any, converges."""
     return (row["stable_dsa"] is True and row["stable_vcm_only"] is not False
             and row.get("learning_converges") is not False)
+
+
+def row_reason(row: dict, design: dict | None) -> str:
+    """Why the unit of ``row`` is not served, one line (empty when it is): the status and reason of its
+    design (``design``: the design task's result; None for a given controller) when that is not verified,
+    else what its check found."""
+    if design is not None and design.get("status") != "verified":
+        return f"design {design.get('status')}: {design.get('message') or 'no reason recorded'}"
+    if served(row):
+        return ""
+    found = [what for col, what in (("stable_dsa", "not proven stable with every actuator"),
+                                     ("stable_vcm_only", "not proven stable with the PZT failed (VCM alone)"),
+                                     ("learning_converges", "the RRO-learning table diverges")) if row.get(col) is False]
+    return "; ".join(found) or "not proven stable"
 
 
 def strategy_summary(name: str, kind: str, clusters: int | None, rows: list[dict], designs: dict) -> dict:

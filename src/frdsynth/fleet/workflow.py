@@ -312,7 +312,7 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     rows = []
     entries = []
     for name, kind, k, dkeys, skeys in strategies:
-        srows = [stats.results[key] for key in skeys]
+        srows = [_with_reason(stats.results[key], kind, dkeys, i, stats.results) for i, key in enumerate(skeys)]
         rows.extend(srows)
         entries.append(R.strategy_summary(name, kind, k, srows, {key: stats.results[key] for key in dkeys}))
     R.write_results(out, rows)
@@ -326,16 +326,31 @@ def run_fleet(out, plan: Plan, *, scheduler: str | None = None, workers: int | N
     return FleetRun(summary, rows, stats, path)
 
 
+def _with_reason(row: dict, kind: str, dkeys: list[str], i: int, results: dict) -> dict:
+    """The score ``row`` (of unit ``i`` in its strategy) with its ``reason`` (:func:`.results.row_reason`) from
+    its design's result: a clustering's design of the row's cluster, the per-unit strategy's i-th, none for
+    a check strategy."""
+    design = None
+    if kind == "clusters":
+        design = results[dkeys[row["cluster"]]]
+    elif kind == "per-unit":
+        design = results[dkeys[i]]
+    return {**row, "reason": R.row_reason(row, design) or None}  # served: empty
+
+
 def _fmt(x, spec: str = ".2f") -> str:
     return "—" if x is None else format(x, spec)
 
 
 def _closing(out: Path, summary: dict, stats: RunStats, wall_s: float, say, report: bool) -> None:
     say("")
-    say(f"{'strategy':<14} {'designs':>7} {'mean 3σ':>8} {'p95 3σ':>8} {'worst 3σ':>9} {'stable':>6} {'design s':>9}")
+    say(f"{'strategy':<14} {'designs':>7} {'verified':>8} {'mean 3σ':>8} {'p95 3σ':>8} {'worst 3σ':>9} {'stable':>6} "
+        f"{'design s':>9}")
     for s in summary["strategies"]:
-        say(f"{s['name']:<14} {s['designs']:>7} {_fmt(s['mean_three_sigma_pct']):>8} {_fmt(s['p95_three_sigma_pct']):>8} "
-            f"{_fmt(s['worst_three_sigma_pct']):>9} {'all' if s['all_stable'] else 'NO':>6} {s['design_time_s']:>9.1f}")
+        verified = f"{s['designs'] - len(s['failures'])}/{s['designs']}" if s["designs"] else "—"
+        say(f"{s['name']:<14} {s['designs']:>7} {verified:>8} {_fmt(s['mean_three_sigma_pct']):>8} "
+            f"{_fmt(s['p95_three_sigma_pct']):>8} {_fmt(s['worst_three_sigma_pct']):>9} "
+            f"{'all' if s['all_stable'] else 'NO':>6} {s['design_time_s']:>9.1f}")
     for line in failure_lines(summary):
         say(line)
     say(f"{summary['drives']} units in {wall_s:.1f} s ({stats.ran} tasks run, {stats.skipped} skipped)")
