@@ -94,6 +94,7 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     assert set(t["strategy"]) == {"clusters-1", "clusters-2", "per-drive"}
     assert all(t["stable_dsa"]) and all(t["stable_vcm_only"])
     assert finite(t["three_sigma_pct"]) and finite(t["max_abs_ycp_nm"])
+    assert set(t["reason"]) == {None}  # every unit served: no reason
     # no controller here has an RRO-learning table: its columns are empty
     assert set(t["learning_converges"]) == set(t["learning_radius_dsa"]) == {None}
     per = [i for i, s in enumerate(t["strategy"]) if s == "per-drive"]
@@ -113,6 +114,9 @@ def test_full_run_writes_every_output_and_a_rerun_skips_everything(tmp_path, das
     ext = rec["extensions"]["fleet"]
     assert len(ext["members"]) == 4 and set(ext["design_members"]) <= set(ext["members"])
     assert len(ext["design_members"]) == 2 + len(ext["added_members"]) and ext["design_rounds"] >= 1
+    assert ext["stop_reason"] == "verified on all 4 members" and ext["needs_split"] is False
+    assert len(ext["growth"]) == ext["design_rounds"] and ext["growth"][-1]["status"] == "passed"
+    assert ext["added_members"] == [m for g in ext["growth"] for m in g["added"]]
     others = [c for c in rec["verification"]["checks"] if "other" in c["name"]]
     assert bool(others) == (len(ext["design_members"]) < 4)
     # summary.json: exact keys
