@@ -129,6 +129,7 @@ def test_step_estimate_says_whether_the_loop_has_settled(lab):
     assert np.all(np.max(np.abs(est.step - truth), axis=1)[~unsettled] < 0.01)
 
 
+@pytest.mark.slow  # 20 s; the default run keeps the committed records' design on the models down to 1e-4 Hz
 def test_a_longer_period_reaches_below_the_corner(tmp_path):
     """PRBS period 2047 (make_records.py --period 2047): bins from 0.0244 Hz, below the plants' corner. The
     spec with w_b = 4 verifies, |W1 S| < 1 and |U| < 5 hold on the models from 1e-4 Hz (the integral action

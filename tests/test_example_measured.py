@@ -28,7 +28,7 @@ def _make_data():
     return load_example("flexible_stage", "make_data.py")
 
 
-@pytest.fixture(scope="module", params=["ipm", "clarabel"])
+@pytest.fixture(scope="module", params=["ipm", pytest.param("clarabel", marks=pytest.mark.slow)])
 def design(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(f"flexible_{request.param}")
     args = ["design", *[a for f in FILES for a in ("--frd", str(f))], "--spec", str(EXAMPLE / "spec.toml"),

@@ -130,6 +130,7 @@ def test_assign_bad_input_is_one_line(fleet, tmp_path):
     assert "two units are named 'drive-0001'" in one_line(["fleet", "assign", "--fleet", fleet, *out, member, member])
 
 
+@pytest.mark.slow  # 13 s; the default run keeps serving, redesign and refusal on drives (above)
 def test_measured_units_are_served_from_a_measured_fleet(tmp_path, monkeypatch, dask):
     files, spec = write_stage_units(tmp_path, monkeypatch)
     fleet = tmp_path / "fleet"

@@ -34,6 +34,7 @@ def test_samples_give_the_same_medoids_for_the_same_seed():
         assert m in members and chosen[0] == m and set(chosen) <= set(members) and len(chosen) <= 4
 
 
+@pytest.mark.slow  # 41 s; the default run keeps the batched path's medoids (above)
 def test_batched_path_end_to_end(tmp_path):
     out = tmp_path / "batched"
     lines: list[str] = []

@@ -178,6 +178,7 @@ def test_another_fleets_directory_is_refused(tmp_path, no_dask):
     assert not (out / "drives").exists()
 
 
+@pytest.mark.slow  # 45 s; the default run keeps resume and worker loss (test_fleet_run)
 def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     out = tmp_path / "out"
     n = 5  # 3 designs and 10 scores: the run outlasts the interrupt, which follows the first task
@@ -219,6 +220,7 @@ def test_ctrl_c_leaves_a_consistent_directory_and_the_rerun_resumes(tmp_path):
     assert len(csv_rows(out / "results.csv")) == 1 + 2 * n
 
 
+@pytest.mark.slow  # 30 s; the default run keeps the reason in console, csv, summary and report (test_fleet_grow)
 def test_a_failed_design_is_loud_and_retried_on_request(tmp_path, monkeypatch):
     files, _ = write_stage_units(tmp_path, monkeypatch)
     spec = tmp_path / "infeasible.toml"  # |S| <= -3 dB everywhere: no controller meets it

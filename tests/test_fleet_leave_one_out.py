@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from _fleet_shared import write_stage_units
@@ -31,6 +32,7 @@ def _holds(K, frd, spec) -> bool:
     return ok and analyze_frd(frd, K)[0].status is CheckStatus.PASSED
 
 
+@pytest.mark.slow  # 29 s
 def test_leave_one_out_on_measured_units(tmp_path, monkeypatch):
     files, spec = write_stage_units(tmp_path, monkeypatch)
     files = files[:4]

@@ -169,8 +169,8 @@ def test_cli_design_writes_controller_and_metrics(tmp_path):
     from frdsynth.io.controller_json import load_controller
 
     out = tmp_path / "run"
-    r = CliRunner().invoke(main, ["hdd", "design", "--preset", "paper", "--points", "150", "--iterations", "1",
-                                  "--out", str(out), "--no-report"])
+    r = CliRunner().invoke(main, ["hdd", "design", "--preset", "paper", "--points", "60", "--iterations", "1",
+                                  "--population", "0", "--out", str(out), "--no-report"])
     assert r.exit_code == 0, r.output
     assert "worst: 3σ(y_c)" in r.output and "[1] h2" in r.output
     rec = json.loads((out / "metrics.json").read_text())

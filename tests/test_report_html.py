@@ -48,7 +48,8 @@ def _run(args) -> None:
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
     d = tmp_path_factory.mktemp("paper")
-    _run(["hdd", "design", "--preset", "paper", "--points", "60", "--iterations", "1", "--no-report", "--out", str(d)])
+    _run(["hdd", "design", "--preset", "paper", "--points", "60", "--iterations", "1", "--population", "5",
+          "--no-report", "--out", str(d)])
     path = render_report(d)
     return d, path.read_text(encoding="utf-8")
 

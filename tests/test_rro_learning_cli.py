@@ -17,11 +17,14 @@ def _reject_constant(name):
 def learned(tmp_path_factory):
     out = tmp_path_factory.mktemp("rl")
     res = CliRunner().invoke(main, ["hdd", "design", "--preset", "paper", "--points", "120", "--rro-learning",
-                                    "--out", str(out)])
+                                    "--population", "5", "--out", str(out)])
     assert res.exit_code == 0, res.output
     return out, res.output
 
 
+# 35-60 s for the learned design with its simulations (with and without the table) and report: slow; the
+# default run keeps the learning law, its verification and its score (test_hdd_rro_learning)
+@pytest.mark.slow
 def test_design_records_the_learning(learned):
     out, text = learned
     assert "check: pass       RRO learning converges VCM only (lifted state-space map" in text
@@ -50,6 +53,7 @@ def test_design_records_the_learning(learned):
     assert 'id="rro-learning"' in html and 'alt="learning spectrum"' in html and 'alt="learning table"' in html
 
 
+@pytest.mark.slow
 def test_simulate_and_analyze_read_the_learning(learned, tmp_path):
     out, _ = learned
     ctrl = str(out / "controller.json")

@@ -284,6 +284,12 @@ def test_paper_preset_k0_infeasible():
         assert _solve(backend, k0).status == Status.PRIMAL_INFEASIBLE, backend
 
 
+def test_paper_problems_n100():
+    pytest.importorskip("frdsynth.hdd.presets")
+    _compare_real(100)
+
+
+@pytest.mark.slow  # 23 s (the N = 100 instance above in the default run)
 def test_paper_problems_n300():
     pytest.importorskip("frdsynth.hdd.presets")
     _compare_real(300)
