@@ -32,6 +32,12 @@ PAPER_N10000_PCT = 9.108
 # `frdsynth hdd design --order 12 --iterations 6`: 8.668; README, "How the design choices move the worst
 # 3 sigma(y_c)": 8.67
 BEST_ORDER12_PCT = 8.668
+# the paper preset's objectives at N = 300 (K_0, two H2 steps), as `frdsynth hdd design --preset paper` records
+# them (metrics.json "objective_history"). Issue 18 quoted 21.597241170940023, 3.3462752413759667,
+# 2.4748653312673063 (before the looser tolerance of the steps before the last and the working set of
+# 14edba2, and the H2-step bookkeeping since); a change here is a change in the synthesis, to be stated.
+# Deterministic on one machine; 1e-9 relative leaves room for BLAS rounding across machines
+PAPER_N300_OBJECTIVES = (21.78456387176162, 3.3582023555888387, 2.4798695689108525)
 # the best preset's objective (d_p + d_f + RRO) as a prediction of the sampled position y_d: README ("RRO
 # learning", predicted and simulated) claims agreement within 1.1 %; this design's cases agree within 1.07 %
 PREDICTION_RTOL = 0.011
@@ -69,7 +75,7 @@ def test_paper_preset_beats_the_paper(paper300):
     b = m["extensions"]["benchmark"]
     assert len(b["cases"]) == 9 and set(b["worst"]) == {"three_sigma_pct", "max_abs_ycp_nm"}
     assert b["worst"]["three_sigma_pct"] == pytest.approx(paper300.sim.worst_three_sigma_pct, rel=1e-12)
-    assert len(m["objective_history"]) == 3 and m["status"] == "verified"
+    assert m["objective_history"] == pytest.approx(PAPER_N300_OBJECTIVES, rel=1e-9) and m["status"] == "verified"
     # the common record: one entry per case with its margins and its H-infinity levels below the bounds
     assert [p["plant"] for p in m["plants"]] == [f"case{i}" for i in range(1, 10)]
     assert all(0 < lv["level"] < 1 for p in m["plants"] for lv in p["hinf"].values())
