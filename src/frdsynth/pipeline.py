@@ -243,12 +243,7 @@ def design(
     frd = grid.frd
     design_spectra = spectra(frd.omega)
     spec.check_against(frd, design_spectra)
-    n_ext = frd.n_extrapolated
-    say(f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
-        f"{frd.omega.size - n_ext} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies"
-        + (f" and {n_ext} beyond them ({_beyond_words(frd, full)})" if n_ext else "")
-        + f", order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
-        f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
+    say(_design_line(source, frd, param, spec, poles, iterations, solver))
     res = synthesize(frd, spec, param, spectra=design_spectra, iterations=iterations, rel_tol=rel_tol,
                      solver=solver, progress=say, settings=settings, oracle=grid.oracle, dense_omega=grid.dense_omega,
                      initial=initial, poles=poles, oracle_is_model=source.is_model)
@@ -263,15 +258,32 @@ def design(
     timing.update(synthesis=t_syn, verify=t_ver, analysis=t_an, total=time.perf_counter() - t0)
     settings_d = {
         **(settings_extra or {}), "order": param.order, "iterations": iterations, "rel_tol": rel_tol,
-        "solver": solver, "design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
-        "extrapolated_points": int(res.extrapolated_omega.size),
-        "source_points": int(full.omega.size), "verify_points": int(vfrd.omega.size),
-        "fixed_integrator": bool(param.fixed_den.size > 1), "margin": spec.margin,
-        "poles_at_one": spec.poles_at_one, "initial": "given" if initial is not None else "derived",
+        "solver": solver, **_grid_settings(res, full, vfrd), "fixed_integrator": bool(param.fixed_den.size > 1),
+        "margin": spec.margin, "poles_at_one": spec.poles_at_one,
+        "initial": "given" if initial is not None else "derived",
         "phase_resolution": bool(phase_resolution) and not source.is_model,
     }
     return Design(source, spec, res, ver, vfrd, poles, (float(frd.freq_hz[0]), float(frd.freq_hz[-1])), plants,
                   settings_d, timing)
+
+
+def _design_line(source: PlantSource, frd: FRD, param: Parametrization, spec: Spec, poles: PoleEstimate,
+                 iterations: int, solver: str) -> str:
+    """The ``design:`` line: plants, channels, the grid (measured, model, beyond the data), the settings."""
+    full, n_ext = source.frd, frd.n_extrapolated
+    return (f"design: {frd.n_plants} plants x {frd.n_channels} channels ({', '.join(frd.channel_names)}), "
+            f"{frd.omega.size - n_ext} {'model' if source.is_model else f'of {full.omega.size} measured'} frequencies"
+            + (f" and {n_ext} beyond them ({_beyond_words(frd, full)})" if n_ext else "")
+            + f", order {param.order}, {iterations} H2 steps, solver {solver}, {spec.poles_at_one} pole(s) at z = 1 "
+            f"(data: {'cannot tell' if poles.count() is None else poles.count()})")
+
+
+def _grid_settings(res: SynthesisResult, full: FRD, vfrd: FRD) -> dict:
+    """The record's counts of points: designed on, added by the refinement, beyond the data, measured or
+    modelled, verified on."""
+    return {"design_points": int(res.design_omega.size), "refined_points": int(res.refined_points),
+            "extrapolated_points": int(res.extrapolated_omega.size), "source_points": int(full.omega.size),
+            "verify_points": int(vfrd.omega.size)}
 
 
 @dataclass(frozen=True)

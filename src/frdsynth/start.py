@@ -136,6 +136,35 @@ class StartCheck:
         return tuple(float(M.max()) for M in self.ev.hinf_values(theta))
 
 
+def _crossover_picks(frd: FRD) -> np.ndarray:
+    """Candidate crossover indices: ``CROSSOVERS`` points spread over the measured band (not over points
+    extrapolated beyond it), an octave above its bottom to two below its top."""
+    om = frd.omega
+    data = ~frd.is_extrapolated
+    lo, hi = om[data][0], om[data][-1]
+    inside = np.flatnonzero(data & (om >= 2 * lo) & (om <= hi / 4))
+    if inside.size == 0:
+        inside = np.arange(om.size)
+    return np.unique(inside[np.linspace(0, inside.size - 1, min(CROSSOVERS, inside.size)).round().astype(int)])
+
+
+def _shapes(frd: FRD, picks: np.ndarray, r_eff: int, room: int) -> list[tuple]:
+    """The candidate shapes: small gains where the loop has no pole at z = 1 (``(gain, None, family)``);
+    else at every picked crossover the integrators' ``r_eff - 1`` lead stages and up to two more for the
+    phase a plant's own roll-off takes (a corner below the crossover): ``(k, (den, num), family)``."""
+    if r_eff == 0:
+        return [(g, None, (0, None)) for g in SMALL_GAINS]
+    shapes = []
+    for k in picks:
+        for leads in range(max(r_eff - 1, 0), r_eff + 2):
+            for a in LEAD_RATIOS if leads else (1.0,):
+                for b in ROLL_OFF:
+                    s = _shape(leads, frd.omega[k], a, b, frd.Ts, room)
+                    if s is not None:
+                        shapes.append((k, s, (leads, b)))
+    return shapes
+
+
 def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict, *, count: int = 4) -> list[Start]:
     """The best ``count`` stabilising lead/roll-off starts on the data (module docstring), best first, each
     of another shape (channel, number of lead stages, roll-off).
@@ -152,38 +181,18 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                               "give one with --initial")
     fixed_int = int(np.sum(np.abs(np.roots(param.fixed_den) - 1) < 1e-9)) if param.fixed_den.size > 1 else 0
     om = frd.omega
-    # crossovers on the measured band only (not on points extrapolated beyond it)
-    data = ~frd.is_extrapolated
-    lo, hi = om[data][0], om[data][-1]
-    inside = np.flatnonzero(data & (om >= 2 * lo) & (om <= hi / 4))
-    if inside.size == 0:
-        inside = np.arange(om.size)
-    picks = np.unique(inside[np.linspace(0, inside.size - 1, min(CROSSOVERS, inside.size)).round().astype(int)])
+    picks = _crossover_picks(frd)
     zi = np.exp(-1j * om * frd.Ts)
     fd = np.polyval(param.fixed_den[::-1], zi)
     found: list[tuple] = []  # (key, crossover index, Start)
     eps = spec.margin
+    r_eff = max(poles_count[A] for A in cand.subsets) + fixed_int
     for j in sorted(common, key=lambda j: -max(poles_count[A] for A in cand.subsets)):
         ch = frd.channel_names[j]
         fn = param.fixed_num.get(ch, np.ones(1))
         Gj = frd.response[:, j]
-        r_eff = max(poles_count[A] for A in cand.subsets) + fixed_int
-        room = param.order - (param.fixed_den.size - 1)
-        room_x = param.order - (fn.size - 1)
-        shapes = []
-        if r_eff == 0:
-            shapes = [(g, None, (0, None)) for g in SMALL_GAINS]
-        else:
-            # the integrators' r_eff - 1 lead stages, and up to two more for the phase a plant's own roll-off
-            # takes (a corner below the crossover)
-            for k in picks:
-                for leads in range(max(r_eff - 1, 0), r_eff + 2):
-                    for a in LEAD_RATIOS if leads else (1.0,):
-                        for b in ROLL_OFF:
-                            s = _shape(leads, om[k], a, b, frd.Ts, min(room, room_x))
-                            if s is not None:
-                                shapes.append((k, s, (leads, b)))
-        for item in shapes:
+        room = min(param.order - (param.fixed_den.size - 1), param.order - (fn.size - 1))
+        for item in _shapes(frd, picks, r_eff, room):
             if r_eff == 0:
                 g, _, family = item
                 den_c, num_c = np.ones(1), np.ones(1)
