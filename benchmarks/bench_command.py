@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -46,13 +45,18 @@ def _env(src: Path | None) -> dict:
 def _cli(args: list[str], src: Path | None, out: Path | None = None) -> tuple[float, float, dict | None]:
     """(wall time s, peak RSS of the child in MB, metrics.json or None) of ``python -m frdsynth.cli args``."""
     cmd = [sys.executable, "-m", "frdsynth.cli", *args]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(src), cwd=tempfile.gettempdir())
-    wall = time.perf_counter() - t0
-    if proc.returncode not in (0,):
-        sys.exit(f"{' '.join(cmd)} failed ({proc.returncode}): {proc.stderr.strip()[-500:]}")
-    rss = max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, before) / 1024
+    with tempfile.TemporaryFile("w+") as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True, env=_env(src),
+                                cwd=tempfile.gettempdir())
+        # this child's own peak RSS (RUSAGE_CHILDREN is the largest of every child waited for so far)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        code = proc.returncode = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            err.seek(0)
+            sys.exit(f"{' '.join(cmd)} failed ({code}): {err.read().strip()[-500:]}")
+    rss = usage.ru_maxrss / 1024
     rec = json.loads((out / "metrics.json").read_text()) if out is not None and (out / "metrics.json").exists() else None
     return wall, rss, rec
 
