@@ -90,6 +90,25 @@ def test_best_preset_matches_reference(best300):
     assert f"Hinf S (DSA) ≤ 8 dB on {len(robust.indices)} population drives" in names
 
 
+def test_best_preset_report_rebuilds_its_cases_and_drives(best300, tmp_path):
+    """The default design's record names 9 cases and its population drives; the report rebuilds exactly
+    those plants from the record (the README's main command writes this report)."""
+    from frdsynth.hdd.design import recorded_plants
+    from frdsynth.record import write_design
+    from frdsynth.report.html import render_report
+
+    rec = metrics_dict(best300)
+    names = [f"case{i}" for i in range(1, 10)] + [f"drive-{k:04d}" for k in best300.preset.robust.indices]
+    assert rec["source"]["plants"] == names
+    om = 2 * np.pi * np.array([100.0, 1000.0, 10000.0])
+    frd = recorded_plants(om, rec)
+    assert list(frd.plant_names) == names
+    np.testing.assert_array_equal(frd.response, best300.design.source.model(om).response)
+    write_design(tmp_path, best300.controller, rec)
+    page = render_report(tmp_path, n_freq=200).read_text(encoding="utf-8")
+    assert "drive-0129" in page and '<section id="cases">' in page
+
+
 def test_best_preset_is_stable_on_a_population_it_was_not_tuned_on(best300):
     """Issue 17: 200 drives of the default population model, seed 1 (the drives were chosen from seed 1000
     of a wider model): every closed loop stable with both actuators and with the PZT failed, by the

@@ -101,6 +101,29 @@ def benchmark_source(omega: np.ndarray, drives=()) -> PlantSource:
                        state_space_check=lambda K: state_space_checks(K, drives))
 
 
+def recorded_plants(omega: np.ndarray, record: dict):
+    """The plants a benchmark design's record names (``source.plants``: the cases, then the population
+    drives of ``settings.population_drives``), rebuilt on ``omega`` (rad/s), for its report."""
+    from .population import PopulationModel, generate_drive
+
+    names = (record.get("source") or {}).get("plants")
+    if not isinstance(names, list):
+        return benchmark_frd(omega)
+    pop = (record.get("settings") or {}).get("population_drives") or {}
+    by_name = {f"case{c.number}": c for c in CASES}
+    units = []
+    for name in names:
+        if name in by_name:
+            units.append(by_name[name])
+        elif isinstance(name, str) and name.startswith("drive-") and pop:
+            model = PopulationModel(**{k: tuple(v) if isinstance(v, list) else v for k, v in pop["model"].items()})
+            units.append(generate_drive(int(name.split("-", 1)[1]), int(pop["seed"]), model))
+        else:
+            raise ValidationError(f"the record names a plant {name!r} the benchmark cannot rebuild (a case1..case9, "
+                                  "or a population drive of settings.population_drives)")
+    return benchmark_frd(omega, units)
+
+
 def with_drives(spec: Spec, robust: RobustDrives) -> Spec:
     """``spec`` on the 9 cases (its H-infinity groups without a plant list and its H2 terms) plus the
     drives' |S| bounds on plants 9, 10, ... (:class:`frdsynth.hdd.presets.RobustDrives`)."""

@@ -148,15 +148,15 @@ class Extension:
 
     ``sections(data, dpi=...)``: its (id, title, html) sections, after the generic ones; ``lead(data)``:
     one more, right after the summary; ``compute(inputs)``: its data, computed once before any section
-    (:attr:`ReportData.extras`); ``model(omega)``: the plants of a model source on any grid (rad/s), for
-    a record that keeps no data file.
+    (:attr:`ReportData.extras`); ``model(omega, record)``: the plants the record names, of a model source,
+    on any grid (rad/s), for a record that keeps no data file.
     """
 
     key: str
     sections: Callable[..., list[tuple[str, str, str]]]
     lead: Callable[[ReportData], tuple[str, str, str]] | None = None
     compute: Callable[[ReportInputs], object] | None = None
-    model: Callable[[np.ndarray], FRD] | None = None
+    model: Callable[[np.ndarray, dict], FRD] | None = None
 
 
 def _subset(actuators, channels: tuple[str, ...]) -> tuple[str, ...]:
@@ -208,7 +208,7 @@ def load_inputs(directory) -> ReportInputs:
 
 
 def load_plants(inputs: ReportInputs, *, n_freq: int = 2000,
-                model: Callable[[np.ndarray], FRD] | None = None) -> tuple[FRD, bool]:
+                model: Callable[[np.ndarray, dict], FRD] | None = None) -> tuple[FRD, bool]:
     """The plants of the record's source and whether they are measured points.
 
     The FRD file of the design directory (``source.data_file``) when the record names one; else ``model``
@@ -225,7 +225,7 @@ def load_plants(inputs: ReportInputs, *, n_freq: int = 2000,
         where, measured = path, True
     elif model is not None:
         f_lo, f_hi = _band(src, metrics)
-        frd = model(2 * np.pi * np.geomspace(f_lo, f_hi, int(n_freq)))
+        frd = model(2 * np.pi * np.geomspace(f_lo, f_hi, int(n_freq)), inputs.record)
         where, measured = metrics, False
     else:
         raise ValidationError(f"{metrics}: the {src['kind']!r} source keeps no data file (source.data_file is "

@@ -10,8 +10,7 @@ from html import escape
 
 import numpy as np
 
-from ..hdd import benchmark_frd
-from ..hdd.design import EXTENSION_KEY
+from ..hdd.design import EXTENSION_KEY, recorded_plants
 from ..hdd.params import PZT_STROKE_LIMIT_NM, TRACK_PITCH, TS_FAST
 from . import figures as F
 from . import hdd_figures as H
@@ -214,4 +213,4 @@ def _spectrum(b: BenchmarkData, *, dpi: int) -> str:
                "window, per case; the RRO shows as lines at multiples of 120 Hz.", dpi=dpi)
 
 
-EXTENSION = Extension(EXTENSION_KEY, sections, lead=summary, compute=compute_benchmark, model=benchmark_frd)
+EXTENSION = Extension(EXTENSION_KEY, sections, lead=summary, compute=compute_benchmark, model=recorded_plants)
