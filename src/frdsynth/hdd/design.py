@@ -110,13 +110,14 @@ def recorded_plants(omega: np.ndarray, record: dict):
     if not isinstance(names, list):
         return benchmark_frd(omega)
     pop = (record.get("settings") or {}).get("population_drives") or {}
+    model = (PopulationModel(**{k: tuple(v) if isinstance(v, list) else v for k, v in pop["model"].items()})
+             if pop else None)
     by_name = {f"case{c.number}": c for c in CASES}
     units = []
     for name in names:
         if name in by_name:
             units.append(by_name[name])
-        elif isinstance(name, str) and name.startswith("drive-") and pop:
-            model = PopulationModel(**{k: tuple(v) if isinstance(v, list) else v for k, v in pop["model"].items()})
+        elif isinstance(name, str) and name.startswith("drive-") and model is not None:
             units.append(generate_drive(int(name.split("-", 1)[1]), int(pop["seed"]), model))
         else:
             raise ValidationError(f"the record names a plant {name!r} the benchmark cannot rebuild (a case1..case9, "

@@ -102,9 +102,9 @@ def weight_rise(weight, omega: np.ndarray) -> np.ndarray:
 
 
 def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray, weight=None,
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per interval between neighbouring points: the estimated largest |W M| (l, N-1), M's phase step, and
-    whether the estimate is the parabola's. The larger of the resonance estimate
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per interval between neighbouring points: the estimated largest |W M| (l, N-1), M's phase step,
+    whether the estimate is the parabola's, and the weight's rise (N-1,). The larger of the resonance estimate
     max(|W M|_k, |W M|_k+1) / cos(dphi / 2) (module docstring) and the peak of a smooth maximum
     (:func:`parabola_peaks`) at either end, times the weight's rise inside the interval
     (:func:`weight_rise`, when ``weight`` is given)."""
@@ -115,8 +115,8 @@ def _interval_estimates(level: np.ndarray, M: np.ndarray, omega: np.ndarray, wei
     est = np.where(top >= LEVEL_FLOOR, top / np.cos(step / 2), top)
     par = parabola_peaks(level, omega)
     smooth = np.maximum(par[:, 1:], par[:, :-1])
-    rise = 1.0 if weight is None else weight_rise(weight, omega)[None, :]
-    return np.maximum(est, smooth) * rise, step, smooth > est
+    rise = np.ones(omega.size - 1) if weight is None else weight_rise(weight, omega)
+    return np.maximum(est, smooth) * rise[None, :], step, smooth > est, rise
 
 
 @dataclass(frozen=True)
@@ -148,12 +148,11 @@ def between_points(level: np.ndarray, M: np.ndarray, omega: np.ndarray, weight=N
     ``level`` = |W M| and ``M`` (l, N) on ``omega`` (rad/s), ``weight`` W (its rise between the points)."""
     if level.shape[1] < 2:
         return BetweenPoints(float(level.max(initial=0.0)), 0.0, 0)
-    est, step, par = _interval_estimates(level, M, omega, weight)
+    est, step, par, rise = _interval_estimates(level, M, omega, weight)
     flat = int(np.argmax(est))
     i, k = np.unravel_index(flat, est.shape)
-    rise = 1.0 if weight is None else float(weight_rise(weight, omega[k:k + 2])[0])
     return BetweenPoints(float(est[i, k]), float(np.degrees(step[i, k])), int(k),
-                         "parabola" if par[i, k] else "phase step", rise)
+                         "parabola" if par[i, k] else "phase step", float(rise[k]))
 
 
 def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarray], FRD], *,
@@ -168,7 +167,7 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
             M = ev.map_at(theta, c.map, c.channel, c.actuators)
             if level.max() >= 1.0 or level.shape[1] < 2:
                 continue
-            est, _, _ = _interval_estimates(level, M, om, c.weight)
+            est = _interval_estimates(level, M, om, c.weight)[0]
             ks = np.flatnonzero(est.max(axis=0) >= 1.0)
             new.extend(om[k] + np.arange(1, split) / split * (om[k + 1] - om[k]) for k in ks)
         if not new:
