@@ -10,6 +10,7 @@ window n = 100800 .. 1108799 (1,008,000 samples, 120 revolutions), ``std`` with 
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -26,6 +27,8 @@ from .params import TEMPERATURES
 from .plants import CASES, Case, ModalPlant, PlantUnit, resolve_cases
 from .stability import slow_closed_loop
 
+# the simulation's threads (the 2-core machine: 2.9 s for the 9 cases with one, see simulate)
+SIM_THREADS = 2
 WINDOW = slice(P.N_SKIP_FAST, P.N_SKIP_FAST + P.N_WINDOW_FAST)
 DDOF = 1
 
@@ -83,8 +86,13 @@ def vcm_df_response(case: PlantUnit | str) -> np.ndarray:
         if case not in TEMPERATURES:
             raise ValidationError(f"unknown temperature {case!r} (LT, RT or HT)")
         case = next(c for c in CASES if c.temperature == case)
+    return _vcm_df_response(*_vcm_key(case))
+
+
+def _vcm_key(case: PlantUnit) -> tuple[bytes, bytes, bytes]:
+    """The VCM plant of ``case`` as a hashable key (its modes' float64 bytes)."""
     p = case.vcm_plant()
-    return _vcm_df_response(p.w.tobytes(), p.zeta.tobytes(), p.b.tobytes())
+    return p.w.tobytes(), p.zeta.tobytes(), p.b.tobytes()
 
 
 @lru_cache(maxsize=6)
@@ -142,42 +150,55 @@ def _simulate(controller: Controller, cases, rro, keep_traces: bool, learning: b
     law = getattr(controller, "rro_learning", None) if learning else None
     if law is not None and law.period != P.SECTORS:
         raise ValidationError(f"the controller's rro_learning period is {law.period}; the benchmark's is {P.SECTORS}")
-    loops = []
-    for c in cs:
-        loop = slow_closed_loop(controller, c)
-        rad = loop.pole_radius()
-        if not rad < 1.0:
-            raise UnstableError(
-                f"the closed loop of {c.name} is unstable (largest pole radius {rad:.6g})"
-            )
-        loops.append(loop)
-    dp = dp_signal()
-    out = []
-    for c, loop in zip(cs, loops):
-        ydf = vcm_df_response(c)
-        table = radius = None
-        if law is not None:
-            lifted = _lifted(loop, law)
-            radius = lifted.convergence_radius(law)
-            if not radius < 1.0:
-                raise UnstableError(f"the RRO-learning table diverges in the closed loop of {c.name} (spectral radius "
-                                    f"{radius:.6g} of the per-revolution map of loop state and table)")
-            table = run_table(lifted, law, _slow_input(rro, ydf, dp))
-        yc, ycp = closed_loop_traces(loop, rro, ydf, dp, table=table)
-        yc, ycp = yc[WINDOW], ycp[WINDOW]
-        yd = yc[:: P.MR_P]
-        out.append(CaseResult(
-            case=c,
-            three_sigma_pct=float(3 * np.std(yc, ddof=DDOF) / P.TRACK_PITCH * 100),
-            max_abs_ycp_nm=float(np.max(np.abs(ycp)) * 1e9),
-            three_sigma_yd_nm=float(3 * np.std(yd, ddof=DDOF) * 1e9),
-            y_c=yc if keep_traces else None,
-            y_cp=ycp if keep_traces else None,
-            table=table[: table.size // P.SECTORS * P.SECTORS].reshape(-1, P.SECTORS)
-            if keep_traces and table is not None else None,
-            learning_radius=radius,
-        ))
+    # two threads (numpy's products release the GIL, each runs on one BLAS thread): the open-loop responses
+    # to d_p and d_f (one per VCM plant) while the closed loops are checked, then the cases
+    with ThreadPoolExecutor(max_workers=SIM_THREADS) as pool:
+        dp_f = pool.submit(dp_signal)
+        vcms = {}
+        for c in cs:
+            key = _vcm_key(c)
+            if key not in vcms:
+                vcms[key] = pool.submit(_vcm_df_response, *key)
+        loops = []
+        for c in cs:
+            loop = slow_closed_loop(controller, c)
+            rad = loop.pole_radius()
+            if not rad < 1.0:
+                raise UnstableError(
+                    f"the closed loop of {c.name} is unstable (largest pole radius {rad:.6g})"
+                )
+            loops.append(loop)
+        dp = dp_f.result()
+        runs = [pool.submit(_case, c, loop, vcms[_vcm_key(c)].result(), dp, rro, law, keep_traces)
+                for c, loop in zip(cs, loops)]
+        out = [r.result() for r in runs]
     return SimResult(tuple(out), source)
+
+
+def _case(c, loop, ydf, dp, rro, law, keep_traces: bool) -> CaseResult:
+    """One case's run and score (:func:`simulate`)."""
+    table = radius = None
+    if law is not None:
+        lifted = _lifted(loop, law)
+        radius = lifted.convergence_radius(law)
+        if not radius < 1.0:
+            raise UnstableError(f"the RRO-learning table diverges in the closed loop of {c.name} (spectral radius "
+                                f"{radius:.6g} of the per-revolution map of loop state and table)")
+        table = run_table(lifted, law, _slow_input(rro, ydf, dp))
+    yc, ycp = closed_loop_traces(loop, rro, ydf, dp, table=table)
+    yc, ycp = yc[WINDOW], ycp[WINDOW]
+    yd = yc[:: P.MR_P]
+    return CaseResult(
+        case=c,
+        three_sigma_pct=float(3 * np.std(yc, ddof=DDOF) / P.TRACK_PITCH * 100),
+        max_abs_ycp_nm=float(np.max(np.abs(ycp)) * 1e9),
+        three_sigma_yd_nm=float(3 * np.std(yd, ddof=DDOF) * 1e9),
+        y_c=yc if keep_traces else None,
+        y_cp=ycp if keep_traces else None,
+        table=table[: table.size // P.SECTORS * P.SECTORS].reshape(-1, P.SECTORS)
+        if keep_traces and table is not None else None,
+        learning_radius=radius,
+    )
 
 
 def _slow_input(rro, ydf, dp) -> np.ndarray:
