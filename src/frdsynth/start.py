@@ -210,26 +210,31 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
             num[j, : nj.size] = nj
             den_full = np.pad(den, (0, param.order + 1 - den.size))
             theta = param.theta_from_polynomials(den_full, num)
-            if not np.all(np.isfinite(theta)) or not cand.stable(theta):
+            if not np.all(np.isfinite(theta)):
                 continue
             lv = cand.levels(theta)
             wc = 0.0 if r_eff == 0 else om[item[0]]
             top = max(lv, default=0.0)  # no constraint (H-infinity objectives only): every start meets them
+            if not np.isfinite(top):  # (P~ through 0 on the grid: not stable, checked below)
+                top = np.inf
             key = (0.0, -wc, top) if top < 1 - 2 * eps else (top, 0.0, 0.0)
             found.append((key, (j, family), Start(theta, lv, f"{label} on channel {ch}")))
-    if not found:
+    # the best stabilising start of each family (channel, lead stages, roll-off), best first: phase 1 is local,
+    # and starts of other shapes lead it into other basins. Stability (the costlier check: winding numbers
+    # per actuator subset) is checked in that order, only until ``count`` families have a start: the same
+    # starts as checking every candidate (the fleet's order-6 designs spent 2.2 of 4.5 s checking 1440)
+    out, seen = [], set()
+    for _, family, start in sorted(found, key=lambda f: f[0]):
+        if family in seen or not cand.stable(start.theta):
+            continue
+        seen.add(family)
+        out.append(start)
+        if len(out) == count:
+            break
+    if not out:
         raise InfeasibleError("no stabilising start was found: neither the plain form of the H-infinity constraints "
                               "nor a lead/roll-off search on the data stabilises every plant; give a stabilising "
                               "controller with --initial")
-    # the best of each family (channel, lead stages, roll-off), best first: phase 1 is local, and starts of
-    # other shapes lead it into other basins
-    out, seen = [], set()
-    for _, family, start in sorted(found, key=lambda f: f[0]):
-        if family not in seen:
-            seen.add(family)
-            out.append(start)
-        if len(out) == count:
-            break
     return out
 
 
