@@ -175,7 +175,9 @@ def test_disk_margin_closed_form():
     assert m.disk_phase_margin_deg == pytest.approx(143.1301, abs=1e-4)
 
 
-def test_example_controller_on_benchmark_cases_as_python_control():
+# python-control's margins take 3.3 s a call at 20000 points: case 1 in the default run, case 9 with the slow
+@pytest.mark.parametrize("case", [1, pytest.param(9, marks=pytest.mark.slow)])
+def test_example_controller_on_benchmark_cases_as_python_control(case):
     """The benchmark's example controllers on cases 1 and 9 against python-control's FRD method
     (splines through the same samples and root finding): two interpolants of one function inside a
     step of the 1.26 Hz linear design grid differ by O(step^2 |y''|), measured at most 9e-4 Hz and
@@ -184,22 +186,23 @@ def test_example_controller_on_benchmark_cases_as_python_control():
     from frdsynth.hdd import benchmark_frd, design_grid, example_controller
 
     omega = design_grid(20000)
-    cl = closed_loop(benchmark_frd(omega, [1, 9]), example_controller())
+    L = closed_loop(benchmark_frd(omega, [case]), example_controller()).L[0]
     tol = dict(rel_hz=0.0, abs_hz=0.01, abs_margin=1e-3)
-    for L in cl.L:
-        m = loop_margins(L, omega)
-        sys = control.frd(L, omega)
-        GM, PM, _, W180, WC, _ = control.stability_margins(sys, returnall=True)
-        _assert_crossings(m.phase_crossings, W180, 20 * np.log10(GM), omega, **tol)
-        _assert_crossings(m.gain_crossings, WC, PM, omega, **tol)
-        _assert_like_python_control(m, control.stability_margins(sys), **tol)
-    # case 1: the phase crossing at 12.8 kHz (7.09 dB) is closer to 0 dB than the first one above the
-    # crossover (4.9 kHz, 13.87 dB, the gain margin reported before the control convention)
-    m1, m9 = (loop_margins(L, omega) for L in cl.L)
-    assert (round(m1.gain_margin_db, 2), round(m1.gain_margin_hz)) == (7.09, 12848)
-    assert [round(c.margin, 2) for c in m1.phase_crossings][:2] == [-32.34, 13.87]
-    assert (round(m9.gain_margin_db, 2), round(m9.gain_margin_hz)) == (7.93, 4290)
-    assert round(m1.phase_margin_deg, 1) == 57.0 and round(m9.phase_margin_deg, 1) == 48.7
+    m = loop_margins(L, omega)
+    sys = control.frd(L, omega)
+    GM, PM, _, W180, WC, _ = control.stability_margins(sys, returnall=True)
+    _assert_crossings(m.phase_crossings, W180, 20 * np.log10(GM), omega, **tol)
+    _assert_crossings(m.gain_crossings, WC, PM, omega, **tol)
+    _assert_like_python_control(m, control.stability_margins(sys), **tol)
+    if case == 1:
+        # the phase crossing at 12.8 kHz (7.09 dB) is closer to 0 dB than the first one above the crossover
+        # (4.9 kHz, 13.87 dB, the gain margin reported before the control convention)
+        assert (round(m.gain_margin_db, 2), round(m.gain_margin_hz)) == (7.09, 12848)
+        assert [round(c.margin, 2) for c in m.phase_crossings][:2] == [-32.34, 13.87]
+        assert round(m.phase_margin_deg, 1) == 57.0
+    else:
+        assert (round(m.gain_margin_db, 2), round(m.gain_margin_hz)) == (7.93, 4290)
+        assert round(m.phase_margin_deg, 1) == 48.7
 
 
 def test_no_crossing_and_json():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from _fleet_shared import TINY, TINY_CLI, local_client, write_stage_units
+from _fleet_shared import TINY, TINY_CLI, write_stage_units
 from frdsynth.cli import main
 from frdsynth.fleet.assign import COLUMNS, read_assignments
 from frdsynth.hdd.population import drive_frd, generate_drive, load_drive
@@ -25,9 +25,8 @@ def _run(args):
 
 
 @pytest.fixture(scope="module")
-def dask():
-    with local_client(2) as (client, _):
-        yield client
+def dask(dask_cluster):
+    return dask_cluster[0]
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import time
 import pyarrow.parquet as pq
 import pytest
 
-from _fleet_shared import TINY, csv_rows, finite, local_client
+from _fleet_shared import TINY, csv_rows, finite
 from frdsynth.errors import FrdsynthError
 from frdsynth.fleet.hdd_fleet import hdd_fleet, hdd_plan
 from frdsynth.hdd.population import generate, load_drive
@@ -30,9 +30,8 @@ STRATEGY_KEYS = {"name", "kind", "clusters", "designs", "mean_three_sigma_pct", 
 
 
 @pytest.fixture(scope="module")
-def dask():
-    with local_client(2) as (client, cluster):
-        yield client, cluster
+def dask(dask_cluster):
+    return dask_cluster
 
 
 # ---------------------------------------------------------------- the store (no Dask)

@@ -392,14 +392,15 @@ def test_report_figures_are_laid_out(which, n_figures, request, monkeypatch):
     render_report(d)
     assert len(figs) == n_figures
     ours = figs[:]
-    figs.clear()
-    for module in (F, H):  # matplotlib's tick objects draw every tick
-        monkeypatch.setattr(module, "finish", lambda fig: fig)
-    render_report(d)
-    for (alt, fig), (_, native) in zip(ours, figs, strict=True):
-        a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
-        b = np.asarray(M.figure_pixels(native, dpi=100), dtype=int)
-        assert a.shape == b.shape and (np.abs(a - b) > 8).mean() < 1e-4, alt
+    if which == "paper":  # (the pixels of every figure builder's cheap ticks, in the default run:
+        figs.clear()      # test_report_figures.test_cheap_ticks_draw_what_matplotlib_draws)
+        for module in (F, H):  # matplotlib's tick objects draw every tick
+            monkeypatch.setattr(module, "finish", lambda fig: fig)
+        render_report(d)
+        for (alt, fig), (_, native) in zip(ours, figs, strict=True):
+            a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
+            b = np.asarray(M.figure_pixels(native, dpi=100), dtype=int)
+            assert a.shape == b.shape and (np.abs(a - b) > 8).mean() < 1e-4, alt
     for alt, fig in ours:
         assert not layout_faults(fig), (alt, layout_faults(fig))
         small = [t.get_text() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()
