@@ -119,3 +119,28 @@ def test_the_cone_is_tangent_at_the_current_controller():
     rho = K_SIGMA * _PLANT.std[0] * np.abs(dd.delta)
     expected = W * np.abs(dd.N_at(theta, "S", None, (0, 1))[0]) + (1 - spec.margin) * (rho * np.abs(X)).sum(axis=0)
     np.testing.assert_allclose(norm_side, expected, rtol=1e-9)
+
+
+@pytest.mark.parametrize("sigma", [0.0, K_SIGMA])
+def test_levels_of_many_controllers_are_those_of_one_at_a_time(sigma):
+    """``Evaluator.levels_of`` (the lead-start search: every candidate at once, from its polynomials) gives
+    each controller's largest level of every constraint as ``level`` does for it alone: every map, with and
+    without the disks, one constraint restricted to a plant set, an integrator in the loop."""
+    rng = np.random.default_rng(3)
+    frd = FRD(_PLANT.omega, np.concatenate([_PLANT.response, 1.3 * _PLANT.response]), TS, ("p", "q"),
+              _PLANT.channel_names, std=np.concatenate([_PLANT.std, _PLANT.std]))
+    w = Weight.bound(2.0)
+    spec = Spec(hinf=(HinfConstraint("S", w), HinfConstraint("S", w, actuators=("a",)), HinfConstraint("T", w),
+                      HinfConstraint("U", w, channel="b"), HinfConstraint("L", w, channel="a"),
+                      HinfConstraint("Y", w, channel="b", actuators=("a",)),
+                      HinfConstraint("S", w, plants=(1,))),
+                uncertainty_sigma=sigma, poles_at_one=1)
+    param = Parametrization(3, ("a", "b"), TS, fixed_den=np.array([1.0, -1.0]))
+    ev = Evaluator(frd, spec, param, {})
+    thetas = [_controller(param) + 0.05 * rng.standard_normal(param.n_theta) for _ in range(5)]
+    polys = [param.polynomials(t) for t in thetas]
+    many = ev.levels_of(np.array([d for d, _ in polys]), np.array([n for _, n in polys]))
+    one = np.array([[ev.level(t, c).max() for c in spec.hinf] for t in thetas])
+    assert many.shape == (5, len(spec.hinf))
+    # (powers of z^-1 against Horner's rule: rounding only)
+    np.testing.assert_allclose(many, one, rtol=1e-12)

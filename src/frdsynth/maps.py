@@ -198,33 +198,45 @@ class Evaluator:
 
     def P_at(self, theta: np.ndarray, A: tuple[int, ...], param: Parametrization | None = None) -> np.ndarray:
         """P~ = Delta Y + sum_{j in A} G~_j X_j, (l, N)."""
-        Y, X = self.polys_at(theta, param)
-        P = np.broadcast_to(self.delta * Y, (self.l, self.N)).copy()
-        for j in A:
-            P += self.Gt[:, j] * X[j][None]
-        return P
+        return self._P_of(*self.polys_at(theta, param), A)
 
     def N_at(self, theta: np.ndarray, m: str, channel, A: tuple[int, ...],
              param: Parametrization | None = None) -> np.ndarray:
-        Y, X = self.polys_at(theta, param)
-        if m == "S":
-            return np.broadcast_to(self.delta * Y, (self.l, self.N))
-        if m == "T":
-            return sum((self.Gt[:, j] * X[j][None] for j in A), np.zeros((self.l, self.N), complex))
-        j = self.frd.channel_index(channel)
-        if m == "U":
-            return np.broadcast_to(self.delta * X[j], (self.l, self.N))
-        if m == "L":
-            return self.Gt[:, j] * X[j][None]
-        return self.Gt[:, j] * X[j][None] if j in A else np.zeros((self.l, self.N), complex)
+        return self._N_of(*self.polys_at(theta, param), m, channel, A)
 
     def denominator_at(self, theta: np.ndarray, m: str, A: tuple[int, ...],
                        param: Parametrization | None = None) -> np.ndarray:
         """The denominator of map ``m``: P~, or Delta Y for the loop gain L, (l, N)."""
+        return self._denominator_of(*self.polys_at(theta, param), m, A)
+
+    # (the maps of polynomial values Y (..., N) and X (..., channels, N): one controller, or many at once
+    # (leading axes, :meth:`levels_of`); results (..., l, N))
+    def _shape(self, Y: np.ndarray) -> tuple[int, ...]:
+        return Y.shape[:-1] + (self.l, self.N)
+
+    def _P_of(self, Y: np.ndarray, X: np.ndarray, A: tuple[int, ...]) -> np.ndarray:
+        P = np.broadcast_to(self.delta * Y[..., None, :], self._shape(Y)).copy()
+        for j in A:
+            P += self.Gt[:, j] * X[..., j, None, :]
+        return P
+
+    def _N_of(self, Y: np.ndarray, X: np.ndarray, m: str, channel, A: tuple[int, ...]) -> np.ndarray:
+        shape = self._shape(Y)
+        if m == "S":
+            return np.broadcast_to(self.delta * Y[..., None, :], shape)
+        if m == "T":
+            return sum((self.Gt[:, j] * X[..., j, None, :] for j in A), np.zeros(shape, complex))
+        j = self.frd.channel_index(channel)
+        if m == "U":
+            return np.broadcast_to(self.delta * X[..., j, None, :], shape)
         if m == "L":
-            Y, _ = self.polys_at(theta, param)
-            return np.broadcast_to(self.delta * Y, (self.l, self.N))
-        return self.P_at(theta, A, param)
+            return self.Gt[:, j] * X[..., j, None, :]
+        return self.Gt[:, j] * X[..., j, None, :] if j in A else np.zeros(shape, complex)
+
+    def _denominator_of(self, Y: np.ndarray, X: np.ndarray, m: str, A: tuple[int, ...]) -> np.ndarray:
+        if m == "L":
+            return np.broadcast_to(self.delta * Y[..., None, :], self._shape(Y))
+        return self._P_of(Y, X, A)
 
     def map_at(self, theta: np.ndarray, m: str, channel=None, actuators=None,
                param: Parametrization | None = None) -> np.ndarray:
@@ -275,17 +287,28 @@ class Evaluator:
               param: Parametrization | None = None) -> np.ndarray:
         """|W M| of one H-infinity constraint or objective, (l, N): the largest over the disks of
         uncertainty when the data carry them (module docstring), zero for plants it excludes."""
+        return self._level_of(*self.polys_at(theta, param), c)
+
+    def levels_of(self, den: np.ndarray, num: np.ndarray) -> np.ndarray:
+        """The largest |W M| of every H-infinity constraint (:meth:`level`) for many controllers at once,
+        given by their polynomials in z^-1 (fixed factors included, as :meth:`Parametrization.polynomials`
+        gives them): ``den`` (k, p+1), ``num`` (k, channels, p+1); returns (k, constraints)."""
+        V = self.zi[None, :] ** np.arange(den.shape[-1])[:, None]  # (p+1, N)
+        Y, X = den @ V, num @ V
+        return np.stack([self._level_of(Y, X, c).max(axis=(-2, -1)) for c in self.spec.hinf], axis=-1) \
+            if self.spec.hinf else np.zeros((den.shape[0], 0))
+
+    def _level_of(self, Y: np.ndarray, X: np.ndarray, c: HinfConstraint | HinfObjective) -> np.ndarray:
         A = self.subset(c.actuators)
-        W = c.weight.magnitude(self.frd.omega)[None]
-        N = np.abs(self.N_at(theta, c.map, c.channel, A, param)) * W
-        P = np.abs(self.denominator_at(theta, c.map, A, param))
+        W = c.weight.magnitude(self.frd.omega)
+        N = np.abs(self._N_of(Y, X, c.map, c.channel, A)) * W
+        P = np.abs(self._denominator_of(Y, X, c.map, A))
         if self.rho is not None:
-            _, X = self.polys_at(theta, param)
             ax = np.abs(X)
             for j in self.numerator_channels(c.map, c.channel, A):
-                N = N + W * self.rho[:, j] * ax[j][None]
+                N = N + W * self.rho[:, j] * ax[..., j, None, :]
             for j in self.denominator_channels(c.map, A):
-                P = P - self.rho[:, j] * ax[j][None]
+                P = P - self.rho[:, j] * ax[..., j, None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             M = np.where(P > 0, N / np.where(P > 0, P, 1.0), np.inf)
         if c.plants is not None:

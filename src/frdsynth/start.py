@@ -132,9 +132,6 @@ class StartCheck:
                 return False
         return True
 
-    def levels(self, theta: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(M.max()) for M in self.ev.hinf_values(theta))
-
 
 def _crossover_picks(frd: FRD) -> np.ndarray:
     """Candidate crossover indices: ``CROSSOVERS`` points spread over the measured band (not over points
@@ -184,9 +181,9 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
     picks = _crossover_picks(frd)
     zi = np.exp(-1j * om * frd.Ts)
     fd = np.polyval(param.fixed_den[::-1], zi)
-    found: list[tuple] = []  # (key, crossover index, Start)
     eps = spec.margin
     r_eff = max(poles_count[A] for A in cand.subsets) + fixed_int
+    dens, nums, info = [], [], []  # the candidates' polynomials; (label, (channel, family), crossover)
     for j in sorted(common, key=lambda j: -max(poles_count[A] for A in cand.subsets)):
         ch = frd.channel_names[j]
         fn = param.fixed_num.get(ch, np.ones(1))
@@ -208,27 +205,36 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
             num = np.zeros((frd.n_channels, param.order + 1))
             nj = np.convolve(fn, gain * num_c)
             num[j, : nj.size] = nj
-            den_full = np.pad(den, (0, param.order + 1 - den.size))
-            theta = param.theta_from_polynomials(den_full, num)
-            if not np.all(np.isfinite(theta)):
-                continue
-            lv = cand.levels(theta)
-            wc = 0.0 if r_eff == 0 else om[item[0]]
-            top = max(lv, default=0.0)  # no constraint (H-infinity objectives only): every start meets them
-            if not np.isfinite(top):  # (P~ through 0 on the grid: not stable, checked below)
-                top = np.inf
-            key = (0.0, -wc, top) if top < 1 - 2 * eps else (top, 0.0, 0.0)
-            found.append((key, (j, family), Start(theta, lv, f"{label} on channel {ch}")))
+            dens.append(np.pad(den, (0, param.order + 1 - den.size)))
+            nums.append(num)
+            info.append((f"{label} on channel {ch}", (j, family), 0.0 if r_eff == 0 else om[item[0]]))
+    # every candidate's levels at once (the fleet's order-6 designs spent 1 of 2.6 s on them one by one),
+    # in blocks of a few million values
+    dens, nums = np.array(dens), np.array(nums)
+    block = max(1, int(4e6 // max(1, frd.n_plants * om.size)))
+    with np.errstate(all="ignore"):
+        lv_all = np.concatenate([cand.ev.levels_of(dens[i:i + block], nums[i:i + block])
+                                 for i in range(0, len(dens), block)]) if len(dens) else np.zeros((0, 0))
+    found: list[tuple] = []  # (key, family, candidate index)
+    for i, (_, family, wc) in enumerate(info):
+        top = float(np.max(lv_all[i], initial=0.0))  # no constraint (H-infinity objectives only): every start meets them
+        if not np.isfinite(top):  # (P~ through 0 on the grid: not stable, checked below)
+            top = np.inf
+        key = (0.0, -wc, top) if top < 1 - 2 * eps else (top, 0.0, 0.0)
+        found.append((key, family, i))
     # the best stabilising start of each family (channel, lead stages, roll-off), best first: phase 1 is local,
     # and starts of other shapes lead it into other basins. Stability (the costlier check: winding numbers
     # per actuator subset) is checked in that order, only until ``count`` families have a start: the same
     # starts as checking every candidate (the fleet's order-6 designs spent 2.2 of 4.5 s checking 1440)
     out, seen = [], set()
-    for _, family, start in sorted(found, key=lambda f: f[0]):
-        if family in seen or not cand.stable(start.theta):
+    for _, family, i in sorted(found, key=lambda f: f[0]):
+        if family in seen:
+            continue
+        theta = param.theta_from_polynomials(dens[i], nums[i])
+        if not np.all(np.isfinite(theta)) or not cand.stable(theta):
             continue
         seen.add(family)
-        out.append(start)
+        out.append(Start(theta, tuple(float(v) for v in lv_all[i]), info[i][0]))
         if len(out) == count:
             break
     if not out:
