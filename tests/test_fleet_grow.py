@@ -34,15 +34,16 @@ def written(monkeypatch):
     def fake(root, inputs, d, ver, *, fleet, t0):
         out.update(design=d, verification=ver, fleet=fleet)
         bad = ver.failures()
-        return {"status": "verified" if ver.passed else ver.status.value, "controller": "c.json", "metrics": "m.json",
+        return {"status": "verified" if ver.passed else ver.status.value, "controller": f"{inputs['out']}/c.json",
+                "metrics": f"{inputs['out']}/m.json",
                 "message": "" if not bad else f"{bad[0].name}: {bad[0].detail}", "design_time_s": 0.0}
 
     monkeypatch.setattr(tasks, "_write_design", fake)
     return out
 
 
-def _grow(members, chosen, attempt, root="."):
-    return tasks._grow(root, INPUTS, members, chosen, attempt, lambda x: x, 0.0)
+def _grow(members, chosen, attempt, root=".", splitter=None):
+    return tasks._grow(root, INPUTS, members, chosen, lambda _members: attempt, lambda x: x, 0.0, splitter)
 
 
 def _names(n):
@@ -148,6 +149,55 @@ def test_a_single_unit_design_keeps_its_plain_message(written):
     assert res["message"] == "|S| <= 6 dB (the other members): broken by 2.5 % at 20.9 kHz"
 
 
+def _halves(group, chosen):
+    """A fake splitter: the first and the second half of the group, each designed on its first member."""
+    h = len(group) // 2
+    return [(group[:h], group[:1]), (group[h:], group[h : h + 1])]
+
+
+def test_a_cluster_one_controller_cannot_serve_is_split_until_each_part_is_served(written):
+    """Members of two families (a..., b...): a controller holds on one family only; grown to all 8 members it
+    fails, so the cluster is split, and each part's own growth ends verified on all its members."""
+    members = [f"a{i}" for i in range(4)] + [f"b{i}" for i in range(4)]
+    calls = []
+
+    def attempt(chosen, others):
+        calls.append(len(chosen))
+        mixed = len({m[0] for m in chosen + others}) > 1
+        if not mixed:
+            return "design", PASS, []
+        return "design", FAIL, [(i, 1.5) for i, m in enumerate(others) if m[0] != chosen[0][0]] or \
+            [(i, 1.2) for i in range(len(others))]
+
+    res = _grow(members, members[:1], attempt, splitter=_halves)
+    assert res["status"] == "verified" and res["controller"] is None and res["message"] == ""
+    assert [p["cluster"] for p in res["parts"]] == ["0.0", "0.1"]
+    assert [p["members"] for p in res["parts"]] == [members[:4], members[4:]]
+    assert [p["controller"] for p in res["parts"]] == ["designs/clusters-1/0/part-0/c.json",
+                                                      "designs/clusters-1/0/part-1/c.json"]
+    assert res["stop_reason"].startswith("split into 2 parts (4+4 members): designed on all 8 members, failed")
+    # a unit's design is its part's
+    assert tasks.unit_design(res, "b2")["controller"] == "designs/clusters-1/0/part-1/c.json"
+    assert tasks.unit_design({"controller": "x"}, "b2") == {"controller": "x"}
+    # without a splitter (or a single unit) nothing is split: the unverified design on all members stays
+    whole = _grow(members, members[:1], attempt)
+    assert whole["status"] == "failed" and "parts" not in whole and whole["needs_split"] is True
+
+
+def test_splitting_stops_at_its_depth_and_names_a_part_not_served(written):
+    def attempt(chosen, others):  # no controller serves two members
+        return "design", FAIL, [(i, 1.5) for i in range(len(others))]
+
+    members = _names(16)
+    res = _grow(members, members[:1], attempt, splitter=_halves)
+    # 3 splits at most: 8 parts of 2, each still failing (a single member would have had no other to fail on)
+    assert len(res["parts"]) == 2 ** tasks.MAX_SPLIT_DEPTH and [len(p["members"]) for p in res["parts"]] == [2] * 8
+    assert res["parts"][0]["cluster"] == "0.0.0.0" and res["parts"][-1]["cluster"] == "0.1.1.1"
+    assert res["status"] == "failed" and all(p["status"] == "failed" for p in res["parts"])
+    assert res["message"].startswith("split into 8 parts (2+2+2+2+2+2+2+2 members): ")
+    assert "; part 0.0.0.0: designed on all 2 members, failed" in res["message"]
+
+
 def test_failing_ranks_what_to_add():
     import numpy as np
 
@@ -174,9 +224,10 @@ def test_row_reason():
 
 
 # ---------------------------------------------------------------- a real fleet: the reason is loud
-def test_the_stop_reason_reaches_the_console_results_summary_and_report(tmp_path, monkeypatch):
+def test_a_cluster_one_controller_cannot_serve_is_split_and_served(tmp_path, monkeypatch):
     """clusters-1 of 4 drives designed on 2: the first round's checks on the 2 others are made to fail, the
-    second round (4 members) to be infeasible; the design on 2 is kept, unverified, and says why."""
+    second round (4 members) to be infeasible; the design on 2 is kept, unverified, with why; the cluster is
+    split and its parts (designs on at most 2 drives: every other fails) serve every drive."""
     from distributed import Client, LocalCluster
 
     from frdsynth.fleet.hdd_fleet import hdd_fleet
@@ -209,18 +260,27 @@ def test_the_stop_reason_reaches_the_console_results_summary_and_report(tmp_path
     stop = ("the cluster cannot be served by one controller with this spec: InfeasibleError: phase 1 found no "
             f"point that meets the bounds (designing on {tried} of 4 members); kept the design on 2, failed")
     assert ext["stop_reason"] == stop
-    reason = f"{stop} (2 design members, 1 round); "
-    # the summary and the console name it
+    # one controller cannot serve the cluster: it is split (k-medoids in two, again while a part cannot be
+    # served), and the parts' designs, each on at most 2 drives, serve every drive
     summary = json.loads((out / "summary.json").read_text())
-    (f,) = summary["strategies"][0]["failures"]
-    assert f["status"] == "failed" and f["reason"].startswith(reason)
-    assert f"clusters-1 design 0: failed: {f['reason']}" in lines
-    row = next(line for line in lines if line.startswith("clusters-1 ") and "0/1" in line)
-    assert row.split()[1:3] == ["1", "0/1"]
-    # every row of results.csv, and the report
-    header = (out / "results.csv").read_text().splitlines()[0]
-    assert header.split(",") == list(COLUMNS) and COLUMNS[-1] == "reason"
+    (s,) = summary["strategies"]
+    (split,) = s["splits"]
+    assert split["design"] == "clusters-1/0" and sum(split["sizes"]) == 4 and len(split["parts"]) >= 2
+    assert s["designs"] == len(split["parts"]) and s["failures"] == [] and s["status"] == "passed"
     rows = read_results_csv(out / "results.csv")
-    assert len(rows) == 4 and all(r["reason"] == f"design failed: {f['reason']}" for r in rows)
+    assert len(rows) == 4 and all(r["reason"] is None and r["stable_dsa"] is True for r in rows)
+    assert all(r["controller"].startswith("designs/clusters-1/0/part-") for r in rows)
+    assert len({r["controller"] for r in rows}) == len(split["parts"])
+    for r in rows:  # each drive's controller: a verified design whose members hold it
+        rec = json.loads((out / r["controller"]).parent.joinpath("metrics.json").read_text())
+        assert rec["status"] == "verified" and r["drive"] in rec["extensions"]["fleet"]["members"]
     html = (out / "report.html").read_text()
-    assert "the cluster cannot be served by one controller with this spec" in html
+    assert f"split into {len(split['parts'])} parts: 0.0 ({split['sizes'][0]} members)" in html
+    # fleet assign serves new drives from the parts: one group per part, with its medoid and controller
+    from frdsynth.fleet.assign import load_fleet
+
+    groups = load_fleet(out).groups
+    assert [g.cluster for g in groups] == split["parts"] and all(g.status == "verified" for g in groups)
+    for g in groups:
+        part = json.loads((out / g.controller).parent.joinpath("metrics.json").read_text())["extensions"]["fleet"]
+        assert g.medoid == part["design_members"][0] and g.medoid in part["members"]

@@ -26,7 +26,7 @@ from frdsynth.fleet.workflow import cluster_units
 SUMMARY_KEYS = {"drives", "scheduler", "status", "strategies"}
 STRATEGY_KEYS = {"name", "kind", "clusters", "designs", "mean_three_sigma_pct", "p95_three_sigma_pct",
                  "worst_three_sigma_pct", "all_stable", "learning_converges_fraction", "design_time_s", "failures",
-                 "unserved", "status"}
+                 "unserved", "status", "splits"}
 
 
 @pytest.fixture(scope="module")

@@ -42,7 +42,7 @@ from ..io.controller_json import load_controller
 from ..io.files import atomic_write_text
 from ..io.jsonutil import write_json
 from ..record import CONTROLLER_FILE, load_record
-from .results import csv_text, read_csv_rows
+from .results import csv_text, read_csv_rows, split_parts
 from .runner import Task, run_tasks
 from .store import copy_file, file_sha256, fingerprint
 
@@ -58,10 +58,11 @@ DEFAULT_TRIES = 2  # the nearest cluster and the next-nearest
 
 @dataclass(frozen=True)
 class Group:
-    """One cluster of the fleet's clustering: its index, its medoid's id and its design's status and
-    controller file (relative to the fleet directory; None when there is no controller)."""
+    """One cluster of the fleet's clustering: its index (``"<index>.<part>"`` for a part of a cluster that was
+    split), its medoid's id and its design's status and controller file (relative to the fleet directory;
+    None when there is no controller)."""
 
-    cluster: int
+    cluster: int | str
     medoid: str
     status: str
     controller: str | None
@@ -121,15 +122,29 @@ def load_fleet(root, strategy: str | None = None) -> FleetView:
     groups = []
     for g in chosen["groups"]:
         out = root / "designs" / chosen["name"] / str(g["cluster"])
-        try:
-            status = load_record(out)["status"]
-        except (ValidationError, KeyError):
-            status = "error"  # no record: the design could not be computed (or was never run)
-        if status == "verified" and not (out / CONTROLLER_FILE).is_file():
-            status = "error"
-        path = f"designs/{chosen['name']}/{g['cluster']}/{CONTROLLER_FILE}"
-        groups.append(Group(int(g["cluster"]), ids[g["medoid"]], status, path if status == "verified" else None))
+        parts = split_parts(out, str(g["cluster"]))
+        if not parts:
+            groups.append(_group(root, out, int(g["cluster"]), ids[g["medoid"]]))
+        # a cluster one controller could not serve: its parts (their medoids: their first design members)
+        for label, sub in parts:
+            try:
+                medoid = load_record(sub)["extensions"]["fleet"]["design_members"][0]
+            except (ValidationError, KeyError, IndexError, TypeError):
+                medoid = ids[g["medoid"]]
+            groups.append(_group(root, sub, label, medoid))
     return FleetView(root, manifest, chosen, tuple(groups))
+
+
+def _group(root: Path, out: Path, cluster: int | str, medoid: str) -> Group:
+    """The group of the design directory ``out``: its status and, verified, its controller file."""
+    try:
+        status = load_record(out)["status"]
+    except (ValidationError, KeyError):
+        status = "error"  # no record: the design could not be computed (or was never run)
+    if status == "verified" and not (out / CONTROLLER_FILE).is_file():
+        status = "error"
+    path = (out / CONTROLLER_FILE).relative_to(root).as_posix()
+    return Group(cluster, medoid, status, path if status == "verified" else None)
 
 
 # ---------------------------------------------------------------- the units

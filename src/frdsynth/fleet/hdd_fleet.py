@@ -20,10 +20,9 @@ from typing import Callable
 
 from ..errors import ValidationError
 from .store import copy_file, file_sha256
-from .tasks import FLEET_PRESET, HddFleetPreset, hdd_check, hdd_design, hdd_score
+from .tasks import BAND_HZ, FLEET_PRESET, HddFleetPreset, hdd_check, hdd_design, hdd_score
 from .workflow import MAX_MEMBERS, FleetRun, Plan, Unit, check_dir, check_strategies, run_fleet
 
-BAND_HZ = (100.0, 25200.0)  # the distance's band, Hz (module docstring)
 CONTROLLERS_DIR = "controllers"  # copies of the controllers a check strategy scores
 
 

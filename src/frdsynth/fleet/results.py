@@ -35,7 +35,9 @@ same columns, typed (strings, nullable int64, float64, bool).
 
 ``summary.json``: ``{"drives": N, "scheduler": ADDRESS or "local", "status": S, "strategies": [...]}`` with,
 per strategy, ``name``, ``kind`` (``clusters``, ``per-unit`` or ``check``: a given controller, no design),
-``clusters`` (null but for clusterings), ``designs``, ``mean_three_sigma_pct`` and ``p95_three_sigma_pct``
+``clusters`` (null but for clusterings), ``designs`` (controllers designed: a split cluster counts its
+parts), ``splits`` (per cluster one controller could not serve and that was split: ``design`` (its key),
+``parts`` (``0.0``, ``0.1``, ...) and their ``sizes``), ``mean_three_sigma_pct`` and ``p95_three_sigma_pct``
 (over the units scored), ``worst_three_sigma_pct`` (null when a unit was not scored: its worst is
 unbounded), ``all_stable`` (every unit proven stable, both ways where applicable, with a verified design),
 ``learning_converges_fraction`` (the fraction of units on which the table converges; null without tables),
@@ -51,6 +53,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -134,6 +137,17 @@ def served(row: dict) -> bool:
             and row.get("learning_converges") is not False)
 
 
+def split_parts(d: Path, label: str) -> list[tuple[str, Path]]:
+    """The parts of a split cluster's design directory ``d`` (``part-<i>``, split again inside:
+    :func:`frdsynth.fleet.tasks._split`) that hold a design, as (``<label>.<i>[.<j>...]``, directory), in
+    order; empty for a cluster that was not split."""
+    out = []
+    for sub in sorted(d.glob("part-*"), key=lambda p: int(p.name.removeprefix("part-"))):
+        name = f"{label}.{sub.name.removeprefix('part-')}"
+        out.extend(split_parts(sub, name) or [(name, sub)])
+    return out
+
+
 def row_reason(row: dict, design: dict | None) -> str:
     """Why the unit of ``row`` is not served, one line (empty when it is): the status and reason of its
     design (``design``: the design task's result; None for a given controller) when that is not verified,
@@ -154,8 +168,10 @@ def strategy_summary(name: str, kind: str, clusters: int | None, rows: list[dict
     scores = np.array([r["three_sigma_pct"] for r in rows if r["three_sigma_pct"] is not None], dtype=float)
     every = scores.size == len(rows) and len(rows) > 0
     learning = [r["learning_converges"] for r in rows if r.get("learning_converges") is not None]
-    failures = [{"design": key.removeprefix("design/"), "status": d["status"], "reason": d.get("message") or ""}
-                for key, d in designs.items() if d["status"] != "verified"]
+    # (a split cluster: each part that is not verified, as <strategy>/<cluster>.<part>)
+    failures = [{"design": f"{name}/{p['cluster']}" if "members" in p else key.removeprefix("design/"),
+                 "status": p["status"], "reason": p.get("message") or ""}
+                for key, d in designs.items() for p in (d.get("parts") or [d]) if p["status"] != "verified"]
     unserved = [r for r in rows if not served(r)]
     if not failures and not unserved and rows:
         status = "passed"
@@ -164,8 +180,11 @@ def strategy_summary(name: str, kind: str, clusters: int | None, rows: list[dict
         status = "unverified"  # nothing failed: the only units not served are those of designs not decided
     else:
         status = "failed"
+    splits = [{"design": key.removeprefix("design/"), "parts": [p["cluster"] for p in d["parts"]],
+               "sizes": [len(p["members"]) for p in d["parts"]]} for key, d in designs.items() if d.get("parts")]
     return {
-        "name": name, "kind": kind, "clusters": clusters, "designs": len(designs),
+        "name": name, "kind": kind, "clusters": clusters,
+        "designs": sum(len(d["parts"]) if d.get("parts") else 1 for d in designs.values()), "splits": splits,
         "mean_three_sigma_pct": float(scores.mean()) if scores.size else None,
         "p95_three_sigma_pct": float(np.percentile(scores, 95)) if scores.size else None,
         "worst_three_sigma_pct": float(scores.max()) if every else None,

@@ -44,6 +44,8 @@ from ..record import METRICS_FILE, record_status, save_design, write_error
 from ..verify import Check, CheckKind, CheckStatus, Verification, estimate_poles_at_one, verify_design
 
 ADD_FIRST = 4  # members added after the first round of a growing design; twice as many every round after
+BAND_HZ = (100.0, 25200.0)  # the benchmark fleet's distance band, Hz (:mod:`.hdd_fleet`)
+MAX_SPLIT_DEPTH = 3  # a group one controller cannot serve is split in two at most this many times (8 parts)
 SPLIT_HINT = "one controller may not serve this cluster with this spec: split it (more clusters)"
 
 
@@ -139,10 +141,11 @@ def _one_line(exc: Exception) -> str:
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
-def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: float) -> dict:
+def _grow(root, inputs: dict, members: list, chosen: list, attempt_for, name, t0: float, splitter=None,
+          depth: int = 0) -> dict:
     """Design on ``chosen``, verify on every member, and grow the design members until the design holds on
-    every member: ``attempt(chosen, others) -> (design, verification on every member, the others to add
-    worst first as (index in others, level))`` (:func:`_failing`). After round r the 4 * 2^(r-1) worst
+    every member: ``attempt_for(members)`` gives ``attempt(chosen, others) -> (design, verification on every
+    member, the others to add worst first as (index in others, level))`` (:func:`_failing`). After round r the 4 * 2^(r-1) worst
     (4, 8, 16, ...) are added, so the design members reach all n members in O(log n) rounds (cutting
     planes over the members). Growing stops when
 
@@ -160,8 +163,14 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: fl
     or pole radius; None when none is), the members added after it, or the round's ``error``),
     ``stop_reason`` and ``needs_split``. For a group of more than one
     member the result's ``message`` (the one-line reason of a design not verified) begins with the stop
-    reason."""
+    reason.
+
+    A group that one controller cannot serve (``needs_split``: designed on all members and not verified, or a
+    later round that cannot be computed) is split when a ``splitter`` is given (:func:`_split`): ``splitter(members, chosen) -> [(members, chosen)]``,
+    two parts of the group (k-medoids on their distances), each grown (and split) in turn, at most
+    ``MAX_SPLIT_DEPTH`` times."""
     n = len(members)
+    attempt = attempt_for(members)
     growth: list[dict] = []
     added: list = []
     last = None
@@ -173,7 +182,7 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: fl
         try:
             d, ver, failing = attempt(chosen, others)
         except FrdsynthError as exc:
-            if last is None:
+            if last is None:  # (not split: a spec its first design members cannot meet, parts would not)
                 return _design_error(root, inputs, exc, t0)
             growth.append({"round": len(growth) + 1, "design_members": len(chosen), "error": _one_line(exc)})
             d, ver, chosen, added = last
@@ -212,7 +221,42 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt, name, t0: fl
         out["message"] = (f"{stop} ({len(chosen)} design members, {rounds} round{'s' if rounds != 1 else ''})"
                           + (f"; {out['message']}" if out["message"] else ""))
     out.update(stop_reason=stop, design_rounds=fleet["design_rounds"], needs_split=split)
+    if split and splitter is not None and depth < MAX_SPLIT_DEPTH:
+        return _split(root, inputs, members, chosen, out, attempt_for, name, t0, splitter, depth)
     return out
+
+
+def _split(root, inputs: dict, members: list, chosen: list, whole: dict, attempt_for, name, t0: float, splitter,
+           depth: int) -> dict:
+    """A group one controller could not serve (``whole``: its design task result, kept in its directory),
+    split in two by ``splitter`` and each part grown (and split) in ``<out>/part-<i>`` as cluster
+    ``<cluster>.<i>``. The result is verified only when every part's design is; its ``parts`` (flattened:
+    one per controller) give each part's ``cluster``, ``members``, ``status``, ``controller``, ``message``,
+    and :func:`unit_design` picks a unit's."""
+    parts = []
+    for i, (mem, cho) in enumerate(splitter(members, chosen)):
+        sub = {**inputs, "cluster": f"{inputs['cluster']}.{i}", "out": f"{inputs['out']}/part-{i}"}
+        r = _grow(root, sub, mem, cho, attempt_for, name, time.perf_counter(), splitter, depth + 1)
+        parts.extend(r["parts"] if r.get("parts") else
+                     [{"cluster": sub["cluster"], "members": [name(m) for m in mem], "status": r["status"],
+                       "controller": r["controller"], "metrics": r["metrics"], "message": r.get("message", "")}])
+    bad = [p for p in parts if p["status"] != "verified"]
+    order = ("error", "failed", "unverified")
+    status = min((p["status"] for p in bad), key=lambda st: order.index(st) if st in order else 0) if bad else "verified"
+    sizes = "+".join(str(len(p["members"])) for p in parts)
+    stop = f"split into {len(parts)} parts ({sizes} members): {whole.get('stop_reason', whole.get('message', ''))}"
+    message = "" if not bad else f"{stop}; part {bad[0]['cluster']}: {bad[0]['message']}"
+    return {**whole, "status": status, "controller": None, "message": message, "parts": parts,
+            "stop_reason": stop, "needs_split": False, "design_time_s": time.perf_counter() - t0}
+
+
+def unit_design(design: dict, unit: str) -> dict:
+    """The design that serves ``unit``: the part of a split group holding it (:func:`_split`), else the
+    group's own."""
+    for p in design.get("parts") or ():
+        if unit in p["members"]:
+            return p
+    return design
 
 
 # ---------------------------------------------------------------- the benchmark fleet (drives)
@@ -258,30 +302,54 @@ def hdd_design(root, inputs: dict) -> dict:
     omega = preset_grid(s["points"])
     param = Parametrization(s["order"], CHANNELS, P.TS)
 
-    def attempt(drives: list, others: list):
-        source = PlantSource(
-            "hdd-fleet", f"{len(drives)} fleet drive(s) of {inputs['strategy']}, group {inputs['cluster']} (model)",
-            drive_frd(drives, omega), model=lambda om: drive_frd(drives, om),
-            state_space_check=lambda K: eigenvalue_checks(K, members))
-        d = design(source, spec, param, spectra=lambda om: disturbance_spectra(om, drives), design_omega=omega,
-                   iterations=s["iterations"], solver=s["solver"],
-                   settings_extra={"preset": f"fleet ({s['spec']})", "points": s["points"]})
-        if not others:
-            return d, d.verification, []
-        ofrd = drive_frd(others, d.verify_frd.omega)
-        # their stability: the group's eigenvalue checks, which cover every member
-        extra = verify_on_drives(d.synthesis.theta, spec, param, others, ofrd, design_omega=d.synthesis.design_omega,
-                                 eigenvalues=False)
-        # the members' pole radii (DSA, VCM only) from the group's eigenvalue checks
-        radii = np.max([c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)],
-                       axis=0)
+    def attempt_for(members: list):
         index = {m.id: i for i, m in enumerate(members)}
-        worst = _failing(d.synthesis.theta, spec, param, ofrd, radii[[index[o.id] for o in others]],
-                         passed=extra.passed)
-        return d, _combined(d.verification, extra, len(others)), worst
 
-    return _grow(root, inputs, members, [Drive.from_dict(d) for d in inputs["design_members"]], attempt,
-                 lambda x: x.id, t0)
+        def attempt(drives: list, others: list):
+            source = PlantSource(
+                "hdd-fleet", f"{len(drives)} fleet drive(s) of {inputs['strategy']}, group {inputs['cluster']} (model)",
+                drive_frd(drives, omega), model=lambda om: drive_frd(drives, om),
+                state_space_check=lambda K: eigenvalue_checks(K, members))
+            d = design(source, spec, param, spectra=lambda om: disturbance_spectra(om, drives), design_omega=omega,
+                       iterations=s["iterations"], solver=s["solver"],
+                       settings_extra={"preset": f"fleet ({s['spec']})", "points": s["points"]})
+            if not others:
+                return d, d.verification, []
+            ofrd = drive_frd(others, d.verify_frd.omega)
+            # their stability: the group's eigenvalue checks, which cover every member
+            extra = verify_on_drives(d.synthesis.theta, spec, param, others, ofrd,
+                                     design_omega=d.synthesis.design_omega, eigenvalues=False)
+            # the members' pole radii (DSA, VCM only) from the group's eigenvalue checks
+            radii = np.max([c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)],
+                           axis=0)
+            worst = _failing(d.synthesis.theta, spec, param, ofrd, radii[[index[o.id] for o in others]],
+                             passed=extra.passed)
+            return d, _combined(d.verification, extra, len(others)), worst
+
+        return attempt
+
+    def splitter(group: list, chosen: list):
+        return split_in_two(drive_frd(group, omega), group, len(chosen), BAND_HZ)
+
+    return _grow(root, inputs, members, [Drive.from_dict(d) for d in inputs["design_members"]], attempt_for,
+                 lambda x: x.id, t0, splitter)
+
+
+def split_in_two(frd: FRD, group: list, n_design: int, band_hz) -> list[tuple[list, list]]:
+    """The two parts of ``group`` (its plants' FRD ``frd``, one plant per member): k-medoids with k = 2 on
+    the chordal distances over ``band_hz`` (seed 0), each with its design members (the medoid and the
+    members that span the part, at most ``n_design``, :func:`frdsynth.fleet.cluster.design_members`)."""
+    from .cluster import cluster, design_members
+    from .distance import distance_matrix
+
+    D = distance_matrix(frd, band_hz=band_hz)
+    c = cluster(D, 2, 0)
+    out = []
+    for g in range(2):
+        members = [group[i] for i in np.flatnonzero(np.asarray(c.labels) == g)]
+        chosen = [group[int(i)] for i in design_members(D, c, g, max_members=max(1, n_design))]
+        out.append((members, chosen))
+    return out
 
 
 def hdd_score(root, inputs: dict, design: dict) -> dict:
@@ -292,6 +360,7 @@ def hdd_score(root, inputs: dict, design: dict) -> dict:
     ``inputs``: ``unit`` (the drive id), ``drive`` (its dictionary), ``strategy``, ``clusters``,
     ``cluster``; ``design``: the result of the design task.
     """
+    design = unit_design(design, inputs["unit"])
     row = _row(inputs, design)
     if design["status"] != "verified":
         return row
@@ -407,8 +476,13 @@ def measured_design(root, inputs: dict) -> dict:
     """
     t0 = time.perf_counter()
     ms = MeasuredSettings.of(inputs)
+    def splitter(group: list, chosen: list):
+        frd = load_units(group, ms.Ts)
+        return split_in_two(frd, group, len(chosen), (float(frd.freq_hz[0]), float(frd.freq_hz[-1])))
+
     return _grow(root, inputs, inputs["members"], inputs["design_members"],
-                 lambda units, others: measured_attempt(inputs, ms, units, others), lambda u: u["name"], t0)
+                 lambda _members: lambda units, others: measured_attempt(inputs, ms, units, others),
+                 lambda u: u["name"], t0, splitter)
 
 
 def objective_pct(frd: FRD, controller, spec, spectra: dict) -> float | None:
@@ -471,6 +545,7 @@ def measured_score(root, inputs: dict, design: dict) -> dict:
     ``inputs``: ``unit`` (name), ``unit_data`` (:func:`load_units` dictionary), ``spec``, ``Ts``,
     ``channels`` (the data's), ``strategy``, ``clusters``, ``cluster``.
     """
+    design = unit_design(design, inputs["unit"])
     row = _row(inputs, design)
     if design["status"] != "verified":
         return row

@@ -270,6 +270,18 @@ def _design_of(out: Path, strategy: str, group: int) -> tuple[list, str]:
         return [], "—"
 
 
+def _parts_of(d: Path, label: str) -> list[tuple[str, int, str]]:
+    """The parts of a split cluster (:func:`frdsynth.fleet.results.split_parts`) as (name, members, status)."""
+    out = []
+    for name, sub in R.split_parts(d, label):
+        try:
+            rec = load_record(sub)
+            out.append((name, len(rec["extensions"]["fleet"]["members"]), str(rec["status"])))
+        except (ValidationError, KeyError, TypeError):
+            out.append((name, 0, "error"))
+    return out
+
+
 def _clusters_html(out: Path, cl: list[dict], ids: list[str], *, dpi: int) -> str:
     parts = [img(fig_cluster_sizes(cl), "cluster sizes", "Cluster sizes of each clustering.", dpi=dpi)]
     for c in cl:
@@ -278,12 +290,20 @@ def _clusters_html(out: Path, cl: list[dict], ids: list[str], *, dpi: int) -> st
             final, st = _design_of(out, c["name"], g["cluster"])
             first = [ids[i] for i in g["design_members"]]
             added = [x for x in final if x not in first]
+            pieces = _parts_of(out / "designs" / c["name"] / str(g["cluster"]), str(g["cluster"]))
+            verdict = status({"verified": "passed"}.get(st, st))
+            if pieces:  # one controller could not serve the cluster: its parts' designs serve it
+                verdict = (f"{verdict}; split into {len(pieces)} parts: "
+                           + ", ".join(f"{escape(name)} ({n} members) {status({'verified': 'passed'}.get(p, p))}"
+                                       for name, n, p in pieces))
             rows.append([fmt(g["cluster"], "d"), fmt(len(g["members"]), "d"), escape(ids[g["medoid"]]),
                          escape(", ".join(first)) + (f" <b>+ {escape(', '.join(added))}</b>" if added else ""),
-                         status({"verified": "passed"}.get(st, st))])
+                         verdict])
         parts.append(f"<details{' open' if c['clusters'] <= 4 else ''}><summary>{escape(c['name'])}: "
                      f"{c['clusters']} cluster(s), k-medoids loss {fmt(c['loss'], '.4g')}</summary>"
                      + table(["cluster", "size", "medoid", "designed on", "design"], rows, left={2, 3}) + "</details>")
     return "".join(parts) + ("<p class=meta>A cluster's controller is designed on its medoid and the members "
                              "farthest from those already chosen (at most 9; in bold the members added because "
-                             "an earlier design broke a check on them), and verified on every member.</p>")
+                             "an earlier design broke a check on them), and verified on every member; a cluster one "
+                             "controller cannot serve is split in two by k-medoids, again while a part cannot be "
+                             "served (at most 3 times), and each part's controller serves its members.</p>")
