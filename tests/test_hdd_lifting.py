@@ -74,3 +74,15 @@ def test_aliasing_formula():
         total = total + 0.5 * Pz * Fz * (1 + 1 / w)
     got = benchmark_frd(omega, [case]).response[0, 1]
     assert np.max(np.abs(got - total) / np.abs(total)) < 1e-8
+
+
+def test_the_frd_on_two_threads_is_the_frd_on_one(monkeypatch):
+    """benchmark_frd splits large grids over two threads: the same responses (BLAS rounding aside)."""
+    from frdsynth.hdd import lifting
+
+    omega = np.linspace(10.0, np.pi / lifting.P.TS, 2000)
+    monkeypatch.setattr(lifting, "PARALLEL_ABOVE", 10**12)
+    one = lifting.benchmark_frd(omega).response
+    monkeypatch.setattr(lifting, "PARALLEL_ABOVE", 0)
+    two = lifting.benchmark_frd(omega).response
+    np.testing.assert_allclose(two, one, rtol=1e-13, atol=0)

@@ -8,11 +8,13 @@ fast-rate plant state at fast step 20 k, the F_m state the one at half-step 2 k.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
+from .._threads import blas_threads
 from ..frd import FRD
 from . import params as P
 from .filters import DiscreteSS, fm_pzt, fm_vcm
@@ -20,6 +22,10 @@ from .plants import Case, PlantUnit, resolve_cases
 from .plants import ModalPlant
 
 CHANNELS = ("vcm", "pzt")
+# benchmark_frd on two threads above this many responses x points (the paper preset's dense model grid at
+# N = 3000, 63 018 points x 18 responses: 1.3 s on one thread)
+PARALLEL_ABOVE = 200_000
+FRD_THREADS = 2
 
 
 @dataclass(frozen=True)
@@ -190,7 +196,17 @@ def benchmark_frd(omega, cases=None) -> FRD:
     z = np.exp(1j * omega.ravel() * P.TS)
     # every case's path j has the same multi-rate filter F_m, so the filter states are computed once
     xf = [lifted_paths(cs[0])[j].filter_states(z) for j in range(2)] if cs else []
-    for i, c in enumerate(cs):
-        for j, path in enumerate(lifted_paths(c)):
-            resp[i, j] = path.freq_response(omega, xf=xf[j])
+    paths = [lifted_paths(c) for c in cs]
+
+    def one(ij):
+        i, j = ij
+        resp[i, j] = paths[i][j].freq_response(omega, xf=xf[j])
+
+    pairs = [(i, j) for i in range(len(cs)) for j in range(2)]
+    if omega.size * len(pairs) < PARALLEL_ABOVE:
+        for ij in pairs:
+            one(ij)
+    else:  # (numpy's elementwise products and matrix products release the GIL: both cores)
+        with blas_threads(), ThreadPoolExecutor(max_workers=FRD_THREADS) as pool:
+            list(pool.map(one, pairs))
     return FRD(omega, resp, P.TS, tuple(c.name for c in cs), CHANNELS)
