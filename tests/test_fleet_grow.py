@@ -284,3 +284,14 @@ def test_a_cluster_one_controller_cannot_serve_is_split_and_served(tmp_path, mon
     for g in groups:
         part = json.loads((out / g.controller).parent.joinpath("metrics.json").read_text())["extensions"]["fleet"]
         assert g.medoid == part["design_members"][0] and g.medoid in part["members"]
+
+
+def test_a_design_on_all_members_that_is_only_unverified_is_not_split(written):
+    """The data cannot decide (unverified, nothing failed): its parts could not either, so no split."""
+    undecided = Verification((Check("|S| <= 6 dB (the other members)", CheckStatus.UNVERIFIED, "between points"),))
+
+    def attempt(chosen, others):
+        return "design", undecided, [(i, 0.99) for i in range(len(others))]
+
+    res = _grow(_names(6), _names(2), attempt, splitter=_halves)
+    assert res["status"] == "unverified" and "parts" not in res and res["needs_split"] is True

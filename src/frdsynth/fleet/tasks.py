@@ -165,7 +165,7 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt_for, name, t0
     member the result's ``message`` (the one-line reason of a design not verified) begins with the stop
     reason.
 
-    A group that one controller cannot serve (``needs_split``: designed on all members and not verified, or a
+    A group that one controller cannot serve (``needs_split``: designed on all members and failed, or a
     later round that cannot be computed) is split when a ``splitter`` is given (:func:`_split`): ``splitter(members, chosen) -> [(members, chosen)]``,
     two parts of the group (k-medoids on their distances), each grown (and split) in turn, at most
     ``MAX_SPLIT_DEPTH`` times."""
@@ -221,7 +221,11 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt_for, name, t0
         out["message"] = (f"{stop} ({len(chosen)} design members, {rounds} round{'s' if rounds != 1 else ''})"
                           + (f"; {out['message']}" if out["message"] else ""))
     out.update(stop_reason=stop, design_rounds=fleet["design_rounds"], needs_split=split)
-    if split and splitter is not None and depth < MAX_SPLIT_DEPTH:
+    # split when a member breaks a check (failed) or more members cannot be designed on (the round's error);
+    # a design on all members that is only unverified (the data cannot decide) is not: its parts could not
+    # decide either
+    if split and splitter is not None and depth < MAX_SPLIT_DEPTH and (growth[-1].get("error") or
+                                                                       out["status"] == "failed"):
         return _split(root, inputs, members, chosen, out, attempt_for, name, t0, splitter, depth)
     return out
 
