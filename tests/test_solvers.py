@@ -345,3 +345,34 @@ def test_factored_rows_equal_dense_products():
     data.g_soc, data.gidx = g_soc, gidx
     S_dense = Gs.T @ H @ Gs
     np.testing.assert_allclose(captured["S"], S_dense, rtol=1e-9, atol=1e-11 * np.abs(S_dense).max())
+
+
+def test_k0_infeasible_on_a_subset_of_the_points_skips_the_whole_grid(monkeypatch):
+    """K_0's plain form infeasible on points spread over the grid is infeasible on the grid (its constraints
+    are a subset): the design goes straight to the S constraints alone, and everything after is the same as
+    when the whole grid's problem is solved first."""
+    pytest.importorskip("frdsynth.hdd.presets")
+    from frdsynth import synthesis
+    from frdsynth.hdd import params as P
+    from frdsynth.hdd.design import oracle
+    from frdsynth.hdd.lifting import CHANNELS
+    from frdsynth.hdd.presets import get_preset, preset_grid
+    from frdsynth.parametrization import Parametrization
+
+    pre = get_preset("paper")
+    frd, spectra = oracle(preset_grid(60))
+
+    def run(points):
+        lines = []
+        monkeypatch.setattr(synthesis, "SUBSET_POINTS", points)
+        res = synthesis.synthesize(frd, pre.spec, Parametrization(8, CHANNELS, P.TS), spectra=spectra, iterations=1,
+                                   progress=lines.append)
+        return res, lines
+
+    whole, w_lines = run(10**9)
+    sub, s_lines = run(30)
+    assert any(ln.startswith("note: the plain form is primal infeasible; starting from") for ln in w_lines)
+    assert any(ln.startswith("note: the plain form is primal infeasible (on 30 of the") for ln in s_lines)
+    assert whole.objective_history == sub.objective_history
+    np.testing.assert_array_equal(whole.theta, sub.theta)
+    assert sub.timing_s["solves"] == whole.timing_s["solves"]  # the subset's solve instead of the whole grid's

@@ -264,6 +264,8 @@ class Stepper(Protocol):
 
     def pole_count(self, A) -> int: ...
 
+    def plain_infeasible_on_subset(self, reference) -> tuple[bool, int]: ...
+
 
 def confirm_initial(run: Stepper, theta: np.ndarray) -> None:
     """Check that a given initial controller stabilises every plant and actuator subset of the spec on
@@ -441,10 +443,17 @@ def _plain(run: Stepper):
         reference = Reference(boot, sol.theta)
     # K_0 from the H-infinity constraints; the H2 constraints join in the re-centring step (their plain
     # form is so conservative that the solver mostly fails on it)
-    sol, prob, ta = run.solve_step(reference, with_objective=False, with_h2_constraints=False)
-    if not sol.status.ok and len(spec.hinf) > 1 and any(c.map == "S" for c in spec.hinf) \
-            and not all(c.map == "S" for c in spec.hinf):
-        run.say(f"note: the plain form is {sol.status.value}; starting from the S constraints alone")
+    relaxable = len(spec.hinf) > 1 and any(c.map == "S" for c in spec.hinf) and not all(c.map == "S" for c in spec.hinf)
+    # (infeasible on a subset of the points: infeasible on all of them, no need to solve it there)
+    on_subset, n_subset = run.plain_infeasible_on_subset(reference) if relaxable else (False, 0)
+    if on_subset:
+        run.say(f"note: the plain form is primal infeasible (on {n_subset} of the {run.dd.N} design points, so on "
+                "all); starting from the S constraints alone")
+    else:
+        sol, prob, ta = run.solve_step(reference, with_objective=False, with_h2_constraints=False)
+    if on_subset or (not sol.status.ok and relaxable):
+        if not on_subset:
+            run.say(f"note: the plain form is {sol.status.value}; starting from the S constraints alone")
         sol, prob, ta, extra = _relax_from_s(run, reference)
         note = (note + "; " if note else "") + extra
     if not sol.status.ok:

@@ -89,6 +89,8 @@ class SynthesisResult:
 
 
 DENSE_MAX = 60000
+# K_0's plain form is tried on this many design points first (Run.plain_infeasible_on_subset)
+SUBSET_POINTS = 1000
 # the working set of the H-infinity cones (refinement.WorkingSet), used when the reference sits on its bounds
 # (largest level at least WS_ACTIVE of the bound, every H2 step after the first): cones kept where its level
 # reaches WS_LEVEL (and a WS_WIDTH-th of the grid on either side), and at every WS_STRIDE-th point (at most
@@ -393,6 +395,22 @@ class _Run:
             sol, prob, ta = sol_c, prob_c, ta + ta_c
         self.record("initial", sol, prob, ta, note)
         return sol.theta
+
+    def plain_infeasible_on_subset(self, reference: Reference | None) -> tuple[bool, int]:
+        """Whether the plain form of the H-infinity constraints (K_0's feasibility problem) is infeasible on
+        ``SUBSET_POINTS`` design points spread over the grid, and on how many: its constraints are a subset
+        of the whole grid's, so then the whole problem is infeasible too, and its solve (at N = 10000 a
+        certificate over 450 000 cones, 4.9 s) is not needed. (False, 0) on a grid not larger than that."""
+        dd = self.dd
+        if dd.N <= 2 * SUBSET_POINTS:
+            return False, 0
+        idx = np.unique(np.linspace(0, dd.N - 1, SUBSET_POINTS).round().astype(int))
+        sub = DesignData(dd.frd.at(idx), replace(self.spec, objective=(), h2=()), dd.param, {})
+        prob = sub.problem(reference, with_objective=False, with_h2_constraints=False)
+        sol = self._solve(prob, self.settings, None)
+        self.solver_time += sol.solve_time_s
+        self.solves += 1
+        return bool(sol.status.infeasible), int(idx.size)
 
     def levels(self, theta: np.ndarray, param: Parametrization | None = None) -> tuple[float, ...]:
         """The H-infinity constraints' levels max |W M| over every point known (the dense grid: every
