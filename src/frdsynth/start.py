@@ -217,7 +217,8 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
                                  for i in range(0, len(dens), block)]) if len(dens) else np.zeros((0, 0))
     found: list[tuple] = []  # (key, family, candidate index)
     for i, (_, family, wc) in enumerate(info):
-        top = float(np.max(lv_all[i], initial=0.0))  # no constraint (H-infinity objectives only): every start meets them
+        # (no constraint, H-infinity objectives only: every start meets them)
+        top = float(np.max(lv_all[i], initial=0.0))
         if not np.isfinite(top):  # (P~ through 0 on the grid: not stable, checked below)
             top = np.inf
         key = (0.0, -wc, top) if top < 1 - 2 * eps else (top, 0.0, 0.0)

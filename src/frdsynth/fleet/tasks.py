@@ -145,8 +145,8 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt_for, name, t0
           depth: int = 0) -> dict:
     """Design on ``chosen``, verify on every member, and grow the design members until the design holds on
     every member: ``attempt_for(members)`` gives ``attempt(chosen, others) -> (design, verification on every
-    member, the others to add worst first as (index in others, level))`` (:func:`_failing`). After round r the 4 * 2^(r-1) worst
-    (4, 8, 16, ...) are added, so the design members reach all n members in O(log n) rounds (cutting
+    member, the others to add worst first as (index in others, level))`` (:func:`_failing`). After round r
+    the 4 * 2^(r-1) worst (4, 8, 16, ...) are added, so the design members reach all n members in O(log n) rounds (cutting
     planes over the members). Growing stops when
 
     - the design is verified on every member;
@@ -166,9 +166,9 @@ def _grow(root, inputs: dict, members: list, chosen: list, attempt_for, name, t0
     reason.
 
     A group that one controller cannot serve (``needs_split``: designed on all members and failed, or a
-    later round that cannot be computed) is split when a ``splitter`` is given (:func:`_split`): ``splitter(members, chosen) -> [(members, chosen)]``,
-    two parts of the group (k-medoids on their distances), each grown (and split) in turn, at most
-    ``MAX_SPLIT_DEPTH`` times."""
+    later round that cannot be computed) is split when a ``splitter`` is given (:func:`_split`):
+    ``splitter(members, chosen) -> [(members, chosen)]``, two parts of the group (k-medoids on their
+    distances), each grown (and split) in turn, at most ``MAX_SPLIT_DEPTH`` times."""
     n = len(members)
     attempt = attempt_for(members)
     growth: list[dict] = []
@@ -246,7 +246,8 @@ def _split(root, inputs: dict, members: list, chosen: list, whole: dict, attempt
                        "controller": r["controller"], "metrics": r["metrics"], "message": r.get("message", "")}])
     bad = [p for p in parts if p["status"] != "verified"]
     order = ("error", "failed", "unverified")
-    status = min((p["status"] for p in bad), key=lambda st: order.index(st) if st in order else 0) if bad else "verified"
+    status = (min((p["status"] for p in bad), key=lambda st: order.index(st) if st in order else 0) if bad
+              else "verified")
     sizes = "+".join(str(len(p["members"])) for p in parts)
     stop = f"split into {len(parts)} parts ({sizes} members): {whole.get('stop_reason', whole.get('message', ''))}"
     message = "" if not bad else f"{stop}; part {bad[0]['cluster']}: {bad[0]['message']}"
