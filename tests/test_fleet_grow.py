@@ -295,3 +295,22 @@ def test_a_design_on_all_members_that_is_only_unverified_is_not_split(written):
 
     res = _grow(_names(6), _names(2), attempt, splitter=_halves)
     assert res["status"] == "unverified" and "parts" not in res and res["needs_split"] is True
+
+
+def test_the_batched_path_designs_without_splitting(monkeypatch):
+    """hdd_design splits unless its inputs say ``split: False`` (the batched path's: its batches send each
+    drive to a cluster medoid's one controller)."""
+    from frdsynth.hdd.population import generate
+
+    seen = []
+    monkeypatch.setattr(tasks, "_grow", lambda *args: seen.append(args[7]) or {})
+    d = generate(2, 3)
+    inputs = {"strategy": "clusters-1", "cluster": 0, "out": "x", "design_members": [d[0].to_dict()],
+              "members": [x.to_dict() for x in d], "settings": TINY.as_dict()}
+    tasks.hdd_design(".", inputs)
+    tasks.hdd_design(".", {**inputs, "split": False})
+    assert callable(seen[0]) and seen[1] is None
+    import inspect
+
+    from frdsynth.fleet import batched
+    assert '"split": False' in inspect.getsource(batched.batched_fleet)

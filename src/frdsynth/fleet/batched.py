@@ -180,7 +180,10 @@ def batched_fleet(out, *, drives: int, seed: int, clusters: int, batch: int = DE
     for g, (members, chosen) in enumerate(zip(sampling.members, sampling.design_members)):
         inputs = {"strategy": strategy, "cluster": g, "out": f"designs/{strategy}/{g}",
                   "design_members": [payload(k) for k in chosen], "members": [payload(k) for k in members],
-                  "settings": preset.as_dict()}
+                  "settings": preset.as_dict(),
+                  # (no split: the batches send each drive to a cluster's medoid, so a cluster is served by one
+                  # controller or reported; the drives it does not serve are fleet assign's)
+                  "split": False}
         designs.append(Task(f"design/{strategy}/{g}", fingerprint({"fn": hdd_design.__name__, "inputs": inputs}),
                             hdd_design, inputs))
     deps = tuple(t.key for t in designs)

@@ -292,7 +292,8 @@ def hdd_design(root, inputs: dict) -> dict:
 
     ``inputs``: ``strategy``, ``cluster``, ``out`` (directory relative to ``root``), ``design_members``
     and ``members`` (``frdsynth.drive/1`` dictionaries; the design members are among the members),
-    ``settings`` (:class:`HddFleetPreset` as a dictionary).
+    ``settings`` (:class:`HddFleetPreset` as a dictionary), ``split`` (default True: a group one controller
+    cannot serve is split, :func:`_split`; the batched path's designs are not).
     """
     from ..hdd import params as P
     from ..hdd.disturbances import disturbance_spectra
@@ -337,7 +338,7 @@ def hdd_design(root, inputs: dict) -> dict:
         return split_in_two(drive_frd(group, omega), group, len(chosen), BAND_HZ)
 
     return _grow(root, inputs, members, [Drive.from_dict(d) for d in inputs["design_members"]], attempt_for,
-                 lambda x: x.id, t0, splitter)
+                 lambda x: x.id, t0, splitter if inputs.get("split", True) else None)
 
 
 def split_in_two(frd: FRD, group: list, n_design: int, band_hz) -> list[tuple[list, list]]:
