@@ -17,7 +17,7 @@ import pytest
 from _fleet_shared import TINY
 from frdsynth.errors import InfeasibleError, SolverError
 from frdsynth.fleet import tasks
-from frdsynth.fleet.results import COLUMNS, read_results_csv, row_reason
+from frdsynth.fleet.results import COLUMNS, read_results_csv, row_reason, unit_design
 from frdsynth.verify import Check, CheckStatus, Verification
 
 INPUTS = {"strategy": "clusters-1", "cluster": 0, "out": "designs/clusters-1/0"}
@@ -177,8 +177,8 @@ def test_a_cluster_one_controller_cannot_serve_is_split_until_each_part_is_serve
                                                       "designs/clusters-1/0/part-1/c.json"]
     assert res["stop_reason"].startswith("split into 2 parts (4+4 members): designed on all 8 members, failed")
     # a unit's design is its part's
-    assert tasks.unit_design(res, "b2")["controller"] == "designs/clusters-1/0/part-1/c.json"
-    assert tasks.unit_design({"controller": "x"}, "b2") == {"controller": "x"}
+    assert unit_design(res, "b2")["controller"] == "designs/clusters-1/0/part-1/c.json"
+    assert unit_design({"controller": "x"}, "b2") == {"controller": "x"}
     # without a splitter (or a single unit) nothing is split: the unverified design on all members stays
     whole = _grow(members, members[:1], attempt)
     assert whole["status"] == "failed" and "parts" not in whole and whole["needs_split"] is True

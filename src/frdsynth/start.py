@@ -452,9 +452,9 @@ def _plain(run: Stepper):
                 "all); starting from the S constraints alone")
     else:
         sol, prob, ta = run.solve_step(reference, with_objective=False, with_h2_constraints=False)
-    if on_subset or (not sol.status.ok and relaxable):
-        if not on_subset:
+        if not sol.status.ok and relaxable:
             run.say(f"note: the plain form is {sol.status.value}; starting from the S constraints alone")
+    if on_subset or (relaxable and not sol.status.ok):
         sol, prob, ta, extra = _relax_from_s(run, reference)
         note = (note + "; " if note else "") + extra
     if not sol.status.ok:

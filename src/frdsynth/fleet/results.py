@@ -148,6 +148,15 @@ def split_parts(d: Path, label: str) -> list[tuple[str, Path]]:
     return out
 
 
+def unit_design(design: dict, unit: str) -> dict:
+    """The design (task result) that serves ``unit``: the part of a split group holding it
+    (:func:`frdsynth.fleet.tasks._split`), else the group's own."""
+    for p in design.get("parts") or ():
+        if unit in p["members"]:
+            return p
+    return design
+
+
 def row_reason(row: dict, design: dict | None) -> str:
     """Why the unit of ``row`` is not served, one line (empty when it is): the status and reason of its
     design (``design``: the design task's result; None for a given controller) when that is not verified,
@@ -168,10 +177,13 @@ def strategy_summary(name: str, kind: str, clusters: int | None, rows: list[dict
     scores = np.array([r["three_sigma_pct"] for r in rows if r["three_sigma_pct"] is not None], dtype=float)
     every = scores.size == len(rows) and len(rows) > 0
     learning = [r["learning_converges"] for r in rows if r.get("learning_converges") is not None]
-    # (a split cluster: each part that is not verified, as <strategy>/<cluster>.<part>)
-    failures = [{"design": f"{name}/{p['cluster']}" if "members" in p else key.removeprefix("design/"),
-                 "status": p["status"], "reason": p.get("message") or ""}
-                for key, d in designs.items() for p in (d.get("parts") or [d]) if p["status"] != "verified"]
+    # (a split cluster: each of its parts that is not verified, as <strategy>/<cluster>.<part>)
+    failures = []
+    for key, d in designs.items():
+        named = [(f"{name}/{p['cluster']}", p) for p in d["parts"]] if d.get("parts") else \
+            [(key.removeprefix("design/"), d)]
+        failures += [{"design": what, "status": p["status"], "reason": p.get("message") or ""}
+                     for what, p in named if p["status"] != "verified"]
     unserved = [r for r in rows if not served(r)]
     if not failures and not unserved and rows:
         status = "passed"

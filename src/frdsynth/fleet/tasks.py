@@ -42,6 +42,7 @@ from ..parametrization import INTEGRATOR, Parametrization
 from ..pipeline import PlantSource, design
 from ..record import METRICS_FILE, record_status, save_design, write_error
 from ..verify import Check, CheckKind, CheckStatus, Verification, estimate_poles_at_one, verify_design
+from .results import unit_design
 
 ADD_FIRST = 4  # members added after the first round of a growing design; twice as many every round after
 BAND_HZ = (100.0, 25200.0)  # the benchmark fleet's distance band, Hz (:mod:`.hdd_fleet`)
@@ -236,7 +237,7 @@ def _split(root, inputs: dict, members: list, chosen: list, whole: dict, attempt
     split in two by ``splitter`` and each part grown (and split) in ``<out>/part-<i>`` as cluster
     ``<cluster>.<i>``. The result is verified only when every part's design is; its ``parts`` (flattened:
     one per controller) give each part's ``cluster``, ``members``, ``status``, ``controller``, ``message``,
-    and :func:`unit_design` picks a unit's."""
+    and :func:`.results.unit_design` picks a unit's."""
     parts = []
     for i, (mem, cho) in enumerate(splitter(members, chosen)):
         sub = {**inputs, "cluster": f"{inputs['cluster']}.{i}", "out": f"{inputs['out']}/part-{i}"}
@@ -253,15 +254,6 @@ def _split(root, inputs: dict, members: list, chosen: list, whole: dict, attempt
     message = "" if not bad else f"{stop}; part {bad[0]['cluster']}: {bad[0]['message']}"
     return {**whole, "status": status, "controller": None, "message": message, "parts": parts,
             "stop_reason": stop, "needs_split": False, "design_time_s": time.perf_counter() - t0}
-
-
-def unit_design(design: dict, unit: str) -> dict:
-    """The design that serves ``unit``: the part of a split group holding it (:func:`_split`), else the
-    group's own."""
-    for p in design.get("parts") or ():
-        if unit in p["members"]:
-            return p
-    return design
 
 
 # ---------------------------------------------------------------- the benchmark fleet (drives)

@@ -336,9 +336,7 @@ def _with_reason(row: dict, kind: str, dkeys: list[str], i: int, results: dict) 
     elif kind == "per-unit":
         design = results[dkeys[i]]
     if design is not None:
-        from .tasks import unit_design
-
-        design = unit_design(design, row["drive"])  # a split group: the part holding the unit
+        design = R.unit_design(design, row["drive"])  # a split group: the part holding the unit
     return {**row, "reason": R.row_reason(row, design) or None}  # served: empty
 
 

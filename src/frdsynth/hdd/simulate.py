@@ -154,11 +154,8 @@ def _simulate(controller: Controller, cases, rro, keep_traces: bool, learning: b
     # to d_p and d_f (one per VCM plant) while the closed loops are checked, then the cases
     with ThreadPoolExecutor(max_workers=SIM_THREADS) as pool:
         dp_f = pool.submit(dp_signal)
-        vcms = {}
-        for c in cs:
-            key = _vcm_key(c)
-            if key not in vcms:
-                vcms[key] = pool.submit(_vcm_df_response, *key)
+        keys = [_vcm_key(c) for c in cs]
+        vcms = {key: pool.submit(_vcm_df_response, *key) for key in dict.fromkeys(keys)}
         loops = []
         for c in cs:
             loop = slow_closed_loop(controller, c)
@@ -169,8 +166,8 @@ def _simulate(controller: Controller, cases, rro, keep_traces: bool, learning: b
                 )
             loops.append(loop)
         dp = dp_f.result()
-        runs = [pool.submit(_case, c, loop, vcms[_vcm_key(c)].result(), dp, rro, law, keep_traces)
-                for c, loop in zip(cs, loops)]
+        runs = [pool.submit(_case, c, loop, vcms[key].result(), dp, rro, law, keep_traces)
+                for c, loop, key in zip(cs, loops, keys)]
         out = [r.result() for r in runs]
     return SimResult(tuple(out), source)
 
