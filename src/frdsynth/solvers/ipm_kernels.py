@@ -18,19 +18,38 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
+import threading
 
 import numpy as np
-from numba import get_num_threads, njit, prange, set_num_threads
+from numba import njit, prange
 
 _TINY = np.finfo(float).tiny
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
-# one pass over the cones split over the threads (prange); kernels that accumulate per evaluation point
-# give every thread its own accumulator (leading axis ``nthreads()``) and the caller sums them
 _PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
+# Every kernel is a serial range kernel ``_x_range(..., t, lo, hi)`` over the cones lo..hi (chunk t) and
+# a parallel one ``_x_par(..., T)`` that runs the T chunks on numba's threads (prange); kernels that
+# accumulate per evaluation point give every chunk its own accumulator (leading axis ``nthreads()``) and
+# the caller sums them. :func:`_over` calls the range kernel over all the cones on one thread (the small
+# problems, :func:`kernel_threads`) and the parallel one otherwise, so that a process that only solves
+# small problems never compiles a parallel kernel: their first compilation took 32 s of a fresh process's
+# first design (order 8, 40 points; 26 s without them), once per installation (the cache). Python threads
+# over the range kernels instead of prange were measured and not kept: the paper preset at N = 3000 took
+# 26.0 s against 23.0 s.
+_DEFAULT_THREADS = max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+_local = threading.local()
 
 
 def nthreads() -> int:
-    return int(get_num_threads())
+    """The kernels' thread count in this thread (:func:`kernel_threads`)."""
+    return getattr(_local, "threads", _DEFAULT_THREADS)
+
+
+def _over(serial, parallel, K: int, T: int, *args):
+    """``serial(*args, 0, 0, K)`` when T <= 1, else ``parallel(*args, T)``: one pass over range(K)."""
+    if T <= 1:
+        return serial(*args, 0, 0, K)
+    return parallel(*args, T)
 
 
 # Below this many cones a kernel call lasts tens of microseconds and a second thread costs about what it
@@ -42,18 +61,13 @@ SERIAL_BELOW = 50_000
 @contextlib.contextmanager
 def kernel_threads(n_cones: int):
     """Run the kernels on one thread for small problems (``SERIAL_BELOW``), on all otherwise."""
-    prev = get_num_threads()
+    prev = nthreads()
     if n_cones < SERIAL_BELOW:
-        set_num_threads(1)
+        _local.threads = 1
     try:
         yield
     finally:
-        set_num_threads(prev)
-
-
-@njit(**_JIT)
-def _chunk(t, T, K):
-    return (K * t) // T, (K * (t + 1)) // T
+        _local.threads = prev
 
 
 @njit(**_JIT)
@@ -88,17 +102,13 @@ def _w_cone(w, e, a, b, x, xa, out, inverse):
             out[i] = (x[xa + i - a] + c * w[i]) * e
 
 
-@njit(**_PJIT)
 def nt_scaling(s, z, off, w, eta, lam, T):
     """NT scaling of every cone: fills w (m,), eta (K,), lam = W z (m,)."""
-    K = off.size - 1
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        _nt_scaling_range(s, z, off, w, eta, lam, lo, hi)
+    _over(_nt_scaling_range, _nt_scaling_par, off.size - 1, T, s, z, off, w, eta, lam)
 
 
 @njit(**_JIT)
-def _nt_scaling_range(s, z, off, w, eta, lam, lo, hi):
+def _nt_scaling_range(s, z, off, w, eta, lam, t, lo, hi):
     for k in range(lo, hi):
         a, b = off[k], off[k + 1]
         ds = max(_det(s, a, b), _TINY)
@@ -121,17 +131,13 @@ def _nt_scaling_range(s, z, off, w, eta, lam, lo, hi):
         _w_cone(w, e, a, b, z, a, lam, False)  # lam = W z
 
 
-@njit(**_PJIT)
 def apply_w_inv_sq(w, eta, off, v, out, T):
     """out = W^{-2} v = eta^{-2} (2 (J w)(J w)^T - J) v per cone; v, out (m, r)."""
-    K = off.size - 1
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        _apply_w_inv_sq_range(w, eta, off, v, out, lo, hi)
+    _over(_apply_w_inv_sq_range, _apply_w_inv_sq_par, off.size - 1, T, w, eta, off, v, out)
 
 
 @njit(**_JIT)
-def _apply_w_inv_sq_range(w, eta, off, v, out, lo, hi):
+def _apply_w_inv_sq_range(w, eta, off, v, out, t, lo, hi):
     r = v.shape[1]
     for k in range(lo, hi):
         a, b = off[k], off[k + 1]
@@ -174,13 +180,16 @@ def add_identity(v, off, alpha):
 
 
 # ---- the constraint matrix in factored form ----------------------------------------------------------
-@njit(**_PJIT)
 def matvec(C, g, off, pt, gidx, phi, gam, out):
     """out[row, j] = Re(sum_beta C[row, beta] phi[pt_k, beta, j]) + g[row] gam[gidx_k, j] per cone row."""
-    K = off.size - 1
+    _over(_matvec_range, _matvec_par, off.size - 1, nthreads(), C, g, off, pt, gidx, phi, gam, out)
+
+
+@njit(**_JIT)
+def _matvec_range(C, g, off, pt, gidx, phi, gam, out, t, lo, hi):
     nb = C.shape[1]
     r = phi.shape[2]
-    for k in prange(K):
+    for k in range(lo, hi):
         p = pt[k]
         gi = gidx[k]
         for j in range(r):
@@ -195,42 +204,45 @@ def matvec(C, g, off, pt, gidx, phi, gam, out):
                 out[i, j] = acc
 
 
-@njit(**_PJIT)
 def rmatvec(C, g, off, pt, gidx, v, acc, out_gamma):
-    """acc[t, pt_k, beta, j] += sum_rows C[row, beta] v[row, j] (t: the thread's accumulator);
+    """acc[t, pt_k, beta, j] += sum_rows C[row, beta] v[row, j] (t: the chunk's accumulator);
     out_gamma[gidx_k, j] = sum_rows g v."""
-    K = off.size - 1
+    _over(_rmatvec_range, _rmatvec_par, off.size - 1, acc.shape[0], C, g, off, pt, gidx, v, acc, out_gamma)
+
+
+@njit(**_JIT)
+def _rmatvec_range(C, g, off, pt, gidx, v, acc, out_gamma, t, lo, hi):
     nb = C.shape[1]
     r = v.shape[1]
-    T = acc.shape[0]
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        loc = np.empty(nb, np.complex128)
-        for k in range(lo, hi):
-            p = pt[k]
-            gi = gidx[k]
-            for j in range(r):
+    loc = np.empty(nb, np.complex128)
+    for k in range(lo, hi):
+        p = pt[k]
+        gi = gidx[k]
+        for j in range(r):
+            for q in range(nb):
+                loc[q] = 0.0
+            sg = 0.0
+            for i in range(off[k], off[k + 1]):
+                x = v[i, j]
                 for q in range(nb):
-                    loc[q] = 0.0
-                sg = 0.0
-                for i in range(off[k], off[k + 1]):
-                    x = v[i, j]
-                    for q in range(nb):
-                        loc[q] += C[i, q] * x
-                    sg += g[i] * x
-                for q in range(nb):
-                    acc[t, p, q, j] += loc[q]
-                if gi >= 0:
-                    out_gamma[gi, j] = sg
+                    loc[q] += C[i, q] * x
+                sg += g[i] * x
+            for q in range(nb):
+                acc[t, p, q, j] += loc[q]
+            if gi >= 0:
+                out_gamma[gi, j] = sg
 
 
-@njit(**_PJIT)
 def j_gram(C, off, pair1, pair2, JU, JV):
     """Per cone and block pair (u, v): JU = -sum_a J_a C_a,u C_a,v, JV = -sum_a J_a C_a,u conj(C_a,v)
     (constant over the iterations: the -J part of W^{-2} = eta^{-2} (2 (J w)(J w)^T - J))."""
-    K = off.size - 1
+    _over(_j_gram_range, _j_gram_par, off.size - 1, nthreads(), C, off, pair1, pair2, JU, JV)
+
+
+@njit(**_JIT)
+def _j_gram_range(C, off, pair1, pair2, JU, JV, t, lo, hi):
     npair = pair1.size
-    for k in prange(K):
+    for k in range(lo, hi):
         a0, b0 = off[k], off[k + 1]
         for s in range(npair):
             u, v = pair1[s], pair2[s]
@@ -245,7 +257,6 @@ def j_gram(C, off, pair1, pair2, JU, JV):
             JV[k, s] = jv
 
 
-@njit(**_PJIT)
 def reduced_weights(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg):
     """Accumulate, per evaluation point, the factored pieces of sum_k G_k^T H_k G_k with the cone's
     gamma eliminated: H_k = W^{-2} - q q^T, q = W^{-2} g / sqrt(a + delta), a = g^T W^{-2} g.
@@ -254,16 +265,14 @@ def reduced_weights(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU
     and AV[t, pt, s] += sum_ab H_ab C_a,beta conj(C_b,beta') (t: the thread's accumulator), with the
     constant -J parts JU, JV from ``j_gram``. For a cone with gamma: Bc[k, beta] = sum_a (W^{-2} g)_a
     C_a,beta (its row of the coupling block B) and Dg[gidx_k] = a + delta."""
-    K = off.size - 1
-    T = AU.shape[0]
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU[t], AV[t], Bc, Dg,
-                               lo, hi)
+    _over(_reduced_weights_range, _reduced_weights_par, off.size - 1, AU.shape[0], C, g, off, pt, gidx, w, eta,
+          delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg)
 
 
 @njit(**_JIT)
-def _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, lo, hi):
+def _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU3, AV3, Bc, Dg, t, lo, hi):
+    AU = AU3[t]
+    AV = AV3[t]
     nb = C.shape[1]
     npair = pair1.size
     r1 = np.empty(nb, np.complex128)
@@ -316,18 +325,14 @@ def _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU,
                 AV[p, s] += al * (2.0 * r1[u] * r1[v].conjugate() + JV[k, s])
 
 
-@njit(**_PJIT)
 def gamma_rows_matvec(Bc, pt, gidx, cones, phi, out, T):
     """out[gidx_k, j] = Re(sum_beta Bc[k, beta] phi[pt_k, beta, j]) for the cones k in ``cones`` (those
     with gamma)."""
-    K = cones.size
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, lo, hi)
+    _over(_gamma_rows_matvec_range, _gamma_rows_matvec_par, cones.size, T, Bc, pt, gidx, cones, phi, out)
 
 
 @njit(**_JIT)
-def _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, lo, hi):
+def _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, t, lo, hi):
     nb = Bc.shape[1]
     r = phi.shape[2]
     for n in range(lo, hi):
@@ -343,42 +348,49 @@ def _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, lo, hi):
             out[gi, j] = acc
 
 
-@njit(**_PJIT)
 def gamma_rows_rmatvec(Bc, pt, gidx, cones, v, acc):
     """acc[t, pt_k, beta, j] += Bc[k, beta] v[gidx_k, j] for the cones k in ``cones``."""
-    K = cones.size
+    _over(_gamma_rows_rmatvec_range, _gamma_rows_rmatvec_par, cones.size, acc.shape[0], Bc, pt, gidx, cones, v,
+          acc)
+
+
+@njit(**_JIT)
+def _gamma_rows_rmatvec_range(Bc, pt, gidx, cones, v, acc, t, lo, hi):
     nb = Bc.shape[1]
     r = v.shape[1]
-    T = acc.shape[0]
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        for n in range(lo, hi):
-            k = cones[n]
-            gi = gidx[k]
-            p = pt[k]
-            for j in range(r):
-                x = v[gi, j]
-                for q in range(nb):
-                    acc[t, p, q, j] += Bc[k, q] * x
+    for n in range(lo, hi):
+        k = cones[n]
+        gi = gidx[k]
+        p = pt[k]
+        for j in range(r):
+            x = v[gi, j]
+            for q in range(nb):
+                acc[t, p, q, j] += Bc[k, q] * x
 
 
 # ---- fused vector updates (one pass instead of a numpy temporary per operation) --------------------------
-@njit(**_PJIT)
 def lincomb(out, a, x, b, y, c, v):
     """out = a x + b y + c v, elementwise (any of them may alias out)."""
-    n = out.size
-    for i in prange(n):
+    _over(_lincomb_range, _lincomb_par, out.size, nthreads(), out, a, x, b, y, c, v)
+
+
+@njit(**_JIT)
+def _lincomb_range(out, a, x, b, y, c, v, t, lo, hi):
+    for i in range(lo, hi):
         out[i] = a * x[i] + b * y[i] + c * v[i]
 
 
-@njit(**_PJIT)
-def all_finite(x):
-    n = x.size
+def all_finite(x) -> bool:
+    return _over(_non_finite_range, _non_finite_par, x.size, nthreads(), x) == 0
+
+
+@njit(**_JIT)
+def _non_finite_range(x, t, lo, hi):
     bad = 0
-    for i in prange(n):
+    for i in range(lo, hi):
         if not np.isfinite(x[i]):
             bad += 1
-    return bad == 0
+    return bad
 
 
 # ---- fused steps of the iteration ----------------------------------------------------------------------
@@ -413,7 +425,7 @@ def _ray_step(x, dx, a, b, c):
 
 
 @njit(**_JIT)
-def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi):
+def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, t, lo, hi):
     m = np.inf
     for k in range(lo, hi):
         a, b = off[k], off[k + 1]
@@ -426,20 +438,15 @@ def _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi):
     return m
 
 
-@njit(**_PJIT)
 def scaled_steps(w, eta, off, lam, dz, ds, dzt, dst, T):
     """dzt = W dz and dst = W^{-1} ds per cone, and the largest alpha (inf if unbounded) with
     lam + alpha dst and lam + alpha dzt in every cone: one pass for four."""
-    K = off.size - 1
-    best = np.full(T, np.inf)
-    for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        best[t] = _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, lo, hi)
-    return best.min()
+    return float(_over(_scaled_steps_range, _scaled_steps_par, off.size - 1, T, w, eta, off, lam, dz, ds, dzt,
+                       dst))
 
 
 @njit(**_JIT)
-def _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, lo, hi):
+def _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, t, lo, hi):
     rc = np.empty(64)
     for k in range(lo, hi):
         a, b = off[k], off[k + 1]
@@ -468,10 +475,96 @@ def _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, lo, hi):
             out[i] += c1 * fz[i]
 
 
-@njit(**_PJIT)
 def corrector_rhs(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
     """out = W (lam \\ (-(lam o lam) - (dst o dzt) + sm e)) + c1 fz per cone (the combined step's r3)."""
+    _over(_corrector_range, _corrector_par, off.size - 1, T, w, eta, off, lam, dst, dzt, sm, c1, fz, out)
+
+
+# ---- the parallel kernels: the range kernels on T chunks, on numba's threads (see _over) ----------------
+@njit(**_PJIT)
+def _nt_scaling_par(s, z, off, w, eta, lam, T):
     K = off.size - 1
     for t in prange(T):
-        lo, hi = _chunk(t, T, K)
-        _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, lo, hi)
+        _nt_scaling_range(s, z, off, w, eta, lam, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _apply_w_inv_sq_par(w, eta, off, v, out, T):
+    K = off.size - 1
+    for t in prange(T):
+        _apply_w_inv_sq_range(w, eta, off, v, out, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _matvec_par(C, g, off, pt, gidx, phi, gam, out, T):
+    K = off.size - 1
+    for t in prange(T):
+        _matvec_range(C, g, off, pt, gidx, phi, gam, out, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _rmatvec_par(C, g, off, pt, gidx, v, acc, out_gamma, T):
+    K = off.size - 1
+    for t in prange(T):
+        _rmatvec_range(C, g, off, pt, gidx, v, acc, out_gamma, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _j_gram_par(C, off, pair1, pair2, JU, JV, T):
+    K = off.size - 1
+    for t in prange(T):
+        _j_gram_range(C, off, pair1, pair2, JU, JV, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _reduced_weights_par(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, T):
+    K = off.size - 1
+    for t in prange(T):
+        _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, t,
+                               (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _gamma_rows_matvec_par(Bc, pt, gidx, cones, phi, out, T):
+    K = cones.size
+    for t in prange(T):
+        _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _gamma_rows_rmatvec_par(Bc, pt, gidx, cones, v, acc, T):
+    K = cones.size
+    for t in prange(T):
+        _gamma_rows_rmatvec_range(Bc, pt, gidx, cones, v, acc, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _lincomb_par(out, a, x, b, y, c, v, T):
+    K = out.size
+    for t in prange(T):
+        _lincomb_range(out, a, x, b, y, c, v, t, (K * t) // T, (K * (t + 1)) // T)
+
+
+@njit(**_PJIT)
+def _non_finite_par(x, T):
+    K = x.size
+    bad = np.zeros(T, np.int64)
+    for t in prange(T):
+        bad[t] = _non_finite_range(x, t, (K * t) // T, (K * (t + 1)) // T)
+    return bad.sum()
+
+
+@njit(**_PJIT)
+def _scaled_steps_par(w, eta, off, lam, dz, ds, dzt, dst, T):
+    K = off.size - 1
+    best = np.full(T, np.inf)
+    for t in prange(T):
+        best[t] = _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, t, (K * t) // T, (K * (t + 1)) // T)
+    return best.min()
+
+
+@njit(**_PJIT)
+def _corrector_par(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
+    K = off.size - 1
+    for t in prange(T):
+        _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, t, (K * t) // T, (K * (t + 1)) // T)
