@@ -45,6 +45,12 @@ def nthreads() -> int:
     return getattr(_local, "threads", _DEFAULT_THREADS)
 
 
+@njit(**_JIT)
+def _chunk(t, T, K):
+    """Chunk t of T of range(K): (lo, hi)."""
+    return (K * t) // T, (K * (t + 1)) // T
+
+
 def _over(serial, parallel, K: int, T: int, *args):
     """``serial(*args, 0, 0, K)`` when T <= 1, else ``parallel(*args, T)``: one pass over range(K)."""
     if T <= 1:
@@ -262,7 +268,7 @@ def reduced_weights(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU
     gamma eliminated: H_k = W^{-2} - q q^T, q = W^{-2} g / sqrt(a + delta), a = g^T W^{-2} g.
 
     For the block pair (beta, beta') = (pair1[s], pair2[s]): AU[t, pt, s] += sum_ab H_ab C_a,beta C_b,beta'
-    and AV[t, pt, s] += sum_ab H_ab C_a,beta conj(C_b,beta') (t: the thread's accumulator), with the
+    and AV[t, pt, s] += sum_ab H_ab C_a,beta conj(C_b,beta') (t: the chunk's accumulator), with the
     constant -J parts JU, JV from ``j_gram``. For a cone with gamma: Bc[k, beta] = sum_a (W^{-2} g)_a
     C_a,beta (its row of the coupling block B) and Dg[gidx_k] = a + delta."""
     _over(_reduced_weights_range, _reduced_weights_par, off.size - 1, AU.shape[0], C, g, off, pt, gidx, w, eta,
@@ -485,64 +491,73 @@ def corrector_rhs(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
 def _nt_scaling_par(s, z, off, w, eta, lam, T):
     K = off.size - 1
     for t in prange(T):
-        _nt_scaling_range(s, z, off, w, eta, lam, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _nt_scaling_range(s, z, off, w, eta, lam, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _apply_w_inv_sq_par(w, eta, off, v, out, T):
     K = off.size - 1
     for t in prange(T):
-        _apply_w_inv_sq_range(w, eta, off, v, out, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _apply_w_inv_sq_range(w, eta, off, v, out, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _matvec_par(C, g, off, pt, gidx, phi, gam, out, T):
     K = off.size - 1
     for t in prange(T):
-        _matvec_range(C, g, off, pt, gidx, phi, gam, out, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _matvec_range(C, g, off, pt, gidx, phi, gam, out, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _rmatvec_par(C, g, off, pt, gidx, v, acc, out_gamma, T):
     K = off.size - 1
     for t in prange(T):
-        _rmatvec_range(C, g, off, pt, gidx, v, acc, out_gamma, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _rmatvec_range(C, g, off, pt, gidx, v, acc, out_gamma, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _j_gram_par(C, off, pair1, pair2, JU, JV, T):
     K = off.size - 1
     for t in prange(T):
-        _j_gram_range(C, off, pair1, pair2, JU, JV, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _j_gram_range(C, off, pair1, pair2, JU, JV, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _reduced_weights_par(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, T):
     K = off.size - 1
     for t in prange(T):
-        _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, t,
-                               (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, t, lo,
+                               hi)
 
 
 @njit(**_PJIT)
 def _gamma_rows_matvec_par(Bc, pt, gidx, cones, phi, out, T):
     K = cones.size
     for t in prange(T):
-        _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _gamma_rows_rmatvec_par(Bc, pt, gidx, cones, v, acc, T):
     K = cones.size
     for t in prange(T):
-        _gamma_rows_rmatvec_range(Bc, pt, gidx, cones, v, acc, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _gamma_rows_rmatvec_range(Bc, pt, gidx, cones, v, acc, t, lo, hi)
 
 
 @njit(**_PJIT)
 def _lincomb_par(out, a, x, b, y, c, v, T):
     K = out.size
     for t in prange(T):
-        _lincomb_range(out, a, x, b, y, c, v, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _lincomb_range(out, a, x, b, y, c, v, t, lo, hi)
 
 
 @njit(**_PJIT)
@@ -550,7 +565,8 @@ def _non_finite_par(x, T):
     K = x.size
     bad = np.zeros(T, np.int64)
     for t in prange(T):
-        bad[t] = _non_finite_range(x, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        bad[t] = _non_finite_range(x, t, lo, hi)
     return bad.sum()
 
 
@@ -559,7 +575,8 @@ def _scaled_steps_par(w, eta, off, lam, dz, ds, dzt, dst, T):
     K = off.size - 1
     best = np.full(T, np.inf)
     for t in prange(T):
-        best[t] = _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        best[t] = _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, t, lo, hi)
     return best.min()
 
 
@@ -567,4 +584,5 @@ def _scaled_steps_par(w, eta, off, lam, dz, ds, dzt, dst, T):
 def _corrector_par(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
     K = off.size - 1
     for t in prange(T):
-        _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, t, (K * t) // T, (K * (t + 1)) // T)
+        lo, hi = _chunk(t, T, K)
+        _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, t, lo, hi)
