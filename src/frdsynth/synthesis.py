@@ -358,7 +358,7 @@ class _Run:
             self.say(f"    note: solver 'ipm' {why} after {sol.iterations} iterations; Clarabel: {other.status.value} "
                      f"in {other.iterations} iterations")
             self.fallbacks += 1
-            self.solver_time += sol.solve_time_s
+            # (both solves' time in the one returned: the caller counts it in solver_time)
             return replace(other, iterations=other.iterations + sol.iterations,
                            solve_time_s=other.solve_time_s + sol.solve_time_s)
         return sol
