@@ -28,15 +28,21 @@ import tempfile
 import time
 
 
-def _figures(controller, drive):
+def _sampled_pct(case_result) -> float:
+    """3 sigma(y_d) of a simulated case in % Tp."""
     from frdsynth.hdd import params as P
+
+    return case_result.three_sigma_yd_nm / (P.TRACK_PITCH * 1e9) * 100
+
+
+def _figures(controller, drive):
     from frdsynth.hdd.analyze import analyze
     from frdsynth.hdd.simulate import simulate
 
     a = analyze(controller, cases=[drive])[0]
     s = simulate(controller, cases=[drive]).cases[0]
     predicted = a.predicted_three_sigma.total if a.predicted_three_sigma is not None else float("nan")
-    return predicted, s.three_sigma_yd_nm / (P.TRACK_PITCH * 1e9) * 100, s.three_sigma_pct
+    return predicted, _sampled_pct(s), s.three_sigma_pct
 
 
 def _design(root, drive, order, points, iterations):
@@ -121,7 +127,6 @@ def main() -> None:
                 p, s, y = _figures(K, d)
                 print(f"{k:6d} {p:9.3f} {s:8.3f} {y:7.3f}  (objective {objective:.4f})", flush=True)
     if args.controller:
-        from frdsynth.hdd import params as P
         from frdsynth.hdd.simulate import simulate
         from frdsynth.io.controller_json import load_controller
 
@@ -129,7 +134,7 @@ def main() -> None:
         print(f"\n{args.controller} on the 9 benchmark cases:")
         print(f"{'case':>6} {'sampled':>8} {'y_c':>7}")
         for c in simulate(K).cases:
-            print(f"{c.case.name:>6} {c.three_sigma_yd_nm / (P.TRACK_PITCH * 1e9) * 100:8.3f} {c.three_sigma_pct:7.3f}")
+            print(f"{c.case.name:>6} {_sampled_pct(c):8.3f} {c.three_sigma_pct:7.3f}")
 
 
 if __name__ == "__main__":
