@@ -45,13 +45,13 @@ def _figures(controller, drive):
     return predicted, _sampled_pct(s), s.three_sigma_pct
 
 
-def _design(root, drive, order, points, iterations):
+def _design(root, drive, order, points, iterations, intersample=1):
     """The fleet's per-drive design task on ``drive``: (controller or None, status)."""
     from frdsynth.fleet.tasks import HddFleetPreset, hdd_design
     from frdsynth.io.controller_json import load_controller
 
-    settings = HddFleetPreset(order=order, points=points, iterations=iterations).as_dict()
-    out = f"{drive.id}-o{order}-p{points}-i{iterations}"
+    settings = HddFleetPreset(order=order, points=points, iterations=iterations, intersample=intersample).as_dict()
+    out = f"{drive.id}-o{order}-p{points}-i{iterations}-x{intersample}"
     inputs = {"strategy": "per-drive", "cluster": drive.id, "out": out, "design_members": [drive.to_dict()],
               "members": [drive.to_dict()], "settings": settings, "split": False}
     r = hdd_design(root, inputs)

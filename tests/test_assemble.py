@@ -43,13 +43,15 @@ def lmi_optimum(frd, spec, param, spectra, reference):
         Yc = np.polyval(den[::-1], zi)
         return delta * Yc + sum(delta * frd.response[i, j] * np.polyval(num[j][::-1], zi) for j in act)
 
-    def numer(m, ch, i, act):
+    def numer(m, ch, i, act, output=None):
+        # to a performance output z = d + sum_j G_zj u_j: S = (Y + sum_j (G_j - G_zj) X_j)/P, T and Y_j with G_z
+        Gz = frd.response if output is None else frd.outputs[output]
         if m == "S":
-            return cp.multiply(delta, Y)
+            return cp.multiply(delta, Y) + sum(cp.multiply(delta * (frd.response[i, j] - Gz[i, j]), X[j]) for j in act)
         if m == "T":
-            return sum(cp.multiply(delta * frd.response[i, j], X[j]) for j in act)
+            return sum(cp.multiply(delta * Gz[i, j], X[j]) for j in act)
         j = frd.channel_names.index(ch)
-        return cp.multiply(delta, X[j]) if m == "U" else cp.multiply(delta * frd.response[i, j], X[j])
+        return cp.multiply(delta, X[j]) if m == "U" else cp.multiply(delta * Gz[i, j], X[j])
 
     cons = []
     allc = tuple(range(n))
@@ -67,12 +69,12 @@ def lmi_optimum(frd, spec, param, spectra, reference):
 
     def h2_sum(term):
         act = allc if term.actuators is None else tuple(frd.channel_names.index(a) for a in term.actuators)
-        D = spectra[term.spectrum].for_plants(l)
+        D = np.sqrt(term.scale) * spectra[term.spectrum].for_plants(l)
         G = cp.Variable((l, N))
         for i in range(l):
             pc = Pc(i, act)
             b = 2 * cp.real(cp.multiply(np.conj(pc), P(i, act))) - np.abs(pc) ** 2
-            F = cp.multiply(D[i], numer(term.map, term.channel, i, act))
+            F = cp.multiply(D[i], numer(term.map, term.channel, i, act, term.output))
             for k in range(N):
                 cons.append(cp.bmat([[G[i, k], F[k]], [cp.conj(F[k]), b[k]]]) >> 0)
         return G
@@ -164,6 +166,41 @@ def test_soc_form_equals_lmi_form(seed, n_plants, n_freq):
             # the aligned step cannot be worse than the point it linearises at (METHOD section 5)
             assert sol.objective <= dd.objective_at(reference.theta) * (1 + 1e-6)
         reference = Reference(param, sol.theta)
+
+
+def test_outputs_and_shared_numerators_equal_lmi_form():
+    """H2 terms to a performance output (FRD.outputs), several on one numerator (the assembly shares one
+    pair of cone rows between them), with scales: the SOC optimum equals the LMI form's, which keeps one
+    slack per term (tolerance as in :func:`test_soc_form_equals_lmi_form`)."""
+    from dataclasses import replace
+
+    from frdsynth.frd import FRD
+    from frdsynth.spec import H2Term
+
+    frd, spec, param, spectra = small_problem(n_plants=2, n_freq=8, seed=2, order=3)
+    zi = np.exp(-1j * frd.omega * frd.Ts)
+    gz = frd.response * (1 + 0.4 * zi)[None, None, :] - 0.1 * zi  # another output, e.g. between samples
+    frd = FRD(frd.omega, frd.response, frd.Ts, frd.plant_names, frd.channel_names, outputs={"z": gz})
+    spec = replace(spec, objective=(
+        H2Term("S", "lowpass", scale=0.5), H2Term("S", "flat", scale=0.5), H2Term("T", "flat", scale=0.5),
+        H2Term("S", "lowpass", scale=0.5, output="z"), H2Term("S", "flat", scale=0.5, output="z"),
+        H2Term("T", "flat", scale=0.5, output="z")))
+    dd = DesignData(frd, spec, param, spectra)
+    prob = dd.problem(None)
+    # one pair of rows per numerator (S, T, S@z, T@z) besides the cone's two
+    assert max(b.dim for b in prob.soc if b.name.startswith("H2 objective")) == 2 + 2 * 4
+    sol = get_backend("clarabel").solve(prob, SolverSettings(tol_gap=TOL, tol_feas=TOL))
+    assert sol.status == Status.OPTIMAL
+    ref_val, ref_theta = lmi_optimum(frd, spec, param, spectra, None)
+    assert sol.objective == pytest.approx(ref_val, rel=1e-6)
+    # the true objective of the solution is what the evaluator computes for the output's maps
+    ev = Evaluator(frd, spec, param, spectra)
+    K = param.controller(sol.theta).freq_response(frd.omega)
+    L = np.einsum("ijk,jk->ik", frd.response, K)
+    Lz = np.einsum("ijk,jk->ik", gz, K)
+    Sz = (1 + L - Lz) / (1 + L)
+    np.testing.assert_allclose(ev.map_at(sol.theta, "S", output="z"), Sz, rtol=1e-9)
+    np.testing.assert_allclose(ev.map_at(sol.theta, "T", output="z"), Lz / (1 + L), rtol=1e-9)
 
 
 def test_rigid_body_pieces():

@@ -32,6 +32,9 @@ EXAMPLE_TOL = (0.0005, 0.00005, 0.00005, 0.000005, 0.00005, 0.00005)
 # the H2 prediction of y_d (the design spectra, METHOD section 7) against its simulation (the fixture's
 # simulate(example_controller()), CaseResult.three_sigma_yd_nm): 1.16-1.33 % below it for these controllers
 PREDICTION_BELOW_PCT = (1.1, 1.4)
+# the prediction of the continuous y_c from the 20 fast instants against the score, 3 sigma(y_c): 1.25-1.45 %
+# below it (the same approximations of the design spectra)
+PREDICTION_YC_BELOW_PCT = (1.1, 1.6)
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +51,9 @@ def test_h2_prediction_matches_simulated_sampled_position(results):
         assert lo < 100 * (1 - a.predicted_three_sigma.total / simulated_pct) < hi, a.case
         p = a.predicted_three_sigma
         assert p.total == pytest.approx(np.sqrt(p.d_p**2 + p.d_f**2 + p.rro**2))
+        # the continuous position's prediction from the 20 fast instants, against the score itself
+        lo_c, hi_c = PREDICTION_YC_BELOW_PCT
+        assert lo_c < 100 * (1 - p.y_c / r.three_sigma_pct) < hi_c, (a.case, p.y_c, r.three_sigma_pct)
 
 
 def test_margins_and_stability_flags(results):
@@ -67,7 +73,7 @@ def test_margins_and_stability_flags(results):
         # the example controllers are stable with both actuators, unstable with the PZT failed (SPEC section 6)
         assert a.stable_dsa and not a.stable_vcm_only
         d = a.as_dict()
-        assert set(d["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total"}
+        assert set(d["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total", "y_c"}
         assert d["gain_margin_db"] == m.gain_margin_db and len(d["phase_crossings"]) == len(m.phase_crossings)
 
 
@@ -99,4 +105,4 @@ def test_unstable_loop_has_no_prediction(tmp_path):
     cases = json.loads(out.read_text(), parse_constant=_reject_constant)["cases"]
     assert [c["case"] for c in cases] == [1, 4]
     assert cases[1]["stable_dsa"] is False and cases[1]["predicted_three_sigma_pct"] is None
-    assert set(cases[0]["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total"}
+    assert set(cases[0]["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total", "y_c"}

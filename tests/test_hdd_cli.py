@@ -28,7 +28,7 @@ def test_analyze_json(tmp_path):
                 "disk_phase_margin_deg", "peak_sensitivity_db", "peak_sensitivity_hz", "stable_dsa",
                 "stable_vcm_only", "predicted_three_sigma_pct"):
         assert key in c
-    assert set(c["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total"}
+    assert set(c["predicted_three_sigma_pct"]) == {"d_p", "d_f", "rro", "total", "y_c"}
     assert all(set(x) == {"freq_hz", "margin"} for x in c["phase_crossings"] + c["gain_crossings"])
     assert "@" in res.output and "disk" in res.output
 

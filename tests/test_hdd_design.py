@@ -21,11 +21,13 @@ REFERENCE_TOL_PCT = 0.01  # % Tp: the README tells the default design's 6.842 fr
 # `frdsynth hdd design --preset paper --out paper` (order 12, 2 H2 steps, N = 300): 9.045; the README's
 # "Results on the benchmark", column "paper preset", row "worst", still says 9.04
 PAPER_N300_PCT = 9.045
-# `frdsynth hdd design --out results` (order 30, 5 H2 steps, N = 300, |S| bounds on 10 population drives):
-# 6.902; README, the same table, column "best", row "worst" (6.90)
-BEST_N300_PCT = 6.902
-# `frdsynth hdd design --cases-only --out results` (the 9 cases alone): 6.842; README, the trade-off table
-BEST_CASES_ONLY_PCT = 6.842
+# `frdsynth hdd design --out results` (order 30, 5 H2 steps, N = 300, |S| bounds on 10 population drives,
+# the position at 10 instants a period): 6.415; README, the same table, column "best", row "worst" (6.41)
+# (6.902 with the objective on the sampled position alone, --intersample 1)
+BEST_N300_PCT = 6.415
+# `frdsynth hdd design --cases-only --out results` (the 9 cases alone): 6.282; README, the trade-off table
+# (6.842 on the sampled position alone)
+BEST_CASES_ONLY_PCT = 6.282
 # `frdsynth hdd design --preset paper --points 10000`: 9.108; README, the "paper preset" note under the
 # table: 9.11
 PAPER_N10000_PCT = 9.108
@@ -37,10 +39,15 @@ BEST_ORDER12_PCT = 7.780
 # them (metrics.json "objective_history"). Issue 18 quoted 21.597241170940023, 3.3462752413759667,
 # 2.4748653312673063 (before the looser tolerance of the steps before the last and the working set of
 # 14edba2, and the H2-step bookkeeping since); a change here is a change in the synthesis, to be stated.
+# 21.78456387176162, 3.3582023555888387, 2.4798695689108525 until the H2 terms of one numerator (d_p and
+# d_f through S; the stroke's d_p and d_f through Y_pzt) shared one pair of cone rows: the same problem
+# with smaller cones, whose start K_0 (a feasible point, not an optimum: Clarabel's is another one) and
+# hence the local optimum the steps reach moved.
 # Deterministic on one machine; 1e-9 relative leaves room for BLAS rounding across machines
-PAPER_N300_OBJECTIVES = (21.78456387176162, 3.3582023555888387, 2.4798695689108525)
-# the best preset's objective (d_p + d_f + RRO) as a prediction of the sampled position y_d: README ("RRO
-# learning", predicted and simulated) claims agreement within 1.1 %; this design's cases agree within 1.07 %
+PAPER_N300_OBJECTIVES = (21.21394383842655, 3.3235734569549247, 2.4738644389987527)
+# the best preset's objective (d_p + d_f + RRO at 10 instants a period) as a prediction of the continuous
+# position y_c: README ("RRO learning", predicted and simulated) claims agreement within 1.1 %; this
+# design's cases agree within 0.8 %
 PREDICTION_RTOL = 0.011
 
 
@@ -123,9 +130,10 @@ def test_best_preset_is_stable_on_a_population_it_was_not_tuned_on(best300):
     assert max(radii) < 1.0
 
 
-# `frdsynth hdd design --rro-learning` (the learning preset with its 12 population drives): 5.759; README,
-# "RRO learning" and "Margin on the drives"
-LEARNING_PCT = 5.759
+# `frdsynth hdd design --rro-learning` (the learning preset with its 12 population drives, the position at
+# 10 instants a period): 5.237; README, "RRO learning" and "Margin on the drives" (5.759 on the sampled
+# position alone)
+LEARNING_PCT = 5.237
 
 
 @pytest.mark.slow
@@ -156,19 +164,22 @@ def test_best_preset_on_the_cases_only():
     assert d.settings["population_drives"] is None
 
 
-def test_h2_objective_predicts_sampled_position(best300):
-    """The best preset's objective has every disturbance (d_p, d_f, RRO): per case it predicts the
-    variance of the sampled position y_d; compared with the simulation within PREDICTION_RTOL in 3 sigma."""
+def test_h2_objective_predicts_the_score(best300):
+    """The best preset's objective has every disturbance (d_p, d_f, RRO) at 10 instants a period: per case
+    it predicts the variance of the continuous position y_c the benchmark scores; compared with the
+    simulation within PREDICTION_RTOL in 3 sigma."""
     d = best300
     res = d.synthesis
     from frdsynth.hdd import CASES, benchmark_frd, disturbance_spectra
+    from frdsynth.hdd import params as P
 
     om = res.design_omega
     units = list(CASES) + d.preset.robust.drives()
-    ev = Evaluator(benchmark_frd(om, units), res.spec, res.param, disturbance_spectra(om, units))
+    assert d.settings["intersample"] == d.preset.intersample == 10
+    ev = Evaluator(benchmark_frd(om, units, intersample=10), res.spec, res.param, disturbance_spectra(om, units))
     var = sum(ev.term_values(res.theta, t) for t in res.spec.objective)[: len(CASES)]  # nm^2 per case
     predicted = 3 * np.sqrt(var)
-    simulated = np.array([c.three_sigma_yd_nm for c in d.sim.cases])
+    simulated = np.array([c.three_sigma_pct for c in d.sim.cases]) * P.TRACK_PITCH * 1e9 / 100
     np.testing.assert_allclose(predicted, simulated, rtol=PREDICTION_RTOL)
     assert res.objective == pytest.approx(var.mean(), rel=1e-9)
 

@@ -55,6 +55,13 @@ class FRD:
         lowest measured frequency, or between the highest and Nyquist: :mod:`frdsynth.verify.extrapolation`),
         which a design may constrain but nothing may count as measured evidence. ``None``: every point is
         what the FRD's source says it is (measured, or a model's).
+    outputs : dict of str -> (plants, channels, N) complex, optional
+        Performance outputs besides the measured one: ``outputs[name][i, j, k]`` is the response of plant
+        i from actuator j to the output ``name``, which the disturbances reach as they reach the measured
+        output (z = d + sum_j G_zj u_j while the loop feeds back y = d + sum_j G_j u_j). An H2 term names
+        one (:attr:`frdsynth.spec.H2Term.output`) to weigh that output's variance instead of the measured
+        one's: the benchmark's position between the samples (:func:`frdsynth.hdd.benchmark_frd`). A model
+        gives them; files carry none.
     """
 
     omega: np.ndarray
@@ -64,6 +71,7 @@ class FRD:
     channel_names: tuple[str, ...] = field(default=())
     std: np.ndarray | None = field(default=None, compare=False)
     extrapolated: np.ndarray | None = field(default=None, compare=False)
+    outputs: dict | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         omega = np.ascontiguousarray(self.omega, dtype=float)
@@ -110,6 +118,19 @@ class FRD:
             if ext is not None:
                 ext.setflags(write=False)
             object.__setattr__(self, "extrapolated", ext)
+        if self.outputs:
+            outs = {}
+            for name, g in self.outputs.items():
+                g = np.ascontiguousarray(g, dtype=complex)
+                if g.shape != resp.shape:
+                    raise ValidationError(f"output {name!r} must have the shape of response {resp.shape}; got {g.shape}")
+                if not np.all(np.isfinite(g)):
+                    raise ValidationError(f"output {name!r} contains NaN or inf")
+                g.setflags(write=False)
+                outs[str(name)] = g
+            object.__setattr__(self, "outputs", outs)
+        else:
+            object.__setattr__(self, "outputs", None)
         omega.setflags(write=False)
         resp.setflags(write=False)
         object.__setattr__(self, "omega", omega)
@@ -166,13 +187,18 @@ class FRD:
         order = np.argsort(omega, kind="stable")
         if np.any(np.diff(omega[order]) <= 0):
             raise ValidationError("FRDs merged must not share a frequency")
+        if set(self.outputs or ()) != set(other.outputs or ()):
+            raise ValidationError("FRDs merged must have the same performance outputs")
+        outputs = {k: np.concatenate([self.outputs[k], other.outputs[k]], axis=2)[:, :, order]
+                   for k in self.outputs or ()}
         std = None
         if self.std is not None or other.std is not None:
             std = np.concatenate([np.zeros(f.response.shape) if f.std is None else f.std for f in (self, other)],
                                  axis=2)[:, :, order]
         return FRD(omega[order], np.concatenate([self.response, other.response], axis=2)[:, :, order], self.Ts,
                    self.plant_names, self.channel_names, std=std,
-                   extrapolated=np.concatenate([self.is_extrapolated, other.is_extrapolated])[order])
+                   extrapolated=np.concatenate([self.is_extrapolated, other.is_extrapolated])[order],
+                   outputs=outputs)
 
     def channel_index(self, name: str) -> int:
         try:
@@ -199,6 +225,7 @@ class FRD:
             tuple(self.channel_names[j] for j in c_idx),
             std=None if self.std is None else self.std[ix],
             extrapolated=self.extrapolated,
+            outputs=None if self.outputs is None else {k: g[ix] for k, g in self.outputs.items()},
         )
 
     def at(self, index) -> "FRD":
@@ -206,7 +233,8 @@ class FRD:
         idx = np.asarray(index, dtype=int)
         return FRD(self.omega[idx], self.response[:, :, idx], self.Ts, self.plant_names, self.channel_names,
                    std=None if self.std is None else self.std[:, :, idx],
-                   extrapolated=None if self.extrapolated is None else self.extrapolated[idx])
+                   extrapolated=None if self.extrapolated is None else self.extrapolated[idx],
+                   outputs=None if self.outputs is None else {k: g[:, :, idx] for k, g in self.outputs.items()})
 
     # ------------------------------------------------------------ interop
     def to_control(self) -> list:

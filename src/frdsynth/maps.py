@@ -107,6 +107,8 @@ class Evaluator:
         self.zi = np.exp(-1j * omega * frd.Ts)
         self.delta = (1 - self.zi) ** spec.poles_at_one
         self.Gt = frd.response * self.delta[None, None, :]  # (l, n, N)
+        # the performance outputs' G~_z (l, n, N), by name (FRD.outputs; H2 terms with an output)
+        self.Gz = {k: g * self.delta[None, None, :] for k, g in (frd.outputs or {}).items()}
         self.k_sigma = spec.k_sigma(frd)
         self.h2_index = np.arange(self.l) if spec.h2_plants is None else np.array(spec.h2_plants, dtype=int)
         # radii of the disks of uncertainty of G~ (l, n, N), or None without uncertainty
@@ -201,8 +203,8 @@ class Evaluator:
         return self._P_of(*self.polys_at(theta, param), A)
 
     def N_at(self, theta: np.ndarray, m: str, channel, A: tuple[int, ...],
-             param: Parametrization | None = None) -> np.ndarray:
-        return self._N_of(*self.polys_at(theta, param), m, channel, A)
+             param: Parametrization | None = None, output: str | None = None) -> np.ndarray:
+        return self._N_of(*self.polys_at(theta, param), m, channel, A, output)
 
     def denominator_at(self, theta: np.ndarray, m: str, A: tuple[int, ...],
                        param: Parametrization | None = None) -> np.ndarray:
@@ -220,18 +222,23 @@ class Evaluator:
             P += self.Gt[:, j] * X[..., j, None, :]
         return P
 
-    def _N_of(self, Y: np.ndarray, X: np.ndarray, m: str, channel, A: tuple[int, ...]) -> np.ndarray:
+    def _N_of(self, Y: np.ndarray, X: np.ndarray, m: str, channel, A: tuple[int, ...],
+              output: str | None = None) -> np.ndarray:
         shape = self._shape(Y)
+        Gz = self.Gt if output is None else self.Gz[output]
         if m == "S":
-            return np.broadcast_to(self.delta * Y[..., None, :], shape)
+            N = np.broadcast_to(self.delta * Y[..., None, :], shape)
+            if output is not None:  # Delta Y + sum_j (G~_j - G~_zj) X_j
+                N = N + sum(((self.Gt[:, j] - Gz[:, j]) * X[..., j, None, :] for j in A), np.zeros(shape, complex))
+            return N
         if m == "T":
-            return sum((self.Gt[:, j] * X[..., j, None, :] for j in A), np.zeros(shape, complex))
+            return sum((Gz[:, j] * X[..., j, None, :] for j in A), np.zeros(shape, complex))
         j = self.frd.channel_index(channel)
         if m == "U":
             return np.broadcast_to(self.delta * X[..., j, None, :], shape)
         if m == "L":
             return self.Gt[:, j] * X[..., j, None, :]
-        return self.Gt[:, j] * X[..., j, None, :] if j in A else np.zeros(shape, complex)
+        return Gz[:, j] * X[..., j, None, :] if j in A else np.zeros(shape, complex)
 
     def _denominator_of(self, Y: np.ndarray, X: np.ndarray, m: str, A: tuple[int, ...]) -> np.ndarray:
         if m == "L":
@@ -239,10 +246,11 @@ class Evaluator:
         return self._P_of(Y, X, A)
 
     def map_at(self, theta: np.ndarray, m: str, channel=None, actuators=None,
-               param: Parametrization | None = None) -> np.ndarray:
-        """The closed-loop map (or the loop gain, ``L``) on the grid, (l, N) complex."""
+               param: Parametrization | None = None, output: str | None = None) -> np.ndarray:
+        """The closed-loop map (or the loop gain, ``L``) on the grid, (l, N) complex; ``output``: to that
+        performance output (:attr:`frdsynth.frd.FRD.outputs`) instead of the measured one."""
         A = self.subset(actuators)
-        return self.N_at(theta, m, channel, A, param) / self.denominator_at(theta, m, A, param)
+        return self.N_at(theta, m, channel, A, param, output) / self.denominator_at(theta, m, A, param)
 
     def spectrum(self, term: H2Term) -> np.ndarray:
         sp_ = self.spectra[term.spectrum] if isinstance(term.spectrum, str) else term.spectrum
@@ -250,7 +258,7 @@ class Evaluator:
 
     def term_values(self, theta: np.ndarray, term: H2Term) -> np.ndarray:
         """||M D||_2^2 per plant (the trapezoid rule on the grid), shape (l,)."""
-        H = self.map_at(theta, term.map, term.channel, term.actuators) * self.spectrum(term)
+        H = self.map_at(theta, term.map, term.channel, term.actuators, output=term.output) * self.spectrum(term)
         return self.h2_factor * (np.abs(H) ** 2 @ self.trap)
 
     def objective_at(self, theta: np.ndarray) -> float:

@@ -173,23 +173,32 @@ class HinfObjective:
 @dataclass(frozen=True)
 class H2Term:
     """``scale`` * ||M D||_2^2 averaged over plants; ``spectrum`` names an entry of the spectra dict
-    (or is a :class:`Spectrum`) in design units (METHOD section 7)."""
+    (or is a :class:`Spectrum`) in design units (METHOD section 7).
+
+    ``output`` names one of the data's performance outputs (:attr:`frdsynth.frd.FRD.outputs`): the map is
+    then the one to that output, z = d + sum_j G_zj u_j, instead of the measured y the loop feeds back:
+    ``S`` (Delta Y + sum_j (G~_j - G~_zj) X_j)/P~, ``T`` and ``Y_j`` with G_zj in the numerator. ``U``
+    does not depend on the output and takes none."""
 
     map: str
     spectrum: str | Spectrum
     channel: str | None = None
     actuators: tuple[str, ...] | None = None
     scale: float = 1.0
+    output: str | None = None
 
     def __post_init__(self) -> None:
         _check_map(self.map, self.channel)
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise ValidationError(f"H2 term scale must be positive (got {self.scale!r})")
+        if self.output is not None and self.map not in ("S", "T", "Y"):
+            raise ValidationError(f"map {self.map!r} does not depend on the output; it takes no output")
 
     @property
     def label(self) -> str:
         sp = self.spectrum if isinstance(self.spectrum, str) else self.spectrum.name
-        return f"{_label(self.map, self.channel, self.actuators)}·{sp}"
+        at = f"@{self.output}" if self.output else ""
+        return f"{_label(self.map, self.channel, self.actuators)}{at}·{sp}"
 
 
 @dataclass(frozen=True)
@@ -305,6 +314,9 @@ class Spec:
                 raise ValidationError(f"{c.name}: plant index out of range (the data has {frd.n_plants} plants)")
         for t in self.objective + tuple(t for h in self.h2 for t in h.terms):
             chk_channels(t.label, t.channel, t.actuators)
+            if t.output is not None and t.output not in (frd.outputs or {}):
+                known = ", ".join(sorted(frd.outputs or {})) or "none"
+                raise ValidationError(f"{t.label}: the data has no output {t.output!r} (outputs: {known})")
             if isinstance(t.spectrum, str):
                 if t.spectrum not in spectra:
                     known = ", ".join(sorted(spectra)) or "none"

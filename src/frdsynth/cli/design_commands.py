@@ -65,6 +65,10 @@ def _settings(verbose: bool):
               help="Design on the 9 cases alone: without the preset's population drives (best and learning bound "
                    "|S| on a few drives of a wide population model too, for stability on the drives they will "
                    "meet; the cases' score is 0.06-0.1 % Tp lower without them).")
+@click.option("--intersample", type=click.Choice(["1", "2", "4", "5", "10", "20"]), default=None,
+              help="The objective's position at this many instants a sampling period (the exact responses between "
+                   "the samples), the score's y_c; 1: the sampled y_d alone. Default the preset's: best 10, "
+                   "learning 10, paper 1.")
 @click.option("--population", "population_drives", type=IntAtLeast(0), default=100, show_default=True,
               help="Check the controller on this many drives of the fleet's population model (stability both ways, "
                    "the learning's convergence on all, the score on the first 20) for the record and the report's "
@@ -73,7 +77,7 @@ def _settings(verbose: bool):
               help="The seed of that population (drive k depends on (seed, k) only).")
 @_solver_opts
 def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir, report, rro_learning, rho_max,
-               cases_only, population_drives, population_seed, solver, verbose):
+               cases_only, intersample, population_drives, population_seed, solver, verbose):
     """Design one controller for the 9 benchmark cases, verify, simulate and write the results."""
     from ..io.files import check_output_dir
     check_output_dir(out_dir)
@@ -91,7 +95,8 @@ def hdd_design(preset, order, points, iterations, integrator, spec_file, out_dir
     try:
         res = design(preset=preset, order=order, points=points, iterations=iterations, integrator=integrator,
                      spec_file=spec_file, solver=solver or "ipm", progress=_echo, settings=_settings(verbose),
-                     rro_learning=rro_learning, rho_max=rho_max or DEFAULT_RHO_MAX, cases_only=cases_only)
+                     rro_learning=rro_learning, rho_max=rho_max or DEFAULT_RHO_MAX, cases_only=cases_only,
+                     intersample=None if intersample is None else int(intersample))
     except FrdsynthError as exc:
         if not isinstance(exc, ValidationError) and out.is_dir():
             set_aside_stale(out, say=_echo)

@@ -145,9 +145,12 @@ def fleet_cmd(frd_files, more_frd, allow_pickle, frd_dir, spec_file, Ts, order, 
               help="Design grid points (default: the fleet preset's, 200).")
 @click.option("--iterations", type=IntAtLeast(0), default=None, hidden=True,
               help="H2 steps (default: the fleet preset's, 3).")
+@click.option("--intersample", type=click.Choice(["1", "2", "4", "5", "10", "20"]), default=None,
+              help="The objective's position at this many instants a sampling period, the score's y_c (default: "
+                   "the fleet preset's, 10); 1: the sampled position alone.")
 @_fleet_opts("per-drive")
-def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, clusters_arg, per_unit, scheduler, workers,
-                  report, solver, retry, out_dir):
+def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, intersample, clusters_arg, per_unit,
+                  scheduler, workers, report, solver, retry, out_dir):
     """Generate a population of benchmark drives, design one controller per cluster (and per drive),
     verify each on every member, and score every drive with the benchmark's simulation on its own model;
     with --controller, check given controllers on every drive as well (or instead).
@@ -168,7 +171,8 @@ def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, clusters
     check_output_dir(out_dir)
     for c in controllers:
         check_input_file(c, "controller file")
-    given = {"points": points, "iterations": iterations, "solver": solver}
+    given = {"points": points, "iterations": iterations, "solver": solver,
+             "intersample": None if intersample is None else int(intersample)}
     preset = replace(FLEET_PRESET, **{k: v for k, v in given.items() if v is not None})
     clusters = parse_clusters(clusters_arg if clusters_arg is not None else "" if controllers else "1,4,16")
     run = hdd_fleet(out_dir, drives=drives, seed=seed, clusters=clusters, per_drive=per_unit, preset=preset,

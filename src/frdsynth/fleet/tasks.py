@@ -59,17 +59,24 @@ class HddFleetPreset:
     equally spaced up to 25.2 kHz and 20 log-spaced below the first). Measured on the 2-core machine: a
     one-drive design 2.7 s idle, 5-6 s while other work shares the cores (benchmark case 1 alone: 3 sigma
     6.8 % Tp), a 9-drive design 11.5-20 s; scoring a drive 0.3-0.7 s more (2 s in a fresh process).
-    ``solver``: the conic solver backend (``ipm`` or ``clarabel``)."""
+    ``solver``: the conic solver backend (``ipm`` or ``clarabel``). ``intersample``: the objective's
+    position at this many instants a period (:func:`frdsynth.hdd.presets.intersample_spec`; 10: the
+    score's y_c, which on some drives is 1-2 % Tp above the sampled position a design on it alone
+    minimises; 1: the sampled position alone, the settings of fleets designed before it)."""
 
     spec: str = "best"
     order: int = 16
     points: int = 200
     iterations: int = 3
     solver: str = "ipm"
+    intersample: int = 10
 
     def as_dict(self) -> dict:
-        return {"spec": self.spec, "order": self.order, "points": self.points, "iterations": self.iterations,
-                "solver": self.solver}
+        d = {"spec": self.spec, "order": self.order, "points": self.points, "iterations": self.iterations,
+             "solver": self.solver}
+        if self.intersample != 1:  # (absent: 1, the settings of fleets designed before it, which stay valid)
+            d["intersample"] = self.intersample
+        return d
 
 
 FLEET_PRESET = HddFleetPreset()
@@ -290,13 +297,14 @@ def hdd_design(root, inputs: dict) -> dict:
     from ..hdd import params as P
     from ..hdd.disturbances import disturbance_spectra
     from ..hdd.lifting import CHANNELS
-    from ..hdd.presets import get_preset, preset_grid
+    from ..hdd.presets import get_preset, intersample_spec, preset_grid
     from ..hdd.population import Drive, drive_frd
 
     t0 = time.perf_counter()
     s = inputs["settings"]
     members = [Drive.from_dict(d) for d in inputs["members"]]
-    spec = get_preset(s["spec"]).spec
+    n_inter = int(s.get("intersample", 1))
+    spec = intersample_spec(get_preset(s["spec"]).spec, n_inter)
     omega = preset_grid(s["points"])
     param = Parametrization(s["order"], CHANNELS, P.TS)
 
@@ -306,7 +314,8 @@ def hdd_design(root, inputs: dict) -> dict:
         def attempt(drives: list, others: list):
             source = PlantSource(
                 "hdd-fleet", f"{len(drives)} fleet drive(s) of {inputs['strategy']}, group {inputs['cluster']} (model)",
-                drive_frd(drives, omega), model=lambda om: drive_frd(drives, om),
+                drive_frd(drives, omega, intersample=n_inter),
+                model=lambda om: drive_frd(drives, om, intersample=n_inter),
                 state_space_check=lambda K: eigenvalue_checks(K, members))
             d = design(source, spec, param, spectra=lambda om: disturbance_spectra(om, drives), design_omega=omega,
                        iterations=s["iterations"], solver=s["solver"],

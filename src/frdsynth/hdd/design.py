@@ -30,7 +30,7 @@ from .disturbances import disturbance_spectra
 from .examples import example_controller
 from .lifting import CHANNELS, benchmark_frd
 from .plants import CASES
-from .presets import Preset, RobustDrives, get_preset, preset_grid
+from .presets import Preset, RobustDrives, get_preset, intersample_spec, preset_grid
 from .rro_learning import DEFAULT_RHO_MAX, LearningDesign, design_learning, learning_checks
 from .simulate import SimResult, result_to_json, simulate
 from .stability import DSA, VCM_ONLY
@@ -90,14 +90,15 @@ def state_space_checks(controller: Controller, drives=()) -> list[Check]:
     return checks
 
 
-def benchmark_source(omega: np.ndarray, drives=()) -> PlantSource:
+def benchmark_source(omega: np.ndarray, drives=(), intersample: int = 1) -> PlantSource:
     """The 9 cases (then the population ``drives``, if any) as a plant model: the exact slow-rate FRD on any
-    grid (``omega``, rad/s, is the source's own grid) and the closed-loop eigenvalues of the state-space
-    models."""
+    grid (``omega``, rad/s, is the source's own grid), with the positions between the samples of
+    ``intersample`` instants a period as outputs (:func:`frdsynth.hdd.benchmark_frd`), and the closed-loop
+    eigenvalues of the state-space models."""
     units = list(CASES) + list(drives)
     label = "IEEJ dual-stage HDD benchmark, 9 cases" + (f" and {len(drives)} population drives" if drives else "")
-    return PlantSource("hdd-benchmark", f"{label} (model)", benchmark_frd(omega, units),
-                       model=lambda w: benchmark_frd(w, units),
+    return PlantSource("hdd-benchmark", f"{label} (model)", benchmark_frd(omega, units, intersample=intersample),
+                       model=lambda w: benchmark_frd(w, units, intersample=intersample),
                        state_space_check=lambda K: state_space_checks(K, drives))
 
 
@@ -107,8 +108,9 @@ def recorded_plants(omega: np.ndarray, record: dict):
     from .population import PopulationModel, generate_drive
 
     names = (record.get("source") or {}).get("plants")
+    inter = int((record.get("settings") or {}).get("intersample") or 1)
     if not isinstance(names, list):
-        return benchmark_frd(omega)
+        return benchmark_frd(omega, intersample=inter)
     pop = (record.get("settings") or {}).get("population_drives") or {}
     model = (PopulationModel(**{k: tuple(v) if isinstance(v, list) else v for k, v in pop["model"].items()})
              if pop else None)
@@ -122,7 +124,7 @@ def recorded_plants(omega: np.ndarray, record: dict):
         else:
             raise ValidationError(f"the record names a plant {name!r} the benchmark cannot rebuild (a case1..case9, "
                                   "or a population drive of settings.population_drives)")
-    return benchmark_frd(omega, units)
+    return benchmark_frd(omega, units, intersample=inter)
 
 
 def with_drives(spec: Spec, robust: RobustDrives) -> Spec:
@@ -151,6 +153,7 @@ def design(
     rro_learning: bool = False,
     rho_max: float = DEFAULT_RHO_MAX,
     cases_only: bool = False,
+    intersample: int | None = None,
 ) -> BenchmarkDesign:
     """Design a controller for the 9 benchmark cases, verify it and score it.
 
@@ -168,6 +171,9 @@ def design(
     rho_max : the largest per-revolution convergence factor accepted for the learning.
     cases_only : design on the 9 cases alone, without the preset's population drives
         (:class:`frdsynth.hdd.presets.RobustDrives`).
+    intersample : the objective's position at this many instants a period (1, 2, 4, 5, 10 or 20;
+        :func:`frdsynth.hdd.presets.intersample_spec`; 1: the sampled position y_d alone); default the
+        preset's.
     """
     say = progress or (lambda _line: None)
     t0 = time.perf_counter()
@@ -183,11 +189,17 @@ def design(
         spec = with_drives(spec, robust)
         say(f"population drives: {len(drives)} of seed {robust.seed} (|S| <= {robust.s_dsa_db:g} dB, VCM only "
             f"<= {robust.s_vcm_db:g} dB on each; the H2 terms on the 9 cases)")
+    intersample = pre.intersample if intersample is None else int(intersample)
+    spec = intersample_spec(spec, intersample)
+    if intersample != 1:
+        say(f"objective: the position at {intersample} instants a period (the ripple between the samples)")
     units = list(CASES) + drives
-    d = pipeline_design(benchmark_source(omega, drives), spec, param, spectra=lambda w: disturbance_spectra(w, units),
-                        design_omega=omega, iterations=iterations, rel_tol=rel_tol, solver=solver, settings=settings,
-                        progress=say, settings_extra={"preset": pre.name, "points": points,
-                                                      "population_drives": robust.as_dict() if robust else None})
+    extra = {"preset": pre.name, "points": points, "population_drives": robust.as_dict() if robust else None}
+    if intersample != 1:
+        extra["intersample"] = intersample
+    d = pipeline_design(benchmark_source(omega, drives, intersample), spec, param,
+                        spectra=lambda w: disturbance_spectra(w, units), design_omega=omega, iterations=iterations,
+                        rel_tol=rel_tol, solver=solver, settings=settings, progress=say, settings_extra=extra)
     # the eigenvalue checks of the verification hold the pole radii per case of each loop
     radii = {c.actuators: c.evidence["pole_radius"] for c in d.verification.of_kind(CheckKind.STABILITY_EIGENVALUES)
              if c.evidence.get("units") == "cases"}

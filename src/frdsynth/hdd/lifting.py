@@ -116,7 +116,26 @@ class LiftedPath:
 
     def freq_response(self, omega, *, xf: np.ndarray | None = None) -> np.ndarray:
         """C_s (zI - A_s)^-1 B_s at z = exp(j omega TS), shape (N,); ``omega`` (rad/s, > 0); ``xf``: the
-        filter states :meth:`filter_states` at these points, when already known.
+        filter states :meth:`filter_states` at these points, when already known."""
+        x1, x2 = self._plant_states(omega, xf)
+        cp = self.Cs[0, self.n_filter:]
+        return cp[0::2] @ x1 + cp[1::2] @ x2
+
+    def fast_responses(self, omega, offsets, *, xf: np.ndarray | None = None) -> np.ndarray:
+        """The responses u_d[k] -> y_c(k TS + m TS/20) of the fast offsets ``m`` in ``offsets`` (0..19),
+        (len(offsets), N): M_fast[m] (zI - A_s)^-1 B_s + N_fast[m], exact (offset 0 is
+        :meth:`freq_response`)."""
+        omega = np.asarray(omega, dtype=float).ravel()
+        if xf is None:
+            xf = self.filter_states(np.exp(1j * omega * P.TS))
+        x1, x2 = self._plant_states(omega, xf)
+        nf = self.n_filter
+        M = self.M_fast[list(offsets)]
+        Mp = M[:, nf:]
+        return M[:, :nf] @ xf + Mp[:, 0::2] @ x1 + Mp[:, 1::2] @ x2 + self.N_fast[list(offsets)]
+
+    def _plant_states(self, omega, xf) -> tuple[np.ndarray, np.ndarray]:
+        """The plant part of (zI - A_s)^-1 B_s, its two states per mode (modes, N) each.
 
         Exploits the structure: A_s is block lower-triangular (filter, plant), the filter part is
         diagonalisable, the plant part is block-diagonal 2x2 (so the VCM's Jordan block at z = 1 is
@@ -130,16 +149,13 @@ class LiftedPath:
         M = self.As[nf:, :nf]
         r = (M @ xf.real + self.Bs[nf:, :]) + 1j * (M @ xf.imag)  # (npl, N): two real products, not complex
         Ap2 = self.As[nf:, nf:]
-        cp = self.Cs[0, nf:]
         r1, r2 = r[0::2], r[1::2]
         a = np.diagonal(Ap2)[0::2][:, None]
         d = np.diagonal(Ap2)[1::2][:, None]
         b = np.diagonal(Ap2, 1)[0::2][:, None]
         c = np.diagonal(Ap2, -1)[0::2][:, None]
         det = (z - a) * (z - d) - b * c
-        x1 = ((z - d) * r1 + b * r2) / det
-        x2 = (c * r1 + (z - a) * r2) / det
-        return cp[0::2] @ x1 + cp[1::2] @ x2
+        return ((z - d) * r1 + b * r2) / det, (c * r1 + (z - a) * r2) / det
 
 
 @lru_cache(maxsize=None)
@@ -174,7 +190,23 @@ def design_grid(n_points: int) -> np.ndarray:
     return np.arange(1, n + 1) * (np.pi / P.TS) / n
 
 
-def benchmark_frd(omega, cases=None) -> FRD:
+def fast_offsets(intersample: int) -> tuple[int, ...]:
+    """The fast offsets m (position y_c(k TS + m TS/20)) of ``intersample`` instants a period, equally
+    spaced from m = 0 (the sampling instant): (0,) for 1, (0, 2, 4, .., 18) for 10, every one for 20."""
+    n = int(intersample)
+    if not 1 <= n <= P.MR_P or P.MR_P % n:
+        from ..errors import ValidationError
+
+        raise ValidationError(f"--intersample must divide {P.MR_P} (1, 2, 4, 5, 10 or 20 instants a period; got {intersample})")
+    return tuple(range(0, P.MR_P, P.MR_P // n))
+
+
+def fast_output(m: int) -> str:
+    """The name of the performance output y_c(k TS + m TS/20) in a benchmark FRD's outputs."""
+    return f"fast{m}"
+
+
+def benchmark_frd(omega, cases=None, *, intersample: int = 1) -> FRD:
     """Slow-rate responses u_vcm -> y_d and u_pzt -> y_d of each case, exact at the sampling instants.
 
     Parameters
@@ -183,6 +215,14 @@ def benchmark_frd(omega, cases=None) -> FRD:
         rad/s, strictly increasing in (0, pi/TS].
     cases : iterable of int, Case or other plant units (e.g. fleet drives), optional
         Default all 9.
+    intersample : int
+        Instants a period (:func:`fast_offsets`) whose position the FRD carries as performance outputs
+        (:attr:`frdsynth.frd.FRD.outputs`) besides the sampled one: ``fast{m}`` for each offset m > 0,
+        exp(-j omega m TS/20) times the exact response u_d[k] -> y_c(k TS + m TS/20)
+        (:meth:`LiftedPath.fast_responses`). The factor of unit modulus makes a disturbance d that
+        reaches y_c as it reaches y_d (below the slow Nyquist frequency: d(t + tau) ~ exp(j omega tau) d)
+        enter that output as the sampled one, so z = d + sum_j G_zj u_j is exp(-j omega tau) y_c(t + tau).
+        Default 1: none.
 
     Returns
     -------
@@ -190,6 +230,7 @@ def benchmark_frd(omega, cases=None) -> FRD:
         ``response`` (cases, 2, N) in m per unit controller output; channels ("vcm", "pzt"),
         plants named by the units' ``name`` ("case1".."case9", drive ids); Ts = TS.
     """
+    offsets = [m for m in fast_offsets(intersample) if m]
     cs = resolve_cases(cases)
     omega = np.asarray(omega, dtype=float)
     resp = np.empty((len(cs), 2, omega.size), dtype=complex)
@@ -198,9 +239,14 @@ def benchmark_frd(omega, cases=None) -> FRD:
     xf = [lifted_paths(cs[0])[j].filter_states(z) for j in range(2)] if cs else []
     paths = [lifted_paths(c) for c in cs]
 
+    fast = np.empty((len(offsets), len(cs), 2, omega.size), dtype=complex)
+    shift = np.exp(-1j * np.outer(offsets, omega.ravel()) * P.TS_FAST)
+
     def one(ij):
         i, j = ij
         resp[i, j] = paths[i][j].freq_response(omega, xf=xf[j])
+        if offsets:
+            fast[:, i, j] = shift * paths[i][j].fast_responses(omega, offsets, xf=xf[j])
 
     pairs = [(i, j) for i in range(len(cs)) for j in range(2)]
     if omega.size * len(pairs) < PARALLEL_ABOVE:
@@ -209,4 +255,5 @@ def benchmark_frd(omega, cases=None) -> FRD:
     else:  # (numpy's elementwise products and matrix products release the GIL: both cores)
         with blas_threads(), ThreadPoolExecutor(max_workers=FRD_THREADS) as pool:
             list(pool.map(one, pairs))
-    return FRD(omega, resp, P.TS, tuple(c.name for c in cs), CHANNELS)
+    outputs = {fast_output(m): fast[k] for k, m in enumerate(offsets)} or None
+    return FRD(omega, resp, P.TS, tuple(c.name for c in cs), CHANNELS, outputs=outputs)

@@ -280,13 +280,14 @@ def case_drive(case) -> Drive:
     return Drive(c.name, vcm, pzt, c.temperature)
 
 
-def drive_frd(drives, omega) -> FRD:
+def drive_frd(drives, omega, *, intersample: int = 1) -> FRD:
     """Slow-rate FRD of ``drives`` on ``omega`` (rad/s): :func:`frdsynth.hdd.benchmark_frd` of them,
-    shape (drives, 2, N), plants named by the drive ids."""
+    shape (drives, 2, N), plants named by the drive ids; ``intersample``: the positions between the
+    samples it carries as outputs (:func:`frdsynth.hdd.lifting.fast_offsets`)."""
     drives = list(drives)
     if not drives:
         raise ValidationError("no drives given")
-    return benchmark_frd(omega, drives)
+    return benchmark_frd(omega, drives, intersample=intersample)
 
 
 # ---------------------------------------------------------------- manufacturing variation

@@ -106,8 +106,9 @@ LEARNING_DRIVES = RobustDrives((340, 349, 108, 248, 351, 425, 159, 479, 45, 475,
 
 @dataclass(frozen=True)
 class Preset:
-    """A named benchmark design: specification, order, iterations, fixed integrator, and the population
-    drives it designs on besides the cases (``robust``; None: the cases alone)."""
+    """A named benchmark design: specification, order, iterations, fixed integrator, the population
+    drives it designs on besides the cases (``robust``; None: the cases alone), and the instants a period
+    its objective weighs the position at (``intersample``, :func:`intersample_spec`)."""
 
     name: str
     spec: Spec
@@ -116,6 +117,7 @@ class Preset:
     integrator: bool
     description: str
     robust: RobustDrives | None = None
+    intersample: int = 1
 
 
 def preset_grid(n_points: int) -> np.ndarray:
@@ -138,6 +140,31 @@ def _stroke(bound_nm: float = STROKE_3SIGMA_NM, mode: str = "average") -> H2Cons
 
 
 VCM_ONLY = ("vcm",)
+
+
+def intersample_spec(spec: Spec, intersample: int) -> Spec:
+    """``spec`` with its objective on the position between the samples: each H2 objective term of the
+    position (maps S and T) becomes the average of the same term at the ``intersample`` instants of
+    :func:`frdsynth.hdd.lifting.fast_offsets` (the sampled one and the outputs ``fast{m}`` of
+    :func:`frdsynth.hdd.benchmark_frd` with the same ``intersample``), each with 1/``intersample`` of its
+    scale. The benchmark scores 3 sigma(y_c) over every fast instant, the mean of the 20 offsets'
+    variances: the sampled y_d alone leaves out the ripple between the samples, up to 2 % Tp on some drives
+    (README, "Why some drives stay above 7.0 %"). The stroke constraint stays on the sampled PZT output.
+    ``intersample`` 1: ``spec`` itself."""
+    from dataclasses import replace
+
+    from .lifting import fast_offsets, fast_output
+
+    offsets = fast_offsets(intersample)
+    if len(offsets) == 1:
+        return spec
+    terms = []
+    for t in spec.objective:
+        if t.map not in ("S", "T") or t.output is not None:
+            terms.append(t)
+            continue
+        terms += [replace(t, scale=t.scale / len(offsets), output=fast_output(m) if m else None) for m in offsets]
+    return replace(spec, objective=tuple(terms), name=f"{spec.name}, y_c at {len(offsets)} instants")
 
 
 def paper_spec() -> Spec:
@@ -185,10 +212,12 @@ def get_preset(name: str) -> Preset:
     if name == "best":
         return Preset("best", best_spec(), 30, 5, False,
                       "S bounds, objective d_p + d_f + RRO, stroke, order 30, 5 H2 steps, "
-                      f"|S| bounds on {len(BEST_DRIVES.indices)} population drives", BEST_DRIVES)
+                      f"|S| bounds on {len(BEST_DRIVES.indices)} population drives, the position at 10 instants "
+                      "a period", BEST_DRIVES, intersample=10)
     if name == "learning":
         return Preset("learning", learning_spec(), LEARNING_ORDER, 5, False,
                       f"best's S bounds and objective, stroke 3σ ≤ {LEARNING_STROKE_3SIGMA_NM:g} nm, order "
                       f"{LEARNING_ORDER}, 5 H2 steps, |S| bounds on {len(LEARNING_DRIVES.indices)} population drives: "
-                      "the feedback for RRO learning (--rro-learning)", LEARNING_DRIVES)
+                      "the feedback for RRO learning (--rro-learning), the position at 10 instants a period",
+                      LEARNING_DRIVES, intersample=10)
     raise ValidationError(f"unknown preset {name!r}; choose 'paper', 'best' or 'learning'")

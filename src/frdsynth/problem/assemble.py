@@ -22,7 +22,8 @@ a reference controller (the current one: phase-aligned form; Pc = 1: the paper's
   the cone is tangent there (exact at the current controller, which stays feasible) and conservative
   elsewhere. Dimension 1 + 2 (1 + channels).
 * H2, one cone and one slack per plant, frequency and group of terms with the same actuators (the
-  same P~): the rotated cone ``gamma * b >= sum_t |F_t|^2`` with F_t = D_t N_t / |Pc| and
+  same P~): the rotated cone ``gamma * b >= sum_t |F_t|^2`` with F_t = D_t N_t / |Pc| (terms with the
+  same numerator N share one F, D^2 the sum of their D_t^2) and
   b = 2 Re(P~/Pc) - 1 <= |P~|^2/|Pc|^2, written as
   ``||(2 Re F_1, 2 Im F_1, ..., a gamma - c b)|| <= a gamma + c b`` (dimension 2 + 2T) with a c = 1
   balancing the two factors at the current point. gamma bounds |M D|^2 from above, the objective is the
@@ -120,20 +121,24 @@ class DesignData(Evaluator):
                 self._blocks(self.delta, self.fac, self.Gt, A, "P", nbt=nbt))
 
     def N_blocks(self, m: str, channel: str | None, A: tuple[int, ...],
-                 nbt: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Numerator of map ``m``: constant part N0 (l, N) and block coefficients (l, N, nbt)."""
+                 nbt: int | None = None, output: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator of map ``m`` (to the performance output ``output``, default the measured one):
+        constant part N0 (l, N) and block coefficients (l, N, nbt)."""
         l, N = self.l, self.N
+        Gz = self.Gt if output is None else self.Gz[output]
         if m == "S":
-            return np.broadcast_to(self.delta * self.Y0, (l, N)), self._blocks(self.delta, self.fac, self.Gt, A, "S",
-                                                                              nbt=nbt)
+            B = self._blocks(self.delta, self.fac, self.Gt, A, "S", nbt=nbt)
+            if output is not None:  # + sum_j (G~_j - G~_zj) X_j
+                B += self._blocks(self.delta, self.fac, self.Gt - Gz, A, "T", nbt=nbt)
+            return np.broadcast_to(self.delta * self.Y0, (l, N)), B
         if m == "T":
-            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "T", nbt=nbt)
+            return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, Gz, A, "T", nbt=nbt)
         j = self.frd.channel_index(channel)
         if m == "U":
             return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "U", j, nbt=nbt)
         if j not in A:
             raise ValidationError(f"map Y_{channel} with {channel!r} not among the acting actuators")
-        return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, self.Gt, A, "Y", j, nbt=nbt)
+        return np.zeros((l, N), complex), self._blocks(self.delta, self.fac, Gz, A, "Y", j, nbt=nbt)
 
     def P_affine(self, A: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """P~ = P0 + Pt theta on the grid, dense: P0 (l, N), Pt (l, N, n_theta) (for checks)."""
@@ -355,16 +360,23 @@ class DesignData(Evaluator):
         P0, Pb = self.P_blocks(A, nbt)
         P0, Pb, pc = P0[pl], Pb[pl], pc[pl]
         inv_pc = 1.0 / pc
-        T = len(terms)
+        # terms of one numerator (map, channel, output) share F up to their spectra: sum_t |D_t N|^2 =
+        # (sum_t D_t^2) |N|^2, one pair of rows with D = sqrt(sum_t D_t^2) (exact; the intersample terms
+        # of a benchmark design put d_p and d_f on each output's S)
+        numerators: dict = {}
+        for term in terms:
+            key = (term.map, term.channel, term.output)
+            numerators[key] = numerators.get(key, 0.0) + self.spectrum(term)[pl] ** 2
+        T = len(numerators)
         d = 2 + 2 * T
         h = np.empty((l, N, d))
         C = np.empty((l, N, d, nbt), complex)
         mag2 = np.zeros((l, N))
         dd2 = np.zeros((l, N))
-        for i, term in enumerate(terms):
-            N0, Nb = self.N_blocks(term.map, term.channel, A, nbt)
+        for i, ((m, channel, output), D2) in enumerate(numerators.items()):
+            N0, Nb = self.N_blocks(m, channel, A, nbt, output)
             N0, Nb = N0[pl], Nb[pl]
-            D = self.spectrum(term)[pl]
+            D = np.sqrt(D2)
             Fs = D / np.abs(pc)  # F' = D N / |Pc|
             F0 = Fs * N0
             h[..., 1 + 2 * i] = 2 * np.real(F0)
@@ -375,7 +387,7 @@ class DesignData(Evaluator):
             C[..., 2 + 2 * i, :] = 1j * FC
             # balance the rotated cone at the reference: |F'| there is |D N/Pc| ~ |D M|
             M_ref = 1.0 if reference is None else np.abs(
-                self.map_at(reference.theta, term.map, term.channel, term.actuators, reference.param))[pl]
+                self.map_at(reference.theta, m, channel, terms[0].actuators, reference.param, output))[pl]
             mag2 = mag2 + (D * M_ref) ** 2
             dd2 = dd2 + D**2
         est = mag2 + 1e-6 * mag2.max(initial=0.0) + 1e-12 * dd2 + 1e-300

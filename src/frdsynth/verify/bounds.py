@@ -173,12 +173,7 @@ def refine_on_model(theta: np.ndarray, ev: Evaluator, oracle: Callable[[np.ndarr
         if not new:
             break
         new = np.setdiff1d(np.concatenate(new), om)
-        add = oracle(new)
-        omega = np.concatenate([om, add.omega])
-        order = np.argsort(omega)
-        resp = np.concatenate([ev.frd.response, add.response], axis=2)[:, :, order]
-        frd = FRD(omega[order], resp, ev.frd.Ts, ev.frd.plant_names, ev.frd.channel_names)
-        ev = Evaluator(frd, ev.spec, ev.param, {})
+        ev = Evaluator(ev.frd.merged(oracle(new)), ev.spec, ev.param, {})  # (its performance outputs too)
     return ev
 
 
