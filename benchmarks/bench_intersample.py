@@ -1,22 +1,24 @@
-"""Where the per-drive worst 3 sigma(y_c) comes from: the sampled position the design sees, and the ripple
-between the samples it does not.
+"""Where the per-drive worst 3 sigma(y_c) comes from: the sampled position, and the ripple between the
+samples that a design on the sampled position alone does not see.
 
     python benchmarks/bench_intersample.py [--drives 0,1,2,192,108,146] [--seed 1] [--order 30]
-                                           [--points 300] [--iterations 5] [--steps 192:1,2,3,5]
-                                           [--controller FILE]
+                                           [--points 300] [--iterations 5] [--intersample 1,10]
+                                           [--steps 192:1,2,3,5] [--controller FILE]
 
-For each drive of the benchmark population (``--seed``), one per-drive design with the fleet's design
-task (:func:`frdsynth.fleet.tasks.hdd_design`, the ``best`` spec at ``--order`` / ``--points`` /
-``--iterations``), then three figures in % Tp:
+For each drive of the benchmark population (``--seed``) and each ``--intersample`` n, one per-drive design
+with the fleet's design task (:func:`frdsynth.fleet.tasks.hdd_design`, the ``best`` spec at ``--order`` /
+``--points`` / ``--iterations``, the objective on the position at n instants a period: 1 the sampled
+position alone, 10 the fleet preset's), then four figures in % Tp:
 
-- predicted: the design's H2 prediction of 3 sigma of the *sampled* position y_d = y_c(k TS)
-  (:func:`frdsynth.hdd.analyze.analyze`: d_p, d_f and the RRO line spectrum);
+- pred y_d and pred y_c: the H2 predictions of 3 sigma of the *sampled* position y_d = y_c(k TS) and of
+  the continuous y_c (:func:`frdsynth.hdd.analyze.analyze`: d_p, d_f and the RRO line spectrum; y_c from
+  the 20 fast instants' exact responses);
 - sampled: 3 sigma(y_d) of the benchmark's time-domain simulation on that drive;
 - y_c: the benchmark's score, 3 sigma(y_c) of the continuous position at the fast rate (TS/20).
 
-y_c - sampled is the ripple between the samples. ``--steps DRIVE:K,...`` designs that drive with K H2 steps
-each (the stopping rule off) to show how the steps move the two. ``--controller FILE``: the same figures for
-a given controller on the 9 benchmark cases.
+y_c - sampled is the ripple between the samples. ``--steps DRIVE:K,...`` designs that drive on the sampled
+objective with K H2 steps each (the stopping rule off) to show how the steps move the two.
+``--controller FILE``: sampled and y_c for a given controller on the 9 benchmark cases.
 
 Nothing here is a test; the designs take ~3 s each on the 2-core machine.
 """
@@ -41,7 +43,8 @@ def _figures(controller, drive):
 
     a = analyze(controller, cases=[drive])[0]
     s = simulate(controller, cases=[drive]).cases[0]
-    predicted = a.predicted_three_sigma.total if a.predicted_three_sigma is not None else float("nan")
+    p = a.predicted_three_sigma
+    predicted = (p.total, p.y_c) if p is not None else (float("nan"), float("nan"))
     return predicted, _sampled_pct(s), s.three_sigma_pct
 
 
@@ -85,6 +88,7 @@ def main() -> None:
     ap.add_argument("--order", type=int, default=30)
     ap.add_argument("--points", type=int, default=300)
     ap.add_argument("--iterations", type=int, default=5)
+    ap.add_argument("--intersample", default="1,10")
     ap.add_argument("--steps", default="192:1,2,3,5")
     ap.add_argument("--controller", default=None)
     args = ap.parse_args()
@@ -96,35 +100,40 @@ def main() -> None:
     if args.steps:
         head, _, tail = args.steps.partition(":")
         step_drive, step_list = int(head), [int(x) for x in tail.split(",") if x]
+    inters = [int(x) for x in args.intersample.split(",") if x]
     pop = generate(max(indices + ([step_drive] if step_drive is not None else [])) + 1, args.seed)
     print(f"per-drive designs: best spec, order {args.order}, {args.points} points, {args.iterations} H2 steps; "
           f"population seed {args.seed}; 3 sigma in % Tp")
-    print(f"{'drive':>10} {'status':>10} {'predicted':>9} {'sampled':>8} {'y_c':>7} {'ripple':>7} {'time s':>7}")
+    print(f"{'drive':>10} {'n':>3} {'status':>10} {'pred y_d':>8} {'sampled':>8} {'pred y_c':>8} {'y_c':>7} "
+          f"{'ripple':>7} {'time s':>7}")
     with tempfile.TemporaryDirectory() as root:
-        rows = []
+        rows = {n: [] for n in inters}
         for i in indices:
             d = pop[i]
-            t0 = time.perf_counter()
-            K, status = _design(root, d, args.order, args.points, args.iterations)
-            dt = time.perf_counter() - t0
-            if K is None:
-                print(f"{d.id:>10} {status:>10}")
-                continue
-            p, s, y = _figures(K, d)
-            rows.append((p, s, y))
-            print(f"{d.id:>10} {status:>10} {p:9.3f} {s:8.3f} {y:7.3f} {y - s:7.3f} {dt:7.1f}", flush=True)
-        if rows:
-            worst = max(rows, key=lambda r: r[2])
-            print(f"worst y_c {worst[2]:.3f} (sampled {worst[1]:.3f}); sampled over the drives "
-                  f"{min(r[1] for r in rows):.3f}-{max(r[1] for r in rows):.3f}, "
-                  f"predicted within {max(abs(r[1] - r[0]) for r in rows):.3f} of it")
+            for n in inters:
+                t0 = time.perf_counter()
+                K, status = _design(root, d, args.order, args.points, args.iterations, n)
+                dt = time.perf_counter() - t0
+                if K is None:
+                    print(f"{d.id:>10} {n:3d} {status:>10}")
+                    continue
+                (pd, pc), s, y = _figures(K, d)
+                rows[n].append((pd, s, pc, y))
+                print(f"{d.id:>10} {n:3d} {status:>10} {pd:8.3f} {s:8.3f} {pc:8.3f} {y:7.3f} {y - s:7.3f} {dt:7.1f}",
+                      flush=True)
+        for n, rs in rows.items():
+            if rs:
+                print(f"intersample {n}: y_c {min(r[3] for r in rs):.3f}-{max(r[3] for r in rs):.3f} (mean "
+                      f"{sum(r[3] for r in rs) / len(rs):.3f}); sampled {min(r[1] for r in rs):.3f}-"
+                      f"{max(r[1] for r in rs):.3f}; predictions within {max(abs(r[1] - r[0]) for r in rs):.3f} "
+                      f"(y_d) and {max(abs(r[3] - r[2]) for r in rs):.3f} (y_c) of the simulation")
         if step_drive is not None and step_list:
             d = pop[step_drive]
             print(f"\n{d.id}, the same design with K H2 steps (every step taken):")
             print(f"{'steps':>6} {'predicted':>9} {'sampled':>8} {'y_c':>7}")
             for k in step_list:
                 K, objective = _design_steps(d, args.order, args.points, k)
-                p, s, y = _figures(K, d)
+                (p, _), s, y = _figures(K, d)
                 print(f"{k:6d} {p:9.3f} {s:8.3f} {y:7.3f}  (objective {objective:.4f})", flush=True)
     if args.controller:
         from frdsynth.hdd.simulate import simulate

@@ -147,7 +147,7 @@ def fleet_cmd(frd_files, more_frd, allow_pickle, frd_dir, spec_file, Ts, order, 
               help="H2 steps (default: the fleet preset's, 3).")
 @click.option("--intersample", type=click.Choice(["1", "2", "4", "5", "10", "20"]), default=None,
               help="The objective's position at this many instants a sampling period, the score's y_c (default: "
-                   "the fleet preset's, 10); 1: the sampled position alone.")
+                   "the fleet preset's, 5); 1: the sampled position alone.")
 @_fleet_opts("per-drive")
 def hdd_fleet_cmd(drives, seed, controllers, order, points, iterations, intersample, clusters_arg, per_unit,
                   scheduler, workers, report, solver, retry, out_dir):

@@ -60,16 +60,18 @@ class HddFleetPreset:
     one-drive design 2.7 s idle, 5-6 s while other work shares the cores (benchmark case 1 alone: 3 sigma
     6.8 % Tp), a 9-drive design 11.5-20 s; scoring a drive 0.3-0.7 s more (2 s in a fresh process).
     ``solver``: the conic solver backend (``ipm`` or ``clarabel``). ``intersample``: the objective's
-    position at this many instants a period (:func:`frdsynth.hdd.presets.intersample_spec`; 10: the
+    position at this many instants a period (:func:`frdsynth.hdd.presets.intersample_spec`; 5: the
     score's y_c, which on some drives is 1-2 % Tp above the sampled position a design on it alone
-    minimises; 1: the sampled position alone, the settings of fleets designed before it)."""
+    minimises; per drive at this order 5 instants score as 10 do, within 0.001 % Tp on drives 108, 146
+    and 192 of seed 1, with H2 cones half the size; 1: the sampled position alone, the settings of fleets
+    designed before it)."""
 
     spec: str = "best"
     order: int = 16
     points: int = 200
     iterations: int = 3
     solver: str = "ipm"
-    intersample: int = 10
+    intersample: int = 5
 
     def as_dict(self) -> dict:
         d = {"spec": self.spec, "order": self.order, "points": self.points, "iterations": self.iterations,
