@@ -33,8 +33,9 @@ BEST_CASES_ONLY_PCT = 6.282
 PAPER_N10000_PCT = 9.108
 # `frdsynth hdd design --order 12 --iterations 6`: 8.668; README, "How the design choices move the worst
 # 3 sigma(y_c)": 8.67
-# (8.668 on the 9 cases alone, before the best preset designed on population drives too: issue 17)
-BEST_ORDER12_PCT = 7.780
+# (8.668 on the 9 cases alone, before the best preset designed on population drives too: issue 17; 7.780
+# with them, before the objective on 10 instants a period)
+BEST_ORDER12_PCT = 7.389
 # the paper preset's objectives at N = 300 (K_0, two H2 steps), as `frdsynth hdd design --preset paper` records
 # them (metrics.json "objective_history"). Issue 18 quoted 21.597241170940023, 3.3462752413759667,
 # 2.4748653312673063 (before the looser tolerance of the steps before the last and the working set of
