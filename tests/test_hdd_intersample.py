@@ -1,8 +1,8 @@
 """The position between the samples: the exact fast-instant responses, the FRD's performance outputs that
 carry them, the prediction of the score's continuous y_c from them, and the objective on them.
 
-Drive 192 of the default population (seed 1) is the README's example ("Why some drives stay above
-7.0 %"): designed on the sampled position alone its y_c is 1-2 % Tp above its sampled y_d.
+Drive 192 of the default population (seed 1) is the README's example ("The position between the
+samples"): designed on the sampled position alone its y_c is 1-2 % Tp above its sampled y_d.
 """
 
 from __future__ import annotations

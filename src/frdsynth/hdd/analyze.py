@@ -80,17 +80,17 @@ def continuous_variance(controller: Controller, cases, omega) -> np.ndarray | No
         return None
     cs = resolve_cases(cases)
     om_h = harmonic_omega()
-    K = {id(om): controller.freq_response(om) for om in (omega, om_h)}  # (channels, N)
+    grids = ((omega, controller.freq_response(omega), False), (om_h, controller.freq_response(om_h), True))
     total = np.zeros(len(cs))
     for i, c in enumerate(cs):  # one case at a time: 19 outputs of 20 000 points are 12 MB a case
         spectra = disturbance_spectra(omega, [c])
         dd = spectra["d_p"].for_plants(1)[0] ** 2 + spectra["d_f"].for_plants(1)[0] ** 2
-        for om, lines in ((omega, False), (om_h, True)):
+        for om, K, lines in grids:  # K: (channels, N)
             frd = benchmark_frd(om, [c], intersample=P.MR_P)
-            L = frd.response[0, 0] * K[id(om)][0] + frd.response[0, 1] * K[id(om)][1]
+            L = frd.response[0, 0] * K[0] + frd.response[0, 1] * K[1]
             for m in range(P.MR_P):
                 Gz = frd.response[0] if m == 0 else frd.outputs[fast_output(m)][0]
-                Lz = Gz[0] * K[id(om)][0] + Gz[1] * K[id(om)][1]
+                Lz = Gz[0] * K[0] + Gz[1] * K[1]
                 if lines:
                     total[i] += 2 * RRO_COEF2_NM2 * np.sum(np.abs(Lz / (1 + L)) ** 2) / P.MR_P
                 else:

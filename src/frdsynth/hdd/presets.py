@@ -149,7 +149,7 @@ def intersample_spec(spec: Spec, intersample: int) -> Spec:
     :func:`frdsynth.hdd.benchmark_frd` with the same ``intersample``), each with 1/``intersample`` of its
     scale. The benchmark scores 3 sigma(y_c) over every fast instant, the mean of the 20 offsets'
     variances: the sampled y_d alone leaves out the ripple between the samples, up to 2 % Tp on some drives
-    (README, "Why some drives stay above 7.0 %"). The stroke constraint stays on the sampled PZT output.
+    (README, "The position between the samples"). The stroke constraint stays on the sampled PZT output.
     ``intersample`` 1: ``spec`` itself."""
     from dataclasses import replace
 
