@@ -99,7 +99,9 @@ def test_unstable_loop_has_no_prediction(tmp_path):
     out = tmp_path / "analysis.json"
     res = CliRunner().invoke(main, ["hdd", "analyze", "--controller", str(f), "--cases", "1,4",
                                     "--json", str(out)])
-    assert res.exit_code == 0, res.output
+    # an UNSTABLE loop is a failed check: exit 1 with its one line, after the table and the JSON
+    assert res.exit_code == 1, res.output
+    assert "the closed loop is unstable: case 1 (VCM only), case 4 (DSA), case 4 (VCM only)" in res.output
     row4 = [line for line in res.output.splitlines() if line.split()[:1] == ["4"]][0]
     assert "UNSTABLE" in row4 and "unstable: no prediction" in row4
     cases = json.loads(out.read_text(), parse_constant=_reject_constant)["cases"]

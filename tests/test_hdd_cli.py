@@ -21,7 +21,10 @@ def test_simulate_json(tmp_path):
 def test_analyze_json(tmp_path):
     out = tmp_path / "an.json"
     res = CliRunner().invoke(main, ["hdd", "analyze", "--cases", "1-2", "--json", str(out)])
-    assert res.exit_code == 0, res.output
+    # the example controllers are unstable with the PZT failed (SPEC section 9): a failed check, exit 1,
+    # after the table and the JSON
+    assert res.exit_code == 1, res.output
+    assert "the closed loop is unstable: case 1 (VCM only), case 2 (VCM only)" in res.output
     c = json.loads(out.read_text(), parse_constant=_reject_constant)["cases"][0]
     for key in ("crossover_hz", "phase_margin_deg", "phase_margin_hz", "gain_margin_db", "gain_margin_hz",
                 "phase_crossings", "gain_crossings", "disk_margin", "disk_gain_margin_db",

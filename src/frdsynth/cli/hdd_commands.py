@@ -153,7 +153,12 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
 
     A controller with an ``rro_learning`` table: the RRO term of the prediction is the learning's, and
     its convergence is checked (per harmonic on the FRD, and the exact per-revolution map, both actuators
-    and PZT failed); exit status 1 when a check fails.
+    and PZT failed).
+
+    \b
+    Exit status: 0 every case stable with both actuators and with the PZT failed (and the table
+    converging); 1 a loop is UNSTABLE (closed-loop eigenvalues) or the table diverges, after the table
+    and the JSON are written; 2 bad input.
     """
     from ..hdd import analyze
     from ..io.files import check_output_file
@@ -188,10 +193,14 @@ def analyze_cmd(controller_arg, cases_arg, json_path):
         if ctrl.rro_learning is not None:
             out["rro_learning"] = {"law": ctrl.rro_learning.to_dict(), "checks": [c.as_dict() for c in learning]}
         write_json(json_path, out)
+    from ..errors import VerificationError
+
+    unstable = [f"case {a.case.number} ({loop})" for a in res
+                for loop, ok in (("DSA", a.stable_dsa), ("VCM only", a.stable_vcm_only)) if not ok]
+    if unstable:
+        raise VerificationError(f"the closed loop is unstable: {', '.join(unstable)}")
     bad = [c for c in learning if not c.passed]
     if bad:
-        from ..errors import VerificationError
-
         raise VerificationError(f"the controller's RRO learning does not converge: {bad[0].name} ({bad[0].detail})")
 
 
