@@ -19,6 +19,20 @@ cp = pytest.importorskip("cvxpy")
 TOL = 1e-8
 
 
+def _hermitian_2x2(a, v, b):
+    """The 2x2 LMIs [[a_k, v_k], [conj v_k, b_k]] >= 0 for every k (a, b real, v complex, length N). The
+    entries are first named by variables equal to them: indexing the expression trees themselves made CVXPY
+    copy a whole tree per entry (its canonicalisation took 10-20 s of the test; now under 2 s)."""
+    names = []
+    for e in (a, v, b):
+        w = cp.Variable(e.shape, complex=e.is_complex())
+        names.append(w)
+        yield w == e
+    a, v, b = names
+    for k in range(a.shape[0]):
+        yield cp.bmat([[a[k], v[k]], [cp.conj(v[k]), b[k]]]) >> 0
+
+
 def lmi_optimum(frd, spec, param, spectra, reference):
     """The paper's formulation, written independently of frdsynth.problem."""
     l, n, N = frd.n_plants, frd.n_channels, frd.omega.size
@@ -63,8 +77,7 @@ def lmi_optimum(frd, spec, param, spectra, reference):
             u = np.conj(pc) / np.abs(pc)
             t = (1 - eps) * cp.real(cp.multiply(u, P(i, act)))
             v = cp.multiply(W, numer(c.map, c.channel, i, act))
-            for k in range(N):
-                cons.append(cp.bmat([[t[k], v[k]], [cp.conj(v[k]), t[k]]]) >> 0)
+            cons.extend(_hermitian_2x2(t, v, t))
     w = trapezoid_weights(frd.omega) * frd.Ts / np.pi
 
     def h2_sum(term):
@@ -75,8 +88,7 @@ def lmi_optimum(frd, spec, param, spectra, reference):
             pc = Pc(i, act)
             b = 2 * cp.real(cp.multiply(np.conj(pc), P(i, act))) - np.abs(pc) ** 2
             F = cp.multiply(D[i], numer(term.map, term.channel, i, act, term.output))
-            for k in range(N):
-                cons.append(cp.bmat([[G[i, k], F[k]], [cp.conj(F[k]), b[k]]]) >> 0)
+            cons.extend(_hermitian_2x2(G[i], F, b))
         return G
 
     obj = sum(cp.sum(h2_sum(t) @ w) / l for t in spec.objective)
