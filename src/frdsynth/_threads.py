@@ -14,13 +14,29 @@ product: 21 ms with 2 threads, 2.2 ms with 1) and, spinning after a call, took t
 second thread needed (a kernel of 0.5 ms took 5-8 ms).
 
 Only the BLAS libraries are limited (``user_api="blas"``), never OpenMP, which numba's kernels may use.
+
+Finding the loaded libraries reads the process's map of shared objects (1.3 ms a call: a quarter of the
+stability check of a drive), so the controller that found them is kept and found again only when modules
+were imported since (a new BLAS is loaded by an import).
 """
 
 from __future__ import annotations
 
-from threadpoolctl import threadpool_limits
+import sys
+
+from threadpoolctl import ThreadpoolController
+
+_controller: tuple[int, ThreadpoolController] | None = None
+
+
+def _libraries() -> ThreadpoolController:
+    global _controller
+    n = len(sys.modules)
+    if _controller is None or _controller[0] != n:
+        _controller = (n, ThreadpoolController())
+    return _controller[1]
 
 
 def blas_threads(n: int = 1):
     """A context in which every loaded BLAS (numpy's and scipy's OpenBLAS) uses ``n`` threads."""
-    return threadpool_limits(limits=n, user_api="blas")
+    return _libraries().limit(limits=n, user_api="blas")
