@@ -125,14 +125,20 @@ class LiftedPath:
         """The responses u_d[k] -> y_c(k TS + m TS/20) of the fast offsets ``m`` in ``offsets`` (0..19),
         (len(offsets), N): M_fast[m] (zI - A_s)^-1 B_s + N_fast[m], exact (offset 0 is
         :meth:`freq_response`)."""
+        return self.responses(omega, offsets, xf=xf)[1]
+
+    def responses(self, omega, offsets, *, xf: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`freq_response`, :meth:`fast_responses`) at once: the plant states solved once for both."""
         omega = np.asarray(omega, dtype=float).ravel()
         if xf is None:
             xf = self.filter_states(np.exp(1j * omega * P.TS))
         x1, x2 = self._plant_states(omega, xf)
         nf = self.n_filter
+        cp = self.Cs[0, nf:]
+        slow = cp[0::2] @ x1 + cp[1::2] @ x2
         M = self.M_fast[list(offsets)]
         Mp = M[:, nf:]
-        return M[:, :nf] @ xf + Mp[:, 0::2] @ x1 + Mp[:, 1::2] @ x2 + self.N_fast[list(offsets)]
+        return slow, M[:, :nf] @ xf + Mp[:, 0::2] @ x1 + Mp[:, 1::2] @ x2 + self.N_fast[list(offsets)]
 
     def _plant_states(self, omega, xf) -> tuple[np.ndarray, np.ndarray]:
         """The plant part of (zI - A_s)^-1 B_s, its two states per mode (modes, N) each.
@@ -244,9 +250,11 @@ def benchmark_frd(omega, cases=None, *, intersample: int = 1) -> FRD:
 
     def one(ij):
         i, j = ij
-        resp[i, j] = paths[i][j].freq_response(omega, xf=xf[j])
         if offsets:
-            fast[:, i, j] = shift * paths[i][j].fast_responses(omega, offsets, xf=xf[j])
+            resp[i, j], f = paths[i][j].responses(omega, offsets, xf=xf[j])
+            fast[:, i, j] = shift * f
+        else:
+            resp[i, j] = paths[i][j].freq_response(omega, xf=xf[j])
 
     pairs = [(i, j) for i in range(len(cs)) for j in range(2)]
     if omega.size * len(pairs) < PARALLEL_ABOVE:
