@@ -148,7 +148,7 @@ def test_a_known_feasible_spec_designs(family, start):
 
 
 # ------------------------------------------------------------------ the two-unit stage, 1000 points
-@pytest.mark.parametrize("grid", ["lin", pytest.param("log", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("grid", ["lin", "log"])
 def test_two_unit_stage_at_1000_points_ends_verified(tmp_path, grid):
     md = load_example("flexible_stage", "make_data.py")
     units = md.UNITS[:2]

@@ -100,9 +100,14 @@ def discrete_ss(u: Unit, Ts: float = TS) -> tuple[np.ndarray, np.ndarray, np.nda
 def frequency_response(u: Unit, freq_hz: np.ndarray, Ts: float = TS) -> np.ndarray:
     """Discrete plant response at ``freq_hz`` (Hz), shape (N,), in um/A."""
     A, B, C, D = discrete_ss(u, Ts)
-    z = np.exp(2j * np.pi * np.asarray(freq_hz) * Ts)
+    z = np.exp(2j * np.pi * np.asarray(freq_hz, dtype=float).ravel() * Ts)
     eye = np.eye(A.shape[0])
-    return np.array([(C @ np.linalg.solve(zk * eye - A, B) + D)[0, 0] for zk in z])
+    out = np.empty(z.size, dtype=complex)
+    for k in range(0, z.size, 50_000):  # one batched solve per block: the same LAPACK solve of each point
+        zk = z[k:k + 50_000]
+        X = np.linalg.solve(zk[:, None, None] * eye - A, np.broadcast_to(B, (zk.size, *B.shape)))
+        out[k:k + zk.size] = (C @ X)[:, 0, 0] + D[0, 0]
+    return out
 
 
 def measurement_grid(Ts: float = TS) -> np.ndarray:

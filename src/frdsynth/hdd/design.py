@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -317,5 +318,8 @@ def metrics_dict(d: BenchmarkDesign, *, example: SimResult | None = None, popula
     return DesignRecord.of(recorded).as_dict()
 
 
+@lru_cache(maxsize=1)
 def simulate_example() -> SimResult:
+    """The example controllers' 9 cases (the comparison every benchmark design prints): constants of the
+    benchmark, so simulated once a process."""
     return simulate(example_controller())
