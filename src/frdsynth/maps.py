@@ -303,22 +303,36 @@ class Evaluator:
         gives them): ``den`` (k, p+1), ``num`` (k, channels, p+1); returns (k, constraints)."""
         V = self.zi[None, :] ** np.arange(den.shape[-1])[:, None]  # (p+1, N)
         Y, X = den @ V, num @ V
-        return np.stack([self._level_of(Y, X, c).max(axis=(-2, -1)) for c in self.spec.hinf], axis=-1) \
+        dens: dict = {}  # the constraints of one actuator subset share their denominator
+        return np.stack([self._level_of(Y, X, c, dens).max(axis=(-2, -1)) for c in self.spec.hinf], axis=-1) \
             if self.spec.hinf else np.zeros((den.shape[0], 0))
 
-    def _level_of(self, Y: np.ndarray, X: np.ndarray, c: HinfConstraint | HinfObjective) -> np.ndarray:
+    def _level_of(self, Y: np.ndarray, X: np.ndarray, c: HinfConstraint | HinfObjective,
+                  dens: dict | None = None) -> np.ndarray:
+        """|W M| of ``c`` (:meth:`level`) for the polynomial values Y, X; ``dens``: the denominators'
+        moduli (less their disks' radii) already computed for these Y, X, by map kind and actuator subset."""
         A = self.subset(c.actuators)
         W = c.weight.magnitude(self.frd.omega)
-        N = np.abs(self._N_of(Y, X, c.map, c.channel, A)) * W
-        P = np.abs(self._denominator_of(Y, X, c.map, A))
+        if c.map == "S":  # Delta Y alone: the same for every plant, its modulus taken once
+            N = np.abs(self.delta * Y)[..., None, :] * W
+        else:
+            N = np.abs(self._N_of(Y, X, c.map, c.channel, A)) * W
+        ax = np.abs(X) if self.rho is not None else None
         if self.rho is not None:
-            ax = np.abs(X)
             for j in self.numerator_channels(c.map, c.channel, A):
                 N = N + W * self.rho[:, j] * ax[..., j, None, :]
-            for j in self.denominator_channels(c.map, A):
-                P = P - self.rho[:, j] * ax[..., j, None, :]
+        key = (c.map == "L", A)
+        P = None if dens is None else dens.get(key)
+        if P is None:
+            P = np.abs(self._denominator_of(Y, X, c.map, A))
+            if self.rho is not None:
+                for j in self.denominator_channels(c.map, A):
+                    P = P - self.rho[:, j] * ax[..., j, None, :]
+            if dens is not None:
+                dens[key] = P
         with np.errstate(divide="ignore", invalid="ignore"):
-            M = np.where(P > 0, N / np.where(P > 0, P, 1.0), np.inf)
+            M = N / P
+        M[P <= 0] = np.inf  # (the same quotients where P > 0, in one pass less)
         if c.plants is not None:
             mask = np.zeros(self.l, bool)
             mask[list(c.plants)] = True
