@@ -277,11 +277,14 @@ def test_paper_preset_k0_infeasible():
     from frdsynth.problem.assemble import DesignData
 
     pre = get_preset("paper")
-    frd, spectra = oracle(preset_grid(300))
-    dd = DesignData(frd, pre.spec, Parametrization(pre.order, CHANNELS, P.TS), spectra)
-    k0 = dd.problem(None, with_objective=False, with_h2_constraints=False)
-    for backend in BACKENDS:
-        assert _solve(backend, k0).status == Status.PRIMAL_INFEASIBLE, backend
+    # the design's own grid with the structured solver; both backends on 100 points (Clarabel took 7.3 s on
+    # the 300-point problem, 1.1 s on this one)
+    for n, backends in ((300, ("ipm",)), (100, BACKENDS)):
+        frd, spectra = oracle(preset_grid(n))
+        dd = DesignData(frd, pre.spec, Parametrization(pre.order, CHANNELS, P.TS), spectra)
+        k0 = dd.problem(None, with_objective=False, with_h2_constraints=False)
+        for backend in backends:
+            assert _solve(backend, k0).status == Status.PRIMAL_INFEASIBLE, (n, backend)
 
 
 def test_paper_problems_n100():
