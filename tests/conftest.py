@@ -2,7 +2,20 @@
 
 from __future__ import annotations
 
-import pytest
+import os
+import sys
+
+# The suite runs as two processes on the two cores (README: -n 2): one BLAS thread each, set before numpy
+# loads its OpenBLAS (and inherited by the Dask workers the fleet tests start). With the default two, the
+# threads of one process spun against the other's: the suite's tests took 403-419 s of time against 340 s.
+# The designs run on one BLAS thread anyway (frdsynth._threads.one_blas_thread): their results are the same.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+if "numpy" in sys.modules:  # (loaded first by a plugin: limit the libraries it loaded)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
+
+import pytest  # noqa: E402
 
 from _fleet_shared import local_client
 

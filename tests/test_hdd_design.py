@@ -44,8 +44,11 @@ BEST_ORDER12_PCT = 7.389
 # d_f through S; the stroke's d_p and d_f through Y_pzt) shared one pair of cone rows: the same problem
 # with smaller cones, whose start K_0 (a feasible point, not an optimum: Clarabel's is another one) and
 # hence the local optimum the steps reach moved.
+# 21.21394383842655, 3.3235734569549247, 2.4738644389987527 until the design ran on one BLAS thread
+# whatever the BLAS's own count (frdsynth._threads.one_blas_thread): with two, rounding outside the solver
+# moved the last one by 2.3e-9 relative.
 # Deterministic on one machine; 1e-9 relative leaves room for BLAS rounding across machines
-PAPER_N300_OBJECTIVES = (21.21394383842655, 3.3235734569549247, 2.4738644389987527)
+PAPER_N300_OBJECTIVES = (21.21394383900902, 3.323573456947492, 2.473864433365516)
 # the best preset's objective (d_p + d_f + RRO at 10 instants a period) as a prediction of the continuous
 # position y_c: README ("RRO learning", predicted and simulated) claims agreement within 1.1 %; this
 # design's cases agree within 0.8 %

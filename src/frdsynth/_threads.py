@@ -22,6 +22,7 @@ were imported since (a new BLAS is loaded by an import).
 
 from __future__ import annotations
 
+import functools
 import sys
 
 from threadpoolctl import ThreadpoolController
@@ -40,3 +41,16 @@ def _libraries() -> ThreadpoolController:
 def blas_threads(n: int = 1):
     """A context in which every loaded BLAS (numpy's and scipy's OpenBLAS) uses ``n`` threads."""
     return _libraries().limit(limits=n, user_api="blas")
+
+
+def one_blas_thread(func):
+    """``func`` run under :func:`blas_threads` (one thread): for a whole design, whose products are of a few
+    dozen rows by the grid, and which is then the same whatever the BLAS's thread count (with 2 OpenBLAS
+    threads outside the solver the paper preset's last objective moved by 2.3e-9 relative)."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with blas_threads():
+            return func(*args, **kwargs)
+
+    return wrapper

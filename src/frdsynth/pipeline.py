@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from ._threads import one_blas_thread
 from .analysis import closed_loop, loop_margins
 from .controller import Controller
 from .errors import ValidationError
@@ -184,6 +185,7 @@ def subsample(frd: FRD, n: int) -> FRD:
     return frd.at(np.unique(np.linspace(0, frd.omega.size - 1, n).round().astype(int)))
 
 
+@one_blas_thread
 def design(
     source: PlantSource,
     spec: Spec,

@@ -14,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from .._threads import one_blas_thread
 from ..controller import Controller
 from ..errors import ValidationError
 from ..io.spec_toml import load_spec
@@ -139,6 +140,7 @@ def with_drives(spec: Spec, robust: RobustDrives) -> Spec:
                    h2_plants=spec.h2_plants if spec.h2_plants is not None else cases)
 
 
+@one_blas_thread
 def design(
     *,
     preset: str = "best",
