@@ -186,3 +186,31 @@ def test_unknown_spectrum_is_rejected():
     bad = replace(spec, objective=(H2Term("S", "nope"),))
     with pytest.raises(ValidationError, match="unknown disturbance spectrum 'nope'"):
         synthesize(frd, bad, param, spectra=spectra)
+
+
+def test_levels_of_many_controllers_are_each_ones_levels():
+    """Evaluator.levels_of (the lead search: many controllers at once, one denominator per actuator subset)
+    gives each controller's largest level of every H-infinity constraint exactly as Evaluator.level does
+    one at a time; a controller whose P~ is not a number at a point has level inf there (a NaN would pass
+    every `level < 1` test and fail none)."""
+    from dataclasses import replace
+
+    from frdsynth.maps import Evaluator
+
+    frd, spec, param, spectra = small_problem(n_plants=3, n_freq=30, seed=4)
+    # an S bound and a U bound (the same actuator subset: their denominator is shared)
+    spec = replace(spec, hinf=(*spec.hinf, HinfConstraint("U", spec.hinf[0].weight, channel=frd.channel_names[0])))
+    ev = Evaluator(frd, replace(spec, objective=(), h2=()), param, {})
+    rng = np.random.default_rng(1)
+    thetas = [0.1 * rng.standard_normal(param.n_theta) for _ in range(5)]
+    polys = [param.polynomials(t) for t in thetas]
+    den = np.array([d for d, _ in polys])
+    num = np.array([np.array(n) for _, n in polys])
+    batched = ev.levels_of(den, num)
+    for k, t in enumerate(thetas):
+        one = [ev.level(t, c).max() for c in spec.hinf]
+        np.testing.assert_allclose(batched[k], one, rtol=1e-12)
+    den_nan = den.copy()
+    den_nan[0, 0] = np.nan
+    with np.errstate(all="ignore"):
+        assert np.all(ev.levels_of(den_nan[:1], num[:1]) == np.inf)

@@ -332,7 +332,7 @@ class Evaluator:
                 dens[key] = P
         with np.errstate(divide="ignore", invalid="ignore"):
             M = N / P
-        M[P <= 0] = np.inf  # (the same quotients where P > 0, in one pass less)
+        M[~(P > 0)] = np.inf  # (P <= 0 or not a number: as before, the same quotients where P > 0)
         if c.plants is not None:
             mask = np.zeros(self.l, bool)
             mask[list(c.plants)] = True
