@@ -21,6 +21,7 @@ import math
 import os
 import threading
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -36,7 +37,10 @@ _PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
 # first design (order 8, 40 points; 26 s without them), once per installation (the cache). Python threads
 # over the range kernels instead of prange were measured and not kept: the paper preset at N = 3000 took
 # 26.0 s against 23.0 s.
-_DEFAULT_THREADS = max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+# (the cores this process may use, at most numba's thread count: NUMBA_NUM_THREADS=1, as the fleet's workers
+# have it, keeps every kernel serial)
+_DEFAULT_THREADS = max(1, min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
+                              numba.config.NUMBA_NUM_THREADS))
 _local = threading.local()
 
 
@@ -60,7 +64,9 @@ def _over(serial, parallel, K: int, T: int, *args):
 
 # Below this many cones a kernel call lasts tens of microseconds and a second thread costs about what it
 # saves: the paper design at N = 300 (18k cones) took 2.7-3.4 s over five runs with two threads and
-# 2.97-3.07 s with one.
+# 2.97-3.07 s with one. (Counted in cone rows, 100k, the default design's H2 steps, 170k rows in 18k
+# cones, would run on two threads: 12.5-14.3 s against 14.8-17.2 s, but the first run after an install
+# then compiles the parallel kernels too, 35 s more: not done.)
 SERIAL_BELOW = 50_000
 
 
