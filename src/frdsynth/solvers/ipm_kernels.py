@@ -39,8 +39,8 @@ _PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
 # 26.0 s against 23.0 s.
 # (the cores this process may use, at most numba's thread count: NUMBA_NUM_THREADS=1, as the fleet's workers
 # have it, keeps every kernel serial)
-_DEFAULT_THREADS = max(1, min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
-                              numba.config.NUMBA_NUM_THREADS))
+_CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+_DEFAULT_THREADS = max(1, min(_CORES, numba.config.NUMBA_NUM_THREADS))
 _local = threading.local()
 
 
@@ -66,7 +66,9 @@ def _over(serial, parallel, K: int, T: int, *args):
 # saves: the paper design at N = 300 (18k cones) took 2.7-3.4 s over five runs with two threads and
 # 2.97-3.07 s with one. (Counted in cone rows, 100k, the default design's H2 steps, 170k rows in 18k
 # cones, would run on two threads: 12.5-14.3 s against 14.8-17.2 s, but the first run after an install
-# then compiles the parallel kernels too, 35 s more: not done.)
+# then compiles the parallel kernels too, 35 s more: not done. Python threads over the range kernels on
+# chunks of equal rows, which need no compilation, measured 15.0-15.1 s against 13.7-15.8 s on one
+# thread, interleaved: no gain.)
 SERIAL_BELOW = 50_000
 
 
