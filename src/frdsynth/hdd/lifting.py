@@ -117,9 +117,7 @@ class LiftedPath:
     def freq_response(self, omega, *, xf: np.ndarray | None = None) -> np.ndarray:
         """C_s (zI - A_s)^-1 B_s at z = exp(j omega TS), shape (N,); ``omega`` (rad/s, > 0); ``xf``: the
         filter states :meth:`filter_states` at these points, when already known."""
-        x1, x2 = self._plant_states(omega, xf)
-        cp = self.Cs[0, self.n_filter:]
-        return cp[0::2] @ x1 + cp[1::2] @ x2
+        return self.responses(omega, (), xf=xf)[0]
 
     def fast_responses(self, omega, offsets, *, xf: np.ndarray | None = None) -> np.ndarray:
         """The responses u_d[k] -> y_c(k TS + m TS/20) of the fast offsets ``m`` in ``offsets`` (0..19),
@@ -128,7 +126,8 @@ class LiftedPath:
         return self.responses(omega, offsets, xf=xf)[1]
 
     def responses(self, omega, offsets, *, xf: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(:meth:`freq_response`, :meth:`fast_responses`) at once: the plant states solved once for both."""
+        """(:meth:`freq_response`, :meth:`fast_responses`) at once: the plant states solved once for both
+        (no offsets: the second is empty)."""
         omega = np.asarray(omega, dtype=float).ravel()
         if xf is None:
             xf = self.filter_states(np.exp(1j * omega * P.TS))
@@ -250,11 +249,8 @@ def benchmark_frd(omega, cases=None, *, intersample: int = 1) -> FRD:
 
     def one(ij):
         i, j = ij
-        if offsets:
-            resp[i, j], f = paths[i][j].responses(omega, offsets, xf=xf[j])
-            fast[:, i, j] = shift * f
-        else:
-            resp[i, j] = paths[i][j].freq_response(omega, xf=xf[j])
+        resp[i, j], f = paths[i][j].responses(omega, offsets, xf=xf[j])
+        fast[:, i, j] = shift * f
 
     pairs = [(i, j) for i in range(len(cs)) for j in range(2)]
     if omega.size * len(pairs) < PARALLEL_ABOVE:
