@@ -10,6 +10,11 @@ import sys
 # threads of one process spun against the other's: the suite's tests took 403-419 s of time against 340 s.
 # The designs run on one BLAS thread anyway (frdsynth._threads.one_blas_thread): their results are the same.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# Byte-code caches on, for this process and the processes it starts (CLI runs, Dask workers): with
+# PYTHONDONTWRITEBYTECODE set, as on the CI machine, every process compiled the package and pytest rewrote
+# every test module anew; collecting the suite took 6.9 s a process against 4.1 s with the caches.
+sys.dont_write_bytecode = False
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 if "numpy" in sys.modules:  # (loaded first by a plugin: limit the libraries it loaded)
     from threadpoolctl import threadpool_limits
 
