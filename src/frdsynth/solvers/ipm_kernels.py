@@ -28,6 +28,19 @@ from numba import njit, prange
 _TINY = np.finfo(float).tiny
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 _PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
+# One explicit signature for the range kernels that the solver calls with (m, r) arrays of several memory
+# layouts (C, F, and F sliced below the linear rows: 'A'): numba compiled one specialisation per layout,
+# 3-4 of each kernel in a test run. The 'A' arrays
+# take any layout; the others are the solver's own contiguous arrays. The parallel kernels pass their
+# range kernels a signed chunk index (prange's is unsigned: one more specialisation each).
+_i8, _f8, _c16 = numba.int64, numba.float64, numba.complex128
+_SIG_APPLY_W_INV_SQ = numba.void(_f8[::1], _f8[::1], _i8[::1], _f8[:, :], _f8[:, :], _i8, _i8, _i8)
+_SIG_MATVEC = numba.void(_c16[:, ::1], _f8[::1], _i8[::1], _i8[::1], _i8[::1], _c16[:, :, ::1], _f8[:, ::1],
+                         _f8[:, :], _i8, _i8, _i8)
+_SIG_RMATVEC = numba.void(_c16[:, ::1], _f8[::1], _i8[::1], _i8[::1], _i8[::1], _f8[:, :], _c16[:, :, :, ::1],
+                          _f8[:, ::1], _i8, _i8, _i8)
+# (and the cone's W x, called with constant arguments: one specialisation per literal value otherwise)
+_SIG_W_CONE = numba.void(_f8[::1], _f8, _i8, _i8, _f8[::1], _i8, _f8[::1], numba.boolean)
 # Every kernel is a serial range kernel ``_x_range(..., t, lo, hi)`` over the cones lo..hi (chunk t) and
 # a parallel one ``_x_par(..., T)`` that runs the T chunks on numba's threads (prange); kernels that
 # accumulate per evaluation point give every chunk its own accumulator (leading axis ``nthreads()``) and
@@ -94,7 +107,7 @@ def _det(x, a, b):
     return (x[a] - n) * (x[a] + n)
 
 
-@njit(**_JIT)
+@njit(_SIG_W_CONE, **_JIT)
 def _w_cone(w, e, a, b, x, xa, out, inverse):
     """out[a:b] = W x (or W^{-1} x) for the cone on rows a..b, x read from x[xa : xa + b - a]:
     W x = e (w0 x0 + t, x1 + (t / (1 + w0) + x0) w1), W^{-1} x = (w0 x0 - t, x1 + (t / (1 + w0) - x0) w1) / e,
@@ -150,7 +163,7 @@ def apply_w_inv_sq(w, eta, off, v, out, T):
     _over(_apply_w_inv_sq_range, _apply_w_inv_sq_par, off.size - 1, T, w, eta, off, v, out)
 
 
-@njit(**_JIT)
+@njit(_SIG_APPLY_W_INV_SQ, **_JIT)
 def _apply_w_inv_sq_range(w, eta, off, v, out, t, lo, hi):
     r = v.shape[1]
     for k in range(lo, hi):
@@ -199,7 +212,7 @@ def matvec(C, g, off, pt, gidx, phi, gam, out):
     _over(_matvec_range, _matvec_par, off.size - 1, nthreads(), C, g, off, pt, gidx, phi, gam, out)
 
 
-@njit(**_JIT)
+@njit(_SIG_MATVEC, **_JIT)
 def _matvec_range(C, g, off, pt, gidx, phi, gam, out, t, lo, hi):
     nb = C.shape[1]
     r = phi.shape[2]
@@ -224,7 +237,7 @@ def rmatvec(C, g, off, pt, gidx, v, acc, out_gamma):
     _over(_rmatvec_range, _rmatvec_par, off.size - 1, acc.shape[0], C, g, off, pt, gidx, v, acc, out_gamma)
 
 
-@njit(**_JIT)
+@njit(_SIG_RMATVEC, **_JIT)
 def _rmatvec_range(C, g, off, pt, gidx, v, acc, out_gamma, t, lo, hi):
     nb = C.shape[1]
     r = v.shape[1]
@@ -498,7 +511,8 @@ def corrector_rhs(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
 @njit(**_PJIT)
 def _nt_scaling_par(s, z, off, w, eta, lam, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _nt_scaling_range(s, z, off, w, eta, lam, t, lo, hi)
 
@@ -506,7 +520,8 @@ def _nt_scaling_par(s, z, off, w, eta, lam, T):
 @njit(**_PJIT)
 def _apply_w_inv_sq_par(w, eta, off, v, out, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _apply_w_inv_sq_range(w, eta, off, v, out, t, lo, hi)
 
@@ -514,7 +529,8 @@ def _apply_w_inv_sq_par(w, eta, off, v, out, T):
 @njit(**_PJIT)
 def _matvec_par(C, g, off, pt, gidx, phi, gam, out, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _matvec_range(C, g, off, pt, gidx, phi, gam, out, t, lo, hi)
 
@@ -522,7 +538,8 @@ def _matvec_par(C, g, off, pt, gidx, phi, gam, out, T):
 @njit(**_PJIT)
 def _rmatvec_par(C, g, off, pt, gidx, v, acc, out_gamma, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _rmatvec_range(C, g, off, pt, gidx, v, acc, out_gamma, t, lo, hi)
 
@@ -530,7 +547,8 @@ def _rmatvec_par(C, g, off, pt, gidx, v, acc, out_gamma, T):
 @njit(**_PJIT)
 def _j_gram_par(C, off, pair1, pair2, JU, JV, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _j_gram_range(C, off, pair1, pair2, JU, JV, t, lo, hi)
 
@@ -538,7 +556,8 @@ def _j_gram_par(C, off, pair1, pair2, JU, JV, T):
 @njit(**_PJIT)
 def _reduced_weights_par(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _reduced_weights_range(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, JV, AU, AV, Bc, Dg, t, lo,
                                hi)
@@ -547,7 +566,8 @@ def _reduced_weights_par(C, g, off, pt, gidx, w, eta, delta, pair1, pair2, JU, J
 @njit(**_PJIT)
 def _gamma_rows_matvec_par(Bc, pt, gidx, cones, phi, out, T):
     K = cones.size
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _gamma_rows_matvec_range(Bc, pt, gidx, cones, phi, out, t, lo, hi)
 
@@ -555,7 +575,8 @@ def _gamma_rows_matvec_par(Bc, pt, gidx, cones, phi, out, T):
 @njit(**_PJIT)
 def _gamma_rows_rmatvec_par(Bc, pt, gidx, cones, v, acc, T):
     K = cones.size
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _gamma_rows_rmatvec_range(Bc, pt, gidx, cones, v, acc, t, lo, hi)
 
@@ -563,7 +584,8 @@ def _gamma_rows_rmatvec_par(Bc, pt, gidx, cones, v, acc, T):
 @njit(**_PJIT)
 def _lincomb_par(out, a, x, b, y, c, v, T):
     K = out.size
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _lincomb_range(out, a, x, b, y, c, v, t, lo, hi)
 
@@ -572,7 +594,8 @@ def _lincomb_par(out, a, x, b, y, c, v, T):
 def _non_finite_par(x, T):
     K = x.size
     bad = np.zeros(T, np.int64)
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         bad[t] = _non_finite_range(x, t, lo, hi)
     return bad.sum()
@@ -582,7 +605,8 @@ def _non_finite_par(x, T):
 def _scaled_steps_par(w, eta, off, lam, dz, ds, dzt, dst, T):
     K = off.size - 1
     best = np.full(T, np.inf)
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         best[t] = _scaled_steps_range(w, eta, off, lam, dz, ds, dzt, dst, t, lo, hi)
     return best.min()
@@ -591,6 +615,7 @@ def _scaled_steps_par(w, eta, off, lam, dz, ds, dzt, dst, T):
 @njit(**_PJIT)
 def _corrector_par(w, eta, off, lam, dst, dzt, sm, c1, fz, out, T):
     K = off.size - 1
-    for t in prange(T):
+    for u in prange(T):
+        t = np.int64(u)
         lo, hi = _chunk(t, T, K)
         _corrector_range(w, eta, off, lam, dst, dzt, sm, c1, fz, out, t, lo, hi)
