@@ -17,6 +17,7 @@ from frdsynth.problem.cones import LinearBlock
 from frdsynth.problem.scaling import Scaling, compute_scaling, equilibrate, factored_rows
 from frdsynth.solvers.base import SolverSettings, Status, get_backend
 from frdsynth.solvers.ipm_data import build
+from frdsynth.solvers.ipm_kernels import kernel_threads
 
 from _synth_shared import small_problem
 from _synthetic import random_synthesis_problem
@@ -126,10 +127,12 @@ def test_ipm_and_clarabel_see_one_scaled_problem(problems, case):
     rng = np.random.default_rng(0)
     absA = abs(A)
     x = rng.standard_normal((data.n, 2))
-    # rounding is relative to |A| |x|, not to the (possibly cancelling) result
-    np.testing.assert_array_less(np.abs(data.matvec(x) - A @ x), REL * (absA @ np.abs(x)) + 1e-300)
     v = rng.standard_normal((data.m, 2))
-    np.testing.assert_array_less(np.abs(data.rmatvec(v) - A.T @ v), REL * (absA.T @ np.abs(v)) + 1e-300)
+    with kernel_threads(data.n_cones):  # the kernels as the solver runs them (the parallel ones: test_solvers)
+        gx, gtv = data.matvec(x), data.rmatvec(v)
+    # rounding is relative to |A| |x|, not to the (possibly cancelling) result
+    np.testing.assert_array_less(np.abs(gx - A @ x), REL * (absA @ np.abs(x)) + 1e-300)
+    np.testing.assert_array_less(np.abs(gtv - A.T @ v), REL * (absA.T @ np.abs(v)) + 1e-300)
 
 
 @pytest.mark.parametrize("case", CASES)

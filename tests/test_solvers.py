@@ -304,10 +304,19 @@ def test_paper_problems_n3000():
     _compare_real(3000)
 
 
-def test_factored_rows_equal_dense_products():
+@pytest.mark.parametrize("kernels", ["serial", "parallel"])
+def test_factored_rows_equal_dense_products(kernels):
     """The IPM's factored G (per-point polynomial evaluations and power sums) against the dense G that
     PolyRows materialises: G x, G^T v and the reduced matrix sum_k G_k^T W_k^-2 G_k (no gamma, so no
-    elimination term) agree to rounding."""
+    elimination term) agree to rounding, with the kernels on one thread (as the solver runs this size) and
+    on all of them (as it runs the large problems: the default run's one check of the parallel kernels)."""
+    from frdsynth.solvers import ipm_kernels as kr
+
+    with kr.kernel_threads(0 if kernels == "serial" else kr.SERIAL_BELOW):
+        _check_factored_rows()
+
+
+def _check_factored_rows():
     from frdsynth.solvers.ipm_data import build
     from frdsynth.solvers.ipm_kkt import KKTSystem
 
