@@ -25,6 +25,18 @@ import pytest  # noqa: E402
 from _fleet_shared import local_client
 
 
+@pytest.fixture(scope="session", autouse=True)
+def solver_kernels_compiled():
+    """The structured solver's kernels compiled (or loaded from numba's cache) before the first test: a
+    tiny solve compiles every serial kernel the designs use. In a fresh clone, the CLI runs and the Dask
+    workers that the tests start then load them from the cache; each of them compiled them again, ~9 s,
+    when it started before a test process had written the cache."""
+    from _synthetic import random_synthesis_problem
+    from frdsynth.solvers.base import SolverSettings, get_backend
+
+    get_backend("ipm").solve(random_synthesis_problem(7, 12, 8, seed=1, factored=True, points=3), SolverSettings())
+
+
 @pytest.fixture(scope="session")
 def dask_cluster():
     """One local cluster of 2 single-threaded worker processes (with nannies) per test process, for the

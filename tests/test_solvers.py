@@ -287,9 +287,18 @@ def test_paper_preset_k0_infeasible():
             assert _solve(backend, k0).status == Status.PRIMAL_INFEASIBLE, (n, backend)
 
 
-def test_paper_problems_n100():
+def test_paper_problems_n100(solver_kernels_compiled):
+    """... and the test session's warm-up (conftest) had compiled every kernel these solves use: they
+    compile no new specialisation, so that the processes the tests start load them all from the cache."""
     pytest.importorskip("frdsynth.hdd.presets")
+    from frdsynth.solvers import ipm_kernels as kr
+
+    def compiled():
+        return {name: len(f.signatures) for name, f in vars(kr).items() if hasattr(f, "signatures")}
+
+    before = compiled()
     _compare_real(100)
+    assert compiled() == before
 
 
 @pytest.mark.slow  # 23 s (the N = 100 instance above in the default run)
