@@ -196,13 +196,21 @@ def test_partly_filled_grid_labels_the_lowest_axes_of_each_column(figures):
         assert shown == (ax in labelled)
 
 
-def test_cheap_ticks_draw_what_matplotlib_draws(loops, monkeypatch):
+# one figure of each kind of axes the cheap ticks draw: log frequency axes with a std band, linear time axes,
+# bars, the Nyquist plot's equal axes, a log axis over about a decade (matplotlib labels minor ticks) and a
+# partly filled grid of axes (the others under the slow marker: 6.5 s for all 17, rendered twice)
+TICK_KINDS = ("plant_bode_std", "time_traces", "case_bars", "nyquist", "iterations_decade", "case_envelopes_7")
+
+
+@pytest.mark.parametrize("which", [pytest.param("kinds"), pytest.param("all", marks=pytest.mark.slow)])
+def test_cheap_ticks_draw_what_matplotlib_draws(loops, figures, monkeypatch, which):
     """The tick marks and grid lines drawn as one line per axis (and the log axes' minor ticks without
     tick objects) give the pixels of matplotlib's own ticks."""
-    ours = _all_figures(loops)
+    ours = {k: v for k, v in figures.items() if which == "all" or k in TICK_KINDS}
     for module in (F, H):  # layout.finish, as the figure modules call it
         monkeypatch.setattr(module, "finish", lambda fig: fig)
     native = _all_figures(loops)
+    assert set(TICK_KINDS) <= set(native)
     for name, fig in ours.items():
         a = np.asarray(M.figure_pixels(fig, dpi=100), dtype=int)
         b = np.asarray(M.figure_pixels(native[name], dpi=100), dtype=int)
