@@ -17,6 +17,12 @@ same machine, and the ratio new/baseline is printed. The figures:
   outside the solver);
 * ``best``: ``hdd design`` (the default preset): the design time (``timing_s.synthesis``);
 * ``simulate``: ``hdd simulate`` of the example controllers, 9 cases (whole process).
+
+Before the first figure that solves, each revision runs one untimed design (the paper preset at N = 3000,
+whose large problems take the parallel kernels and its small ones the serial): numba compiles the
+solver's kernels into the revision's own cache on its first run (~10 s serial, ~35 s parallel). Without
+it, the baseline's fresh worktree paid that compilation in its first timed run while this checkout's
+cache was warm (the table's paper N = 10000 baseline before 2026-12-21's re-measurement: one run each).
 """
 
 from __future__ import annotations
@@ -85,6 +91,15 @@ def _takes_population(src: Path | None) -> bool:
     return _POP[src]
 
 
+SOLVES = ("paper300", "best", "paper10000")
+WARM_UP = ["--preset", "paper", "--points", "3000"]
+
+
+def warm_up(src: Path | None) -> float:
+    """One untimed design (``WARM_UP``) that fills the revision's numba cache; its wall time, s."""
+    return _design(WARM_UP, src)["wall"]
+
+
 def measure(figure: str, src: Path | None) -> dict:
     """One run of ``figure`` on the revision whose ``src`` is given (None: this checkout)."""
     if figure == "startup":
@@ -117,6 +132,9 @@ def main(argv=None) -> int:
     base = _worktree(args.baseline) if args.baseline else None
     sources = {"new": None} | ({"baseline": base / "src"} if base else {})
     try:
+        if any(f in SOLVES for f in figures):
+            for name, src in sources.items():
+                print(f"warm-up {name} (numba's first compilation, not timed): {warm_up(src):.3g} s", flush=True)
         for figure in figures:
             runs: dict[str, list[dict]] = {k: [] for k in sources}
             for r in range(args.repeat):
