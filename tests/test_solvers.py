@@ -288,8 +288,9 @@ def test_paper_preset_k0_infeasible():
 
 
 def test_paper_problems_n100(solver_kernels_compiled):
-    """... and the test session's warm-up (conftest) had compiled every kernel these solves use: they
-    compile no new specialisation, so that the processes the tests start load them all from the cache."""
+    """The paper's problems at N = 100: both backends agree (:func:`_compare_real`). And the test session's
+    warm-up (``conftest.solver_kernels_compiled``) had compiled every kernel these solves use: they compile
+    no new specialisation, so that the processes the tests start load them all from the cache."""
     pytest.importorskip("frdsynth.hdd.presets")
     from frdsynth.solvers import ipm_kernels as kr
 

@@ -30,9 +30,9 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 _PJIT = dict(cache=True, nogil=True, parallel=True, error_model="numpy")
 # One explicit signature for the range kernels that the solver calls with (m, r) arrays of several memory
 # layouts (C, F, and F sliced below the linear rows: 'A'): numba compiled one specialisation per layout,
-# 3-4 of each kernel in a test run. The 'A' arrays
-# take any layout; the others are the solver's own contiguous arrays. The parallel kernels pass their
-# range kernels a signed chunk index (prange's is unsigned: one more specialisation each).
+# 3-4 of each kernel in a test run. The 'A' arrays take any layout; the others are the solver's own
+# contiguous arrays. The parallel kernels pass their range kernels a signed chunk index (prange's is
+# unsigned: one more specialisation each). A fresh process's first solves: 11.6-13.1 s -> 8.4-10.6 s.
 _i8, _f8, _c16 = numba.int64, numba.float64, numba.complex128
 _SIG_APPLY_W_INV_SQ = numba.void(_f8[::1], _f8[::1], _i8[::1], _f8[:, :], _f8[:, :], _i8, _i8, _i8)
 _SIG_MATVEC = numba.void(_c16[:, ::1], _f8[::1], _i8[::1], _i8[::1], _i8[::1], _c16[:, :, ::1], _f8[:, ::1],
