@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 import _plants as P
-from _fleet_shared import TINY_CLI, csv_rows, local_client, write_stage_units
+from _fleet_shared import TINY_CLI, csv_rows, write_stage_units
 from frdsynth.cli import main
 from frdsynth.fleet.results import COLUMNS
 
@@ -51,19 +51,19 @@ def test_measured_fleet_on_generated_units(tmp_path, monkeypatch):
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
 
 
-def test_hdd_fleet_on_an_existing_scheduler(tmp_path):
+def test_hdd_fleet_on_an_existing_scheduler(tmp_path, dask_cluster):
     out = tmp_path / "out"
     args = ["hdd", "fleet", "--drives", "3", "--seed", "2", "--clusters", "1", *TINY_CLI, "--out", out, "--no-report"]
-    with local_client(2) as (client, _):
-        address = client.scheduler.address
-        res = _run([*args, "--scheduler", address])
-        assert res.exit_code == 0, (res.stdout, res.stderr)
-        assert f"dask: {address}, 2 worker(s)" in res.stdout
+    address = dask_cluster[0].scheduler.address
+    res = _run([*args, "--scheduler", address])
+    assert res.exit_code == 0, (res.stdout, res.stderr)
+    assert f"dask: {address}, 2 worker(s)" in res.stdout
     assert json.loads((out / "summary.json").read_text())["scheduler"] == address
     assert sorted(p.name for p in (out / "drives").iterdir()) == ["drive-0000.json", "drive-0001.json",
                                                                   "drive-0002.json"]
-    # the rerun needs no cluster at all: everything is stored (the scheduler is gone by now)
-    res = _run([*args, "--scheduler", address])
+    # the rerun needs no cluster at all: everything is stored (nothing listens at the address it is given;
+    # connecting would fail, see test_fleet_run's unreachable scheduler)
+    res = _run([*args, "--scheduler", "tcp://127.0.0.1:9"])
     assert res.exit_code == 0, (res.stdout, res.stderr)
     assert "note: resumed: skipped 4 of 4 tasks finished earlier, ran 0" in res.stdout
 
