@@ -79,14 +79,14 @@ def test_a_diverging_table_is_reported_and_never_scored(designed):
     assert bad.three_sigma_pct is None and bad.max_abs_ycp_nm is None
 
 
-def test_hdd_fleet_checks_given_controllers(designed, tmp_path):
+def test_hdd_fleet_checks_given_controllers(designed, tmp_path, dask_cluster):
     _, K, _ = designed
     good, bad = tmp_path / "good.json", tmp_path / "diverging.json"
     save_controller(_with_learning(K, 0.5), good)
     save_controller(_with_learning(K, -0.5), bad)
     out = tmp_path / "fleet"
     res = _run(["-q", "hdd", "fleet", "--drives", "3", "--seed", "2", "--controller", good, "--controller", bad,
-                "--workers", "2", "--out", out, "--no-report"])
+                "--scheduler", dask_cluster[0].scheduler.address, "--out", out, "--no-report"])
     # the diverging table: the fleet is not served, exit 1 with one line, each strategy's reason printed
     assert res.exit_code == 1, (res.stdout, res.stderr)
     assert res.stderr.splitlines() == [
