@@ -189,23 +189,36 @@ def lead_starts(frd: FRD, spec: Spec, param: Parametrization, poles_count: dict,
         fn = param.fixed_num.get(ch, np.ones(1))
         Gj = frd.response[:, j]
         room = min(param.order - (param.fixed_den.size - 1), param.order - (fn.size - 1))
-        for item in _shapes(frd, picks, r_eff, room):
+        items = _shapes(frd, picks, r_eff, room)
+        fnz = np.polyval(fn[::-1], zi)  # (Horner elementwise: at each point the value polyval gives there)
+        # every candidate's gain at once: unit loop gain at its crossover, the median over the plants
+        # (column by column, the same values as one candidate at a time)
+        if r_eff == 0:
+            base = np.abs(Gj * fnz / fd).max()
+            gains = [g / base for g, _, _ in items]
+        elif items:
+            ks = np.array([it[0] for it in items])
+            pn = np.array([np.polyval(num_c[::-1], zi[k]) for k, (_, num_c), _ in items])
+            pd = np.array([np.polyval(den_c[::-1], zi[k]) for k, (den_c, _), _ in items])
+            Kc = pn * fnz[ks] / (pd * fd[ks])
+            gains = 1.0 / np.median(np.abs(Gj[:, ks] * Kc), axis=0)
+        else:
+            gains = []
+        for item, gain in zip(items, gains):
             if r_eff == 0:
                 g, _, family = item
                 den_c, num_c = np.ones(1), np.ones(1)
-                base = np.abs(Gj * np.polyval(fn[::-1], zi) / fd).max()
-                gain = g / base
                 label = f"gain with max loop gain {g:g}"
             else:
                 k, (den_c, num_c), family = item
-                Kc = np.polyval(num_c[::-1], zi[k]) * np.polyval(fn[::-1], zi[k]) / (np.polyval(den_c[::-1], zi[k]) * fd[k])
-                gain = 1.0 / np.median(np.abs(Gj[:, k] * Kc))
                 label = f"lead shape at {hz(frd.freq_hz[k])} Hz crossover, order {den_c.size - 1}"
-            den = np.convolve(param.fixed_den, den_c)
+            den = np.zeros(param.order + 1)
+            d = np.convolve(param.fixed_den, den_c)
+            den[: d.size] = d
             num = np.zeros((frd.n_channels, param.order + 1))
             nj = np.convolve(fn, gain * num_c)
             num[j, : nj.size] = nj
-            dens.append(np.pad(den, (0, param.order + 1 - den.size)))
+            dens.append(den)
             nums.append(num)
             info.append((f"{label} on channel {ch}", (j, family), 0.0 if r_eff == 0 else om[item[0]]))
     # every candidate's levels at once (the fleet's order-6 designs spent 1 of 2.6 s on them one by one),
