@@ -28,9 +28,9 @@ BEST_N300_PCT = 6.415
 # `frdsynth hdd design --cases-only --out results` (the 9 cases alone): 6.282; README, the trade-off table
 # (6.842 on the sampled position alone)
 BEST_CASES_ONLY_PCT = 6.282
-# `frdsynth hdd design --preset paper --points 10000`: 9.108; README, the "paper preset" note under the
-# table: 9.11
-PAPER_N10000_PCT = 9.108
+# `frdsynth hdd design --preset paper --points 10000`: 9.107; README, the "paper preset" note under the
+# table: 9.11 (9.108 before K_0 and the first step's working set came from 1000 of the points: issue 18)
+PAPER_N10000_PCT = 9.107
 # `frdsynth hdd design --order 12 --iterations 6`: 8.668; README, "How the design choices move the worst
 # 3 sigma(y_c)": 8.67
 # (8.668 on the 9 cases alone, before the best preset designed on population drives too: issue 17; 7.780

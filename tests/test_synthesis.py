@@ -214,3 +214,52 @@ def test_levels_of_many_controllers_are_each_ones_levels():
     den_nan[0, 0] = np.nan
     with np.errstate(all="ignore"):
         assert np.all(ev.levels_of(den_nan[:1], num[:1]) == np.inf)
+
+
+def test_k0_and_first_working_set_on_a_part_of_a_large_grid(monkeypatch):
+    """On a design grid above K0_GRID_MAX points, K_0 is found on K0_POINTS of them and the first H2 step
+    solves with the H-infinity cones its solution on those points predicts (the
+    paper preset, as on its 10000-point grid; here 40 of 120 points): K_0 meets every constraint on the whole grid, the first
+    step holds fewer cones than the whole grid's and lowers the objective, and the design verifies."""
+    pytest.importorskip("frdsynth.hdd.presets")
+    from frdsynth import synthesis
+    from frdsynth.hdd.design import design
+
+    def run(grid_max):
+        lines = []
+        monkeypatch.setattr(synthesis, "K0_GRID_MAX", grid_max)
+        monkeypatch.setattr(synthesis, "K0_POINTS", 40)
+        d = design(preset="paper", points=100, order=8, iterations=1, simulate_result=False, progress=lines.append)
+        return d, lines
+
+    part, lines = run(80)
+    whole, w_lines = run(10**9)
+    assert any(ln.startswith("    K_0 on 40 of the 120 design points") for ln in lines), lines
+    assert any(ln.startswith("    working set predicted by the step on 40 of the") for ln in lines)
+    assert not any("K_0 on" in ln or "predicted" in ln for ln in w_lines)
+    k0 = part.synthesis.history[0]
+    assert all(g.worst <= g.limit for g in k0.groups)  # on the whole design grid
+    assert part.synthesis.history[1].cones < whole.synthesis.history[1].cones
+    assert part.verification.passed, part.verification.summary()
+    assert part.synthesis.history[1].objective < k0.objective
+
+
+def test_k0_on_a_part_that_breaks_the_whole_grid_is_sought_on_all(monkeypatch):
+    """A K_0 found on a part of the grid that breaks a constraint on the whole grid (here the part is the
+    lowest 8 of 120 points, without a model to add cutting planes: its K_0 breaks the H2 constraint,
+    15.3 against 4) is dropped: K_0 is sought on the whole grid, and is then the whole grid's, bitwise."""
+    from frdsynth import synthesis
+
+    frd, spec, param, spectra = small_problem(n_plants=2, n_freq=120)
+
+    def run(grid_max):
+        lines = []
+        monkeypatch.setattr(synthesis, "K0_GRID_MAX", grid_max)
+        monkeypatch.setattr(synthesis._Run, "_part_index", lambda self: np.arange(8))
+        res = synthesize(frd, spec, param, spectra=spectra, iterations=0, progress=lines.append)
+        return res, lines
+
+    part, lines = run(50)
+    whole, _ = run(10**9)
+    assert any(ln.startswith("note: K_0 on 8 of the 120 design points: it breaks H2") and ln.endswith("seeking it on all of them") for ln in lines), lines
+    np.testing.assert_array_equal(part.theta, whole.theta)

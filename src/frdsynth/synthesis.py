@@ -91,8 +91,14 @@ class SynthesisResult:
 DENSE_MAX = 60000
 # K_0's plain form is tried on this many design points first (Run.plain_infeasible_on_subset)
 SUBSET_POINTS = 1000
+# on a design grid of more than K0_GRID_MAX points, K_0 (its plain form, phase 1, the re-centring) is found on
+# K0_POINTS of them (spread over the grid, with the refinement's cutting planes on the dense grid) and
+# checked on all: at N = 10000 its four solves over 450 000 cones took 12-17 s of the 46 s of solves
+K0_GRID_MAX = 4000
+K0_POINTS = 1000
 # the working set of the H-infinity cones (refinement.WorkingSet), used when the reference sits on its bounds
-# (largest level at least WS_ACTIVE of the bound, every H2 step after the first): cones kept where its level
+# (largest level at least WS_ACTIVE of the bound, every H2 step after the first; on a grid of more than
+# K0_GRID_MAX points the first step's comes from its solution on K0_POINTS points): cones kept where its level
 # reaches WS_LEVEL (and a WS_WIDTH-th of the grid on either side), and at every WS_STRIDE-th point (at most
 # WS_COVER points a plant: a sparse cover). Lower levels kept most of the grid: above crossover |S| stays
 # within a factor 2 of its bound nearly everywhere
@@ -256,9 +262,14 @@ class _Run:
         own = spec is None and reference is not None and reference.param is self.param
         kappa = self.refinement.kappa(reference, self.spec.margin) if own and self.refinement is not None else None
         # (not for feasibility problems: their interior-point solution is a centre, of whichever cones are in)
-        ws = (WorkingSet(self.dd, reference, level=WS_LEVEL, stride=max(WS_STRIDE, self.dd.N // WS_COVER),
-                         width=max(1, self.dd.N // WS_WIDTH))
-              if own and self.working_set and with_objective and self._on_its_bounds(reference) else None)
+        basis = None
+        if own and self.working_set and with_objective:
+            if self._on_its_bounds(reference):
+                basis = reference
+            elif self.dd.N > K0_GRID_MAX and phase1 is None:
+                basis = self._predict(reference, settings)
+        ws = (WorkingSet(self.dd, basis, level=WS_LEVEL, stride=max(WS_STRIDE, self.dd.N // WS_COVER),
+                         width=max(1, self.dd.N // WS_WIDTH)) if basis is not None else None)
         n = len(self.spec.hinf)
         relax = hinf_relax or (1.0,) * n
         full = None
@@ -376,7 +387,71 @@ class _Run:
     def initial(self, center_rounds: int, initial: Controller | None) -> np.ndarray:
         """K_0 (:func:`frdsynth.start.initial_solution`: the given controller, the plain form, or a lead
         start, through phase 1 where needed), re-centred (with the H2 constraints) in the phase-aligned
-        form."""
+        form. On a large design grid it is first sought on a part of it (:meth:`_initial_on_part`)."""
+        found = self._initial_on_part(center_rounds) if initial is None and self.dd.N > K0_GRID_MAX else None
+        sol, prob, ta, note = found or self._initial(center_rounds, initial)
+        self.record("initial", sol, prob, ta, note)
+        return sol.theta
+
+    def _initial_on_part(self, center_rounds: int):
+        """K_0 found on ``K0_POINTS`` design points spread over the grid (the refinement's cutting planes
+        on the dense grid, and phase 1's levels over every known point, as on the whole grid), kept when it
+        meets every constraint on the whole design grid; None (K_0 then sought on the whole grid) when it
+        does not, or when the part gives no K_0 (a part proves nothing about the whole)."""
+        whole = self.dd
+        idx = self._part_index()
+        added = self.refinement.added if self.refinement is not None else 0
+        self.dd = self._part_data(idx)
+        try:
+            sol, prob, ta, note = self._initial(center_rounds, None)
+        except (InfeasibleError, SolverError) as exc:
+            sol, why = None, str(exc)
+        finally:
+            part_n = self.dd.N
+            self.dd = whole
+            if self.refinement is not None:  # the part's cutting planes are not design points of the whole grid
+                self.refinement.added = added
+        if sol is not None:
+            broken = [g for g in whole.group_values(sol.theta) if g.worst > g.limit]
+            if not broken:
+                self.say(f"    K_0 on {idx.size} of the {whole.N} design points ({part_n - idx.size} added by the "
+                         "refinement): every constraint met on all of them")
+                return sol, prob, ta, (note + "; " if note else "") + f"found on {idx.size} of the {whole.N} design points"
+            why = "it breaks " + ", ".join(f"{g.name} ({g.worst:.4g}/{g.limit:.4g})" for g in broken) + " on the whole grid"
+        self.say(f"note: K_0 on {idx.size} of the {whole.N} design points: {why}; seeking it on all of them")
+        return None
+
+    def _part_index(self) -> np.ndarray:
+        """``K0_POINTS`` design points spread over the grid."""
+        return np.unique(np.linspace(0, self.dd.N - 1, K0_POINTS).round().astype(int))
+
+    def _part_data(self, idx: np.ndarray) -> DesignData:
+        """The design data at the design points ``idx``."""
+        whole = self.dd
+        if self.oracle is not None:
+            frd, spectra = self.oracle(whole.frd.omega[idx])
+        else:
+            frd = whole.frd.at(idx)
+            spectra = {k: Spectrum(v.omega[idx], v.magnitude[:, idx], v.name) for k, v in whole.spectra.items()}
+        return DesignData(frd, self.spec, self.param, spectra)
+
+    def _predict(self, reference: Reference, settings: SolverSettings | None) -> Reference | None:
+        """The step from ``reference`` solved on ``K0_POINTS`` design points (no refinement): where its
+        solution sits on its bounds predicts where the whole grid's will (the working set of a step whose
+        reference is inside its bounds, the first H2 step on a large grid). None if it fails."""
+        whole = self.dd
+        idx = self._part_index()
+        self.dd = self._part_data(idx)
+        try:
+            sol, _prob, _ta = self.solve_step(reference, settings=settings or self.loose, refine=False)
+        finally:
+            self.dd = whole
+        self.say(f"    working set predicted by the step on {idx.size} of the {whole.N} design points: "
+                 f"{sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s")
+        return Reference(self.param, sol.theta) if sol.status.ok else None
+
+    def _initial(self, center_rounds: int, initial: Controller | None):
+        """K_0 on the current design grid: (solution, problem, assembly time, note)."""
         spec, param = self.spec, self.param
         sol, prob, ta, note = initial_solution(self, initial)
         # Re-centre: the plain form's feasible set is a conservative inner part of the true one; the
@@ -393,8 +468,7 @@ class _Run:
                 self.say(f"note: re-centring K_0 with the H2 constraints: {sol_c.status.value}; keeping K_0")
                 break
             sol, prob, ta = sol_c, prob_c, ta + ta_c
-        self.record("initial", sol, prob, ta, note)
-        return sol.theta
+        return sol, prob, ta, note
 
     def plain_infeasible_on_subset(self, reference: Reference | None) -> tuple[bool, int]:
         """Whether the plain form of the H-infinity constraints (K_0's feasibility problem) is infeasible on
