@@ -47,8 +47,11 @@ BEST_ORDER12_PCT = 7.389
 # 21.21394383842655, 3.3235734569549247, 2.4738644389987527 until the design ran on one BLAS thread
 # whatever the BLAS's own count (frdsynth._threads.one_blas_thread): with two, rounding outside the solver
 # moved the last one by 2.3e-9 relative.
+# 21.21394383900902, 3.323573456947492, 2.473864433365516 until the Newton systems multiplied the linear
+# rows' gamma block on its nonzero rows only (one row per H2 constraint, not all 19 linear rows: BLAS sums
+# in another order; the last objective moved by 6.6e-9 relative).
 # Deterministic on one machine; 1e-9 relative leaves room for BLAS rounding across machines
-PAPER_N300_OBJECTIVES = (21.21394383900902, 3.323573456947492, 2.473864433365516)
+PAPER_N300_OBJECTIVES = (21.21394383895, 3.323573456905353, 2.473864416999753)
 # the best preset's objective (d_p + d_f + RRO at 10 instants a period) as a prediction of the continuous
 # position y_c: README ("RRO learning", predicted and simulated) claims agreement within 1.1 %; this
 # design's cases agree within 0.8 %

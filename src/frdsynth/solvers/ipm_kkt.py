@@ -56,12 +56,12 @@ class KKTSystem:
         kr.j_gram(data.C, data.off, self.pair1, self.pair2, self.JU, self.JV)
         self.Dg = np.ones(data.n_gamma)
         self.free_idx = np.flatnonzero(data.free)
-        # the linear rows' gamma part, dense on the gamma entries they touch (few rows; scipy's sparse
-        # products cost more in overhead than in work here)
+        # the linear rows' gamma part, dense on the rows and gamma entries it touches (few rows: the H2
+        # constraints' sums, one row each; scipy's sparse products cost more in overhead than in work here)
         Lg = sp.csr_matrix(data.L_gamma)
         self.lg_cols = np.unique(Lg.indices)
-        self.Lgd = Lg[:, self.lg_cols].toarray()
-        self.lg_rows = np.flatnonzero(np.abs(self.Lgd).sum(axis=1) > 0)
+        self.lg_rows = np.flatnonzero(np.diff(Lg.indptr) > 0)
+        self.Lgd = Lg[self.lg_rows][:, self.lg_cols].toarray()
         self.Lf = Lg[:, self.free_idx].toarray()
         self.gcones = np.flatnonzero(data.gidx >= 0)
         self.cone_gamma = ~data.free
@@ -129,13 +129,13 @@ class KKTSystem:
         M[:nt, :nt] = S + delta * np.eye(nt)
         M[nt : nt + f, nt : nt + f] = delta * np.eye(f)
         if mL:
-            Td = self.Lgd * self.Dinv[self.lg_cols][None, :]
+            Td = self.Lgd * self.Dinv[self.lg_cols][None, :]  # (the rows lg_rows)
             self.Td = Td
             TB = np.zeros((mL, nt))
             rows = self.lg_rows
             if rows.size:
                 V = np.zeros((data.n_gamma, rows.size))
-                V[self.lg_cols] = Td[rows].T
+                V[self.lg_cols] = Td.T
                 TB[rows] = self.BT_times(V).T
             ML = data.L_theta - TB
             M[nt + f :, :nt] = ML
@@ -144,7 +144,8 @@ class KKTSystem:
             M[nt : nt + f, nt + f :] = self.Lf.T
             reg = self.wl2.copy()
             reg[: data.m_zero] += delta
-            M[nt + f :, nt + f :] = -np.diag(reg) - Td @ self.Lgd.T
+            M[nt + f :, nt + f :] = -np.diag(reg)
+            M[nt + f + rows[:, None], nt + f + rows[None, :]] -= Td @ self.Lgd.T
         self.M = M
         self.lu = sla.lu_factor(M, check_finite=False)
         self.reg_primal = delta
@@ -157,13 +158,15 @@ class KKTSystem:
         nt, f = data.n_theta, self.free_idx.size
         rt, rg = rx[:nt], rx[nt:]
         dr = self.Dinv[:, None] * rg
-        rhs = np.concatenate([rt - self.BT_times(dr), rg[self.free_idx],
-                              rl - (self.Td @ rg[self.lg_cols] if data.m_lin else rl)])
+        rll = rl.copy()
+        if self.lg_rows.size:
+            rll[self.lg_rows] -= self.Td @ rg[self.lg_cols]
+        rhs = np.concatenate([rt - self.BT_times(dr), rg[self.free_idx], rll])
         sol = sla.lu_solve(self.lu, rhs, check_finite=False)
         dth, dzl = sol[:nt], sol[nt + f :]
         back = rg - self.B_times(dth)
-        if data.m_lin:
-            back[self.lg_cols] -= self.Lgd.T @ dzl
+        if self.lg_rows.size:
+            back[self.lg_cols] -= self.Lgd.T @ dzl[self.lg_rows]
         dga = self.Dinv[:, None] * back
         dga[self.free_idx] = sol[nt : nt + f]
         return np.concatenate([dth, dga]), dzl
