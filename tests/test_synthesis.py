@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -218,30 +220,38 @@ def test_levels_of_many_controllers_are_each_ones_levels():
 
 def test_k0_and_first_working_set_on_a_part_of_a_large_grid(monkeypatch):
     """On a design grid above K0_GRID_MAX points, K_0 is found on K0_POINTS of them and the first H2 step
-    solves with the H-infinity cones its solution on those points predicts (the
-    paper preset, as on its 10000-point grid; here 40 of 120 points): K_0 meets every constraint on the whole grid, the first
-    step holds fewer cones than the whole grid's and lowers the objective, and the design verifies."""
+    solves with the H-infinity cones its solution on those points predicts (here the paper preset on 30 of
+    80 points, as on 1000 of its 10000): K_0 meets every constraint on the whole design grid, the step's
+    last problem holds fewer cones than the whole grid's, and its solution, which lowers the objective,
+    meets every H-infinity bound on every point of the dense model grid (the working set's check on all
+    design points, the refinement's on the dense grid)."""
     pytest.importorskip("frdsynth.hdd.presets")
     from frdsynth import synthesis
-    from frdsynth.hdd.design import design
+    from frdsynth.hdd import params as P
+    from frdsynth.hdd.design import oracle
+    from frdsynth.hdd.lifting import CHANNELS
+    from frdsynth.hdd.presets import get_preset, preset_grid
+    from frdsynth.maps import Evaluator, Reference
+    from frdsynth.problem.assemble import DesignData
 
-    def run(grid_max):
-        lines = []
-        monkeypatch.setattr(synthesis, "K0_GRID_MAX", grid_max)
-        monkeypatch.setattr(synthesis, "K0_POINTS", 40)
-        d = design(preset="paper", points=100, order=8, iterations=1, simulate_result=False, progress=lines.append)
-        return d, lines
-
-    part, lines = run(80)
-    whole, w_lines = run(10**9)
-    assert any(ln.startswith("    K_0 on 40 of the 120 design points") for ln in lines), lines
-    assert any(ln.startswith("    working set predicted by the step on 40 of the") for ln in lines)
-    assert not any("K_0 on" in ln or "predicted" in ln for ln in w_lines)
-    k0 = part.synthesis.history[0]
+    monkeypatch.setattr(synthesis, "K0_GRID_MAX", 50)
+    monkeypatch.setattr(synthesis, "K0_POINTS", 30)
+    spec = get_preset("paper").spec
+    param = Parametrization(6, CHANNELS, P.TS)
+    frd, spectra = oracle(preset_grid(60))
+    lines = []
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=1, oracle=oracle, progress=lines.append)
+    assert any(ln.startswith("    K_0 on 30 of the 80 design points") for ln in lines), lines
+    assert any(ln.startswith("    working set predicted by the step on 30 of the 80 design points") for ln in lines)
+    k0, step = res.history
     assert all(g.worst <= g.limit for g in k0.groups)  # on the whole design grid
-    assert part.synthesis.history[1].cones < whole.synthesis.history[1].cones
-    assert part.verification.passed, part.verification.summary()
-    assert part.synthesis.history[1].objective < k0.objective
+    f_end, s_end = oracle(res.design_omega)  # the grid of the step's last problem
+    whole = DesignData(f_end, spec, param, s_end).problem(Reference(param, k0.theta))
+    assert step.cones < whole.n_cones
+    assert step.objective < k0.objective
+    hinf_only = replace(spec, objective=(), h2=())
+    top = max(M.max() for M in Evaluator(res.dense_frd, hinf_only, param, {}).hinf_values(res.theta))
+    assert top <= 1 + 1e-6
 
 
 def test_k0_on_a_part_that_breaks_the_whole_grid_is_sought_on_all(monkeypatch):
