@@ -218,40 +218,71 @@ def test_levels_of_many_controllers_are_each_ones_levels():
         assert np.all(ev.levels_of(den_nan[:1], num[:1]) == np.inf)
 
 
-def test_k0_and_first_working_set_on_a_part_of_a_large_grid(monkeypatch):
-    """On a design grid above K0_GRID_MAX points, K_0 is found on K0_POINTS of them and the first H2 step
-    solves with the H-infinity cones its solution on those points predicts (here the paper preset on 30 of
-    80 points, as on 1000 of its 10000): K_0 meets every constraint on the whole design grid, the step's
-    last problem holds fewer cones than the whole grid's, and its solution, which lowers the objective,
-    meets every H-infinity bound on every point of the dense model grid (the working set's check on all
-    design points, the refinement's on the dense grid)."""
+def _dense_top(res, spec, param):
+    """The largest |W M| of the design over the synthesis's dense grid."""
+    from frdsynth.maps import Evaluator
+
+    hinf_only = replace(spec, objective=(), h2=())
+    return max(M.max() for M in Evaluator(res.dense_frd, hinf_only, param, {}).hinf_values(res.theta))
+
+
+def _whole_cones(res, oracle, spec, param, theta):
+    """The cones of the step's problem on the design grid it ended on, every H-infinity cone in."""
+    from frdsynth.maps import Reference
+    from frdsynth.problem.assemble import DesignData
+
+    f_end, s_end = oracle(res.design_omega)
+    return DesignData(f_end, spec, param, s_end).problem(Reference(param, theta)).n_cones
+
+
+def test_k0_and_steps_before_the_last_on_a_part_of_a_large_grid(monkeypatch):
+    """On a design grid above PART_ABOVE points, K_0 and every H2 step but the last are solved on
+    PART_POINTS of them (here the paper preset on 30 of 80 points, as on 1000 of its 10000), the last on
+    the whole grid: K_0 and the part's step meet every constraint on the whole design grid (the records'
+    groups are the whole grid's), the objective falls step by step on the whole grid, the last step holds
+    fewer cones than the whole grid's (its working set from the part's solution), and its solution meets
+    every H-infinity bound on every point of the dense model grid."""
     pytest.importorskip("frdsynth.hdd.presets")
     from frdsynth import synthesis
     from frdsynth.hdd import params as P
     from frdsynth.hdd.design import oracle
     from frdsynth.hdd.lifting import CHANNELS
     from frdsynth.hdd.presets import get_preset, preset_grid
-    from frdsynth.maps import Evaluator, Reference
-    from frdsynth.problem.assemble import DesignData
 
-    monkeypatch.setattr(synthesis, "K0_GRID_MAX", 50)
-    monkeypatch.setattr(synthesis, "K0_POINTS", 30)
+    monkeypatch.setattr(synthesis, "PART_ABOVE", 50)
+    monkeypatch.setattr(synthesis, "PART_POINTS", 30)
     spec = get_preset("paper").spec
     param = Parametrization(6, CHANNELS, P.TS)
     frd, spectra = oracle(preset_grid(60))
     lines = []
-    res = synthesize(frd, spec, param, spectra=spectra, iterations=1, oracle=oracle, progress=lines.append)
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2, oracle=oracle, progress=lines.append)
     assert any(ln.startswith("    K_0 on 30 of the 80 design points") for ln in lines), lines
-    assert any(ln.startswith("    working set predicted by the step on 30 of the 80 design points") for ln in lines)
+    k0, first, last = res.history
+    assert first.note.startswith("solved on 30 of the 80 design points") and last.note == ""
+    for rec in (k0, first):
+        assert all(g.worst <= g.limit for g in rec.groups)  # on the whole design grid
+    assert first.objective < k0.objective
+    assert last.objective <= last.previous_objective * (1 + synthesis.RISE_TOL)
+    assert last.cones < _whole_cones(res, oracle, spec, param, first.theta)
+    assert _dense_top(res, spec, param) <= 1 + 1e-6
+
+
+def test_a_first_step_that_is_the_last_has_a_predicted_working_set(monkeypatch):
+    """One H2 step on a large grid: its working set comes from its solution on the part, its problem
+    holds fewer cones than the whole grid's, and its solution meets every bound on the dense grid."""
+    from frdsynth import synthesis
+
+    monkeypatch.setattr(synthesis, "PART_ABOVE", 50)
+    monkeypatch.setattr(synthesis, "PART_POINTS", 30)
+    frd, spec, param, spectra = small_problem(n_plants=3, n_freq=120)
+    oracle = oracle_for(3)
+    lines = []
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=1, oracle=oracle, progress=lines.append)
+    assert any(ln.startswith("    working set predicted by the step on 30 of the 120 design points") for ln in lines), lines
     k0, step = res.history
-    assert all(g.worst <= g.limit for g in k0.groups)  # on the whole design grid
-    f_end, s_end = oracle(res.design_omega)  # the grid of the step's last problem
-    whole = DesignData(f_end, spec, param, s_end).problem(Reference(param, k0.theta))
-    assert step.cones < whole.n_cones
+    assert step.cones < _whole_cones(res, oracle, spec, param, k0.theta)
     assert step.objective < k0.objective
-    hinf_only = replace(spec, objective=(), h2=())
-    top = max(M.max() for M in Evaluator(res.dense_frd, hinf_only, param, {}).hinf_values(res.theta))
-    assert top <= 1 + 1e-6
+    assert _dense_top(res, spec, param) <= 1 + 1e-6
 
 
 def test_k0_on_a_part_that_breaks_the_whole_grid_is_sought_on_all(monkeypatch):
@@ -264,7 +295,7 @@ def test_k0_on_a_part_that_breaks_the_whole_grid_is_sought_on_all(monkeypatch):
 
     def run(grid_max):
         lines = []
-        monkeypatch.setattr(synthesis, "K0_GRID_MAX", grid_max)
+        monkeypatch.setattr(synthesis, "PART_ABOVE", grid_max)
         monkeypatch.setattr(synthesis._Run, "_part_index", lambda self: np.arange(8))
         res = synthesize(frd, spec, param, spectra=spectra, iterations=0, progress=lines.append)
         return res, lines
@@ -273,3 +304,28 @@ def test_k0_on_a_part_that_breaks_the_whole_grid_is_sought_on_all(monkeypatch):
     whole, _ = run(10**9)
     assert any(ln.startswith("note: K_0 on 8 of the 120 design points: it breaks H2") and ln.endswith("seeking it on all of them") for ln in lines), lines
     np.testing.assert_array_equal(part.theta, whole.theta)
+
+
+def test_a_step_on_a_part_takes_cutting_planes_from_the_whole_grid(monkeypatch):
+    """Where a part's step solution exceeds 1 - margin/2 at design points of the whole grid (here the paper
+    preset at order 6 on 30 of 80 points, without a model, so no dense grid refines the part), those
+    points join the part and the step is solved again: the step kept is a reference for the whole grid
+    (every level within 1 - margin/2 on it: the last step's problem holds it)."""
+    pytest.importorskip("frdsynth.hdd.presets")
+    from frdsynth import synthesis
+    from frdsynth.hdd import params as P
+    from frdsynth.hdd.design import oracle
+    from frdsynth.hdd.lifting import CHANNELS
+    from frdsynth.hdd.presets import get_preset, preset_grid
+
+    monkeypatch.setattr(synthesis, "PART_ABOVE", 50)
+    monkeypatch.setattr(synthesis, "PART_POINTS", 30)
+    spec = get_preset("paper").spec
+    frd, spectra = oracle(preset_grid(60))
+    lines = []
+    res = synthesize(frd, spec, Parametrization(6, CHANNELS, P.TS), spectra=spectra, iterations=2,
+                     progress=lines.append)
+    assert any(ln.startswith("    part: ") for ln in lines), lines
+    first = res.history[1]
+    assert first.note.startswith("solved on 30 of the 80 design points (+"), first.note
+    assert all(g.worst <= 1 - spec.margin / 2 for g in first.groups if g.kind == "hinf")

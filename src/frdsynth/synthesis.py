@@ -13,6 +13,7 @@ raise it (the solver's inaccuracy) is not taken.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
@@ -27,7 +28,7 @@ from .parametrization import Parametrization
 from .maps import Evaluator, GroupValue, ObjectiveLevel, Reference
 from .problem.assemble import DesignData, GroupForm
 from .problem.cones import ConicProblem
-from .refinement import Refinement, WorkingSet
+from .refinement import Refinement, WorkingSet, pick
 from .solvers.base import Solution, SolverSettings, Status, get_backend
 from .spec import Spec
 from .start import initial_solution
@@ -91,14 +92,17 @@ class SynthesisResult:
 DENSE_MAX = 60000
 # K_0's plain form is tried on this many design points first (Run.plain_infeasible_on_subset)
 SUBSET_POINTS = 1000
-# on a design grid of more than K0_GRID_MAX points, K_0 (its plain form, phase 1, the re-centring) is found on
-# K0_POINTS of them (spread over the grid, with the refinement's cutting planes on the dense grid) and
-# checked on all: at N = 10000 its four solves over 450 000 cones took 12-17 s of the 46 s of solves
-K0_GRID_MAX = 4000
-K0_POINTS = 1000
+# on a design grid of more than PART_ABOVE points, K_0 (its plain form, phase 1, the re-centring) and every H2
+# step but the last are solved on PART_POINTS of them (spread over the grid, with their own cutting planes
+# from the dense grid and the whole grid) and kept when they are a reference for the whole grid (_Run._breaks);
+# the last step is solved on the whole grid. At N = 10000 K_0's four solves over 450 000 cones took 12-17 s
+# and the first step 20-25 s of the 46 s of solves; at N = 3000 the whole command took 21 s, 14 s with them
+PART_ABOVE = 2000
+PART_POINTS = 1000
+MAX_NEW_PART = 60  # whole-grid frequencies added to the part per round, at most
 # the working set of the H-infinity cones (refinement.WorkingSet), used when the reference sits on its bounds
 # (largest level at least WS_ACTIVE of the bound, every H2 step after the first; on a grid of more than
-# K0_GRID_MAX points the first step's comes from its solution on K0_POINTS points): cones kept where its level
+# PART_ABOVE points a first step's comes from its solution on PART_POINTS points): cones kept where its level
 # reaches WS_LEVEL (and a WS_WIDTH-th of the grid on either side), and at every WS_STRIDE-th point (at most
 # WS_COVER points a plant: a sparse cover). Lower levels kept most of the grid: above crossover |S| stays
 # within a factor 2 of its bound nearly everywhere
@@ -231,6 +235,8 @@ class _Run:
         self.fallbacks = 0
         self.assemble_time = 0.0  # problem assembly and refinement checks of every solve
         self.refinement: Refinement | None = None
+        self.part: DesignData | None = None  # PART_POINTS of a large design grid, with its own cutting planes
+        self.part_size = 0
         if oracle is not None:
             if dense_omega is None:
                 # 1.5x: still refine_factor x the design grid after the refinement has added points, capped
@@ -249,24 +255,26 @@ class _Run:
     # ------------------------------------------------------------ one convex problem
     def solve_step(self, reference: Reference | None, *, with_objective=True, with_h2_constraints=True,
                    hinf_relax=None, refine=True, spec: Spec | None = None, phase1=None, objective_weight=1.0,
-                   settings: SolverSettings | None = None):
+                   settings: SolverSettings | None = None, basis: Reference | None = None):
         """Solve one convex problem; with a model oracle (and ``refine``), add the dense-grid frequencies
         where the solution breaks a bound or the Re-condition and solve again (cutting planes).
         ``hinf_relax``: one factor per H-infinity constraint (its bound times it); ``phase1``: constraint
         index -> epigraph variable (:mod:`frdsynth.start`; ``hinf_relax`` holds their current levels);
         ``spec``: another specification on the same grid (diagnostic problems); ``settings``: the solver's
-        for this step (default the run's). The solution's theta is the controller's (the epigraph variables
-        dropped)."""
+        for this step (default the run's); ``basis``: the controller whose active points make the working set
+        (default: the reference when it sits on its bounds, else on a large grid the step's solution on a
+        part of it). The solution's theta is the controller's (the epigraph variables dropped)."""
         ta_total = ts_total = 0.0
         its = 0
         own = spec is None and reference is not None and reference.param is self.param
         kappa = self.refinement.kappa(reference, self.spec.margin) if own and self.refinement is not None else None
         # (not for feasibility problems: their interior-point solution is a centre, of whichever cones are in)
-        basis = None
-        if own and self.working_set and with_objective:
+        if not (own and self.working_set and with_objective):
+            basis = None
+        elif basis is None:
             if self._on_its_bounds(reference):
                 basis = reference
-            elif self.dd.N > K0_GRID_MAX and phase1 is None:
+            elif self.dd.N > PART_ABOVE and phase1 is None:
                 basis = self._predict(reference, settings)
         ws = (WorkingSet(self.dd, basis, level=WS_LEVEL, stride=max(WS_STRIDE, self.dd.N // WS_COVER),
                          width=max(1, self.dd.N // WS_WIDTH)) if basis is not None else None)
@@ -388,66 +396,133 @@ class _Run:
         """K_0 (:func:`frdsynth.start.initial_solution`: the given controller, the plain form, or a lead
         start, through phase 1 where needed), re-centred (with the H2 constraints) in the phase-aligned
         form. On a large design grid it is first sought on a part of it (:meth:`_initial_on_part`)."""
-        found = self._initial_on_part(center_rounds) if initial is None and self.dd.N > K0_GRID_MAX else None
+        found = self._initial_on_part(center_rounds) if initial is None and self.dd.N > PART_ABOVE else None
         sol, prob, ta, note = found or self._initial(center_rounds, initial)
         self.record("initial", sol, prob, ta, note)
         return sol.theta
 
-    def _initial_on_part(self, center_rounds: int):
-        """K_0 found on ``K0_POINTS`` design points spread over the grid (the refinement's cutting planes
-        on the dense grid, and phase 1's levels over every known point, as on the whole grid), kept when it
-        meets every constraint on the whole design grid; None (K_0 then sought on the whole grid) when it
-        does not, or when the part gives no K_0 (a part proves nothing about the whole)."""
+    @contextlib.contextmanager
+    def _on_part(self):
+        """Solve on the part of a large design grid: ``PART_POINTS`` design points spread over it, with the
+        cutting planes every part solve adds (from the dense grid, and from the whole grid: kept for the
+        next part solve; not counted as the design's refined points). Inside, ``self.dd`` is the part;
+        yields the whole grid's data."""
         whole = self.dd
-        idx = self._part_index()
+        if self.part is None:
+            idx = self._part_index()
+            self.part = self._data_at(whole, whole.frd.omega[idx])
+            self.part_size = idx.size
         added = self.refinement.added if self.refinement is not None else 0
-        self.dd = self._part_data(idx)
+        self.dd = self.part
         try:
-            sol, prob, ta, note = self._initial(center_rounds, None)
-        except (InfeasibleError, SolverError) as exc:
-            sol, why = None, str(exc)
+            yield whole
         finally:
-            part_n = self.dd.N
-            self.dd = whole
-            if self.refinement is not None:  # the part's cutting planes are not design points of the whole grid
+            self.part, self.dd = self.dd, whole
+            if self.refinement is not None:
                 self.refinement.added = added
-        if sol is not None:
-            broken = [g for g in whole.group_values(sol.theta) if g.worst > g.limit]
-            if not broken:
-                self.say(f"    K_0 on {idx.size} of the {whole.N} design points ({part_n - idx.size} added by the "
-                         "refinement): every constraint met on all of them")
-                return sol, prob, ta, (note + "; " if note else "") + f"found on {idx.size} of the {whole.N} design points"
-            why = "it breaks " + ", ".join(f"{g.name} ({g.worst:.4g}/{g.limit:.4g})" for g in broken) + " on the whole grid"
-        self.say(f"note: K_0 on {idx.size} of the {whole.N} design points: {why}; seeking it on all of them")
-        return None
 
     def _part_index(self) -> np.ndarray:
-        """``K0_POINTS`` design points spread over the grid."""
-        return np.unique(np.linspace(0, self.dd.N - 1, K0_POINTS).round().astype(int))
+        """The part's design points: ``PART_POINTS`` spread over the grid."""
+        return np.unique(np.linspace(0, self.dd.N - 1, PART_POINTS).round().astype(int))
 
-    def _part_data(self, idx: np.ndarray) -> DesignData:
-        """The design data at the design points ``idx``."""
-        whole = self.dd
+    def _data_at(self, whole: DesignData, omega: np.ndarray) -> DesignData:
+        """The design data at the frequencies ``omega`` (the oracle's; without one, a subset of ``whole``'s:
+        then nothing but design frequencies is added to the part)."""
         if self.oracle is not None:
-            frd, spectra = self.oracle(whole.frd.omega[idx])
+            frd, spectra = self.oracle(omega)
         else:
+            idx = np.searchsorted(whole.frd.omega, omega)
             frd = whole.frd.at(idx)
             spectra = {k: Spectrum(v.omega[idx], v.magnitude[:, idx], v.name) for k, v in whole.spectra.items()}
         return DesignData(frd, self.spec, self.param, spectra)
 
+    def _where(self, whole: DesignData) -> str:
+        """Inside :meth:`_on_part`: the part in words."""
+        extra = self.dd.N - self.part_size
+        return f"on {self.part_size} of the {whole.N} design points" + (f" (+{extra} cutting planes)" if extra else "")
+
+    def _breaks(self, dd: DesignData, theta: np.ndarray) -> tuple[np.ndarray, str]:
+        """Where ``theta`` is no reference for a linearisation on ``dd``: the design points where an
+        H-infinity level exceeds 1 - margin/2 (the problem's bound at its reference is 1 - margin, met to the
+        solver's tolerance), and, in words, those constraints and the H2 constraints above their bounds."""
+        eps = self.spec.margin
+        bad = np.zeros(dd.N, bool)
+        words = []
+        for c, M in zip(self.spec.hinf, dd.hinf_values(theta)):
+            over = np.any(M > 1 - eps / 2, axis=0)
+            if over.any():
+                bad |= over
+                words.append(f"{c.name} ({M.max():.5g} > {1 - eps:.5g} at {int(over.sum())} points)")
+        words += [f"{g.name} ({g.worst:.4g}/{g.limit:.4g})" for g in dd.group_values(theta)
+                  if g.kind == "h2" and g.worst > g.limit]
+        return np.flatnonzero(bad), ", ".join(words)
+
+    def _initial_on_part(self, center_rounds: int):
+        """K_0 found on the part of the grid (:meth:`_on_part`; phase 1's levels over every known point, as
+        on the whole grid), kept when it is a reference for the whole grid (:meth:`_breaks`); None (K_0
+        then sought on the whole grid) when it is not, or when the part gives no K_0 (a part proves
+        nothing about the whole)."""
+        with self._on_part() as whole:
+            try:
+                sol, prob, ta, note = self._initial(center_rounds, None)
+            except (InfeasibleError, SolverError) as exc:
+                sol, why = None, str(exc)
+            where = self._where(whole)
+        if sol is not None:
+            _, broken = self._breaks(self.dd, sol.theta)
+            if not broken:
+                self.say(f"    K_0 {where}: every constraint met on all of them")
+                return sol, prob, ta, (note + "; " if note else "") + f"found {where}"
+            why = f"it breaks {broken} on the whole grid"
+        self.say(f"note: K_0 {where}: {why}; seeking it on all of them")
+        return None
+
+    def _step_on_part(self, reference: Reference):
+        """An H2 step before the last, solved on the part of a large grid (:meth:`_on_part`, the loose
+        tolerance) with cutting planes from the whole grid: its design points where the solution's level
+        exceeds 1 - margin/2 join the part and the step is solved again (at most ``max_refine`` rounds).
+        Returns ((solution, problem, assembly time, note), None) when the solution is a reference for the
+        whole grid (:meth:`_breaks`) and does not raise its objective: the last step, on the whole grid,
+        then starts from a controller it holds; else (None, the solution as the working set's basis for
+        the step on the whole grid, or None)."""
+        its, ts, ta = 0, 0.0, 0.0
+        with self._on_part() as whole:
+            for _ in range(self.max_refine + 1):
+                sol, prob, ta_r = self.solve_step(reference, settings=self.loose)
+                its, ts, ta = its + sol.iterations, ts + sol.solve_time_s, ta + ta_r
+                if not sol.status.ok:
+                    break
+                t0 = time.perf_counter()
+                bad, broken = self._breaks(whole, sol.theta)
+                new = pick(whole.frd.omega, bad, self.dd.frd.omega, MAX_NEW_PART) if bad.size else bad
+                if new.size:
+                    self.dd = self._data_at(whole, np.union1d(self.dd.frd.omega, new))
+                ta += time.perf_counter() - t0
+                if not new.size:
+                    break
+                self.say(f"    part: {bad.size} whole-grid points above 1 - margin/2, +{new.size} design frequencies, "
+                         f"now {self.dd.N} points")
+            where = self._where(whole)
+        sol = replace(sol, iterations=its, solve_time_s=ts)
+        if not sol.status.ok:
+            self.say(f"note: step {len(self.history)} {where}: '{sol.status.value}'; solving it on all of them")
+            return None, None
+        before, after = self.dd.objective_at(reference.theta), self.dd.objective_at(sol.theta)
+        if not broken and (len(self.history) < 2 or after <= before * (1 + RISE_TOL)):
+            return (sol, prob, ta, f"solved {where}"), None
+        why = f"it breaks {broken}" if broken else f"it raises the objective from {before:.5g} to {after:.5g}"
+        self.say(f"note: step {len(self.history)} {where}: {why} on the whole grid; solving it on all of them")
+        return None, Reference(self.param, sol.theta)
+
     def _predict(self, reference: Reference, settings: SolverSettings | None) -> Reference | None:
-        """The step from ``reference`` solved on ``K0_POINTS`` design points (no refinement): where its
-        solution sits on its bounds predicts where the whole grid's will (the working set of a step whose
-        reference is inside its bounds, the first H2 step on a large grid). None if it fails."""
-        whole = self.dd
-        idx = self._part_index()
-        self.dd = self._part_data(idx)
-        try:
+        """The step from ``reference`` solved on the part of the grid without refinement: where its solution
+        sits on its bounds predicts where the whole grid's will (the working set of a step whose reference
+        is inside its bounds: on a large grid, a first H2 step that is also the last). None if it fails."""
+        with self._on_part() as whole:
             sol, _prob, _ta = self.solve_step(reference, settings=settings or self.loose, refine=False)
-        finally:
-            self.dd = whole
-        self.say(f"    working set predicted by the step on {idx.size} of the {whole.N} design points: "
-                 f"{sol.iterations} IPM iterations, {sol.solve_time_s:.2f} s")
+            where = self._where(whole)
+        self.say(f"    working set predicted by the step {where}: {sol.iterations} IPM iterations, "
+                 f"{sol.solve_time_s:.2f} s")
         return Reference(self.param, sol.theta) if sol.status.ok else None
 
     def _initial(self, center_rounds: int, initial: Controller | None):
@@ -527,7 +602,13 @@ class _Run:
         for step in range(iterations):
             # the outer iteration needs no 1e-9 before its last step: the next linearisation moves further
             last = step == iterations - 1
-            sol, prob, ta = self.solve_step(Reference(self.param, theta), settings=None if last else self.loose)
+            ref, done, basis, note = Reference(self.param, theta), None, None, ""
+            if not last and self.dd.N > PART_ABOVE:
+                done, basis = self._step_on_part(ref)
+            if done is not None:
+                sol, prob, ta, note = done
+            else:
+                sol, prob, ta = self.solve_step(ref, settings=None if last else self.loose, basis=basis)
             if not sol.status.ok:
                 if self.spec.h2:
                     self._diagnose_h2(theta)
@@ -547,7 +628,7 @@ class _Run:
                 self.say(f"step {len(self.history)}: the solver's controller raises the objective from {before:.5g} "
                          f"to {after:.5g}: keeping the previous one; stop")
                 break
-            rec = self.record("h2", sol, prob, ta, previous=before)
+            rec = self.record("h2", sol, prob, ta, note=note, previous=before)
             theta = sol.theta
             # K_0 ignores the objective and the H2 constraints, so the first step may go up; from then on
             # the true objective is monotone and a small decrease means convergence
