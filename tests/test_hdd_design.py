@@ -28,9 +28,9 @@ BEST_N300_PCT = 6.415
 # `frdsynth hdd design --cases-only --out results` (the 9 cases alone): 6.282; README, the trade-off table
 # (6.842 on the sampled position alone)
 BEST_CASES_ONLY_PCT = 6.282
-# `frdsynth hdd design --preset paper --points 10000`: 9.107; README, the "paper preset" note under the
-# table: 9.11 (9.108 before K_0 and the first step's working set came from 1000 of the points: issue 18)
-PAPER_N10000_PCT = 9.107
+# `frdsynth hdd design --preset paper --points 10000`: 9.105; README, the "paper preset" note under the
+# table: 9.11 (9.108 before K_0 and the first H2 step were solved on 1000 of the points: issue 18)
+PAPER_N10000_PCT = 9.105
 # `frdsynth hdd design --order 12 --iterations 6`: 8.668; README, "How the design choices move the worst
 # 3 sigma(y_c)": 8.67
 # (8.668 on the 9 cases alone, before the best preset designed on population drives too: issue 17; 7.780
@@ -193,7 +193,7 @@ def test_h2_objective_predicts_the_score(best300):
 
 @pytest.mark.slow
 def test_paper_preset_10000_points():
-    # the paper's full grid (540k cones): about 80 s with the structured IPM, half of this file's run time
+    # the paper's full grid (its last step 218k cones, K_0 and the first step on 1000 of the points): about 25 s
     d = design(preset="paper", points=10000, solver="ipm")
     _check_design(d, PAPER_N10000_PCT)
 
