@@ -252,7 +252,7 @@ def test_k0_and_steps_before_the_last_on_a_part_of_a_large_grid(monkeypatch):
     monkeypatch.setattr(synthesis, "PART_ABOVE", 50)
     monkeypatch.setattr(synthesis, "PART_POINTS", 30)
     spec = get_preset("paper").spec
-    param = Parametrization(6, CHANNELS, P.TS)
+    param = Parametrization(8, CHANNELS, P.TS)
     frd, spectra = oracle(preset_grid(60))
     lines = []
     res = synthesize(frd, spec, param, spectra=spectra, iterations=2, oracle=oracle, progress=lines.append)
@@ -329,3 +329,16 @@ def test_a_step_on_a_part_takes_cutting_planes_from_the_whole_grid(monkeypatch):
     first = res.history[1]
     assert first.note.startswith("solved on 30 of the 80 design points (+"), first.note
     assert all(g.worst <= 1 - spec.margin / 2 for g in first.groups if g.kind == "hinf")
+
+
+def test_the_part_is_never_split_again(monkeypatch):
+    """The part's own solves never go to a part of the part, even when its cutting planes (or, here, its
+    size) take it beyond PART_ABOVE: a first step from a reference inside its bounds once recursed."""
+    from frdsynth import synthesis
+
+    monkeypatch.setattr(synthesis, "PART_ABOVE", 20)
+    monkeypatch.setattr(synthesis, "PART_POINTS", 30)
+    frd, spec, param, spectra = small_problem(n_plants=3, n_freq=120)
+    lines = []
+    res = synthesize(frd, spec, param, spectra=spectra, iterations=2, progress=lines.append)
+    assert [r.note[:30] for r in res.history[1:]] == ["solved on 30 of the 120 design", ""]

@@ -237,6 +237,7 @@ class _Run:
         self.refinement: Refinement | None = None
         self.part: DesignData | None = None  # PART_POINTS of a large design grid, with its own cutting planes
         self.part_size = 0
+        self.in_part = False
         if oracle is not None:
             if dense_omega is None:
                 # 1.5x: still refine_factor x the design grid after the refinement has added points, capped
@@ -274,7 +275,7 @@ class _Run:
         elif basis is None:
             if self._on_its_bounds(reference):
                 basis = reference
-            elif self.dd.N > PART_ABOVE and phase1 is None:
+            elif self._large() and phase1 is None:
                 basis = self._predict(reference, settings)
         ws = (WorkingSet(self.dd, basis, level=WS_LEVEL, stride=max(WS_STRIDE, self.dd.N // WS_COVER),
                          width=max(1, self.dd.N // WS_WIDTH)) if basis is not None else None)
@@ -396,10 +397,15 @@ class _Run:
         """K_0 (:func:`frdsynth.start.initial_solution`: the given controller, the plain form, or a lead
         start, through phase 1 where needed), re-centred (with the H2 constraints) in the phase-aligned
         form. On a large design grid it is first sought on a part of it (:meth:`_initial_on_part`)."""
-        found = self._initial_on_part(center_rounds) if initial is None and self.dd.N > PART_ABOVE else None
+        found = self._initial_on_part(center_rounds) if initial is None and self._large() else None
         sol, prob, ta, note = found or self._initial(center_rounds, initial)
         self.record("initial", sol, prob, ta, note)
         return sol.theta
+
+    def _large(self) -> bool:
+        """Whether the design grid is large enough to solve on a part of it (never inside the part, which
+        its cutting planes may grow beyond ``PART_ABOVE``)."""
+        return self.dd.N > PART_ABOVE and not self.in_part
 
     @contextlib.contextmanager
     def _on_part(self):
@@ -413,11 +419,11 @@ class _Run:
             self.part = self._data_at(whole, whole.frd.omega[idx])
             self.part_size = idx.size
         added = self.refinement.added if self.refinement is not None else 0
-        self.dd = self.part
+        self.dd, self.in_part = self.part, True
         try:
             yield whole
         finally:
-            self.part, self.dd = self.dd, whole
+            self.part, self.dd, self.in_part = self.dd, whole, False
             if self.refinement is not None:
                 self.refinement.added = added
 
@@ -603,7 +609,7 @@ class _Run:
             # the outer iteration needs no 1e-9 before its last step: the next linearisation moves further
             last = step == iterations - 1
             ref, done, basis, note = Reference(self.param, theta), None, None, ""
-            if not last and self.dd.N > PART_ABOVE:
+            if not last and self._large():
                 done, basis = self._step_on_part(ref)
             if done is not None:
                 sol, prob, ta, note = done
