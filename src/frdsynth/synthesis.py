@@ -96,7 +96,7 @@ SUBSET_POINTS = 1000
 # step but the last are solved on PART_POINTS of them (spread over the grid, with their own cutting planes
 # from the dense grid and the whole grid) and kept when they are a reference for the whole grid (_Run._breaks);
 # the last step is solved on the whole grid. At N = 10000 K_0's four solves over 450 000 cones took 12-17 s
-# and the first step 20-25 s of the 46 s of solves; at N = 3000 the whole command took 21 s, 14 s with them
+# and the first step 20-25 s of the 46 s of solves; at N = 3000 the design took 21 s, 13.8 s with them
 PART_ABOVE = 2000
 PART_POINTS = 1000
 MAX_NEW_PART = 60  # whole-grid frequencies added to the part per round, at most
@@ -458,7 +458,7 @@ class _Run:
             over = np.any(M > 1 - eps / 2, axis=0)
             if over.any():
                 bad |= over
-                words.append(f"{c.name} ({M.max():.5g} > {1 - eps:.5g} at {int(over.sum())} points)")
+                words.append(f"{c.name} ({M.max():.5g} > {1 - eps / 2:.5g} at {int(over.sum())} points)")
         words += [f"{g.name} ({g.worst:.4g}/{g.limit:.4g})" for g in dd.group_values(theta)
                   if g.kind == "h2" and g.worst > g.limit]
         return np.flatnonzero(bad), ", ".join(words)
@@ -504,6 +504,7 @@ class _Run:
                 if new.size:
                     self.dd = self._data_at(whole, np.union1d(self.dd.frd.omega, new))
                 ta += time.perf_counter() - t0
+                self.assemble_time += time.perf_counter() - t0
                 if not new.size:
                     break
                 self.say(f"    part: {bad.size} whole-grid points above 1 - margin/2, +{new.size} design frequencies, "
