@@ -124,18 +124,6 @@ class Refinement:
         idx = np.searchsorted(self.dense.frd.omega, dd.frd.omega)
         return tuple(k[idx] for k in kappa)
 
-    def peaks(self, theta: np.ndarray, level: float) -> np.ndarray:
-        """Dense-grid indices of the local maxima (per plant and constraint) of ``theta``'s levels that
-        reach ``level``: where the next solution's peaks between the design points will be."""
-        out = []
-        for M in self.dense.hinf_values(theta):
-            if M.shape[1] < 3:
-                continue
-            mid = M[:, 1:-1]
-            top = (mid >= level) & (mid >= M[:, :-2]) & (mid >= M[:, 2:])
-            out.append(np.flatnonzero(top.any(axis=0)) + 1)
-        return np.unique(np.concatenate(out)) if out else np.zeros(0, int)
-
     def extend(self, dd: DesignData, bad: np.ndarray, spec: Spec) -> tuple[DesignData, np.ndarray]:
         """The design data with one new frequency per run of consecutive violating dense points (its
         middle), at most ``max_new``; returns it and the new frequencies (rad/s)."""
