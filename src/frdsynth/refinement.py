@@ -135,13 +135,6 @@ class Refinement:
         f2, s2 = self.oracle(omega)
         return DesignData(f2, spec, dd.param, s2), new
 
-    def above(self, theta: np.ndarray, level: float) -> np.ndarray:
-        """Dense-grid indices where some H-infinity constraint's |W M| exceeds ``level``."""
-        bad = np.zeros(self.dense.N, bool)
-        for M in self.dense.hinf_values(theta):
-            bad |= np.any(M > level, axis=0)
-        return np.flatnonzero(bad)
-
 
 def pick(omega_dense: np.ndarray, bad: np.ndarray, omega_design: np.ndarray, max_new: int) -> np.ndarray:
     """One new design frequency per run of consecutive violating dense points (its middle), at most
