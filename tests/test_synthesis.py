@@ -259,8 +259,8 @@ def test_k0_and_steps_before_the_last_on_a_part_of_a_large_grid(monkeypatch):
     assert any(ln.startswith("    K_0 on 30 of the 80 design points") for ln in lines), lines
     k0, first, last = res.history
     assert first.note.startswith("solved on 30 of the 80 design points") and last.note == ""
-    for rec in (k0, first):
-        assert all(g.worst <= g.limit for g in rec.groups)  # on the whole design grid
+    for rec in (k0, first):  # references for the whole design grid: within 1 - margin/2 on it
+        assert all(g.worst <= (1 - spec.margin / 2 if g.kind == "hinf" else g.limit) for g in rec.groups)
     assert first.objective < k0.objective
     assert last.objective <= last.previous_objective * (1 + synthesis.RISE_TOL)
     assert last.cones < _whole_cones(res, oracle, spec, param, first.theta)
