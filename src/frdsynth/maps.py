@@ -360,6 +360,11 @@ class Evaluator:
         for c, M in zip(self.spec.hinf, self.hinf_values(theta)):
             i, k = np.unravel_index(np.argmax(M), M.shape)
             out.append(GroupValue(c.name, "hinf", float(M[i, k]), 1.0, float(f[k]), int(i)))
+        return out + self.h2_group_values(theta)
+
+    def h2_group_values(self, theta: np.ndarray) -> list[GroupValue]:
+        """The H2 constraints' entries of :meth:`group_values` (without the H-infinity levels' cost)."""
+        out = []
         for h in self.spec.h2:
             v = sum(self.term_values(theta, t) for t in h.terms)[self.h2_index]
             if h.mode == "average":

@@ -459,8 +459,7 @@ class _Run:
             if over.any():
                 bad |= over
                 words.append(f"{c.name} ({M.max():.5g} > {1 - eps / 2:.5g} at {int(over.sum())} points)")
-        words += [f"{g.name} ({g.worst:.4g}/{g.limit:.4g})" for g in dd.group_values(theta)
-                  if g.kind == "h2" and g.worst > g.limit]
+        words += [f"{g.name} ({g.worst:.4g}/{g.limit:.4g})" for g in dd.h2_group_values(theta) if g.worst > g.limit]
         return np.flatnonzero(bad), ", ".join(words)
 
     def _initial_on_part(self, center_rounds: int):
